@@ -1,0 +1,290 @@
+"""Gripper configuration: pydantic models, validation and preset loading.
+
+A config describes one gripper: its pumps, its fingers (each wired to exactly one pump), the
+speed-dependent uncertainty table and the softening law. Units are SI except pressure, which is
+in kPa, and motor travel, which is in radians of the motor shaft.
+
+Configs are read from TOML (a preset name shipped in ``softtwin/presets`` or a file path),
+validated here, and turned into plain arrays (:class:`softtwin.model.params.GripperArrays`) for
+the numerical core. Unknown keys are errors, never ignored.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+__all__ = [
+    "ConfigError",
+    "PumpConfig",
+    "FingerConfig",
+    "UncertaintyConfig",
+    "SofteningConfig",
+    "GripperConfig",
+    "load_config",
+    "list_presets",
+]
+
+
+class ConfigError(ValueError):
+    """A configuration or argument is invalid; the message names the field and what is allowed."""
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True, validate_default=True)
+
+
+class PumpConfig(_Model):
+    """One syringe pump driven by a motor (paper eq. 3: dp/dt = B * w)."""
+
+    B: float = Field(gt=0, description="pressure gain, kPa per rad of motor travel")
+    max_speed: float = Field(gt=0, description="largest motor speed magnitude, rad/s")
+    max_pressure: float = Field(gt=0, description="largest pressure the pump holds, kPa")
+    stroke: float = Field(gt=0, description="motor travel available, rad (travel kept in [0, stroke])")
+    tau_leak: float = Field(
+        default=0.0, ge=0, description="leak time constant, s; 0 disables the leak (default)"
+    )
+
+
+class FingerConfig(_Model):
+    """One soft bending finger (paper eqs. 1-2), in the identifiable form.
+
+    Give either ``wn`` (rad/s) or all of ``E`` (Pa), ``I`` (m^4), ``L`` (m) with ``M_eq``; in
+    the second form wn = sqrt(2 E I / L^2 / M_eq).
+    """
+
+    pump: int = Field(ge=0, description="index of the pump that inflates this finger")
+    wn: float | None = Field(default=None, gt=0, description="nominal natural frequency, rad/s")
+    E: float | None = Field(default=None, gt=0, description="Young's modulus, Pa")
+    I: float | None = Field(default=None, gt=0, description="second moment of area, m^4")  # noqa: E741
+    L: float | None = Field(default=None, gt=0, description="finger length, m")
+    M_eq: float | None = Field(default=None, gt=0, description="equivalent mass (inertia), kg m^2")
+    zeta_load: float = Field(gt=0, description="damping ratio while the pump inflates")
+    zeta_unload: float = Field(gt=0, description="damping ratio while the pump deflates")
+    G: float = Field(gt=0, description="static pressure-to-angle gain of the nominal finger, rad/kPa")
+    theta_max: float = Field(gt=0, le=2 * math.pi, description="upper hard stop, rad")
+    k2: float = Field(default=0.0, description="quadratic stiffening coefficient, 1/rad")
+    k3: float = Field(default=0.0, ge=0, description="cubic stiffening coefficient, 1/rad^2")
+    spread_scale: float = Field(
+        default=1.0, ge=0, description="per-finger multiplier c_i of the uncertainty spreads"
+    )
+
+    @model_validator(mode="after")
+    def _one_stiffness_form(self) -> FingerConfig:
+        geometric = [self.E, self.I, self.L]
+        if self.wn is not None and any(v is not None for v in geometric):
+            raise ValueError("give either wn or (E, I, L, M_eq), not both")
+        if self.wn is None:
+            if any(v is None for v in geometric) or self.M_eq is None:
+                raise ValueError("wn is missing: give wn (rad/s) or all of E, I, L and M_eq")
+        # f(theta) = theta (1 + k2 theta + k3 theta^2) must keep a positive slope on [0, theta_max]
+        slope_min = min(
+            1 + 2 * self.k2 * t + 3 * self.k3 * t * t
+            for t in (0.0, self.theta_max, _vertex(self.k2, self.k3, self.theta_max))
+        )
+        if slope_min <= 0:
+            raise ValueError(
+                f"k2={self.k2}, k3={self.k3} make the stiffness curve f(theta) lose its positive "
+                f"slope inside [0, theta_max]; allowed: 1 + 2 k2 theta + 3 k3 theta^2 > 0 there"
+            )
+        return self
+
+    @property
+    def resolved_wn(self) -> float:
+        """Natural frequency used by the model, rad/s."""
+        if self.wn is not None:
+            return float(self.wn)
+        assert self.E is not None and self.I is not None and self.L is not None
+        assert self.M_eq is not None
+        k_n = 2.0 * self.E * self.I / self.L**2
+        return math.sqrt(k_n / self.M_eq)
+
+
+def _vertex(k2: float, k3: float, theta_max: float) -> float:
+    """Where the slope of f has its minimum inside [0, theta_max] (or 0)."""
+    if k3 > 0:
+        return min(max(-k2 / (3 * k3), 0.0), theta_max)
+    return 0.0
+
+
+class UncertaintyConfig(_Model):
+    """Speed-to-spread table of the Monte Carlo model (paper eqs. 4-5).
+
+    Piecewise-linear in speed inside the table, linear extrapolation below the first speed
+    (never below 0), constant above the last.
+    """
+
+    speeds: list[float] = Field(min_length=1, description="motor speeds, rad/s, increasing")
+    sigma_zeta: list[float] = Field(min_length=1, description="spread of zeta at each speed")
+    sigma_wn: list[float] = Field(min_length=1, description="spread of wn at each speed, rad/s")
+
+    @model_validator(mode="after")
+    def _table(self) -> UncertaintyConfig:
+        n = len(self.speeds)
+        if len(self.sigma_zeta) != n or len(self.sigma_wn) != n:
+            raise ValueError(
+                f"speeds, sigma_zeta and sigma_wn must have the same length; got "
+                f"{n}, {len(self.sigma_zeta)}, {len(self.sigma_wn)}"
+            )
+        if any(b <= a for a, b in zip(self.speeds, self.speeds[1:])):
+            raise ValueError(f"speeds must be strictly increasing; got {self.speeds}")
+        if self.speeds[0] <= 0:
+            raise ValueError(f"speeds must be > 0; got {self.speeds[0]}")
+        for name in ("sigma_zeta", "sigma_wn"):
+            if any(v < 0 for v in getattr(self, name)):
+                raise ValueError(f"{name} must be >= 0; got {getattr(self, name)}")
+        return self
+
+
+class SofteningConfig(_Model):
+    """Cycle-by-cycle softening (Mullins effect): s(N) = 1 - d_inf (1 - exp(-N / N_c))."""
+
+    d_inf: float = Field(default=0.0, ge=0, lt=1, description="asymptotic stiffness loss, fraction")
+    N_c: float = Field(default=20.0, gt=0, description="cycles to reach 63% of the loss")
+    tau_rec: float = Field(
+        default=0.0, ge=0, description="recovery time constant at rest, s; 0 disables recovery"
+    )
+    cycle_threshold: float = Field(
+        default=0.2,
+        gt=0,
+        description="angle a finger must rise above, rad; a cycle completes when it falls back "
+        "below half of it",
+    )
+
+
+class GripperConfig(_Model):
+    """A whole gripper: pumps, fingers, uncertainty, softening and simulation defaults."""
+
+    name: str = "custom"
+    description: str = ""
+    pumps: list[PumpConfig] = Field(min_length=1)
+    fingers: list[FingerConfig] = Field(min_length=1)
+    uncertainty: UncertaintyConfig
+    softening: SofteningConfig = SofteningConfig()
+    default_target: float = Field(default=1.0, ge=0, description="default grasp target, rad")
+    dt: float = Field(default=0.01, gt=0, le=0.1, description="default output step, s")
+    substeps: int = Field(default=2, ge=1, le=1000, description="integrator substeps per step")
+
+    @model_validator(mode="after")
+    def _wiring(self) -> GripperConfig:
+        n_pumps = len(self.pumps)
+        for i, f in enumerate(self.fingers):
+            if f.pump >= n_pumps:
+                raise ValueError(
+                    f"fingers.{i}.pump = {f.pump} names no pump; allowed: 0..{n_pumps - 1}"
+                )
+        for j in range(n_pumps):
+            if not any(f.pump == j for f in self.fingers):
+                raise ValueError(f"pumps.{j} drives no finger; every pump needs at least one")
+        return self
+
+    @property
+    def n_fingers(self) -> int:
+        return len(self.fingers)
+
+    @property
+    def n_pumps(self) -> int:
+        return len(self.pumps)
+
+    def with_updates(self, updates: dict[str, Any]) -> GripperConfig:
+        """A new validated config with dotted-path updates, e.g. ``{"fingers.0.wn": 2.0}``."""
+        data = self.model_dump()
+        for path, value in updates.items():
+            _set_path(data, path, value)
+        return _validate(data, source=f"{self.name} (updated)")
+
+
+def _set_path(data: dict[str, Any], path: str, value: Any) -> None:
+    parts = path.split(".")
+    node: Any = data
+    for k, part in enumerate(parts[:-1]):
+        node = _child(node, part, ".".join(parts[: k + 1]))
+    last = parts[-1]
+    if isinstance(node, list):
+        idx = _index(node, last, path)
+        node[idx] = value
+    elif isinstance(node, dict) and last in node:
+        node[last] = value
+    else:
+        raise ConfigError(f"{path}: unknown config field")
+
+
+def _child(node: Any, part: str, where: str) -> Any:
+    if isinstance(node, list):
+        return node[_index(node, part, where)]
+    if isinstance(node, dict) and part in node:
+        return node[part]
+    raise ConfigError(f"{where}: unknown config field")
+
+
+def _index(node: list[Any], part: str, where: str) -> int:
+    if not part.isdigit() or int(part) >= len(node):
+        raise ConfigError(f"{where}: index must be 0..{len(node) - 1}")
+    return int(part)
+
+
+def _format_validation(err: ValidationError, source: str) -> str:
+    first = err.errors()[0]
+    loc = ".".join(str(p) for p in first["loc"]) or "<root>"
+    msg = first["msg"].removeprefix("Value error, ")
+    if first["type"] == "extra_forbidden":
+        msg = "unknown key (not part of the config schema)"
+    value = first.get("input")
+    shown = "" if first["type"] in ("extra_forbidden", "missing") else f" (got {value!r})"
+    more = f" [+{len(err.errors()) - 1} more]" if len(err.errors()) > 1 else ""
+    return f"{source}: {loc}: {msg}{shown}{more}"
+
+
+def _validate(data: dict[str, Any], source: str) -> GripperConfig:
+    try:
+        return GripperConfig.model_validate(data)
+    except ValidationError as err:
+        raise ConfigError(_format_validation(err, source)) from None
+
+
+def list_presets() -> list[str]:
+    """Names of the presets shipped with the package."""
+    files = resources.files("softtwin.presets").iterdir()
+    return sorted(p.name[:-5] for p in files if p.name.endswith(".toml"))
+
+
+def load_config(source: str | Path | GripperConfig) -> GripperConfig:
+    """Load and validate a gripper config.
+
+    Parameters
+    ----------
+    source
+        A preset name (see :func:`list_presets`), a path to a ``.toml`` file, or an already
+        validated :class:`GripperConfig` (returned as is).
+
+    Raises
+    ------
+    ConfigError
+        If the preset is unknown, the file cannot be read or parsed, or a value is invalid.
+    """
+    if isinstance(source, GripperConfig):
+        return source
+    text: str
+    name = str(source)
+    path = Path(name)
+    if name in list_presets():
+        text = resources.files("softtwin.presets").joinpath(f"{name}.toml").read_text("utf-8")
+    elif path.suffix == ".toml" or path.exists():
+        try:
+            text = path.read_text("utf-8")
+        except (OSError, UnicodeDecodeError) as err:
+            raise ConfigError(f"config file {name}: cannot be read ({err})") from None
+    else:
+        raise ConfigError(
+            f"config {name!r}: not a preset ({', '.join(list_presets())}) nor a .toml file"
+        )
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        raise ConfigError(f"config {name}: not valid TOML ({err})") from None
+    return _validate(data, source=name)

@@ -1,0 +1,5 @@
+"""Integration of the twin: the numba kernel, its numpy reference and the driver around them."""
+
+from .rollout import GripperState, advance, set_num_threads
+
+__all__ = ["GripperState", "advance", "set_num_threads"]

@@ -1,0 +1,27 @@
+"""The syringe pump (paper eq. 3): dp/dt = B w (- p / tau_leak when the leak is on).
+
+Also the grasp command's travel goal: the motor runs until its travel gives the target angle on
+the pump's nominal finger(s), theta* = G B phi at steady state (mean gain and mean target over
+the fingers on a pump when they differ).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .params import GripperArrays
+
+__all__ = ["travel_for_target"]
+
+
+def travel_for_target(arrays: GripperArrays, target) -> np.ndarray:
+    """Motor travel per pump (rad) that brings the nominal fingers to ``target`` (rad).
+
+    ``target`` is a scalar or one angle per finger.
+    """
+    tgt = np.broadcast_to(np.asarray(target, dtype=float), (arrays.n_fingers,))
+    out = np.empty(arrays.n_pumps)
+    for j in range(arrays.n_pumps):
+        mine = arrays.pump_of == j
+        out[j] = tgt[mine].mean() / (arrays.gain[mine].mean() * arrays.B[j])
+    return out
