@@ -196,6 +196,10 @@ def _check_out_file(path: Path, suffix: str) -> None:
         raise ConfigError(f"{path}: folder {path.parent} does not exist")
 
 
+# Commands defined in their own modules register on `app` when imported here.
+from . import cli_envs, cli_reproduce  # noqa: E402,F401
+
+
 def main(argv: Optional[list[str]] = None) -> int:
     """Console entry point: usage errors become one line and exit status 2 too."""
     command = typer.main.get_command(app)
