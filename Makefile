@@ -10,7 +10,10 @@ STAMP  := $(VENV)/.installed
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e ".[test]"
+	# torch 2.13.0 first: a CPU build that pip finds on this machine's disk; the `rl` extra
+	# (Stable-Baselines3) then installs nothing more of torch
+	$(BIN)/python -m pip install --quiet "torch==2.13.0"
+	$(BIN)/python -m pip install --quiet -e ".[test,rl]"
 	touch $(STAMP)
 
 venv: $(STAMP)
