@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as hs
 
 import softtwin as st
 from softtwin.model.softening import softening_factor
@@ -131,3 +133,18 @@ def test_recovery_at_rest(paper):
     # release run's tail and the whole 20 s rest
     np.testing.assert_allclose(after, before * np.exp(-20.0 / 20.0), rtol=1e-6)
     assert np.all(g.cycles == 3)  # the count of completed cycles itself stays
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    wn=hs.floats(0.8, 4.0),
+    zeta=hs.floats(0.2, 1.5),
+    target=hs.floats(0.05, 1.5),
+    speed=hs.floats(0.3, 2 * np.pi),
+)
+def test_a_stable_nominal_finger_settles_on_its_target(paper, wn, zeta, target, speed):
+    cfg = paper.with_updates({"fingers.0.wn": wn, "fingers.0.zeta_load": zeta})
+    run = st.simulate(cfg, target=target, speed=speed)
+    assert abs(run.steady_state_error[0]) < 1e-3
+    assert np.all(run.theta >= 0) and np.all(run.theta <= cfg.fingers[0].theta_max)
+    assert abs(run.theta[0, -1] - run.theta[0, -2]) < 1e-5  # at rest
