@@ -1,0 +1,93 @@
+"""The job run at each sweep point, and the summary numbers it returns as one table row.
+
+Jobs run through the library's own calls (``monte_carlo``, ``grasp_success``,
+``train_speed_selection``): a sweep adds no physics.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+
+from ..config import GripperConfig
+from .spec import COMMAND_FIELDS
+
+__all__ = ["run_point", "run_task"]
+
+
+def _split(values: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
+    command = {k: v for k, v in values.items() if k in COMMAND_FIELDS}
+    config = {k: v for k, v in values.items() if k not in COMMAND_FIELDS}
+    return command, config
+
+
+def _montecarlo(cfg: GripperConfig, cmd: dict, seed: int) -> dict[str, float]:
+    from ..sim import monte_carlo
+
+    mc = monte_carlo(cfg, target=cmd.get("target"), speed=cmd["speed"],
+                     samples=cmd.get("samples", 1000), seed=seed,
+                     duration=cmd.get("duration"))  # fmt: skip
+    row: dict[str, float] = {}
+    for i, (s, m) in enumerate(zip(mc.sigma_ess, mc.mean_ess)):
+        row[f"sigma_ess_{i}"] = float(s)
+        row[f"mean_ess_{i}"] = float(m)
+    for k, v in mc.spread_deg().items():
+        row[f"spread_{k}_deg"] = v
+    return row
+
+
+def _grasp(cfg: GripperConfig, cmd: dict, seed: int) -> dict[str, float]:
+    from ..contact.grasp import grasp_success, make_object
+
+    obj = make_object(cmd.get("object", "cylinder"),
+                      **{k: cmd[k] for k in ("mass", "radius", "width", "mu") if k in cmd})  # fmt: skip
+    res = grasp_success(cfg, obj, speed=cmd["speed"], target=cmd.get("target"),
+                        samples=cmd.get("samples", 500), seed=seed)  # fmt: skip
+    row = {"success_rate": float(res.success_rate), "ci_low": float(res.ci[0]),
+           "ci_high": float(res.ci[1])}  # fmt: skip
+    for mode, count in res.failures.items():
+        row[f"failed_{mode}"] = int(count)
+    return row
+
+
+def _train_q(cfg: GripperConfig, cmd: dict, seed: int) -> dict[str, float]:
+    from ..agents.qlearning import train_speed_selection
+
+    res = train_speed_selection(cfg, episodes=cmd.get("episodes", 10), seed=seed,
+                                samples=cmd.get("samples", 128))  # fmt: skip
+    return {"best_speed": float(res.best_speed)}
+
+
+JOB_FUNCTIONS = {"montecarlo": _montecarlo, "grasp": _grasp, "train-q": _train_q}
+
+
+def run_point(payload: dict, index: int, point_id: str, seed: int, values: dict) -> dict:
+    """Run one point; a failure becomes a row with status "failed" and the error message."""
+    row: dict[str, Any] = {"point": index, "point_id": point_id, "seed": seed, **values}
+    start = time.perf_counter()
+    try:
+        base = GripperConfig.model_validate(payload["base"])
+        command, updates = _split(values)
+        cfg = base.with_updates(updates) if updates else base
+        metrics = JOB_FUNCTIONS[payload["job"]](cfg, {**payload["command"], **command}, seed)
+        row.update(status="ok", error="", **metrics)
+    except Exception as err:  # noqa: BLE001 - a failing point must not stop the sweep
+        row.update(status="failed", error=f"{type(err).__name__}: {err}".splitlines()[0])
+    row["seconds"] = time.perf_counter() - start
+    return row
+
+
+def run_task(payload: dict, points: list[tuple], threads: int | None = None) -> list[dict]:
+    """Run a batch of points (index, point_id, seed, values) in order; one row each."""
+    if threads is not None:
+        from ..engine.rollout import set_num_threads
+
+        set_num_threads(threads)
+    rows = [run_point(payload, *p) for p in points]
+    for r in rows:
+        for k, v in list(r.items()):
+            if isinstance(v, np.generic):
+                r[k] = v.item()
+    return rows

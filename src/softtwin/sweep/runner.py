@@ -1,0 +1,104 @@
+"""Running a sweep: in-process, on a local Dask cluster, or on an existing Dask scheduler.
+
+Points are grouped into tasks of ``points_per_task``; the client writes each finished task to
+the result store at once, so an interrupted sweep resumes where it stopped. A worker that dies
+has its tasks rescheduled by Dask on the remaining workers.
+"""
+
+from __future__ import annotations
+
+from contextlib import ExitStack
+from typing import Callable
+
+from ..config import ConfigError
+from .jobs import run_task
+from .spec import SweepSpec
+from .store import ResultStore
+
+__all__ = ["run_sweep", "SweepProgress"]
+
+#: Sweeps with at most this many points run in-process unless workers are asked for.
+IN_PROCESS_MAX_POINTS = 4
+
+SweepProgress = Callable[[int, int, int, int], None]  # done, running, failed, total
+
+
+def _tasks(spec: SweepSpec, skip: set[str]) -> list[list[tuple]]:
+    todo = [(p.index, p.point_id, p.seed, p.values) for p in spec.points if p.point_id not in skip]
+    n = spec.points_per_task
+    return [todo[i : i + n] for i in range(0, len(todo), n)]
+
+
+def run_sweep(
+    spec: SweepSpec,
+    out,
+    *,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    progress: SweepProgress | None = None,
+):
+    """Run every point of ``spec`` not already in ``out``; return the full table (DataFrame).
+
+    ``workers`` 0 runs in-process; None picks in-process for tiny sweeps and otherwise a local
+    cluster of 2 worker processes bound to 127.0.0.1; ``scheduler`` is the address of an
+    existing Dask scheduler (``tcp://host:port``).
+    """
+    store = ResultStore(out)
+    wanted = [p.point_id for p in spec.points]
+    done = store.done_ids(set(wanted))
+    tasks = _tasks(spec, done)
+    total = len(spec.points)
+    counts = {"done": len(done), "failed": 0}
+    payload = spec.payload()
+
+    def finished(rows: list[dict]) -> None:
+        store.write_part(rows)
+        counts["done"] += len(rows)
+        counts["failed"] += sum(r["status"] == "failed" for r in rows)
+
+    def report(running: int) -> None:
+        if progress is not None:
+            progress(counts["done"], running, counts["failed"], total)
+
+    report(0)
+    if workers is not None and workers < 0:
+        raise ConfigError(f"--workers {workers}: allowed >= 0")
+    local = scheduler is None and (workers == 0 or (workers is None and total <= IN_PROCESS_MAX_POINTS))
+    if tasks and local:
+        for batch in tasks:
+            report(len(batch))
+            finished(run_task(payload, batch))
+            report(0)
+    elif tasks:
+        _run_dask(payload, tasks, workers or 2, scheduler, finished, report)
+    return store.consolidate(wanted)
+
+
+def _run_dask(payload, tasks, workers, scheduler, finished, report) -> None:
+    try:
+        from distributed import Client, LocalCluster, as_completed
+    except ImportError:  # pragma: no cover - depends on the install
+        raise ConfigError(
+            "sweeps on Dask need the optional extra: pip install 'softtwin[sweep]'"
+        ) from None
+    with ExitStack() as stack:
+        if scheduler is not None:
+            try:
+                client = stack.enter_context(Client(scheduler, timeout="20s"))
+            except OSError as err:
+                raise ConfigError(f"--scheduler {scheduler}: cannot connect ({err})") from None
+        else:
+            cluster = stack.enter_context(LocalCluster(
+                n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+                dashboard_address=None, silence_logs=40,
+            ))  # fmt: skip
+            client = stack.enter_context(Client(cluster))
+        futures = [client.submit(run_task, payload, batch, 1, pure=False, retries=3)
+                   for batch in tasks]  # fmt: skip
+        running = len(futures)
+        report(running)
+        for fut in as_completed(futures):
+            rows = fut.result()
+            running -= 1
+            finished(rows)
+            report(running)

@@ -1,0 +1,220 @@
+"""Sweep specifications: what to vary, which job to run per point, and the points themselves.
+
+A spec is a TOML file::
+
+    base = "paper"                 # a preset name or a config path (relative to the spec file)
+    job = "montecarlo"             # montecarlo | grasp | train-q
+    seeds = 2                      # seeds 0..n-1 per point, or an explicit list [3, 7]
+    points_per_task = 4            # points batched into one task
+
+    [command]                      # command fields fixed for every point
+    speed = "2pi"
+    samples = 500
+
+    [grid]                         # cartesian product; config fields by dotted path
+    "fingers.0.wn" = [1.5, 1.9, 2.3]
+    speed = ["pi/3", "2pi"]
+
+    [random]                       # seeded uniform draws, added to every grid point
+    draws = 8
+    seed = 1
+    "fingers.1.wn" = [1.5, 2.0]    # low, high
+
+Every point gets an id that hashes the base config, the job, the command and the point's own
+values and seed, so a rerun recognises the points it already has.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from ..commands import parse_speed
+from ..config import ConfigError, GripperConfig, load_config
+
+__all__ = ["SweepSpec", "Point", "load_spec", "JOBS", "COMMAND_FIELDS"]
+
+JOBS = ("montecarlo", "grasp", "train-q")
+
+#: Command fields a spec may fix or vary, with what each job accepts.
+COMMAND_FIELDS = {
+    "speed": ("montecarlo", "grasp"),
+    "target": ("montecarlo", "grasp"),
+    "samples": ("montecarlo", "grasp", "train-q"),
+    "duration": ("montecarlo",),
+    "episodes": ("train-q",),
+    "object": ("grasp",),
+    "mass": ("grasp",),
+    "radius": ("grasp",),
+    "width": ("grasp",),
+    "mu": ("grasp",),
+}
+
+
+class _SpecModel(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    base: str = "paper"
+    job: str
+    seeds: int | list[int] = 1
+    points_per_task: int = Field(default=4, ge=1, le=10_000)
+    command: dict[str, Any] = Field(default_factory=dict)
+    grid: dict[str, list[Any]] = Field(default_factory=dict)
+    random: dict[str, Any] = Field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Point:
+    """One point of a sweep: its index, id, seed and the values it sets."""
+
+    index: int
+    point_id: str
+    seed: int
+    values: dict[str, Any]
+
+
+@dataclass(frozen=True)
+class SweepSpec:
+    """A validated sweep: base config, job, fixed command and the list of points."""
+
+    base: GripperConfig
+    job: str
+    command: dict[str, Any]
+    varied: tuple[str, ...]
+    points: tuple[Point, ...]
+    points_per_task: int
+
+    def payload(self) -> dict[str, Any]:
+        """Plain data a worker needs to run points (the base config as a dict)."""
+        return {"base": self.base.model_dump(), "job": self.job, "command": dict(self.command)}
+
+
+def _normalise(field: str, value: Any, where: str) -> Any:
+    if field == "speed":
+        return parse_speed(value) if isinstance(value, str) else float(value)
+    if field in ("samples", "episodes"):
+        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            raise ConfigError(f"{where}: {field} = {value!r}: allowed a whole number >= 1")
+        return int(value)
+    if field == "object":
+        if value not in ("cylinder", "box"):
+            raise ConfigError(f"{where}: object = {value!r}: allowed 'cylinder' or 'box'")
+        return value
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ConfigError(f"{where}: {field} = {value!r}: expected a number")
+    return float(value)
+
+
+def _check_field(base: GripperConfig, job: str, field: str, value: Any, where: str) -> Any:
+    """Validate one varied or fixed value: a command field of the job or a config path."""
+    if field in COMMAND_FIELDS:
+        if job not in COMMAND_FIELDS[field]:
+            raise ConfigError(f"{where}: {field!r} is not a field of job {job!r}")
+        return _normalise(field, value, where)
+    try:
+        base.with_updates({field: value})
+    except ConfigError as err:
+        raise ConfigError(f"{where}: {err}") from None
+    return value
+
+
+def point_id(base: GripperConfig, job: str, command: dict, values: dict, seed: int) -> str:
+    blob = json.dumps(
+        {"base": base.model_dump(), "job": job, "command": command, "values": values, "seed": seed},
+        sort_keys=True,
+        default=float,
+    )
+    return hashlib.sha256(blob.encode()).hexdigest()[:20]
+
+
+def load_spec(path: str | Path) -> SweepSpec:
+    """Read and validate a sweep spec; every error names the field and nothing runs."""
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text("utf-8"))
+    except (OSError, UnicodeDecodeError) as err:
+        raise ConfigError(f"sweep spec {path}: cannot be read ({err})") from None
+    except tomllib.TOMLDecodeError as err:
+        raise ConfigError(f"sweep spec {path}: not valid TOML ({err})") from None
+    return spec_from_dict(data, source=str(path), root=path.parent)
+
+
+def spec_from_dict(data: dict, source: str = "sweep spec", root: Path | None = None) -> SweepSpec:
+    try:
+        raw = _SpecModel.model_validate(data)
+    except ValidationError as err:
+        first = err.errors()[0]
+        loc = ".".join(str(p) for p in first["loc"])
+        msg = "unknown key" if first["type"] == "extra_forbidden" else first["msg"]
+        raise ConfigError(f"{source}: {loc}: {msg}") from None
+    if raw.job not in JOBS:
+        raise ConfigError(f"{source}: job = {raw.job!r}: allowed {', '.join(JOBS)}")
+    base_ref = raw.base
+    if root is not None and (root / base_ref).exists():
+        base_ref = str(root / base_ref)
+    base = load_config(base_ref)
+    command = {k: _check_field(base, raw.job, k, v, f"{source}: command.{k}")
+               for k, v in raw.command.items()}  # fmt: skip
+    grid: dict[str, list[Any]] = {}
+    for key, values in raw.grid.items():
+        if len(values) == 0:
+            raise ConfigError(f"{source}: grid.{key}: empty list; give at least one value")
+        grid[key] = [_check_field(base, raw.job, key, v, f"{source}: grid.{key}") for v in values]
+    draws = _random_draws(raw.random, base, raw.job, source)
+    seeds = list(range(raw.seeds)) if isinstance(raw.seeds, int) else list(raw.seeds)
+    if not seeds:
+        raise ConfigError(f"{source}: seeds: give at least one seed")
+    if isinstance(raw.seeds, int) and raw.seeds < 1:
+        raise ConfigError(f"{source}: seeds = {raw.seeds}: allowed >= 1")
+    if raw.job != "train-q" and "speed" not in command and "speed" not in grid:
+        raise ConfigError(f"{source}: speed: job {raw.job!r} needs a speed (command or grid)")
+    overlap = set(command) & (set(grid) | set(draws[0] if draws else {}))
+    if overlap:
+        raise ConfigError(f"{source}: {sorted(overlap)[0]}: both fixed in [command] and varied")
+    keys = list(grid)
+    combos = [dict(zip(keys, c)) for c in itertools.product(*grid.values())] if keys else [{}]
+    values_list = [{**c, **d} for c in combos for d in (draws or [{}])]
+    points = []
+    for values in values_list:
+        for seed in seeds:
+            pid = point_id(base, raw.job, command, values, seed)
+            points.append(Point(len(points), pid, int(seed), values))
+    varied = tuple(keys) + tuple(k for k in (draws[0] if draws else {}) if k not in keys)
+    return SweepSpec(base, raw.job, command, varied, tuple(points), raw.points_per_task)
+
+
+def _random_draws(section: dict, base: GripperConfig, job: str, source: str) -> list[dict]:
+    if not section:
+        return []
+    section = dict(section)
+    n = section.pop("draws", None)
+    seed = section.pop("seed", 0)
+    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+        raise ConfigError(f"{source}: random.draws = {n!r}: allowed a whole number >= 1")
+    if not section:
+        raise ConfigError(f"{source}: random: name at least one field with [low, high]")
+    ranges = {}
+    for key, bounds in section.items():
+        ok = isinstance(bounds, list) and len(bounds) == 2 and all(
+            isinstance(b, (int, float)) and not isinstance(b, bool) for b in bounds
+        )
+        if not ok or bounds[1] < bounds[0]:
+            raise ConfigError(f"{source}: random.{key} = {bounds!r}: give [low, high], low <= high")
+        _check_field(base, job, key, float(bounds[0]), f"{source}: random.{key}")
+        ranges[key] = (float(bounds[0]), float(bounds[1]))
+    rng = np.random.default_rng(np.random.SeedSequence(seed))
+    draws = []
+    for _ in range(n):
+        d = {k: float(rng.uniform(lo, hi)) for k, (lo, hi) in ranges.items()}
+        for k, v in d.items():
+            _check_field(base, job, k, v, f"{source}: random.{k}")
+        draws.append(d)
+    return draws
