@@ -13,7 +13,7 @@ $(STAMP): pyproject.toml
 	# torch 2.13.0 first: a CPU build that pip finds on this machine's disk; the `rl` extra
 	# (Stable-Baselines3) then installs nothing more of torch
 	$(BIN)/python -m pip install --quiet "torch==2.13.0"
-	$(BIN)/python -m pip install --quiet -e ".[test,rl]"
+	$(BIN)/python -m pip install --quiet -e ".[test,rl,sweep]"
 	touch $(STAMP)
 
 venv: $(STAMP)
