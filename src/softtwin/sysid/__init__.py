@@ -1,0 +1,37 @@
+"""System identification: calibrate the twin from a gripper's logged data.
+
+>>> import softtwin.sysid as sysid                      # doctest: +SKIP
+>>> result = sysid.identify("examples/data", prior="paper")   # doctest: +SKIP
+>>> result.write_config("fitted.toml")                  # doctest: +SKIP
+
+- :mod:`.data`: CSV loading and validation (the data format).
+- :mod:`.metrics`: step metrics, one function for measured and simulated traces.
+- :mod:`.fit`: per-finger least squares through the twin's engine.
+- :mod:`.spread`: the speed-to-spread table from repeated trials.
+- :mod:`.softening_fit`: softening from a long cyclic run.
+- :mod:`.identify`: the whole pipeline and its result object.
+- :mod:`.report`, :mod:`.toml_writer`: report files and the config writer.
+- :mod:`.synthetic`: synthetic logs from the twin (examples and tests; not measurements).
+"""
+
+from .data import DataError, DataWarning, Dataset, Trial, load_data, read_csv
+from .identify import IdentificationResult, ParameterEstimate, TrialFit, identify
+from .metrics import StepInfo, step_info
+from .toml_writer import dumps_config, write_config
+
+__all__ = [
+    "DataError",
+    "DataWarning",
+    "Dataset",
+    "IdentificationResult",
+    "ParameterEstimate",
+    "StepInfo",
+    "Trial",
+    "TrialFit",
+    "dumps_config",
+    "identify",
+    "load_data",
+    "read_csv",
+    "step_info",
+    "write_config",
+]

@@ -1,0 +1,343 @@
+"""Logged gripper data: CSV loading and validation.
+
+Format (one file, or a folder of ``*.csv`` files read in name order):
+
+========================  ===========================================================
+column                    meaning
+========================  ===========================================================
+``t``                     time, s, strictly increasing within a trial (required)
+``motor_speed``           motor speed, rad/s (``motor_speed`` and/or ``pressure``)
+``pressure``              pump pressure, kPa
+``theta_0``, ``theta_1``  finger bending angles, rad, one column per logged finger
+``trial``                 optional integer: several trials in one file, rows contiguous
+``pump``                  optional integer: the pump the trial's motor/pressure belong to
+========================  ===========================================================
+
+Lines starting with ``#`` are comments (a line mentioning "synthetic" labels the file as
+synthetic data) and blank lines are skipped. Other columns are ignored with a warning. Every
+used cell must be a finite number; the trials of one file must have the same number of rows
+(put trials of other lengths in a file of their own).
+
+Errors are :class:`DataError` (a ``ValueError``) with one line naming the file, the column
+and the first bad line of the file (line 1 is the first line of the file, so the header's
+line when there are no comments).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+import re
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["DataError", "DataWarning", "Trial", "Dataset", "load_data", "read_csv", "MIN_ROWS"]
+
+#: Fewest rows a trial needs to be fitted.
+MIN_ROWS = 30
+
+_THETA = re.compile(r"^theta_(\d+)$")
+_KNOWN = ("t", "motor_speed", "pressure", "trial", "pump")
+
+
+class DataError(ValueError):
+    """Logged data cannot be used; the message names the file, the column and the line."""
+
+
+class DataWarning(UserWarning):
+    """Something in the logged data was ignored (an unknown column, a non-CSV file, ...)."""
+
+
+@dataclass(frozen=True)
+class Trial:
+    """One logged trial. Arrays are (T,) or (fingers logged, T); units s, rad/s, kPa, rad.
+
+    ``fingers[k]`` is the config finger index of ``theta[k]``. ``motor_speed`` and
+    ``pressure`` are None when not logged. ``first_line`` is the file line of its first row.
+    """
+
+    source: str
+    trial_id: int | None
+    first_line: int
+    t: np.ndarray
+    fingers: tuple[int, ...]
+    theta: np.ndarray
+    motor_speed: np.ndarray | None
+    pressure: np.ndarray | None
+    pump: int
+    synthetic: bool = False
+
+    @property
+    def label(self) -> str:
+        """Human-readable name: the file name, with the trial number when the file has several."""
+        name = Path(self.source).name
+        return name if self.trial_id is None else f"{name}#trial{self.trial_id}"
+
+    @property
+    def n_rows(self) -> int:
+        return int(self.t.shape[0])
+
+    @property
+    def sample_interval(self) -> float:
+        """Median interval between samples, s."""
+        return float(np.median(np.diff(self.t)))
+
+    @property
+    def duration(self) -> float:
+        return float(self.t[-1] - self.t[0])
+
+    def theta_of(self, finger: int) -> np.ndarray:
+        """The angle trace of config finger ``finger`` (rad)."""
+        return self.theta[self.fingers.index(finger)]
+
+    def where(self, column: str) -> str:
+        """Where this trial is, for messages: ``file, column 'x', line N``."""
+        return f"{self.source}: column {column!r}, line {self.first_line}"
+
+
+@dataclass(frozen=True)
+class Dataset:
+    """All trials read from a file or a folder, with the warnings raised while reading."""
+
+    source: str
+    trials: tuple[Trial, ...]
+    warnings: tuple[str, ...] = ()
+
+    @property
+    def synthetic(self) -> bool:
+        """True when any file is labelled synthetic in its comment lines."""
+        return any(t.synthetic for t in self.trials)
+
+
+def _warn(messages: list[str], text: str) -> None:
+    messages.append(text)
+    warnings.warn(text, DataWarning, stacklevel=3)
+
+
+def load_data(path: str | Path) -> Dataset:
+    """Read a CSV file or every ``*.csv`` file in a folder.
+
+    Raises
+    ------
+    DataError
+        If the path does not exist, holds no CSV file, or a file breaks the format (see the
+        module docstring); the message names the file, the column and the line.
+    """
+    path = Path(path)
+    notes: list[str] = []
+    if path.is_dir():
+        files = sorted(p for p in path.iterdir() if p.is_file() and p.suffix.lower() == ".csv")
+        for other in sorted(p for p in path.iterdir() if p.is_file() and p not in files):
+            if not other.name.startswith("."):
+                _warn(notes, f"{other}: not a .csv file, ignored")
+        if not files:
+            raise DataError(f"{path}: folder holds no .csv file")
+    elif path.exists():
+        files = [path]
+    else:
+        raise DataError(f"{path}: no such file or folder")
+    trials: list[Trial] = []
+    for file in files:
+        trials.extend(read_csv(file, notes))
+    return Dataset(source=str(path), trials=tuple(trials), warnings=tuple(notes))
+
+
+def read_csv(path: str | Path, notes: list[str] | None = None) -> list[Trial]:
+    """Read and validate one CSV file; returns its trials in file order."""
+    path = Path(path)
+    notes = [] if notes is None else notes
+    src = str(path)
+    if path.suffix.lower() != ".csv":
+        raise DataError(f"{src}: not a CSV file (expected a .csv file or a folder of them)")
+    try:
+        text = path.read_bytes().decode("utf-8-sig")
+    except UnicodeDecodeError:
+        raise DataError(f"{src}: not a CSV file (not UTF-8 text)") from None
+    except OSError as err:
+        raise DataError(f"{src}: cannot be read ({err.strerror or err})") from None
+    if "\x00" in text:
+        raise DataError(f"{src}: not a CSV file (binary content)")
+    rows, comments = _rows(text, src)
+    synthetic = any("synthetic" in c.lower() for c in comments)
+    if not rows:
+        raise DataError(f"{src}: no header line (the file is empty)")
+    header_line, header = rows[0]
+    columns = _header(header, header_line, src, notes)
+    body = rows[1:]
+    if not body:
+        raise DataError(f"{src}: column 't', line {header_line}: no data rows after the header")
+    values = _cells(body, header, columns, src)
+    return _split_trials(values, body, columns, src, synthetic)
+
+
+def _rows(text: str, src: str) -> tuple[list[tuple[int, list[str]]], list[str]]:
+    rows: list[tuple[int, list[str]]] = []
+    comments: list[str] = []
+    reader = csv.reader(io.StringIO(text))
+    line = 0
+    try:
+        for row in reader:
+            start = line + 1
+            line = reader.line_num
+            if not row or all(not c.strip() for c in row):
+                continue
+            if row[0].lstrip().startswith("#"):
+                comments.append(",".join(row))
+                continue
+            rows.append((start, row))
+    except csv.Error as err:
+        raise DataError(f"{src}: line {reader.line_num}: not valid CSV ({err})") from None
+    return rows, comments
+
+
+def _header(header: list[str], line: int, src: str, notes: list[str]) -> dict[str, int]:
+    names = [h.strip() for h in header]
+    columns: dict[str, int] = {}
+    for k, name in enumerate(names):
+        if not name:
+            raise DataError(f"{src}: line {line}: header cell {k + 1} is empty; every column "
+                            f"needs a name")  # fmt: skip
+        if name in columns:
+            raise DataError(f"{src}: column {name!r}, line {line}: appears twice in the header")
+        columns[name] = k
+    allowed = "t, motor_speed and/or pressure, theta_0, theta_1, ... (optional trial, pump)"
+    if "t" not in columns:
+        if len(names) == 1 or not any(_THETA.match(n) or n in _KNOWN for n in names):
+            raise DataError(f"{src}: column 't' is missing (line {line} is not a header of known "
+                            f"columns: {allowed}); is this a CSV log?")  # fmt: skip
+        raise DataError(f"{src}: column 't' is missing (header line {line}); required: {allowed}")
+    if not any(_THETA.match(n) for n in names):
+        raise DataError(f"{src}: column 'theta_0' is missing: no theta_<i> column in header line "
+                        f"{line}; required: {allowed}")  # fmt: skip
+    if "motor_speed" not in columns and "pressure" not in columns:
+        raise DataError(f"{src}: column 'motor_speed' is missing: neither motor_speed nor pressure "
+                        f"in header line {line}; at least one is required")  # fmt: skip
+    used = {}
+    for name, k in columns.items():
+        if name in _KNOWN or _THETA.match(name):
+            used[name] = k
+        else:
+            _warn(notes, f"{src}: column {name!r} is not part of the format, ignored")
+    return used
+
+
+def _cells(body, header, columns: dict[str, int], src: str) -> dict[str, np.ndarray]:
+    n_cols = len(header)
+    out = {name: np.empty(len(body)) for name in columns}
+    order = sorted(columns.items(), key=lambda kv: kv[1])
+    for r, (line, row) in enumerate(body):
+        if len(row) < n_cols:
+            missing = header[len(row)].strip()
+            raise DataError(f"{src}: column {missing!r}, line {line}: row has {len(row)} cells, "
+                            f"the header has {n_cols}")  # fmt: skip
+        if len(row) > n_cols:
+            raise DataError(f"{src}: column {n_cols + 1} (no name), line {line}: row has "
+                            f"{len(row)} cells, the header has {n_cols}")  # fmt: skip
+        for name, k in order:
+            cell = row[k].strip()
+            if not cell:
+                raise DataError(f"{src}: column {name!r}, line {line}: empty cell; every cell "
+                                f"must be a number")  # fmt: skip
+            try:
+                v = float(cell)
+            except ValueError:
+                raise DataError(f"{src}: column {name!r}, line {line}: {cell!r} is not a "
+                                f"number") from None  # fmt: skip
+            if not math.isfinite(v):
+                raise DataError(f"{src}: column {name!r}, line {line}: {cell!r} is not a finite "
+                                f"number (NaN or infinite)")  # fmt: skip
+            out[name][r] = v
+    for name in ("trial", "pump"):
+        if name in out:
+            vals = out[name]
+            bad = np.flatnonzero((vals != np.round(vals)) | (vals < 0))
+            if bad.size:
+                r = int(bad[0])
+                cell = body[r][1][columns[name]].strip()
+                raise DataError(f"{src}: column {name!r}, line {body[r][0]}: {cell!r} is not a "
+                                f"whole number >= 0")  # fmt: skip
+    return out
+
+
+def _split_trials(values, body, columns, src: str, synthetic: bool) -> list[Trial]:
+    lines = np.array([line for line, _ in body])
+    n = len(body)
+    if "trial" in values:
+        ids = values["trial"].astype(np.int64)
+        starts = [0] + [k for k in range(1, n) if ids[k] != ids[k - 1]]
+    else:
+        ids = None
+        starts = [0]
+    bounds = list(zip(starts, starts[1:] + [n]))
+    seen: dict[int, int] = {}
+    if ids is not None:
+        for lo, _ in bounds:
+            tid = int(ids[lo])
+            if tid in seen:
+                raise DataError(f"{src}: column 'trial', line {lines[lo]}: trial {tid} appears "
+                                f"again (it started at line {seen[tid]}); the rows of a trial "
+                                f"must be contiguous")  # fmt: skip
+            seen[tid] = int(lines[lo])
+    thetas = sorted(
+        ((int(_THETA.match(name).group(1)), name) for name in columns if _THETA.match(name)),
+    )
+    trials = []
+    for lo, hi in bounds:
+        tid = None if ids is None else int(ids[lo])
+        where = f"trial {tid}, " if tid is not None else ""
+        t = values["t"][lo:hi]
+        if hi - lo < MIN_ROWS:
+            raise DataError(f"{src}: column 't', line {lines[lo]}: {where}trial has {hi - lo} "
+                            f"rows; at least {MIN_ROWS} are needed to fit")  # fmt: skip
+        step = np.diff(t)
+        bad = np.flatnonzero(step <= 0)
+        if bad.size:
+            k = lo + int(bad[0]) + 1
+            raise DataError(f"{src}: column 't', line {lines[k]}: {where}time {values['t'][k]:g} s "
+                            f"does not increase (previous {values['t'][k - 1]:g} s); t must be "
+                            f"strictly increasing within a trial")  # fmt: skip
+        pump = 0
+        if "pump" in values:
+            p = values["pump"][lo:hi]
+            change = np.flatnonzero(p != p[0])
+            if change.size:
+                k = lo + int(change[0])
+                raise DataError(f"{src}: column 'pump', line {lines[k]}: {where}pump changes "
+                                f"within a trial (from {p[0]:g} to {values['pump'][k]:g})")  # fmt: skip
+            pump = int(p[0])
+        trials.append(
+            Trial(
+                source=src,
+                trial_id=tid,
+                first_line=int(lines[lo]),
+                t=_frozen(t),
+                fingers=tuple(i for i, _ in thetas),
+                theta=_frozen(np.stack([values[name][lo:hi] for _, name in thetas])),
+                motor_speed=_column(values, "motor_speed", lo, hi),
+                pressure=_column(values, "pressure", lo, hi),
+                pump=pump,
+                synthetic=synthetic,
+            )
+        )
+    first = trials[0]
+    for tr in trials[1:]:
+        if tr.n_rows != first.n_rows:
+            raise DataError(f"{src}: column 'trial', line {tr.first_line}: trial {tr.trial_id} has "
+                            f"{tr.n_rows} rows but trial {first.trial_id} has {first.n_rows}; the "
+                            f"trials of one file must have the same length (put trials of other "
+                            f"lengths in a file of their own)")  # fmt: skip
+    return trials
+
+
+def _column(values, name: str, lo: int, hi: int) -> np.ndarray | None:
+    return _frozen(values[name][lo:hi]) if name in values else None
+
+
+def _frozen(a: np.ndarray) -> np.ndarray:
+    a = np.ascontiguousarray(a, dtype=np.float64)
+    a.setflags(write=False)
+    return a

@@ -1,0 +1,644 @@
+"""``identify``: logged trials in, a calibrated gripper config out.
+
+Order of work (details in the modules named):
+
+1. Read and validate the logs (:mod:`.data`); check them against the prior config's wiring.
+2. Per pump, B from the trials that log both motor speed and pressure (:func:`.fit.fit_pump_gain`).
+3. Trials with at least :data:`.softening_fit.CYCLIC_MIN_CYCLES` inflations are cyclic runs;
+   the others are step trials, of which a ``holdout`` fraction is set aside for validation.
+4. Per finger, one joint fit over its training step trials in the twin's uncertainty model
+   (:func:`.fit.fit_finger`): shared input gain, delay (and k2, k3), each trial's own wn and
+   damping ratios; the nominal values are the means of the trials' values.
+5. The speed-to-spread table from the per-trial fits (:mod:`.spread`).
+6. Softening from the cyclic runs (:mod:`.softening_fit`).
+7. The config: the prior with every determined parameter replaced; every trial (training,
+   held out, cyclic) is then re-run through :func:`softtwin.simulate` with that config, and
+   its fit percentage and step metrics come from that run.
+
+A parameter the data cannot determine keeps its prior value and is reported "undetermined":
+zeta_unload without a deflation, B without both motor speed and pressure, k2 and k3 without a
+large-amplitude trial (:data:`LARGE_AMPLITUDE`), the spread table without repeated trials,
+softening without a cyclic run, and any parameter whose 95% interval is wider than its value.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from ..config import ConfigError, GripperConfig, load_config
+from ..sim import simulate
+from .data import DataError, Dataset, load_data
+from .fit import (
+    FingerFit,
+    TrialInput,
+    fit_finger,
+    fit_percent,
+    fit_pump_gain,
+    delayed,
+    prepare_trial,
+    pump_arrays,
+    segment_metrics,
+    single_thread,
+)
+from .softening_fit import CYCLIC_MIN_CYCLES, SofteningFit, fit_softening
+from .spread import SPEED_TOLERANCE, SpreadTable, TrialEstimate, spread_table
+
+__all__ = [
+    "LARGE_AMPLITUDE",
+    "ParameterEstimate",
+    "TrialFit",
+    "IdentificationResult",
+    "identify",
+]
+
+#: A trial reaching this angle (rad) informs the stiffening coefficients k2, k3.
+LARGE_AMPLITUDE = 1.2
+
+ProgressFn = Callable[[int, int], None]
+
+
+@dataclass(frozen=True)
+class ParameterEstimate:
+    """One identified number.
+
+    ``path`` is the config path (``fingers.0.wn``) or, for a quantity outside the config, a
+    path-like name (``fingers.0.delay``, ``fingers.0.GB``). ``value`` is what the config holds
+    (the prior for an undetermined parameter); ``low``/``high`` the 95% interval (None when
+    undetermined). ``status``: "fitted", "undetermined", "derived" or "nuisance".
+    """
+
+    path: str
+    value: float
+    low: float | None
+    high: float | None
+    unit: str
+    status: str
+    prior: float | None = None
+    note: str = ""
+
+    def to_dict(self) -> dict:
+        return {k: _finite(getattr(self, k)) for k in
+                ("path", "value", "low", "high", "unit", "status", "prior", "note")}  # fmt: skip
+
+
+@dataclass
+class TrialFit:
+    """The fitted config re-run on one trial: measured and simulated angles (fingers, T)."""
+
+    label: str
+    role: str  # "train", "holdout" or "cyclic"
+    pump: int
+    fingers: tuple[int, ...]
+    speed: float  # inflation speed, rad/s
+    t: np.ndarray  # (T,) s from the trial start
+    measured: np.ndarray
+    simulated: np.ndarray
+    fit_percent: dict[int, float]
+    rmse: dict[int, float]  # rad
+    metrics: dict[int, dict[str, dict[str, dict]]]  # finger -> load/unload -> measured/simulated
+    fit_percent_own: dict[int, float] = field(default_factory=dict)  # trial's own draw (train)
+
+    def to_dict(self) -> dict:
+        return {
+            "label": self.label, "role": self.role, "pump": self.pump,
+            "fingers": list(self.fingers), "speed": _finite(self.speed),
+            "fit_percent": {str(k): _finite(v) for k, v in self.fit_percent.items()},
+            "fit_percent_own": {str(k): _finite(v) for k, v in self.fit_percent_own.items()},
+            "rmse": {str(k): _finite(v) for k, v in self.rmse.items()},
+            "metrics": {str(k): v for k, v in self.metrics.items()},
+        }  # fmt: skip
+
+
+@dataclass
+class IdentificationResult:
+    """What :func:`identify` found: the config, every parameter with its interval, the fit of
+    every trial, the spread table and the softening fit (None when not determined)."""
+
+    config: GripperConfig
+    prior: GripperConfig
+    parameters: list[ParameterEstimate]
+    trial_fits: list[TrialFit]
+    holdout_fits: list[TrialFit]
+    cyclic_fits: list[TrialFit]
+    trial_estimates: list[TrialEstimate]
+    spread: SpreadTable | None
+    softening: SofteningFit | None
+    notes: list[str]
+    warnings: list[str]
+    source: str
+    synthetic: bool
+    finger_fits: dict[int, FingerFit] = field(default_factory=dict, repr=False)
+
+    def parameter(self, path: str) -> ParameterEstimate:
+        """The estimate of one parameter by path, e.g. ``fingers.0.wn``."""
+        for p in self.parameters:
+            if p.path == path:
+                return p
+        known = ", ".join(p.path for p in self.parameters)
+        raise KeyError(f"{path}: no such parameter; known: {known}")
+
+    def fit_summary(self, role: str = "train") -> dict[str, float]:
+        """Mean, min of the fit percentages of the trials of one role."""
+        fits = {"train": self.trial_fits, "holdout": self.holdout_fits,
+                "cyclic": self.cyclic_fits}[role]  # fmt: skip
+        vals = [v for tf in fits for v in tf.fit_percent.values() if np.isfinite(v)]
+        if not vals:
+            return {}
+        return {"mean": float(np.mean(vals)), "min": float(np.min(vals)), "n": len(vals)}
+
+    def to_dict(self) -> dict:
+        """JSON-ready summary (no traces)."""
+        return {
+            "source": self.source,
+            "synthetic": self.synthetic,
+            "prior": self.prior.name,
+            "parameters": [p.to_dict() for p in self.parameters],
+            "fit": {role: self.fit_summary(role) for role in ("train", "holdout", "cyclic")},
+            "trials": [tf.to_dict()
+                       for tf in self.trial_fits + self.holdout_fits + self.cyclic_fits],
+            "trial_estimates": [
+                {"label": e.label, "finger": e.finger, "speed": e.speed,
+                 "values": e.values, "se": {k: _finite(v) for k, v in e.se.items()}}
+                for e in self.trial_estimates
+            ],  # fmt: skip
+            "spread": None if self.spread is None else self.spread.to_dict(),
+            "softening": None if self.softening is None else self.softening.to_dict(),
+            "notes": self.notes,
+            "warnings": self.warnings,
+            "config": self.config.model_dump(),
+        }
+
+    def write_config(self, path: str | Path) -> Path:
+        """Write the config as TOML (atomically), with each fitted value's interval as a comment."""
+        from .report import config_comments, config_header
+        from .toml_writer import write_config
+
+        return write_config(path, self.config, comments=config_comments(self),
+                            header=config_header(self))  # fmt: skip
+
+    def write_report(self, folder: str | Path) -> list[Path]:
+        """Write report.md, report.json and PNG plots into ``folder`` (created if missing)."""
+        from .report import write_report
+
+        return write_report(self, folder)
+
+
+def _finite(v):
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    if isinstance(v, np.floating):
+        return _finite(float(v))
+    return v
+
+
+def _check_structure(ds: Dataset, cfg: GripperConfig) -> None:
+    for tr in ds.trials:
+        if tr.pump >= cfg.n_pumps:
+            raise DataError(f"{tr.where('pump')}: pump {tr.pump} is not in the prior config "
+                            f"{cfg.name!r}; allowed: 0..{cfg.n_pumps - 1}")  # fmt: skip
+        for f in tr.fingers:
+            if f >= cfg.n_fingers:
+                raise DataError(f"{tr.where(f'theta_{f}')}: finger {f} is not in the prior config "
+                                f"{cfg.name!r} ({cfg.n_fingers} fingers, theta_0.."
+                                f"theta_{cfg.n_fingers - 1}); give a prior with the gripper's "
+                                f"structure (--preset or --config)")  # fmt: skip
+            if cfg.fingers[f].pump != tr.pump:
+                raise DataError(f"{tr.where(f'theta_{f}')}: finger {f} is on pump "
+                                f"{cfg.fingers[f].pump} in the prior config, but this trial logs "
+                                f"pump {tr.pump} (column 'pump', default 0)")  # fmt: skip
+
+
+def _check_holdout(holdout) -> float:
+    if isinstance(holdout, bool) or not isinstance(holdout, (int, float)) or not (
+        0.0 <= float(holdout) < 1.0
+    ):
+        raise ConfigError(f"holdout = {holdout!r}: allowed a fraction 0 <= holdout < 1")
+    return float(holdout)
+
+
+def identify(
+    data: str | Path | Dataset,
+    prior: str | Path | GripperConfig = "paper",
+    *,
+    holdout: float = 0.0,
+    seed=0,
+    nonlinear: bool | None = None,
+    deadband: float = 0.0,
+    progress: ProgressFn | None = None,
+) -> IdentificationResult:
+    """Identify a gripper config from logged trials.
+
+    Parameters
+    ----------
+    data
+        A CSV file, a folder of CSV files (format: :mod:`softtwin.sysid.data`) or a
+        :class:`~softtwin.sysid.data.Dataset`.
+    prior
+        The config whose structure (pumps, fingers, wiring) the data follow and whose values
+        are kept where the data cannot determine them: a preset name, a .toml path or a config.
+    holdout
+        Fraction of the step trials set aside (never fitted) and reported separately.
+    seed
+        Seed of the hold-out choice and of the spread table's bootstrap.
+    nonlinear
+        Fit k2, k3: None (default) when a training trial reaches :data:`LARGE_AMPLITUDE`.
+    deadband
+        Logged motor speeds of magnitude <= deadband (rad/s) are taken as 0 (encoder noise at
+        standstill would otherwise flip the loading/unloading direction). Default 0: as logged.
+    progress
+        ``progress(done, total)`` after each fit, or None.
+
+    Raises
+    ------
+    DataError
+        Bad data (one line: file, column, line).
+    ConfigError
+        A bad argument or prior.
+    """
+    cfg = load_config(prior)
+    holdout = _check_holdout(holdout)
+    if not math.isfinite(deadband) or deadband < 0:
+        raise ConfigError(f"deadband = {deadband!r}: allowed >= 0 rad/s")
+    ds = data if isinstance(data, Dataset) else load_data(data)
+    _check_structure(ds, cfg)
+    with single_thread():
+        return _identify(ds, cfg, holdout, seed, nonlinear, deadband, progress)
+
+
+def _identify(ds, cfg, holdout, seed, nonlinear, deadband, progress) -> IdentificationResult:
+    notes: list[str] = []
+    params: list[ParameterEstimate] = []
+    updates: dict[str, object] = {}
+    trials = list(ds.trials)
+    # ---- pumps: B, then the engine inputs of every trial
+    inputs: list[TrialInput | None] = [None] * len(trials)
+    B_used: dict[int, float] = {}
+    for j in range(cfg.n_pumps):
+        mine = [k for k, tr in enumerate(trials) if tr.pump == j]
+        prior_b = cfg.pumps[j].B
+        if not mine:
+            B_used[j] = prior_b
+            params.append(ParameterEstimate(f"pumps.{j}.B", prior_b, None, None, "kPa/rad",
+                                            "undetermined", prior_b,
+                                            "no trial logs this pump; prior kept"))  # fmt: skip
+            continue
+        for k in mine:
+            if trials[k].motor_speed is not None:
+                inputs[k] = prepare_trial(trials[k], cfg, prior_b, deadband=deadband)
+        motor = [inputs[k] for k in mine if inputs[k] is not None]
+        both = [inp for inp in motor if inp.trial.pressure is not None]
+        bfit = fit_pump_gain(both, pump_arrays(cfg, j, motor, prior_b)) if both else None
+        if bfit is not None and _determined(bfit.x[0], bfit.se[0]):
+            B_used[j] = float(bfit.x[0])
+            params.append(ParameterEstimate(f"pumps.{j}.B", B_used[j], float(bfit.low[0]),
+                                            float(bfit.high[0]), "kPa/rad", "fitted", prior_b,
+                                            f"from {len(both)} trial(s) logging motor speed and "
+                                            f"pressure"))  # fmt: skip
+            updates[f"pumps.{j}.B"] = B_used[j]
+        else:
+            B_used[j] = prior_b
+            why = ("no trial logs both motor speed and pressure" if not both
+                   else "the pressure does not follow the motor travel")  # fmt: skip
+            params.append(ParameterEstimate(f"pumps.{j}.B", prior_b, None, None, "kPa/rad",
+                                            "undetermined", prior_b, f"{why}; prior kept"))  # fmt: skip
+        for k in mine:
+            if inputs[k] is None:
+                inputs[k] = prepare_trial(trials[k], cfg, B_used[j])
+                notes.append(f"{trials[k].label}: motor speed reconstructed from the pressure as "
+                             f"dp/dt / B with B = {B_used[j]:.5g} kPa/rad (deadband "
+                             f"{inputs[k].deadband:.3g} rad/s)")  # fmt: skip
+    inputs_ok: list[TrialInput] = [inp for inp in inputs if inp is not None]
+    # ---- roles
+    cyclic = [inp for inp in inputs_ok if inp.n_inflations >= CYCLIC_MIN_CYCLES]
+    steps = [inp for inp in inputs_ok if inp.n_inflations < CYCLIC_MIN_CYCLES]
+    if not steps:
+        raise DataError(f"{ds.source}: no step trial (a trial with fewer than "
+                        f"{CYCLIC_MIN_CYCLES} inflations) to fit the fingers on; only cyclic runs "
+                        f"were found")  # fmt: skip
+    n_hold = int(round(holdout * len(steps)))
+    if holdout > 0 and n_hold == 0:
+        n_hold = 1
+    if n_hold >= len(steps):
+        raise ConfigError(f"holdout = {holdout}: leaves no step trial to fit "
+                          f"({len(steps)} step trial(s))")  # fmt: skip
+    rng = np.random.default_rng(np.random.SeedSequence(seed))
+    held = set(rng.choice(len(steps), size=n_hold, replace=False).tolist()) if n_hold else set()
+    train = [inp for k, inp in enumerate(steps) if k not in held]
+    test = [inp for k, inp in enumerate(steps) if k in held]
+    # ---- engine arrays per (pump, finger), limits raised to cover every trial of the pump
+    bases = {}
+    for f, fc in enumerate(cfg.fingers):
+        mine = [inp for inp in inputs_ok if inp.pump == fc.pump]
+        if mine:
+            bases[f] = pump_arrays(cfg, fc.pump, mine, B_used[fc.pump], finger=f)
+    _limits(cfg, inputs_ok, B_used, updates, notes)
+    # ---- fingers
+    logged = sorted({f for inp in train for f in inp.trial.fingers})
+    total = len(logged) + (1 if cyclic else 0) + 1
+    done = 0
+
+    def tick():
+        nonlocal done
+        done += 1
+        if progress is not None:
+            progress(done, total)
+
+    finger_fits: dict[int, FingerFit] = {}
+    estimates: list[TrialEstimate] = []
+    final: dict[int, dict] = {}
+    for f, fc in enumerate(cfg.fingers):
+        prior_vals = {"wn": fc.resolved_wn, "zeta_load": fc.zeta_load,
+                      "zeta_unload": fc.zeta_unload, "G": fc.G, "k2": fc.k2, "k3": fc.k3}  # fmt: skip
+        if f not in logged:
+            why = ("logged only in held-out trials" if any(f in i.trial.fingers for i in test)
+                   else "not logged in any step trial")  # fmt: skip
+            for name, unit in (("wn", "rad/s"), ("zeta_load", ""), ("zeta_unload", ""),
+                               ("G", "rad/kPa"), ("k2", "1/rad"), ("k3", "1/rad^2")):  # fmt: skip
+                params.append(ParameterEstimate(f"fingers.{f}.{name}", prior_vals[name], None,
+                                                None, unit, "undetermined", prior_vals[name],
+                                                f"finger {why}; prior kept"))  # fmt: skip
+            continue
+        mine = [inp for inp in train if f in inp.trial.fingers]
+        has_defl = any(inp.has_deflation for inp in mine)
+        peak = max(float(np.max(inp.trial.theta_of(f))) for inp in mine)
+        use_nl = (peak >= LARGE_AMPLITUDE) if nonlinear is None else bool(nonlinear)
+        shared = ["delay"] + (["k2", "k3"] if use_nl else [])
+        start = {"wn": fc.resolved_wn, "zeta_load": fc.zeta_load, "zeta_unload": fc.zeta_unload,
+                 "gain_ratio": 1.0, "delay": 0.0, "k2": fc.k2, "k3": fc.k3}  # fmt: skip
+        ff = fit_finger(mine, [bases[f]] * len(mine), f, start, shared, fc.G, fc.theta_max)
+        finger_fits[f] = ff
+        tick()
+        by_label = {inp.trial.label: inp for inp in mine}
+        for tp in ff.trials:
+            inp = by_label[tp.label]
+            single = (not inp.has_deflation or
+                      abs(inp.speed_unload - inp.speed_load) <= SPEED_TOLERANCE * inp.speed_load)  # fmt: skip
+            if single:
+                estimates.append(TrialEstimate(tp.label, f, tp.speed, tp.values, tp.se))
+        with_pressure = any(inp.trial.pressure is not None for inp in mine)
+        final[f] = _finger_parameters(f, fc, ff, len(mine), has_defl, use_nl, peak, with_pressure,
+                                      B_used[fc.pump], cfg.pumps[fc.pump].B,
+                                      _b_rel_se(params, fc.pump), params, updates)  # fmt: skip
+    # ---- spread table
+    table = spread_table(estimates, seed=seed)
+    _spread_parameters(cfg, table, params, updates, notes, estimates)
+    # ---- softening
+    soft = None
+    law = (cfg.softening.d_inf, cfg.softening.N_c,
+           0.0 if cfg.softening.tau_rec == 0 else 1.0 / cfg.softening.tau_rec)  # fmt: skip
+    if cyclic:
+        soft = fit_softening(cyclic, [bases[inp.trial.fingers[0]] for inp in cyclic], final, law)
+        tick()
+    _softening_parameters(cfg, soft, params, updates, notes, bool(cyclic))
+    # ---- the config, then every trial re-run through it
+    updates["name"] = f"{cfg.name}-identified"
+    label = " (SYNTHETIC data)" if ds.synthetic else ""
+    updates["description"] = f"Identified by softtwin identify from {ds.source}{label}"
+    fitted = cfg.with_updates(updates)
+    delays = {f: final[f]["delay"] for f in final}
+    fits_train = [_evaluate(fitted, inp, delays, "train") for inp in train]
+    for tf in fits_train:
+        for f in tf.fingers:
+            ff = finger_fits.get(f)
+            own = [tp for tp in ff.trials if tp.label == tf.label] if ff is not None else []
+            if own:
+                tf.fit_percent_own[f] = own[0].fit_percent
+    fits_hold = [_evaluate(fitted, inp, delays, "holdout") for inp in test]
+    fits_cyc = [_evaluate(fitted, inp, delays, "cyclic") for inp in cyclic]
+    tick()
+    if ds.synthetic:
+        notes.insert(0, "the data are labelled SYNTHETIC (generated by a simulation, not measured)")
+    return IdentificationResult(
+        config=fitted, prior=cfg, parameters=params, trial_fits=fits_train,
+        holdout_fits=fits_hold, cyclic_fits=fits_cyc, trial_estimates=estimates, spread=table,
+        softening=soft, notes=notes, warnings=list(ds.warnings), source=ds.source,
+        synthetic=ds.synthetic, finger_fits=finger_fits,
+    )  # fmt: skip
+
+
+def _determined(value: float, se: float) -> bool:
+    """A positive parameter is determined when its 95% half-width is below its value."""
+    return bool(np.isfinite(se) and np.isfinite(value) and 1.96 * se < abs(value))
+
+
+def _b_rel_se(params, pump) -> float:
+    for p in params:
+        if p.path == f"pumps.{pump}.B" and p.status == "fitted":
+            return (p.high - p.low) / 2 / 1.96 / p.value
+    return 0.0
+
+
+def _finger_parameters(f, fc, ff: FingerFit, n_trials, has_defl, use_nl, peak, with_pressure,
+                       b_used, b_prior, b_rel_se, params, updates) -> dict:  # fmt: skip
+    """Turn a finger fit into parameter estimates and config updates; returns the values the
+    config holds (plus the delay)."""
+    out = {"delay": ff.values["delay"]}
+    base = f"fingers.{f}"
+
+    def add(name, unit, value, low, high, status, prior, note=""):
+        params.append(ParameterEstimate(f"{base}.{name}", float(value), low, high, unit,
+                                        status, prior, note))  # fmt: skip
+
+    for name, prior in (("wn", fc.resolved_wn), ("zeta_load", fc.zeta_load),
+                        ("zeta_unload", fc.zeta_unload)):  # fmt: skip
+        unit = "rad/s" if name == "wn" else ""
+        if name not in ff.free:
+            add(name, unit, prior, None, None, "undetermined", prior,
+                "no deflation in the training trials: zeta_unload is not informed; prior kept")
+            out[name] = prior
+            continue
+        v, se = ff.values[name], ff.se[name]
+        if not _determined(v, se):
+            add(name, unit, prior, None, None, "undetermined", prior,
+                f"fit gave {v:.4g} with a 95% interval wider than the value; prior kept")
+            out[name] = prior
+            continue
+        lo, hi = ff.intervals[name]
+        n_own = sum(1 for tp in ff.trials if name in tp.values)
+        add(name, unit, v, lo, hi, "fitted", prior, f"mean of {n_own} trial fit(s)")
+        updates[f"{base}.{name}"] = v
+        out[name] = v
+    if fc.wn is None:
+        for geo in ("E", "I", "L"):
+            updates[f"{base}.{geo}"] = None
+    # static gain
+    r, se_r = ff.values["gain_ratio"], ff.se["gain_ratio"]
+    g = r * fc.G
+    if _determined(r, se_r):
+        rel = math.hypot(se_r / r, b_rel_se if with_pressure else 0.0)
+        lo_r, hi_r = ff.intervals["gain_ratio"]
+        k = (hi_r - lo_r) / 2 / se_r if se_r > 0 else 1.96
+        lo, hi = g * (1 - k * rel), g * (1 + k * rel)
+        gb = g * b_used
+        if with_pressure:
+            add("G", "rad/kPa", g, lo, hi, "fitted", fc.G,
+                "from angle against pressure (G = wn_nom^2 G / wn^2 of the fit)")
+        else:
+            add("G", "rad/kPa", g, lo, hi, "fitted", fc.G,
+                f"only G*B is identifiable from motor speed alone; G = (G*B) / B with the "
+                f"prior B = {b_prior:.5g} kPa/rad")
+        add("GB", "rad/rad", gb, gb * (1 - k * rel), gb * (1 + k * rel), "derived", fc.G * b_prior,
+            "static gain from motor travel to angle, G*B")
+        updates[f"{base}.G"] = g
+        out["G"] = g
+    else:
+        add("G", "rad/kPa", fc.G, None, None, "undetermined", fc.G,
+            "static gain not determined; prior kept")
+        out["G"] = fc.G
+    # stiffening
+    for name, unit, prior in (("k2", "1/rad", fc.k2), ("k3", "1/rad^2", fc.k3)):
+        if use_nl:
+            v = ff.values[name]
+            lo, hi = ff.intervals[name]
+            if np.isfinite(lo) and np.isfinite(hi):
+                add(name, unit, v, lo, hi, "fitted", prior,
+                    f"largest angle in the training trials {peak:.3g} rad")
+                updates[f"{base}.{name}"] = v
+                out[name] = v
+                continue
+            note = "not determined by the data (singular Jacobian); prior kept"
+        else:
+            note = (f"no large-amplitude trial (largest angle {peak:.3g} rad < "
+                    f"{LARGE_AMPLITUDE} rad); prior kept")  # fmt: skip
+        add(name, unit, prior, None, None, "undetermined", prior, note)
+        out[name] = prior
+    lo, hi = ff.intervals["delay"]
+    add("delay", "s", ff.values["delay"], max(lo, 0.0), hi, "nuisance", None,
+        f"angle sensor delay over {n_trials} trial(s); not part of the config (the twin has no "
+        f"sensor model)")
+    return out
+
+
+def _spread_parameters(cfg, table, params, updates, notes, estimates) -> None:
+    unc = cfg.uncertainty
+    if table is None:
+        why = ("no trial fits" if not estimates else
+               "no speed with at least 3 repeated trials")  # fmt: skip
+        for k, v in enumerate(unc.speeds):
+            for name, vals in (("sigma_zeta", unc.sigma_zeta), ("sigma_wn", unc.sigma_wn)):
+                params.append(ParameterEstimate(f"uncertainty.{name}.{k}", vals[k], None, None,
+                                                "rad/s" if name == "sigma_wn" else "",
+                                                "undetermined", vals[k],
+                                                f"{why}; prior table kept (at {v:.4g} rad/s)"))  # fmt: skip
+        for f, fc in enumerate(cfg.fingers):
+            params.append(ParameterEstimate(f"fingers.{f}.spread_scale", fc.spread_scale, None,
+                                            None, "", "undetermined", fc.spread_scale,
+                                            f"{why}; prior kept"))  # fmt: skip
+        return
+    notes.extend(table.notes)
+    for k, v in enumerate(table.speeds):
+        params.append(ParameterEstimate(f"uncertainty.speeds.{k}", float(v), None, None, "rad/s",
+                                        "derived", None,
+                                        f"mean speed of {table.n_trials[k]} repeated trials"))  # fmt: skip
+        for name, vals, ci in (("sigma_zeta", table.sigma_zeta, table.sigma_zeta_ci),
+                               ("sigma_wn", table.sigma_wn, table.sigma_wn_ci)):  # fmt: skip
+            params.append(ParameterEstimate(f"uncertainty.{name}.{k}", float(vals[k]),
+                                            _finite(float(ci[k, 0])), _finite(float(ci[k, 1])),
+                                            "rad/s" if name == "sigma_wn" else "", "fitted", None,
+                                            f"{table.n_trials[k]} trials at {v:.4g} rad/s"))  # fmt: skip
+    updates["uncertainty.speeds"] = [float(v) for v in table.speeds]
+    updates["uncertainty.sigma_zeta"] = [float(v) for v in table.sigma_zeta]
+    updates["uncertainty.sigma_wn"] = [float(v) for v in table.sigma_wn]
+    for f, fc in enumerate(cfg.fingers):
+        if f in table.spread_scale:
+            c = table.spread_scale[f]
+            lo, hi = table.spread_scale_ci[f]
+            params.append(ParameterEstimate(f"fingers.{f}.spread_scale", c, _finite(lo),
+                                            _finite(hi), "", "fitted", fc.spread_scale,
+                                            "relative to the mean over the fingers in the spread "
+                                            "data"))  # fmt: skip
+            updates[f"fingers.{f}.spread_scale"] = c
+        else:
+            params.append(ParameterEstimate(f"fingers.{f}.spread_scale", fc.spread_scale, None,
+                                            None, "", "undetermined", fc.spread_scale,
+                                            "no repeated trials of this finger; prior kept"))  # fmt: skip
+
+
+def _softening_parameters(cfg, soft: SofteningFit | None, params, updates, notes, had_cyclic):
+    sc = cfg.softening
+    if soft is None:
+        why = "no cyclic run (a trial with >= 5 inflations)" if not had_cyclic else \
+            "no fitted finger in the cyclic runs"
+        for name, unit in (("d_inf", ""), ("N_c", "cycles"), ("tau_rec", "s")):
+            v = getattr(sc, name)
+            params.append(ParameterEstimate(f"softening.{name}", v, None, None, unit,
+                                            "undetermined", v, f"{why}; prior kept"))  # fmt: skip
+        return
+    lsq = soft.lsq
+    notes.extend(soft.notes)
+    for name, unit in (("d_inf", ""), ("N_c", "cycles")):
+        v, se = lsq.value(name), lsq.stderr(name)
+        lo, hi = lsq.interval(name)
+        prior = getattr(sc, name)
+        if _determined(v, se):
+            params.append(ParameterEstimate(f"softening.{name}", v, max(lo, 0.0), hi, unit,
+                                            "fitted", prior, "engine fit of the cyclic run(s)"))  # fmt: skip
+            updates[f"softening.{name}"] = v
+        else:
+            params.append(ParameterEstimate(f"softening.{name}", prior, None, None, unit,
+                                            "undetermined", prior,
+                                            f"fit gave {v:.4g} with a 95% interval wider than the "
+                                            f"value; prior kept"))  # fmt: skip
+    prior = sc.tau_rec
+    if soft.recovery_fitted:
+        rate, (lo, hi) = lsq.value("recovery_rate"), lsq.interval("recovery_rate")
+        if lo > 0 and np.isfinite(hi):
+            tau = 1.0 / rate
+            params.append(ParameterEstimate("softening.tau_rec", tau, 1.0 / hi, 1.0 / lo, "s",
+                                            "fitted", prior,
+                                            f"longest rest {soft.longest_rest:.4g} s"))  # fmt: skip
+            updates["softening.tau_rec"] = tau
+            return
+        note = (f"recovery not detected over a rest of {soft.longest_rest:.4g} s (rate "
+                f"{rate:.3g} 1/s, interval includes 0); prior kept")  # fmt: skip
+    else:
+        note = (f"no rest of at least 20 s in the cyclic run (longest {soft.longest_rest:.3g} s); "
+                f"prior kept")  # fmt: skip
+    params.append(ParameterEstimate("softening.tau_rec", prior, None, None, "s", "undetermined",
+                                    prior, note))  # fmt: skip
+
+
+def _limits(cfg, inputs, B_used, updates, notes) -> None:
+    """Raise (never lower) a pump's stroke, max_pressure or max_speed the data exceed."""
+    for j, pc in enumerate(cfg.pumps):
+        mine = [inp for inp in inputs if inp.pump == j]
+        if not mine:
+            continue
+        travel = max(inp.max_travel for inp in mine)
+        speed = max(float(np.abs(inp.w).max()) for inp in mine)
+        pressure = max([travel * B_used[j]] + [float(np.max(inp.trial.pressure))
+                                               for inp in mine if inp.trial.pressure is not None])  # fmt: skip
+        for name, need, unit in (("stroke", travel, "rad"), ("max_pressure", pressure, "kPa"),
+                                 ("max_speed", speed, "rad/s")):  # fmt: skip
+            have = getattr(pc, name)
+            if need > have:
+                new = float(f"{need * 1.05:.4g}")
+                updates[f"pumps.{j}.{name}"] = new
+                notes.append(f"pumps.{j}.{name} raised from {have:.5g} to {new:.5g} {unit}: the "
+                             f"logged trials reach {need:.5g} {unit}")  # fmt: skip
+
+
+def _evaluate(cfg: GripperConfig, inp: TrialInput, delays: dict[int, float], role: str) -> TrialFit:
+    """Re-run a trial through :func:`softtwin.simulate` with the fitted config."""
+    profile = np.zeros((cfg.n_pumps, inp.n_steps))
+    profile[inp.pump] = inp.w
+    run = simulate(cfg, motor_speed=profile, dt=inp.dt)
+    fingers = inp.trial.fingers
+    grid = run.theta[list(fingers)]
+    sim = delayed(inp, grid, [delays.get(f, 0.0) for f in fingers])
+    meas = np.asarray(inp.trial.theta)
+    fit = {f: fit_percent(meas[a], sim[a]) for a, f in enumerate(fingers)}
+    rmse = {f: float(np.sqrt(np.mean((meas[a] - sim[a]) ** 2))) for a, f in enumerate(fingers)}
+    metrics = {}
+    if role != "cyclic":
+        for a, f in enumerate(fingers):
+            m, s = segment_metrics(inp, meas[a]), segment_metrics(inp, sim[a])
+            metrics[f] = {key: {"measured": m[key].to_dict(), "simulated": s[key].to_dict()}
+                          for key in m if key in s}  # fmt: skip
+    return TrialFit(inp.trial.label, role, inp.pump, fingers, inp.speed_load, inp.t, meas, sim,
+                    fit, rmse, metrics)  # fmt: skip
