@@ -211,6 +211,39 @@ def test_cli_identify_writes_config_and_report_accepted_by_other_commands(
     assert json.loads(capsys.readouterr().out)["samples"] == 64
 
 
+def test_fitted_config_drives_the_environments(tmp_path, nominal):
+    gym = pytest.importorskip("gymnasium")
+    path = nominal.write_config(tmp_path / "fitted.toml")
+    for env_id in ("softtwin/SpeedSelection-v0", "softtwin/GripperControl-v0"):
+        env = gym.make(env_id, config=str(path))
+        obs, _ = env.reset(seed=0)
+        env.action_space.seed(0)
+        obs2, reward, *_ = env.step(env.action_space.sample())
+        assert np.all(np.isfinite(obs2)) and np.isfinite(reward), env_id
+        env.close()
+
+
+def test_deadband_silences_encoder_noise_at_standstill(tmp_path, nominal_trials):
+    from softtwin.sysid.fit import prepare_trial
+
+    rng = np.random.default_rng(5)
+    noisy = []
+    for tr in nominal_trials:
+        tr = dict(tr)
+        still = tr["motor_speed"] == 0
+        jitter = 0.02 * rng.standard_normal(still.size)
+        tr["motor_speed"] = tr["motor_speed"] + np.where(still, jitter, 0.0)
+        noisy.append(tr)
+    data = load_data(write_trials(tmp_path, "noisy.csv", noisy))
+    cfg = load_config("paper")
+    raw = prepare_trial(data.trials[0], cfg, 10.9)
+    clean = prepare_trial(data.trials[0], cfg, 10.9, deadband=0.1)
+    assert raw.n_deflations > 5  # every negative blip would switch to the unloading damping
+    assert (clean.n_inflations, clean.n_deflations) == (1, 1)
+    res = identify(data, "paper", deadband=0.1)
+    check(res, "fingers.0.zeta_unload", true_value(TRUE, "fingers.0.zeta_unload"), 0.05)
+
+
 # --------------------------------------------------------------------- spread from repeats
 
 C_TRUE = (0.8, 1.2)

@@ -86,9 +86,15 @@ def markdown(result) -> str:
     if result.softening is not None:
         lines += ["", "## Softening: stiffness per cycle", ""]
         rows = [[c["trial"], str(c["finger"]), str(c["cycle"]), _fmt(c.get("n_eff"), 4),
-                 _fmt(c["stiffness"], 4), _fmt(c.get("model"), 4)] for c in result.softening.cycles]  # fmt: skip
+                 f"{_fmt(c['stiffness'], 4)} +- {_fmt(1.96 * c['stiffness_se'], 2)}"
+                 + ("" if c["settled"] else " (not settled)"),
+                 _fmt(c.get("model"), 4), _fmt(c.get("model_run"), 4)]
+                for c in result.softening.cycles]  # fmt: skip
+        lines += ["Stiffness from the end of each hold (95% from the sensor noise); s(N_eff) is "
+                  "the fitted law at the engine's effective cycle count, and times (wn_run / wn)^2 "
+                  "the run's own stiffness, which the holds measure.", ""]
         lines += _table(["trial", "finger", "cycles done", "N_eff (fit)", "stiffness (holds)",
-                         "s(N_eff) (fit)"], rows)  # fmt: skip
+                         "s(N_eff)", "s(N_eff) (wn_run/wn)^2"], rows)  # fmt: skip
     if result.notes or result.warnings:
         lines += ["", "## Notes", ""] + [f"- {n}" for n in result.notes + result.warnings]
     return "\n".join(lines) + "\n"
@@ -186,7 +192,7 @@ def plot_spread(table):
         ax.errorbar(table.speeds, vals, yerr=np.nan_to_num(err), marker="o", capsize=3, label=name)
     ax.set_xlabel("motor speed (rad/s)")
     ax.set_ylabel("spread (standard deviation)")
-    ax.set_title("speed-to-spread table (95% bootstrap intervals)")
+    ax.set_title("speed-to-spread table (95% chi-square intervals)")
     ax.legend(fontsize=8)
     return fig
 

@@ -20,6 +20,7 @@ a fresh gripper (no softening yet), the state the step trials are assumed to be 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -210,14 +211,18 @@ def fit_softening(
                     continue
                 half = window.size // 2
                 drift = abs(float(window[half:].mean() - window[:half].mean()))
-                settled = drift <= 3.0 * _noise(np.asarray(inp.trial.theta_of(f))) + 1e-3 * th
+                noise = _noise(np.asarray(inp.trial.theta_of(f)))
+                settled = drift <= 3.0 * noise + 1e-3 * th
                 static = final_angle_linear(arrays, p_hold, arrays.wn_nom)[a]
                 s_hat = float(static / restoring_curve(th, arrays.k2[a], arrays.k3[a]))
                 if inp.t[lo] < first_rest:  # the count is the effective N before any rest
                     rows.append((int(count[a]), finger_list.index(f), s_hat))
+                # standard error from the sensor noise of the averaged angle (slope of f near 1)
+                se = s_hat * noise / math.sqrt(window.size) / th
                 cycles.append({"trial": inp.trial.label, "finger": f, "cycle": int(count[a]),
                                "t": float(inp.t[lo]), "theta_hold": th, "pressure_hold": p_hold,
-                               "stiffness": s_hat, "settled": bool(settled)})  # fmt: skip
+                               "stiffness": s_hat, "stiffness_se": se,
+                               "settled": bool(settled)})  # fmt: skip
     static = _static_fit(rows, len(finger_list), finger_list) if len(rows) >= 5 else None
     # 2. engine fit
     rest = max(longest_rest(inp) for inp, _, _ in runs)

@@ -11,7 +11,12 @@ with the estimation noise removed, var = var(estimates) - mean(se^2) (floored at
 zeta_load and zeta_unload share one draw, so their two corrected variances are averaged.
 The table sigma(v) and the per-finger scales c_i (normalised to mean 1 over the fingers seen)
 then come from a rank-one fit S_iv = c_i sigma(v) of both spreads jointly (alternating least
-squares on the entries present). Intervals: percentile bootstrap over the trials of each speed.
+squares on the entries present).
+
+Intervals (95%): for sigma(v), the chi-square interval of a standard deviation with
+sum_i (n_iv - 1) degrees of freedom (the trials of every finger at that speed; it leaves out the
+uncertainty of the noise correction, small when the per-trial errors are small against the
+spread); for the scales c_i, a percentile bootstrap over the trials of each speed.
 """
 
 from __future__ import annotations
@@ -182,16 +187,13 @@ def spread_table(
     Z, W = Z[np.ix_(keep_f, keep_v)], W[np.ix_(keep_f, keep_v)]
     c, sz, sw = _rank_one(Z, W)
     rng = np.random.default_rng(np.random.SeedSequence(seed))
-    boot_c, boot_z, boot_w = [], [], []
+    boot_c = []
     for _ in range(n_boot):
         resampled = [list(rng.choice(labels, size=len(labels), replace=True)) for labels in picks]
         Zb, Wb = _spreads(by_key, fingers, groups, resampled)
         if not (np.isfinite(Zb).any() and np.isfinite(Wb).any()):
             continue
-        cb, zb, wb = _rank_one(Zb, Wb)
-        boot_c.append(cb)
-        boot_z.append(zb)
-        boot_w.append(wb)
+        boot_c.append(_rank_one(Zb, Wb)[0])
 
     def ci(samples, fallback):
         if len(samples) < 20:
@@ -200,7 +202,8 @@ def spread_table(
         return np.stack([np.nanpercentile(arr, 2.5, axis=0),
                          np.nanpercentile(arr, 97.5, axis=0)], -1)
 
-    c_ci, z_ci, w_ci = ci(boot_c, c), ci(boot_z, sz), ci(boot_w, sw)
+    c_ci = ci(boot_c, c)
+    z_ci, w_ci = _chi2_ci(sz, by_key, fingers, picks), _chi2_ci(sw, by_key, fingers, picks)
     raw = []
     for a, f in enumerate(fingers):
         for b, (v, labels) in enumerate(groups):
@@ -221,6 +224,18 @@ def spread_table(
         raw=raw,
         notes=notes,
     )
+
+
+def _chi2_ci(sigma: np.ndarray, by_key, fingers, picks) -> np.ndarray:
+    from scipy.stats import chi2
+
+    out = np.full((sigma.size, 2), np.nan)
+    for b, labels in enumerate(picks):
+        dof = sum(max(sum(1 for lab in labels if (lab, f) in by_key) - 1, 0) for f in fingers)
+        if dof >= 1:
+            q = np.array([chi2.ppf(0.975, dof), chi2.ppf(0.025, dof)])
+            out[b] = sigma[b] * np.sqrt(dof / q)
+    return out
 
 
 def _none(x: float):
