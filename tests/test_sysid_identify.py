@@ -341,6 +341,8 @@ def test_softening_law_from_a_cyclic_run(softening_result):
     check(res, "softening.d_inf", 0.2, 0.10)
     check(res, "softening.N_c", 6.0, 0.15)
     check(res, "softening.tau_rec", 40.0, 0.2)
+    loss = res.parameter("softening.loss")  # 1 - s(N) over the 16 cycles, with recovery
+    assert 0.05 < loss.value < 0.2 and loss.low < loss.value < loss.high
     assert res.config.softening.d_inf == res.parameter("softening.d_inf").value
     assert len(res.cyclic_fits) == 1 and res.fit_summary("cyclic")["min"] > 97.0
     cycles = [c for c in res.softening.cycles if c["finger"] == 0]
@@ -348,6 +350,25 @@ def test_softening_law_from_a_cyclic_run(softening_result):
     assert cycles[0]["stiffness"] == pytest.approx(1.0, abs=0.02)
     assert cycles[9]["stiffness"] < cycles[0]["stiffness"] - 0.1  # softened
     assert cycles[10]["stiffness"] > cycles[9]["stiffness"]  # recovered over the rest
+
+
+def test_a_gripper_that_does_not_soften_gets_d_inf_zero(tmp_path, nominal_trials):
+    hard = TRUE.with_updates({"softening.d_inf": 0.0, "softening.tau_rec": 0.0})
+    write_trials(tmp_path, "steps.csv", nominal_trials)  # d_inf only acts after a cycle
+    profile = cyclic_profile(2 * math.pi, 6.0, 0.1, cycles=8, hold=8.0, rest=1.5,
+                             pauses={5: 30.0})  # fmt: skip
+    write_csv(tmp_path / "cyclic.csv", synthesize(hard, profile, 0.1, noise_seed=98))
+    res = identify(tmp_path, "paper")  # the prior softens (d_inf 0.15): the data must win
+    loss = res.parameter("softening.loss")
+    assert loss.status == "derived" and loss.high < 0.02
+    d = res.parameter("softening.d_inf")
+    assert d.status == "fitted" and d.value == 0.0 and "no softening" in d.note
+    assert res.config.softening.d_inf == 0.0
+    for name in ("N_c", "tau_rec"):
+        p = res.parameter(f"softening.{name}")
+        prior = getattr(load_config("paper").softening, name)
+        assert p.status == "undetermined" and p.value == prior
+    json.dumps(res.to_dict(), allow_nan=False)  # strict JSON despite the degenerate fit
 
 
 def test_nonlinear_stiffness_from_a_large_amplitude_trial(tmp_path):

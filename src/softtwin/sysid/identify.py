@@ -19,6 +19,8 @@ A parameter the data cannot determine keeps its prior value and is reported "und
 zeta_unload without a deflation, B without both motor speed and pressure, k2 and k3 without a
 large-amplitude trial (:data:`LARGE_AMPLITUDE`), the spread table without repeated trials,
 softening without a cyclic run, and any parameter whose 95% interval is wider than its value.
+A cyclic run that loses less than :data:`NO_SOFTENING` of its stiffness sets d_inf to 0 (the
+data answer "no softening"; N_c and tau_rec then keep the prior).
 """
 
 from __future__ import annotations
@@ -58,6 +60,8 @@ __all__ = [
 
 #: A trial reaching this angle (rad) informs the stiffening coefficients k2, k3.
 LARGE_AMPLITUDE = 1.2
+#: A cyclic run losing less stiffness than this (upper 95% bound) shows no softening.
+NO_SOFTENING = 0.02
 
 ProgressFn = Callable[[int, int], None]
 
@@ -152,8 +156,8 @@ class IdentificationResult:
         return {"mean": float(np.mean(vals)), "min": float(np.min(vals)), "n": len(vals)}
 
     def to_dict(self) -> dict:
-        """JSON-ready summary (no traces)."""
-        return {
+        """JSON-ready summary (no traces); non-finite numbers become None."""
+        return _jsonable({
             "source": self.source,
             "synthetic": self.synthetic,
             "prior": self.prior.name,
@@ -171,7 +175,7 @@ class IdentificationResult:
             "notes": self.notes,
             "warnings": self.warnings,
             "config": self.config.model_dump(),
-        }
+        })
 
     def write_config(self, path: str | Path) -> Path:
         """Write the config as TOML (atomically), with each fitted value's interval as a comment."""
@@ -186,6 +190,21 @@ class IdentificationResult:
         from .report import write_report
 
         return write_report(self, folder)
+
+
+def _jsonable(obj):
+    """Plain JSON types: numpy scalars and arrays unwrapped, NaN and infinities as None."""
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _jsonable(obj.tolist())
+    if isinstance(obj, np.bool_):
+        return bool(obj)
+    if isinstance(obj, np.integer):
+        return int(obj)
+    return _finite(obj)
 
 
 def _finite(v):
@@ -421,9 +440,10 @@ def _identify(ds, cfg, holdout, seed, nonlinear, deadband, progress) -> Identifi
     )  # fmt: skip
 
 
-def _determined(value: float, se: float) -> bool:
-    """A positive parameter is determined when its 95% half-width is below its value."""
-    return bool(np.isfinite(se) and np.isfinite(value) and 1.96 * se < abs(value))
+def _determined(value: float, se: float, floor: float = 0.0) -> bool:
+    """A parameter is determined when its 95% half-width is below its value, or below
+    ``floor`` for a parameter whose value may be zero (a softening d_inf of 0 is an answer)."""
+    return bool(np.isfinite(se) and np.isfinite(value) and 1.96 * se < max(abs(value), floor))
 
 
 def _b_rel_se(params, pump) -> float:
@@ -571,11 +591,28 @@ def _softening_parameters(cfg, soft: SofteningFit | None, params, updates, notes
         return
     lsq = soft.lsq
     notes.extend(soft.notes)
-    for name, unit in (("d_inf", ""), ("N_c", "cycles")):
+    loss, loss_se = soft.loss()
+    k = lsq.quantile
+    params.append(ParameterEstimate("softening.loss", loss, max(loss - k * loss_se, 0.0),
+                                    loss + k * loss_se, "", "derived", None,
+                                    f"stiffness lost over the {soft.n_cycles} cycles of the run, "
+                                    f"1 - s(N)"))  # fmt: skip
+    if loss + k * loss_se < NO_SOFTENING:
+        params.append(ParameterEstimate("softening.d_inf", 0.0, None, None, "", "fitted",
+                                        sc.d_inf, f"no softening over {soft.n_cycles} cycles "
+                                        f"(loss < {loss + k * loss_se:.2g}); set to 0"))  # fmt: skip
+        updates["softening.d_inf"] = 0.0
+        for name, unit in (("N_c", "cycles"), ("tau_rec", "s")):
+            v = getattr(sc, name)
+            params.append(ParameterEstimate(f"softening.{name}", v, None, None, unit,
+                                            "undetermined", v, "no softening in the data, so "
+                                            "nothing to inform it; prior kept"))  # fmt: skip
+        return
+    for name, unit, floor in (("d_inf", "", 0.0), ("N_c", "cycles", 0.0)):
         v, se = lsq.value(name), lsq.stderr(name)
         lo, hi = lsq.interval(name)
         prior = getattr(sc, name)
-        if _determined(v, se):
+        if _determined(v, se, floor):
             params.append(ParameterEstimate(f"softening.{name}", v, max(lo, 0.0), hi, unit,
                                             "fitted", prior, "engine fit of the cyclic run(s)"))  # fmt: skip
             updates[f"softening.{name}"] = v
@@ -594,7 +631,17 @@ def _softening_parameters(cfg, soft: SofteningFit | None, params, updates, notes
                                             f"longest rest {soft.longest_rest:.4g} s"))  # fmt: skip
             updates["softening.tau_rec"] = tau
             return
-        note = (f"recovery not detected over a rest of {soft.longest_rest:.4g} s (rate "
+        if np.isfinite(hi) and hi * soft.longest_rest < 0.2:
+            # at most 20% of the softening could have recovered over the longest rest: none seen
+            tau_lo = 1.0 / hi if hi > 0 else None
+            bound = "" if tau_lo is None else f" (tau_rec > {tau_lo:.4g} s)"
+            params.append(ParameterEstimate("softening.tau_rec", 0.0, tau_lo, None, "s", "fitted",
+                                            prior, f"no recovery over a rest of "
+                                            f"{soft.longest_rest:.4g} s{bound}; set to 0, "
+                                            f"recovery off"))  # fmt: skip
+            updates["softening.tau_rec"] = 0.0
+            return
+        note = (f"recovery not determined over a rest of {soft.longest_rest:.4g} s (rate "
                 f"{rate:.3g} 1/s, interval includes 0); prior kept")  # fmt: skip
     else:
         note = (f"no rest of at least 20 s in the cyclic run (longest {soft.longest_rest:.3g} s); "

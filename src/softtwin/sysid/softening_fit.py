@@ -64,6 +64,23 @@ class SofteningFit:
     def n_c(self) -> float:
         return self.lsq.value("N_c")
 
+    @property
+    def n_cycles(self) -> int:
+        """Most load-unload cycles completed before a hold of the run(s)."""
+        return max((c["cycle"] for c in self.cycles), default=0)
+
+    def loss(self) -> tuple[float, float]:
+        """Stiffness lost by the fitted law over the run, 1 - s(n_cycles), and its standard
+        error (delta method on the fit's covariance; defined even when d_inf and N_c are not
+        separately determined)."""
+        d, nc, n = self.d_inf, self.n_c, float(self.n_cycles)
+        e = np.exp(-n / nc)
+        grad = np.zeros(self.lsq.x.size)
+        grad[0] = 1.0 - e
+        grad[1] = -d * e * n / nc**2
+        var = float(grad @ self.lsq.cov @ grad)
+        return float(d * (1.0 - e)), float(np.sqrt(max(var, 0.0)))
+
     def to_dict(self) -> dict:
         out = {
             "names": self.lsq.names,
