@@ -1,0 +1,253 @@
+"""``softtwin/GripperControl-v0``: continuous motor-speed control of a soft gripper."""
+
+from __future__ import annotations
+
+from typing import Any, Mapping, Sequence
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from ..config import GripperConfig
+from .common import REWARD_TERMS, GripperBatch, check_actions, make_settings, reset_options
+from .render import has_display
+
+__all__ = ["GripperControlEnv", "RENDER_MODES", "RENDER_FPS"]
+
+#: Render modes of this machine: "human" only where a window can be opened.
+RENDER_MODES = ["rgb_array", "human"] if has_display() else ["rgb_array"]
+#: ``info`` keys of the reward terms, in the order of :data:`~softtwin.envs.common.REWARD_TERMS`.
+INFO_REWARD_KEYS = tuple(f"reward_{t}" for t in REWARD_TERMS)
+#: Frames per second of "human" rendering and of the default control period.
+RENDER_FPS = 20
+
+
+class GripperControlEnv(gym.Env):
+    """Drive the pump motor(s) of a soft gripper so that every finger reaches its target.
+
+    ## Description
+
+    One or more soft pneumatic fingers are inflated by motor-driven syringe pumps; with fewer
+    pumps than fingers the gripper is underactuated (the paper preset: two fingers of different
+    stiffness on one pump). Each step the agent sets the speed of every pump motor for one
+    control period; the twin (:func:`softtwin.engine.rollout.advance`, the same kernel as
+    :func:`softtwin.simulate`) integrates the pressure, the fingers, their load/unload hysteresis,
+    softening and the speed-dependent parameter spread. This is the step the source paper (Yang
+    & Lin, Sec. V) names after its discrete speed choice: learning the input command itself.
+
+    ## Action Space
+
+    ``Box(-1, 1, (n_pumps,), float32)``: action ``a_j`` runs motor ``j`` at
+    ``w_j = a_j * max_speed_j`` rad/s for the whole control period (zero-order hold); a motor
+    stops at the ends of its stroke [0, stroke]. Rule for actions outside the box: each component
+    is clipped to [-1, 1] on its own (``+inf`` counts as 1, ``-inf`` as -1); a NaN component
+    raises ``ValueError``.
+
+    ## Observation Space
+
+    ``Box(low, high, (3 F + P,), float32)`` with F fingers and P pumps, in physical units, clipped
+    to these bounds (after the optional sensor noise):
+
+    | Index           | Observation                          | Unit  | Low           | High          |
+    |-----------------|--------------------------------------|-------|---------------|---------------|
+    | 0 .. F-1        | bending angle theta_i of finger i    | rad   | 0             | theta_max_i   |
+    | F .. 2F-1       | angular velocity omega_i of finger i | rad/s | -omega_limit  | omega_limit   |
+    | 2F .. 2F+P-1    | pressure p_j of pump j               | kPa   | 0             | max_pressure_j|
+    | 2F+P .. 3F+P-1  | target angle of finger i             | rad   | 0             | theta_max_i   |
+
+    For the paper preset (F = 2, P = 1): ``[theta_0, theta_1, omega_0, omega_1, p_0, target_0,
+    target_1]``. Sensor noise, when on, is added to angles, velocities and pressures (never to
+    targets).
+
+    ## Rewards
+
+    The reward of a step is the sum of five named terms, each logged in ``info`` as
+    ``reward_<name>``, with weights from ``reward_weights`` (defaults in brackets). The three rate
+    terms are integrated over the control period ``dt`` (so returns do not depend on it):
+
+    | Term            | Value                                                      | Weight  |
+    |-----------------|------------------------------------------------------------|---------|
+    | tracking        | -w dt mean_i abs(theta_i - target_i)  (rad s)               | [1.0]   |
+    | spread          | -w dt (max_i theta_i - min_i theta_i)  (rad s)              | [1.0]   |
+    | effort          | -w dt mean_j a_j^2                                          | [0.01]  |
+    | over_pressure   | -w once, when a pump reaches its max_pressure (terminates)  | [100]   |
+    | unstable        | -w once, on a NaN state or abs(omega) > omega_limit (terminates) | [100] |
+
+    Angles are read at the end of the step. The terminal penalties exceed the worst return of a
+    default 10 s episode (about -56), so ending an episode early never pays.
+
+    ## Starting State
+
+    Fingers straight and at rest, pumps empty at zero travel. Per episode, drawn from
+    ``self.np_random`` in this order: the standard normal draws xi (F, 2) of every finger's
+    damping ratio and natural frequency (domain randomisation, switched by
+    ``domain_randomization``; the kernel scales them by the spread at the speed of each pump's
+    most recent motion, paper eqs. 4-5), then the targets (uniform in ``target_range``, one per
+    pump shared by its fingers or one per finger, see ``target_per``), then sensor noise.
+    Softening carries over: the cycles the fingers completed in earlier episodes of this
+    environment keep them softer (a reset releases the fingers, which completes the cycle of a
+    finger bent above the threshold). ``reset(options={"new_gripper": True})`` starts with a
+    fresh gripper; ``options={"target": x}`` (one angle or one per finger, rad) sets the targets
+    instead of drawing them.
+
+    ## Episode End
+
+    - Termination: a pump reaches its ``max_pressure`` (the kernel holds pressure at that limit).
+    - Termination: the state is NaN or a finger's speed exceeds ``omega_limit``.
+    - Truncation: after ``max_episode_steps`` steps (200 at registration: 10 s at the default
+      control period), through Gymnasium's ``TimeLimit``.
+
+    ## Arguments
+
+    ```python
+    gymnasium.make("softtwin/GripperControl-v0", config="paper", control_period=0.05,
+                   substeps=2, target_range=None, target_per="pump",
+                   domain_randomization=True, sensor_noise=None, reward_weights=None,
+                   omega_limit=None, render_mode=None)
+    ```
+
+    | Argument             | Meaning                                                          |
+    |----------------------|------------------------------------------------------------------|
+    | config               | preset name, path to a .toml, or a ``GripperConfig``             |
+    | control_period       | s per step, in (0, 10] (default 0.05 s, 20 Hz)                   |
+    | substeps             | integrator substeps per step, 1..1000 (default 2: 25 ms RK4 steps)|
+    | target_range         | (low, high) rad inside [0, theta_max] and reachable; default     |
+    |                      | 0.5 to 1.5 times the config's default_target                     |
+    | target_per           | "pump" (one target per pump, its fingers share it) or "finger"   |
+    | domain_randomization | draw the fingers' parameters per episode (default True)          |
+    | sensor_noise         | dict of std devs: "angle" rad, "velocity" rad/s, "pressure" kPa  |
+    | reward_weights       | dict of weights of the reward terms above (missing keep defaults)|
+    | omega_limit          | rad/s, velocity bound and instability threshold; default         |
+    |                      | 4 max(wn) max(theta_max)                                        |
+    | render_mode          | None, "rgb_array" or (where a display exists) "human"            |
+
+    Invalid arguments raise ``ValueError`` (``softtwin.ConfigError``) naming the argument, its
+    value and what is allowed.
+
+    ``info`` of a step holds the five ``reward_<term>`` values, ``tracking_error`` (rad, mean
+    over fingers), ``spread`` (rad), ``over_pressure`` and ``unstable`` (bool), ``motor_speed``
+    (P,) rad/s, ``time`` (s since the reset) and ``cycles`` (F,) completed; ``info`` of a reset
+    holds ``target`` (F,) rad, ``cycles`` (F,) and ``softening`` (F,), the stiffness factor s(N).
+
+    ## Version History
+
+    - v0: first release (softtwin 0.1).
+    """
+
+    metadata = {"render_modes": RENDER_MODES, "render_fps": RENDER_FPS}
+
+    def __init__(
+        self,
+        config: str | GripperConfig = "paper",
+        control_period: float = 0.05,
+        substeps: int = 2,
+        target_range: Sequence[float] | None = None,
+        target_per: str = "pump",
+        domain_randomization: bool = True,
+        sensor_noise: Mapping[str, float] | None = None,
+        reward_weights: Mapping[str, float] | None = None,
+        omega_limit: float | None = None,
+        action_deadband: float = 0.0,
+        render_mode: str | None = None,
+    ):
+        self.settings = make_settings(
+            config, control_period, substeps, target_range, target_per, domain_randomization,
+            sensor_noise, reward_weights, omega_limit, action_deadband,
+        )  # fmt: skip
+        self.render_mode = check_render_mode(render_mode, self.metadata["render_modes"])
+        s = self.settings
+        self.action_space = spaces.Box(-1.0, 1.0, (s.n_pumps,), dtype=np.float32)
+        self.observation_space = spaces.Box(s.obs_low, s.obs_high, dtype=np.float32)
+        self._batch = GripperBatch(s, 1)
+        self._row = np.zeros(1, dtype=np.int64)
+        self._action_shape = (1, s.n_pumps)
+        self._started = False
+        self._drawing = None
+
+    # ------------------------------------------------------------------ API
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        targets, new_gripper = reset_options(options, self.settings, 1)
+        b = self._batch
+        b.reset(self._row, [self.np_random], targets, new_gripper)
+        self._started = True
+        obs = b.observe(self._rngs)[0].copy()
+        info = {k: v[0] for k, v in b.reset_info().items()}
+        if self.render_mode == "human":
+            self.render()
+        return obs, info
+
+    def step(self, action):
+        if not self._started:
+            raise RuntimeError("GripperControlEnv: call reset() before step()")
+        b = self._batch
+        b.step(check_actions(action, self._action_shape))
+        obs = b.observe(self._rngs)[0].copy()
+        terms = b.terms[0].tolist()
+        info = {name: terms[k] for k, name in enumerate(INFO_REWARD_KEYS)}
+        info.update(
+            tracking_error=float(b.tracking_error[0]),
+            spread=float(b.spread[0]),
+            over_pressure=bool(b.over_pressure[0]),
+            unstable=bool(b.unstable[0]),
+            motor_speed=b.w_cmd[0, :, 0].copy(),
+            time=float(b.elapsed[0]) * self.settings.control_period,
+            cycles=b.state.cycles[0].copy(),
+        )
+        if self.render_mode == "human":
+            self.render()
+        return obs, float(b.reward[0]), bool(b.terminated[0]), False, info
+
+    def render(self):
+        if self.render_mode is None:
+            gym.logger.warn("GripperControlEnv.render() without a render_mode; give one to make()")
+            return None
+        if self._drawing is None:
+            self._drawing = new_drawing(self.settings, window=self.render_mode == "human")
+        b = self._batch
+        frame = self._drawing.draw(
+            b.state.theta[0], b.target[0], b.state.pressure[0],
+            float(b.elapsed[0] * self.settings.control_period),
+        )  # fmt: skip
+        return frame if self.render_mode == "rgb_array" else None
+
+    def close(self):
+        if self._drawing is not None:
+            self._drawing.close()
+            self._drawing = None
+
+    # --------------------------------------------------------------- helpers
+    def _rngs(self, rows):
+        return [self.np_random for _ in rows]
+
+    @property
+    def gripper_state(self):
+        """The kernel state of the gripper (a batch of one; read it, do not write it)."""
+        return self._batch.state
+
+    @property
+    def target(self) -> np.ndarray:
+        """Target angle per finger of the current episode, rad (copy)."""
+        return self._batch.target[0].copy()
+
+    def __getstate__(self):
+        state = self.__dict__.copy()
+        state["_drawing"] = None
+        return state
+
+
+def check_render_mode(render_mode, allowed) -> str | None:
+    """Refuse a render mode this machine cannot serve, naming the allowed ones."""
+    if render_mode is None or render_mode in allowed:
+        return render_mode
+    why = " (no display found)" if render_mode == "human" else ""
+    raise ValueError(f"render_mode = {render_mode!r}{why}: allowed None, {', '.join(map(repr, allowed))}")
+
+
+def new_drawing(settings, window: bool = False):
+    """A :class:`~softtwin.envs.render.GripperDrawing` of the gripper in ``settings``."""
+    from .render import GripperDrawing
+
+    a = settings.arrays
+    return GripperDrawing(a.n_fingers, a.pump_of, a.theta_max, a.max_pressure, window=window,
+                          title=settings.config.name)  # fmt: skip

@@ -1,0 +1,221 @@
+"""Native vector form of ``softtwin/GripperControl-v0``: N grippers in one kernel call per step."""
+
+from __future__ import annotations
+
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+from gymnasium import spaces
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from ..config import ConfigError, GripperConfig
+from .common import REWARD_TERMS, GripperBatch, check_actions, make_settings, reset_options
+from .gripper_control import RENDER_FPS, check_render_mode, new_drawing
+
+__all__ = ["GripperControlVectorEnv"]
+
+#: Sub-environments drawn by :meth:`GripperControlVectorEnv.render`.
+RENDER_MAX_ENVS = 4
+
+
+class GripperControlVectorEnv(VectorEnv):
+    """N copies of :class:`~softtwin.envs.gripper_control.GripperControlEnv` stepped together.
+
+    Made by ``gymnasium.make_vec("softtwin/GripperControl-v0", num_envs=N,
+    vectorization_mode="vector_entry_point", **env_kwargs)``. The spaces, dynamics, rewards,
+    starting state and arguments are those of the single environment (see its docstring); all
+    N grippers advance in one call of :func:`softtwin.engine.rollout.advance` per step, so a
+    step costs one kernel call, not N.
+
+    Differences from a list of single environments:
+
+    - **Truncation** is done here: a sub-environment is truncated after ``max_episode_steps``
+      steps (200 from the registration), as Gymnasium's ``TimeLimit`` does for the single one.
+    - **Autoreset** is ``AutoresetMode.NEXT_STEP``: the step after a sub-environment terminated
+      or was truncated resets it (its action is ignored) and returns its first observation with
+      reward 0 and ``terminated = truncated = False``. Softening carries over, as in the single
+      environment.
+    - **Seeding**: ``reset(seed=s)`` gives sub-environment i the generator that
+      ``GripperControlEnv.reset(seed=s + i)`` would create (``gymnasium.utils.seeding.np_random(s
+      + i)``), the rule of Gymnasium's ``SyncVectorEnv``; a list of N seeds sets them one by one.
+      With the same seeds and actions the vector environment matches N single environments step
+      for step.
+    - **info** is a dict of arrays with a leading axis of N: ``reward_<term>``,
+      ``tracking_error``, ``spread``, ``over_pressure``, ``unstable``, ``motor_speed`` (N, P),
+      ``time``, ``cycles`` (N, F) after a step (each with its ``_<key>`` mask, all True; the
+      reward terms of a sub-environment being reset are 0), and ``target``, ``cycles``,
+      ``softening`` after a reset. ``reset(options=...)`` takes the single environment's options;
+      ``"target"`` may also be an (N, F) array, one row per sub-environment.
+    - **render** (``render_mode="rgb_array"``) returns a tuple of frames of the first
+      ``RENDER_MAX_ENVS`` (4) sub-environments.
+
+    Parameters
+    ----------
+    num_envs
+        Number of grippers, >= 1.
+    max_episode_steps
+        Steps per episode before truncation, >= 1.
+    **kwargs
+        The single environment's arguments (``config``, ``control_period``, ``substeps``,
+        ``target_range``, ``target_per``, ``domain_randomization``, ``sensor_noise``,
+        ``reward_weights``, ``omega_limit``, ``render_mode``).
+    """
+
+    metadata = {
+        "render_modes": ["rgb_array"],
+        "render_fps": RENDER_FPS,
+        "autoreset_mode": AutoresetMode.NEXT_STEP,
+    }
+
+    def __init__(
+        self,
+        num_envs: int = 1,
+        max_episode_steps: int = 200,
+        config: str | GripperConfig = "paper",
+        control_period: float = 0.05,
+        substeps: int = 2,
+        target_range: Sequence[float] | None = None,
+        target_per: str = "pump",
+        domain_randomization: bool = True,
+        sensor_noise: Mapping[str, float] | None = None,
+        reward_weights: Mapping[str, float] | None = None,
+        omega_limit: float | None = None,
+        action_deadband: float = 0.0,
+        render_mode: str | None = None,
+    ):
+        self.num_envs = _whole(num_envs, "num_envs")
+        self.max_episode_steps = _whole(max_episode_steps, "max_episode_steps")
+        self.settings = make_settings(
+            config, control_period, substeps, target_range, target_per, domain_randomization,
+            sensor_noise, reward_weights, omega_limit, action_deadband,
+        )  # fmt: skip
+        self.render_mode = check_render_mode(render_mode, self.metadata["render_modes"])
+        s = self.settings
+        n = self.num_envs
+        self.single_action_space = spaces.Box(-1.0, 1.0, (s.n_pumps,), dtype=np.float32)
+        self.single_observation_space = spaces.Box(s.obs_low, s.obs_high, dtype=np.float32)
+        self.action_space = batch_space(self.single_action_space, n)
+        self.observation_space = batch_space(self.single_observation_space, n)
+        self._batch = GripperBatch(s, n)
+        self._rngs: list[np.random.Generator] = [seeding.np_random()[0] for _ in range(n)]
+        self._all = np.arange(n)
+        self._ones = np.ones(n, dtype=bool)
+        self._ones.setflags(write=False)  # the one "_key" mask of every info key
+        self._autoreset = np.zeros(n, dtype=bool)
+        self._truncated = np.zeros(n, dtype=bool)
+        self._action_shape = (n, s.n_pumps)
+        self._started = False
+        self._drawings: list = []
+
+    # ------------------------------------------------------------------ API
+    def reset(self, *, seed: int | Sequence[int | None] | None = None,
+              options: dict[str, Any] | None = None):  # fmt: skip
+        n = self.num_envs
+        if seed is None:
+            seeds: list[int | None] | None = None
+        elif isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+            super().reset(seed=int(seed))
+            seeds = [int(seed) + i for i in range(n)]
+        else:
+            seeds = list(seed)
+            if len(seeds) != n:
+                raise ValueError(f"seed: give one int or {n} seeds (one per sub-env); got {len(seeds)}")
+        if seeds is not None:
+            self._rngs = [seeding.np_random(s)[0] for s in seeds]
+        targets, new_gripper = reset_options(options, self.settings, n)
+        b = self._batch
+        b.reset(self._all, self._rngs, targets, new_gripper)
+        self._autoreset[:] = False
+        self._started = True
+        obs = b.observe(self._rows_rngs).copy()
+        return obs, self._with_masks(b.reset_info())
+
+    def step(self, actions):
+        if not self._started:
+            raise RuntimeError("GripperControlVectorEnv: call reset() before step()")
+        b = self._batch
+        b_actions = check_actions(actions, self._action_shape)
+        rows = np.flatnonzero(self._autoreset)
+        if rows.size:
+            saved = b.softening_state(rows)
+            b_actions = b_actions.copy()
+            b_actions[rows] = 0.0  # ignored: these sub-environments are reset below
+        b.step(b_actions)
+        terminated = b.terminated.copy()
+        reward = b.reward.copy()
+        terms = b.terms
+        if rows.size:
+            b.restore_softening(rows, saved)
+            b.reset(rows, [self._rngs[i] for i in rows])
+            terminated[rows] = False
+            reward[rows] = 0.0
+            terms[rows] = 0.0
+        np.greater_equal(b.elapsed, self.max_episode_steps, out=self._truncated)
+        truncated = self._truncated.copy()
+        obs = b.observe(self._rows_rngs).copy()
+        np.logical_or(terminated, truncated, out=self._autoreset)
+        info = {f"reward_{t}": terms[:, k].copy() for k, t in enumerate(REWARD_TERMS)}
+        info.update(
+            tracking_error=b.tracking_error.copy(),
+            spread=b.spread.copy(),
+            over_pressure=b.over_pressure.copy(),
+            unstable=b.unstable.copy(),
+            motor_speed=b.w_cmd[:, :, 0].copy(),
+            time=b.elapsed * self.settings.control_period,
+            cycles=b.state.cycles.copy(),
+        )
+        if rows.size:
+            for key in ("tracking_error", "spread", "over_pressure", "unstable"):
+                info[key][rows] = 0
+            info["motor_speed"][rows] = 0.0
+        return obs, reward, terminated, truncated, self._with_masks(info)
+
+    def render(self):
+        if self.render_mode is None:
+            return None
+        b = self._batch
+        k = min(self.num_envs, RENDER_MAX_ENVS)
+        while len(self._drawings) < k:
+            self._drawings.append(new_drawing(self.settings))
+        t = b.elapsed * self.settings.control_period
+        return tuple(
+            d.draw(b.state.theta[i], b.target[i], b.state.pressure[i], float(t[i]))
+            for i, d in enumerate(self._drawings[:k])
+        )
+
+    def close_extras(self, **kwargs):
+        for d in self._drawings:
+            d.close()
+        self._drawings = []
+
+    # --------------------------------------------------------------- helpers
+    def _rows_rngs(self, rows):
+        return [self._rngs[i] for i in rows]
+
+    def _with_masks(self, info: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        for key in list(info):
+            info[f"_{key}"] = self._ones
+        return info
+
+    @property
+    def gripper_state(self):
+        """The kernel state of the N grippers (read it, do not write it)."""
+        return self._batch.state
+
+    @property
+    def target(self) -> np.ndarray:
+        """Target angles (N, F) of the current episodes, rad (copy)."""
+        return self._batch.target.copy()
+
+    def __getstate__(self):
+        state = self.__dict__.copy()
+        state["_drawings"] = []
+        return state
+
+
+def _whole(value, name: str) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+        raise ConfigError(f"{name} = {value!r}: allowed a whole number >= 1")
+    return int(value)
