@@ -9,9 +9,12 @@ import re
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from softtwin.cli import main
 from softtwin.sysid import DataError, DataWarning, load_data, read_csv
+from softtwin.sysid.synthetic import write_csv
 
 N = 40  # rows per trial
 
@@ -256,3 +259,38 @@ def test_cli_finger_not_in_prior(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "theta_2" in err and "finger 2 is not in the prior config" in err
     assert not out.exists()
+
+
+# ------------------------------------------------------------------------ properties
+
+FIXTURE_OK = [HealthCheck.function_scoped_fixture]  # tmp_path is shared; each file name differs
+
+
+@settings(max_examples=30, deadline=None, suppress_health_check=FIXTURE_OK)
+@given(n=st.integers(30, 80), n_fingers=st.integers(1, 3), seed=st.integers(0, 2**32 - 1))
+def test_written_tables_read_back(tmp_path, n, n_fingers, seed):
+    rng = np.random.default_rng(seed)
+    table = {"t": np.cumsum(rng.uniform(0.01, 0.1, n)), "motor_speed": rng.uniform(-6, 6, n),
+             "pressure": rng.uniform(0, 150, n)}  # fmt: skip
+    for i in range(n_fingers):
+        table[f"theta_{i}"] = rng.uniform(-0.1, 2.5, n)
+    path = write_csv(tmp_path / f"t{seed}.csv", table)
+    (trial,) = read_csv(path)
+    assert trial.fingers == tuple(range(n_fingers)) and trial.synthetic
+    np.testing.assert_allclose(trial.t, table["t"], atol=5e-4)
+    np.testing.assert_allclose(trial.motor_speed, table["motor_speed"], atol=5e-4)
+    np.testing.assert_allclose(trial.pressure, table["pressure"], atol=0.05)
+    np.testing.assert_allclose(trial.theta, np.stack([table[f"theta_{i}"] for i in
+                                                      range(n_fingers)]), atol=5e-6)  # fmt: skip
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=FIXTURE_OK)
+@given(row=st.integers(0, N - 1), col=st.integers(0, len(HEADER) - 1),
+       bad=st.sampled_from(["", " ", "nan", "NaN", "-inf", "1e999", "x", "1,2"]))  # fmt: skip
+def test_any_bad_cell_is_found_at_its_line_and_column(tmp_path, row, col, bad):
+    body = rows()
+    body[row][col] = f'"{bad}"' if "," in bad else bad
+    path = write(tmp_path, "prop.csv", HEADER, body)
+    with pytest.raises(DataError) as e:
+        read_csv(path)
+    one_line_error(e, "prop.csv", f"column {HEADER[col]!r}", f"line {row + 2}")
