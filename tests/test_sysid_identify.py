@@ -143,6 +143,18 @@ def test_undetermined_parts_keep_the_prior(nominal):
     assert "no large-amplitude" in nominal.parameter("fingers.0.k2").note
 
 
+def test_sparse_jacobian_branch_gives_the_same_fit(nominal_dir, nominal, monkeypatch):
+    import softtwin.sysid.fit as fit
+
+    monkeypatch.setattr(fit, "DENSE_MAX", 10)  # large data sets use a sparse Jacobian and LSMR
+    res = identify(nominal_dir, "paper")
+    for i in (0, 1):
+        for name in ("wn", "zeta_load", "zeta_unload", "G"):
+            path = f"fingers.{i}.{name}"
+            assert res.parameter(path).value == pytest.approx(nominal.parameter(path).value,
+                                                              rel=1e-3)  # fmt: skip
+
+
 def test_motor_speed_only_identifies_the_product_gb(tmp_path, nominal_trials):
     res = identify(write_trials(tmp_path, "motor.csv", drop(nominal_trials, "pressure")), "paper")
     b = res.parameter("pumps.0.B")
