@@ -30,5 +30,15 @@ __all__ = [
     "set_num_threads",
     "simulate",
     "transfer_function",
+    "identify",
     "__version__",
 ]
+
+
+def __getattr__(name: str):
+    # Heavier parts load on first use, so `import softtwin` stays fast.
+    if name == "identify":
+        from .sysid import identify
+
+        return identify
+    raise AttributeError(f"module 'softtwin' has no attribute {name!r}")
