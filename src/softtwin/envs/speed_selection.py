@@ -1,0 +1,162 @@
+"""The paper's speed-selection MDP as a Gymnasium environment, ``softtwin/SpeedSelection-v0``."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from ..commands import check_speed, check_target
+from ..config import ConfigError, GripperConfig
+from ..sim import Gripper
+
+__all__ = ["SpeedSelectionEnv", "DEFAULT_SIGMA_EDGES", "COMBINE", "sigma_levels"]
+
+#: Default bin edges of sigma(e_ss) per finger, rad: levels 0..3 are
+#: [0, 0.07), [0.07, 0.09), [0.09, 0.11), [0.11, inf). On the paper preset the fast speeds
+#: (5pi/3, 2pi) give about 0.06 rad, pi/3 about 0.11 rad (128 trials).
+DEFAULT_SIGMA_EDGES = (0.07, 0.09, 0.11)
+
+#: How the per-finger sigmas combine into one uncertainty: the reward is minus this.
+COMBINE = {"mean": np.mean, "max": np.max}
+
+
+def sigma_levels(sigma, edges) -> np.ndarray:
+    """Uncertainty level of each finger: the number of ``edges`` at or below its sigma."""
+    return np.searchsorted(np.asarray(edges, dtype=float), np.asarray(sigma, dtype=float),
+                           side="right").astype(np.int64)  # fmt: skip
+
+
+class SpeedSelectionEnv(gym.Env):
+    """Choose the motor speed of a grasp so that the fingers' steady-state errors vary least.
+
+    ## Description
+    The paper's reinforcement-learning problem (Sec. III-B): one pump drives all fingers, and
+    the uncertainty of the soft fingers grows at low motion speed. Each step commands one grasp
+    at the chosen speed and measures it with a batch of Monte Carlo trials
+    (:func:`softtwin.monte_carlo`, ``samples`` trials on the configured gripper): per finger
+    the standard deviation sigma(e_ss) of the steady-state error e_ss = target - final angle.
+
+    ## Action Space
+    ``Discrete(len(speeds))``: action ``k`` runs the grasp at ``speeds[k]`` rad/s. Default
+    speeds: the speeds of the config's uncertainty table that the pumps can reach (paper
+    preset: pi/3, 2pi/3, pi, 4pi/3, 5pi/3, 2pi).
+
+    ## Observation Space
+    ``MultiDiscrete([n_levels + 1] * n_fingers)``, one uncertainty level per finger:
+
+    | value            | meaning                                                        |
+    |------------------|----------------------------------------------------------------|
+    | 0 .. n_levels-1  | sigma(e_ss) of that finger in the last step, binned by         |
+    |                  | ``sigma_edges``: level k is ``edges[k-1] <= sigma < edges[k]`` |
+    | n_levels         | not measured yet (only the observation returned by ``reset``)  |
+
+    with ``n_levels = len(sigma_edges) + 1``; default edges 0.07, 0.09, 0.11 rad.
+
+    ## Rewards
+    ``r = -combine(sigma(e_ss) per finger)`` in rad, ``combine`` "mean" (default) or "max".
+    ``info`` holds ``speed`` (rad/s), ``sigma_ess`` and ``mean_ess`` per finger (rad),
+    ``uncertainty`` (the combined sigma, rad) and ``reward_terms`` ({"uncertainty": r}).
+
+    ## Starting State
+    Every finger at level ``n_levels`` (not measured). The gripper does not age: every step
+    evaluates the same (fresh or given) gripper.
+
+    ## Episode End
+    - Termination: never (``terminated`` is always False).
+    - Truncation: after ``max_episode_steps`` steps (10 at registration).
+
+    ## Arguments
+    ``gymnasium.make("softtwin/SpeedSelection-v0", config="paper", speeds=None, samples=128,
+    target=None, sigma_edges=None, combine="mean")``
+
+    | argument     | meaning                                                                |
+    |--------------|------------------------------------------------------------------------|
+    | config       | preset name, path to a .toml, a ``GripperConfig`` or a ``Gripper``     |
+    | speeds       | motor speeds of the actions, rad/s, each in (0, max_speed]             |
+    | samples      | Monte Carlo trials per step (>= 2; default 128)                        |
+    | target       | grasp target, rad (default: the config's ``default_target``)           |
+    | sigma_edges  | strictly increasing bin edges of sigma, rad (default: 0.07, 0.09, 0.11)|
+    | combine      | "mean" or "max" over fingers                                           |
+
+    Seeding: ``reset(seed=...)`` seeds ``self.np_random``; each step draws the seed of its
+    Monte Carlo batch from it, so a seed fixes the whole trajectory for a given action sequence.
+
+    ## Version History
+    - v0: initial version.
+    """
+
+    metadata = {"render_modes": []}
+
+    def __init__(
+        self,
+        config: str | Path | GripperConfig | Gripper = "paper",
+        speeds=None,
+        samples: int = 128,
+        target=None,
+        sigma_edges=None,
+        combine: str = "mean",
+    ):
+        super().__init__()
+        self.gripper = config if isinstance(config, Gripper) else Gripper(config)
+        arrays = self.gripper.arrays
+        if speeds is None:
+            vmax = float(arrays.max_speed.min())
+            speeds = [float(v) for v in arrays.table_speed if v <= vmax * (1 + 1e-12)]
+            if not speeds:
+                raise ConfigError("speeds: no speed of the uncertainty table is within max_speed; "
+                                  "give speeds explicitly")  # fmt: skip
+        speeds = np.atleast_1d(np.asarray(speeds, dtype=float))
+        if speeds.ndim != 1 or speeds.size < 1:
+            raise ConfigError("speeds: give a non-empty list of speeds, rad/s")
+        for k, v in enumerate(speeds):
+            check_speed(arrays, float(v), name=f"speeds[{k}]")
+        if isinstance(samples, bool) or int(samples) != samples or samples < 2:
+            raise ConfigError(f"samples = {samples!r}: allowed a whole number >= 2")
+        edges = np.asarray(DEFAULT_SIGMA_EDGES if sigma_edges is None else sigma_edges, float)
+        if edges.ndim != 1 or edges.size < 1 or not np.all(np.isfinite(edges)):
+            raise ConfigError("sigma_edges: give a non-empty list of finite edges, rad")
+        if np.any(edges <= 0) or np.any(np.diff(edges) <= 0):
+            raise ConfigError(
+                f"sigma_edges = {edges.tolist()}: must be > 0 and strictly increasing"
+            )
+        if combine not in COMBINE:
+            raise ConfigError(f"combine = {combine!r}: allowed {', '.join(COMBINE)}")
+        self.speeds = speeds
+        self.samples = int(samples)
+        self.target = target
+        self.sigma_edges = edges
+        self.combine = combine
+        self.n_levels = edges.size + 1
+        n_f = arrays.n_fingers
+        self.action_space = spaces.Discrete(speeds.size)
+        self.observation_space = spaces.MultiDiscrete(np.full(n_f, self.n_levels + 1, np.int64))
+        self._unmeasured = np.full(n_f, self.n_levels, dtype=np.int64)
+        # a bad target fails here, at make(), not in the middle of an episode
+        check_target(arrays, self.gripper.config.default_target if target is None else target)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        return self._unmeasured.copy(), {}
+
+    def step(self, action):
+        if not self.action_space.contains(action):
+            raise ValueError(f"action = {action!r}: allowed 0..{self.speeds.size - 1}")
+        speed = float(self.speeds[int(action)])
+        mc_seed = int(self.np_random.integers(0, 2**63 - 1))
+        mc = self.gripper.monte_carlo(self.target, speed, samples=self.samples, seed=mc_seed)
+        sigma = mc.sigma_ess
+        uncertainty = float(COMBINE[self.combine](sigma))
+        reward = -uncertainty
+        obs = sigma_levels(sigma, self.sigma_edges)
+        info = {
+            "speed": speed,
+            "sigma_ess": sigma,
+            "mean_ess": mc.mean_ess,
+            "uncertainty": uncertainty,
+            "mc_seed": mc_seed,
+            "reward_terms": {"uncertainty": reward},
+        }
+        return obs, reward, False, False, info

@@ -1,0 +1,165 @@
+"""``softtwin reproduce``: every output written, numbers equal to direct library calls, only its
+own files touched, and bad input refused with one line and exit status 2."""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import softtwin as st
+from softtwin.agents import train_speed_selection
+from softtwin.cli import main
+from softtwin.reproduce import LOW_SPEED, OUTPUT_FILES, format_headline, reproduce
+
+PNG = b"\x89PNG\r\n\x1a\n"
+SMALL = {"samples": 40, "seed": 3, "episodes": 2, "fan_samples": 12, "grasps": 6, "q_samples": 16}
+
+
+@pytest.fixture(scope="module")
+def small_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("reproduce")
+    (out / "notes.txt").write_text("mine")
+    (out / "summary.json").write_text("stale")
+    summary = reproduce("paper", out, **SMALL)
+    return out, summary
+
+
+def test_writes_every_output_and_nothing_else(small_run):
+    out, summary = small_run
+    names = sorted(p.name for p in out.iterdir())
+    assert names == sorted([*OUTPUT_FILES, "notes.txt"])  # no temporary files left
+    assert (out / "notes.txt").read_text() == "mine"
+    for name in OUTPUT_FILES:
+        if name.endswith(".png"):
+            assert (out / name).read_bytes()[:8] == PNG
+            assert (out / name).stat().st_size > 10_000
+    on_disk = json.loads((out / "summary.json").read_text())  # the stale file was replaced
+    assert on_disk["seed"] == 3 and on_disk["files"] == list(OUTPUT_FILES)
+    assert on_disk == json.loads(json.dumps(summary))
+
+
+def test_sweep_numbers_are_monte_carlo_calls(small_run):
+    _, summary = small_run
+    sw = summary["speed_uncertainty"]
+    expected = sorted([*(np.pi / 3 * np.arange(1, 7)), LOW_SPEED])
+    np.testing.assert_allclose(sw["speeds"], expected)
+    for v, sigma, mean in zip(sw["speeds"], sw["sigma_ess"], sw["mean_ess"]):
+        mc = st.monte_carlo("paper", speed=v, samples=40, seed=3)
+        np.testing.assert_allclose(sigma, mc.sigma_ess, rtol=1e-12)
+        np.testing.assert_allclose(mean, mc.mean_ess, rtol=1e-12)
+    low = st.monte_carlo("paper", speed=LOW_SPEED, samples=40, seed=3)
+    high = st.monte_carlo("paper", speed=2 * np.pi, samples=40, seed=3)
+    co = summary["coordination"]
+    assert co["low"]["mc_max_diff_deg"]["max"] == pytest.approx(np.degrees(low.max_spread.max()))
+    assert co["high"]["mc_max_diff_deg"]["median"] == pytest.approx(
+        np.degrees(np.median(high.max_spread))
+    )
+    fan = st.monte_carlo("paper", speed=np.pi / 3, samples=12, seed=3)
+    np.testing.assert_allclose(summary["monte_carlo"]["sigma_ess"], fan.sigma_ess, rtol=1e-12)
+
+
+def test_trials_and_learning_are_library_calls(small_run):
+    _, summary = small_run
+    for key, v in (("high", 2 * np.pi), ("low", LOW_SPEED)):
+        run = st.simulate("paper", speed=v, seed=3)
+        assert summary["coordination"][key]["trial_max_diff_deg"] == pytest.approx(
+            np.degrees(np.max(run.theta.max(axis=0) - run.theta.min(axis=0)))
+        )
+        nominal = st.simulate("paper", speed=v)
+        assert summary["coordination"][key]["nominal_max_diff_deg"] == pytest.approx(
+            np.degrees(nominal.max_spread)
+        )
+    q = train_speed_selection("paper", episodes=2, seed=3, samples=16)
+    assert summary["q_learning"]["best_speed"] == q.best_speed
+    np.testing.assert_allclose(summary["q_learning"]["q_table"], q.q_table)
+    hyst = st.simulate("paper", speed=2 * np.pi, release=True)
+    assert summary["hysteresis"]["peak_angle_loading"] == pytest.approx(hyst.theta[0].max())
+
+
+def test_softening_is_one_ageing_gripper(small_run):
+    _, summary = small_run
+    so = summary["softening"]
+    gripper = st.Gripper("paper")
+    for _ in range(6):
+        run = gripper.simulate(speed=so["speed"], seed=3, release=True)
+    k = int(np.flatnonzero(run.motor_speed[0] < 0)[0])
+    np.testing.assert_allclose(so["ess_last"], run.target - run.theta[:, k], rtol=1e-12)
+    assert so["cycles"] == gripper.cycles.tolist() == [6, 6]
+    assert so["softening_last"][0] < 1.0
+    assert so["ess_drift"][0] < 0  # softer fingers bend further than the target
+
+
+def test_headline_table(small_run):
+    _, summary = small_run
+    rows = summary["headline"]
+    assert [r["paper"] for r in rows][:3] == ["about 0.1 rad", "about 0.05 rad", "5pi/3 or 2pi"]
+    text = format_headline(rows)
+    assert text.count("\n") == len(rows) + 1 and "paper" in text.splitlines()[0]
+
+
+def test_refuses_an_out_path_that_is_a_file(tmp_path):
+    f = tmp_path / "taken"
+    f.write_text("keep")
+    with pytest.raises(st.ConfigError, match="existing file"):
+        reproduce("paper", f, **SMALL)
+    assert f.read_text() == "keep"
+
+
+# --- the command line ----------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "args, match",
+    [
+        (["--preset", "nope"], "not a preset"),
+        (["--config", "missing.toml"], "cannot be read"),
+        (["--config", "."], "cannot be read"),
+        (["--speeds", "pi/3,7"], "allowed 0 <"),
+        (["--episodes", "0"], "episodes"),
+        (["--samples", "1"], "samples"),
+        (["--out", "afile"], "existing file"),
+        (["--bogus"], "No such option"),
+    ],
+)
+def test_bad_input_is_one_line_and_exit_2(args, match, tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "afile").write_text("x")
+    assert main(["reproduce", "--quiet", *args]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("softtwin: error:"), err
+    assert match in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["afile"]  # nothing written
+
+
+def test_unreadable_config_file(tmp_path, capsys):
+    cfg = tmp_path / "gripper.toml"
+    cfg.write_bytes(b"\xff\xfe not utf-8")
+    assert main(["reproduce", "--config", str(cfg), "--out", str(tmp_path / "o")]) == 2
+    assert "cannot be read" in capsys.readouterr().err
+
+
+def _script() -> str:
+    here = Path(sys.executable).parent / "softtwin"
+    return str(here) if here.exists() else "softtwin"
+
+
+def test_installed_script_end_to_end(tmp_path):
+    out = tmp_path / "figs"
+    env = {**os.environ, "COLUMNS": "200"}
+    done = subprocess.run(
+        [_script(), "reproduce", "--out", str(out), "--samples", "30", "--episodes", "1",
+         "--grasps", "3", "--seed", "1", "--quiet"],
+        capture_output=True, text=True, env=env, timeout=600,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    assert done.stderr == ""  # --quiet and not a tty: no progress
+    assert "learned speed" in done.stdout and "about 0.05 rad" in done.stdout
+    assert sorted(p.name for p in out.iterdir()) == sorted(OUTPUT_FILES)
+    bad = subprocess.run([_script(), "reproduce", "--out", str(out / "summary.json")],
+                         capture_output=True, text=True, timeout=600)  # fmt: skip
+    assert bad.returncode == 2
+    assert bad.stderr.count("\n") == 1 and "existing file" in bad.stderr
