@@ -19,7 +19,12 @@ $(STAMP): pyproject.toml
 venv: $(STAMP)
 
 run: $(STAMP)
-	$(BIN)/softtwin montecarlo --preset paper --speed 2pi --samples 2000 --seed 0
+	$(BIN)/softtwin reproduce --out out
+	@echo "figures (PNG) and summary.json are in out/"
+
+# Regenerate the figures shown in the README.
+figures: $(STAMP)
+	$(BIN)/softtwin reproduce --out docs/figures --quiet
 
 test: $(STAMP)
 	$(BIN)/python -m pytest
