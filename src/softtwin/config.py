@@ -15,7 +15,7 @@ import math
 import tomllib
 from importlib import resources
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
@@ -25,6 +25,8 @@ __all__ = [
     "FingerConfig",
     "UncertaintyConfig",
     "SofteningConfig",
+    "FingerPlacement",
+    "ContactConfig",
     "GripperConfig",
     "load_config",
     "list_presets",
@@ -157,6 +159,60 @@ class SofteningConfig(_Model):
     )
 
 
+class FingerPlacement(_Model):
+    """Where one finger sits in the grasp plane of the contact model (docs/contact.md)."""
+
+    base: tuple[float, float] = Field(description="base point (x, y) in the grasp plane, m")
+    direction: float = Field(
+        ge=-2 * math.pi, le=2 * math.pi, description="angle of the straight finger from +x, rad"
+    )
+    bend: Literal[-1, 1] = Field(description="side it curls to: +1 counter-clockwise, -1 clockwise")
+
+    @model_validator(mode="after")
+    def _finite(self) -> FingerPlacement:
+        if not all(math.isfinite(v) for v in self.base):
+            raise ValueError(f"base = {self.base}: allowed finite coordinates, m")
+        return self
+
+
+def _si(default: float, description: str, **limits) -> Any:
+    return Field(default=default, allow_inf_nan=False, description=description, **limits)
+
+
+class ContactConfig(_Model):
+    """Finger geometry and surface of the planar contact model (docs/contact.md).
+
+    Without ``layout`` the fingers alternate between two opposed bases: even fingers at
+    (-spacing/2, 0) curling clockwise, odd fingers at (+spacing/2, 0) curling counter-clockwise,
+    both pointing along +y splayed outwards by ``splay``. Objects stay on the +y side of the
+    palm, the line y = ``palm_y``.
+    """
+
+    length: float = _si(0.1, "finger length L, m", gt=0, le=1.0)
+    radius: float = _si(0.008, "finger half-thickness, m", gt=0, le=0.1)
+    modulus: float = _si(0.5e6, "Young's modulus of the finger's surface, Pa", gt=0)
+    poisson: float = _si(0.49, "Poisson ratio of the finger", ge=0, le=0.5)
+    damping: float = _si(1.0, "Hunt-Crossley damping factor alpha, s/m", ge=0)
+    slip_velocity: float = _si(1e-4, "regularisation velocity eps of Coulomb friction, m/s", gt=0)
+    inertia: float = _si(
+        0.01, "finger inertia about its base, kg m^2: sets the torque J wn^2 per rad of the "
+        "finger equation (0.01: about E I / L of a 0.5 MPa, 20 x 16 mm, 0.1 m finger)", gt=0
+    )  # fmt: skip
+    spacing: float = _si(0.09, "distance between the two default bases, m", gt=0)
+    splay: float = _si(0.0, "outward tilt of the default fingers, rad", ge=-math.pi / 2,
+                       le=math.pi / 2)  # fmt: skip
+    layout: list[FingerPlacement] | None = Field(
+        default=None, description="one placement per finger (default: two opposed bases)"
+    )
+    palm_y: float | None = _si(0.0, "the palm is the line y = palm_y, m; None: no palm")
+
+    @model_validator(mode="after")
+    def _thin(self) -> ContactConfig:
+        if self.radius >= self.length:
+            raise ValueError(f"radius = {self.radius} m must be below length = {self.length} m")
+        return self
+
+
 class GripperConfig(_Model):
     """A whole gripper: pumps, fingers, uncertainty, softening and simulation defaults."""
 
@@ -166,6 +222,7 @@ class GripperConfig(_Model):
     fingers: list[FingerConfig] = Field(min_length=1)
     uncertainty: UncertaintyConfig
     softening: SofteningConfig = SofteningConfig()
+    contact: ContactConfig = ContactConfig()
     default_target: float = Field(default=1.0, ge=0, description="default grasp target, rad")
     dt: float = Field(default=0.01, gt=0, le=0.1, description="default output step, s")
     substeps: int = Field(default=2, ge=1, le=1000, description="integrator substeps per step")
@@ -181,6 +238,11 @@ class GripperConfig(_Model):
         for j in range(n_pumps):
             if not any(f.pump == j for f in self.fingers):
                 raise ValueError(f"pumps.{j} drives no finger; every pump needs at least one")
+        layout = self.contact.layout
+        if layout is not None and len(layout) != len(self.fingers):
+            raise ValueError(
+                f"contact.layout has {len(layout)} entries; give one per finger ({len(self.fingers)})"
+            )
         return self
 
     @property
