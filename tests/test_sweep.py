@@ -112,7 +112,7 @@ def test_real_scheduler_and_a_killed_worker(tmp_path, reference, dask_cluster):
                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
     parts = out.with_name(out.name + ".parts")
     deadline = time.time() + 240
-    while time.time() < deadline and not (parts.exists() and any(parts.iterdir())):
+    while time.time() < deadline and not list(parts.glob("part-*.parquet")):
         time.sleep(0.05)
     assert parts.exists(), "the sweep wrote nothing in time"
     procs[1].send_signal(signal.SIGKILL)
@@ -132,7 +132,7 @@ def test_interrupted_sweep_resumes_without_duplicates(tmp_path):
            "--quiet"]  # fmt: skip
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.time() + 240
-    while time.time() < deadline and not (parts.exists() and len(list(parts.iterdir())) >= 3):
+    while time.time() < deadline and len(list(parts.glob("part-*.parquet"))) < 3:
         time.sleep(0.02)
     proc.send_signal(signal.SIGKILL)
     proc.wait(timeout=30)
