@@ -1,0 +1,189 @@
+"""Flat arrays of the contact model (finger layout and object), the form the kernel takes.
+
+Built from a validated :class:`~softtwin.config.GripperConfig` and object; checks that the object
+clears every (straight) finger at the start. Kernels never see these models, so a new object
+never recompiles anything.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..config import ConfigError, GripperConfig
+from .forces import SHAPE_BOX, SHAPE_CIRCLE, hertz_stiffness
+from .geometry import box_contact_point_np, circle_contact_point_np
+from .objects import Box, Cylinder
+
+__all__ = [
+    "ContactArrays",
+    "finger_placements",
+    "grasp_centre",
+    "contact_arrays",
+    "LAYOUT_COLUMNS",
+    "OBJECT_FIELDS",
+]
+
+#: Columns of :attr:`ContactArrays.layout`, one row per finger.
+LAYOUT_COLUMNS = ("bx", "by", "dx", "dy", "nx", "ny", "sigma", "length", "radius")
+#: Entries of :attr:`ContactArrays.obj`, in order.
+OBJECT_FIELDS = (
+    "shape", "radius", "cos_a", "sin_a", "hx", "hy", "inv_mass", "mass", "k", "lam", "mu", "eps",
+    "gravity", "support_mu", "palm", "palm_y",
+)  # fmt: skip
+
+
+@dataclass(frozen=True)
+class ContactArrays:
+    """The contact model as arrays: ``layout`` (F, 9) (see :data:`LAYOUT_COLUMNS`),
+    ``inv_inertia`` (F,) 1/(kg m^2), ``obj`` (16,) (see :data:`OBJECT_FIELDS`), the object's
+    start position (m) and the largest normal force the fingers can produce (N)."""
+
+    layout: np.ndarray
+    inv_inertia: np.ndarray
+    obj: np.ndarray
+    start: tuple[float, float]
+    force_scale: float
+
+    def field(self, name: str) -> float:
+        return float(self.obj[OBJECT_FIELDS.index(name)])
+
+
+def finger_placements(cfg: GripperConfig) -> list[tuple[tuple[float, float], float, int]]:
+    """(base (x, y) m, direction rad, bend +1/-1) per finger: the config's layout or the default
+    two opposed bases (see :class:`~softtwin.config.ContactConfig`)."""
+    c = cfg.contact
+    if c.layout is not None:
+        return [(tuple(p.base), float(p.direction), int(p.bend)) for p in c.layout]
+    out = []
+    for i in range(cfg.n_fingers):
+        if i % 2 == 0:
+            out.append(((-0.5 * c.spacing, 0.0), 0.5 * math.pi + c.splay, -1))
+        else:
+            out.append(((0.5 * c.spacing, 0.0), 0.5 * math.pi - c.splay, 1))
+    return out
+
+
+def grasp_centre(cfg: GripperConfig) -> tuple[float, float]:
+    """Default object position: the mean base point moved half a finger length along the mean
+    finger direction, m."""
+    places = finger_placements(cfg)
+    bx = np.mean([p[0][0] for p in places])
+    by = np.mean([p[0][1] for p in places])
+    dx = np.mean([math.cos(p[1]) for p in places])
+    dy = np.mean([math.sin(p[1]) for p in places])
+    norm = math.hypot(dx, dy)
+    if norm < 1e-9:
+        return float(bx), float(by)
+    half = 0.5 * cfg.contact.length
+    return float(bx + half * dx / norm), float(by + half * dy / norm)
+
+
+def _layout(cfg: GripperConfig) -> np.ndarray:
+    c = cfg.contact
+    rows = []
+    for (bx, by), ang, bend in finger_placements(cfg):
+        dx, dy = math.cos(ang), math.sin(ang)
+        nx, ny = -bend * dy, bend * dx  # sigma * rot90(d)
+        rows.append([bx, by, dx, dy, nx, ny, float(bend), c.length, c.radius])
+    out = np.ascontiguousarray(rows, dtype=np.float64)
+    out.setflags(write=False)
+    return out
+
+
+def _gaps(layout: np.ndarray, obj: Cylinder | Box, x: float, y: float, theta: float = 0.0):
+    """Distance from each finger's surface to the object (m; < 0 overlapping)."""
+    gaps = []
+    for row in layout:
+        bx, by, dx, dy, nx, ny, _sig, length, w = row
+        if isinstance(obj, Cylinder):
+            g, *_ = circle_contact_point_np(bx, by, dx, dy, nx, ny, length, theta, x, y, obj.radius)
+        else:
+            ca, sa = math.cos(obj.angle), math.sin(obj.angle)
+            g, *_ = box_contact_point_np(bx, by, dx, dy, nx, ny, length, theta, x, y, ca, sa,
+                                         0.5 * obj.width, 0.5 * obj.depth)  # fmt: skip
+        gaps.append(float(g) - w)
+    return np.array(gaps)
+
+
+def _check_clear(cfg: GripperConfig, layout: np.ndarray, obj: Cylinder | Box, x: float, y: float):
+    palm_y = cfg.contact.palm_y
+    if palm_y is not None:
+        if isinstance(obj, Cylinder):
+            low = y - obj.radius
+        else:
+            low = y - (abs(math.sin(obj.angle)) * 0.5 * obj.width
+                       + abs(math.cos(obj.angle)) * 0.5 * obj.depth)  # fmt: skip
+        if low < palm_y:
+            raise ConfigError(
+                f"object.position = ({x:.4g}, {y:.4g}) m: the object reaches {1e3 * (palm_y - low):.3g}"
+                f" mm into the palm (contact.palm_y = {palm_y:.4g} m) at the start; allowed: "
+                f"y >= {palm_y + (y - low):.4g} m"
+            )
+    gaps = _gaps(layout, obj, x, y)
+    i = int(np.argmin(gaps))
+    if gaps[i] >= 0.0:
+        return
+    where = f"at position ({x:.4g}, {y:.4g}) m"
+    if isinstance(obj, Cylinder):
+        room = gaps[i] + obj.radius  # largest radius that clears finger i
+        if room <= 0.0:
+            raise ConfigError(
+                f"object.position = ({x:.4g}, {y:.4g}) m: the object's centre lies on finger {i} "
+                f"(its base or body) at the start; allowed: a position clear of every finger"
+            )
+        opening = 2.0 * room
+        raise ConfigError(
+            f"object.radius = {obj.radius:.4g} m: the cylinder {where} overlaps finger {i} by "
+            f"{-gaps[i] * 1e3:.3g} mm at the start (wider than the opening of about "
+            f"{opening * 1e3:.3g} mm there); allowed: object.radius < {room:.4g} m at this "
+            f"object.position"
+        )
+    raise ConfigError(
+        f"object.width, object.depth = {obj.width:.4g}, {obj.depth:.4g} m: the box {where} "
+        f"overlaps finger {i} by {-gaps[i] * 1e3:.3g} mm at the start (wider than the opening); "
+        f"allowed: a box that clears every straight finger (smaller, or another object.position)"
+    )
+
+
+def contact_arrays(cfg: GripperConfig, obj: Cylinder | Box, gravity: float = 9.81,
+                   support_mu: float = 0.0) -> ContactArrays:  # fmt: skip
+    """Flat arrays of the contact between the config's fingers and ``obj``.
+
+    Raises
+    ------
+    ConfigError
+        If the object overlaps a finger (or its base) at the start, naming the field.
+    """
+    c = cfg.contact
+    layout = _layout(cfg)
+    x, y = obj.position if obj.position is not None else grasp_centre(cfg)
+    if not (math.isfinite(x) and math.isfinite(y)):
+        raise ConfigError(f"object.position = ({x}, {y}): allowed finite coordinates, m")
+    _check_clear(cfg, layout, obj, float(x), float(y))
+    inertia = np.full(cfg.n_fingers, c.inertia)
+    if isinstance(obj, Cylinder):
+        shape, radius, hx, hy, ca, sa = SHAPE_CIRCLE, obj.radius, 0.0, 0.0, 1.0, 0.0
+        r_obj = obj.radius
+    else:
+        shape, radius = SHAPE_BOX, 0.0
+        hx, hy, ca, sa = 0.5 * obj.width, 0.5 * obj.depth, math.cos(obj.angle), math.sin(obj.angle)
+        r_obj = math.inf  # a flat face
+    k = hertz_stiffness(c.modulus, c.poisson, obj.modulus, obj.poisson, c.radius, r_obj)
+    lam = 1.5 * c.damping * k
+    inv_mass = 0.0 if obj.fixed else 1.0 / obj.mass
+    palm = c.palm_y is not None
+    palm_y = float(c.palm_y) if palm else 0.0
+    vec = np.array([shape, radius, ca, sa, hx, hy, inv_mass, obj.mass, k, lam, obj.mu,
+                    c.slip_velocity, gravity, support_mu, float(palm), palm_y],
+                   dtype=np.float64)  # fmt: skip
+    vec.setflags(write=False)
+    inv_j = np.ascontiguousarray(1.0 / inertia)
+    inv_j.setflags(write=False)
+    # largest normal force: the pump's full pressure on a finger blocked at a fifth of its length
+    torque = max(float(j * f.resolved_wn**2 * f.G * cfg.pumps[f.pump].max_pressure)
+                 for j, f in zip(inertia, cfg.fingers))  # fmt: skip
+    force_scale = torque / (0.2 * c.length)
+    return ContactArrays(layout, inv_j, vec, (float(x), float(y)), force_scale)
