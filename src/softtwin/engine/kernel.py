@@ -1,8 +1,9 @@
 """The one numerical kernel of the twin (numba), batch-first over samples.
 
 Every face of the twin (``simulate``, ``monte_carlo``, the environments) advances its state with
-:func:`rollout_kernel`. :mod:`.reference` holds a plain numpy implementation of the same
-algorithm that the tests compare against.
+:func:`rollout_kernel` (or :func:`rollout_kernel_serial`, the same code on the calling thread,
+for small batches). :mod:`.reference` holds a plain numpy implementation of the same algorithm
+that the tests compare against.
 
 Algorithm, per sample, per output step of length ``dt`` split into ``substeps`` of length h:
 
@@ -21,6 +22,32 @@ Algorithm, per sample, per output step of length ``dt`` split into ``substeps`` 
    recovery on, the effective count decays at rest (pump idle, finger below half the threshold).
 
 All config values are arguments, never compile-time constants, so no config recompiles.
+
+How it is made fast (none of this changes the algorithm above):
+
+* Samples are processed in blocks of :data:`BLOCK`. Inside a block the state is held
+  structure-of-arrays in one scratch buffer, and each stage is a branch-free loop over the
+  block's samples that LLVM vectorises. Groups of :data:`BLOCKS_PER_CHUNK` blocks run in
+  parallel (``prange``), each with its own scratch; nothing is allocated inside the time loop.
+* The sampled zeta, wn and the softening factor change only when a pump's speed or direction
+  or a finger's cycle count changes; they are recomputed then, not at every substep.
+* When the motor runs or stands for a whole substep, the two RK4 pieces of step 4 reduce to
+  one (the other has length zero), so the common case is a single RK4 step; the general split
+  is taken only by the samples whose motor stops inside the substep.
+* For a linear finger (k2 = k3 = 0) whose parameters have not changed for two substeps, in a
+  call long enough to pay for it, the RK4 step is a fixed linear map of (theta, omega, p, w)
+  as long as the pressure stays inside [0, max_pressure]. The kernel obtains that map by
+  applying the same RK4 step to the four unit inputs and then applies it with eight
+  multiply-adds: it is the RK4 recurrence rearranged, equal to step-by-step RK4 to rounding
+  (about 1e-15 rad).
+* When all samples of a block share one motor command (``w_cmd`` and ``goal`` of leading size
+  1) and start from the same pump state, the pump is computed once per block.
+* The softening factor is kept between calls in ``soft`` together with the cycle count it was
+  computed at (``soft_key``), so stepping an environment does not evaluate an exponential per
+  finger and step; a key that differs from the state's count is simply recomputed.
+
+A sample's result depends only on its own inputs and state, never on the other samples of the
+batch, the block it falls in or the thread count (no fastmath, no sums across samples).
 """
 
 from __future__ import annotations
@@ -30,36 +57,46 @@ import math
 import numpy as np
 from numba import njit, prange
 
-__all__ = ["rollout_kernel", "ZETA_FLOOR_FRACTION", "WN_FLOOR_FRACTION"]
-
 from ..model.params import WN_FLOOR_FRACTION, ZETA_FLOOR_FRACTION
+
+__all__ = [
+    "rollout_kernel",
+    "rollout_kernel_serial",
+    "BLOCK",
+    "ZETA_FLOOR_FRACTION",
+    "WN_FLOOR_FRACTION",
+]
+
+#: Samples per block (the unit of vectorisation and of parallel work).
+BLOCK = 64
+#: Blocks per unit of parallel work (one scratch buffer each).
+BLOCKS_PER_CHUNK = 4
+#: Substeps with unchanged parameters before a linear finger switches to its RK4 map.
+MAP_AFTER = 2
+#: Shortest call (in substeps) in which the RK4 maps are used.
+MAP_MIN_SUBSTEPS = 16
+
+# rows of the per-finger scratch (finger, sample)
+_TH, _OM, _NE, _NEK, _CY, _AR, _SO, _CD, _KS, _XZ, _XW, _STB, _MOK, _DN, _THN, _OMN = range(16)
+_M = 16  # 8 rows of the RK4 map: theta' = M0 th + M1 om + M2 p + M3 w, omega' = M4 th + ...
+_N_FROWS = 24
+# rows of the per-pump scratch (pump, sample)
+_PH, _PR, _P0, _DI, _VL, _TA, _WE, _PM, _P1, _OKP, _UNI, _PS, _SZ, _SW, _WC, _GC = range(16)
+_N_PROWS = 16
 
 
 @njit(cache=True, inline="always")
-def _sigma(v, tab_v, tab_s):
-    k = tab_v.shape[0]
-    if v < tab_v[0]:
-        if k < 2:
-            return tab_s[0]
-        slope = (tab_s[1] - tab_s[0]) / (tab_v[1] - tab_v[0])
-        return max(tab_s[0] + slope * (v - tab_v[0]), 0.0)
-    if v >= tab_v[k - 1]:
-        return tab_s[k - 1]
-    for m in range(k - 1):
-        if v < tab_v[m + 1]:
-            frac = (v - tab_v[m]) / (tab_v[m + 1] - tab_v[m])
-            return tab_s[m] + frac * (tab_s[m + 1] - tab_s[m])
-    return tab_s[k - 1]
+def _pressure_free(p0, w, b, inv_tau, t):
+    """Pressure after t seconds at motor speed w from p0, before clipping, kPa."""
+    if inv_tau == 0.0:
+        return p0 + b * w * t
+    p_inf = b * w / inv_tau
+    return p_inf + (p0 - p_inf) * math.exp(-t * inv_tau)
 
 
 @njit(cache=True, inline="always")
 def _pressure(p0, w, b, inv_tau, pmax, t):
-    if inv_tau == 0.0:
-        p = p0 + b * w * t
-    else:
-        p_inf = b * w / inv_tau
-        p = p_inf + (p0 - p_inf) * math.exp(-t * inv_tau)
-    return min(max(p, 0.0), pmax)
+    return min(max(_pressure_free(p0, w, b, inv_tau, t), 0.0), pmax)
 
 
 @njit(cache=True, inline="always")
@@ -68,11 +105,8 @@ def _acc(th, om, pf, a0, c_damp, k_stiff, k2, k3):
 
 
 @njit(cache=True, inline="always")
-def _rk4(th, om, u, p0, w, b, inv_tau, pmax, a0, c_damp, k_stiff, k2, k3):
-    if u <= 0.0:
-        return th, om
-    pm = _pressure(p0, w, b, inv_tau, pmax, 0.5 * u)
-    p1 = _pressure(p0, w, b, inv_tau, pmax, u)
+def _rk4p(th, om, u, p0, pm, p1, a0, c_damp, k_stiff, k2, k3):
+    """One RK4 step of length u > 0 given the pressure at its start, middle and end."""
     hu = 0.5 * u
     k1t = om
     k1o = _acc(th, om, p0, a0, c_damp, k_stiff, k2, k3)
@@ -87,6 +121,402 @@ def _rk4(th, om, u, p0, w, b, inv_tau, pmax, a0, c_damp, k_stiff, k2, k3):
     return th_new, om_new
 
 
+@njit(cache=True, inline="always")
+def _rk4(th, om, u, p0, w, b, inv_tau, pmax, a0, c_damp, k_stiff, k2, k3):
+    """RK4 over u >= 0 at motor speed w from pressure p0 (identity for u = 0)."""
+    if u <= 0.0:
+        return th, om
+    pm = _pressure(p0, w, b, inv_tau, pmax, 0.5 * u)
+    p1 = _pressure(p0, w, b, inv_tau, pmax, u)
+    return _rk4p(th, om, u, p0, pm, p1, a0, c_damp, k_stiff, k2, k3)
+
+
+@njit(cache=True, inline="always")
+def _finish(th, om, ar, tmax, thr, thr_lo):
+    """Hard stops and cycle counting after a substep: (theta, omega, armed, completed)."""
+    om = max(om, 0.0) if th <= 0.0 else (min(om, 0.0) if th >= tmax else om)
+    th = min(max(th, 0.0), tmax)
+    done = 1.0 if (ar == 1.0 and th < thr_lo) else 0.0
+    ar = 1.0 if (ar == 0.0 and th > thr) else ar - done
+    return th, om, ar, done
+
+
+@njit(cache=True, inline="always")
+def _motion(w, g, ph, stj, h):
+    """Time the motor moves within a substep, s (it stops at the goal or a stroke end)."""
+    room = (min(g, stj) - ph) if w > 0.0 else (ph - max(g, 0.0))
+    aw = abs(w)
+    return min(max(room / aw, 0.0), h) if aw > 0.0 else 0.0
+
+
+@njit(cache=True, inline="always")
+def _pump(w, g, ph, p0, vl, di, stj, bj, itj, pmj, h):
+    """One pump over one substep; returns (tau, w_eff, v_last, direction, changed, p_mid_h,
+    p_end_h, map_ok, p_new, phi_new): w_eff is w while moving else 0, p_mid_h and p_end_h the
+    pressure at h/2 and h of a whole-substep RK4 step, map_ok whether that step is one of the
+    RK4 map's (motor runs or stands all the substep, pressure unclipped)."""
+    t = _motion(w, g, ph, stj, h)
+    moving = t > 0.0
+    aw = abs(w)
+    sg = 1.0 if w > 0.0 else -1.0
+    changed = 1.0 if (moving and (vl != aw or di != sg)) else 0.0
+    vl = aw if moving else vl
+    di = sg if moving else di
+    we = w if moving else 0.0
+    pm_raw = _pressure_free(p0, we, bj, itj, 0.5 * h)
+    p1_raw = _pressure_free(p0, we, bj, itj, h)
+    pm = min(max(pm_raw, 0.0), pmj)
+    p1 = min(max(p1_raw, 0.0), pmj)
+    uni = t == 0.0 or t == h
+    inside = pm_raw == pm and p1_raw == p1 and p0 >= 0.0 and p0 <= pmj
+    ok = 1.0 if (uni and inside) else 0.0
+    p_mid = _pressure(p0, we, bj, itj, pmj, t)
+    p_new = _pressure(p_mid, 0.0, bj, itj, pmj, h - t)
+    return t, we, vl, di, changed, pm, p1, ok, 1.0 if uni else 0.0, p_new, ph + we * t
+
+
+@njit(cache=True, inline="always")
+def _params(z_nom, sz, sw, c, xz, xw, wn_nom, soft):
+    """(2 zeta wn, s wn^2) of a sampled finger."""
+    zeta = max(z_nom + sz * c * xz, ZETA_FLOOR_FRACTION * z_nom)
+    wn = max(wn_nom + sw * c * xw, WN_FLOOR_FRACTION * wn_nom)
+    return 2.0 * zeta * wn, soft * wn * wn
+
+
+@njit(cache=True, inline="always")
+def _apply_map(m0, m1, m2, m3, m4, m5, m6, m7, th, om, p0, w):
+    """The RK4 map of a linear finger over one substep: (theta, omega) after it."""
+    return m0 * th + m1 * om + m2 * p0 + m3 * w, m4 * th + m5 * om + m6 * p0 + m7 * w
+
+
+@njit(cache=True)
+def _sigma_rows(v, out, n, tab_v, tab_s, idx):
+    """out[b] = spread at speed v[b] from the table (linear inside, extrapolated below and
+    floored at 0, flat above), for b < n."""
+    k = tab_v.shape[0]
+    if k < 2:
+        for b in range(n):
+            out[b] = tab_s[0]
+        return
+    for b in range(n):
+        idx[b] = 0
+    for q in range(1, k - 1):
+        tq = tab_v[q]
+        for b in range(n):
+            idx[b] = q if v[b] >= tq else idx[b]
+    slope = (tab_s[1] - tab_s[0]) / (tab_v[1] - tab_v[0])
+    for b in range(n):
+        x = v[b]
+        m = idx[b]
+        frac = (x - tab_v[m]) / (tab_v[m + 1] - tab_v[m])
+        inside = tab_s[m] + frac * (tab_s[m + 1] - tab_s[m])
+        below = max(tab_s[0] + slope * (x - tab_v[0]), 0.0)
+        out[b] = below if x < tab_v[0] else (tab_s[k - 1] if x >= tab_v[k - 1] else inside)
+
+
+@njit(cache=True)
+def _any_set(flags, n):
+    c = 0
+    for b in range(n):
+        c += 1 if flags[b] == 1.0 else 0
+    return c > 0
+
+
+@njit(cache=True)
+def _run_blocks(
+    blk_lo, blk_hi, fs, ps_, idx, dirty, pdirty,
+    pump_of, wn_nom, zeta_load, zeta_unload, gain, theta_max, k2, k3, spread_scale,
+    B, max_pressure, stroke, inv_tau_leak,
+    tab_v, tab_sz, tab_sw,
+    d_inf, n_c, inv_tau_rec, cycle_threshold,
+    xi,
+    theta, omega, phi, pressure, direction, v_last, cycles, n_eff, armed,
+    w_cmd, goal, dt, substeps,
+    record, theta_out, p_out, w_out, max_spread, soft_key, soft,
+):  # fmt: skip
+    """Advance the samples of blocks blk_lo .. blk_hi-1 through all steps; see rollout_kernel.
+
+    ``fs`` (rows, F, BLOCK), ``ps_`` (rows, P, BLOCK), ``idx`` (BLOCK,) int and ``dirty``
+    (BLOCK,) are scratch, reused from block to block.
+    """
+    n_f = theta.shape[1]
+    n_p = phi.shape[1]
+    n_t = w_cmd.shape[2]
+    stride = 1 if w_cmd.shape[0] > 1 else 0
+    h = dt / substeps
+    thr = cycle_threshold
+    thr_lo = 0.5 * cycle_threshold
+    rec_decay = math.exp(-h * inv_tau_rec)
+    use_maps = n_t * substeps >= MAP_MIN_SUBSTEPS
+
+    TH, OM, NE, NEK, CY, AR, SO, CD, KS = (
+        fs[_TH], fs[_OM], fs[_NE], fs[_NEK], fs[_CY], fs[_AR], fs[_SO], fs[_CD], fs[_KS]
+    )  # fmt: skip
+    XZ, XW, STB, MOK, DN, THN, OMN = (
+        fs[_XZ], fs[_XW], fs[_STB], fs[_MOK], fs[_DN], fs[_THN], fs[_OMN]
+    )  # fmt: skip
+    M0, M1, M2, M3, M4, M5, M6, M7 = (
+        fs[_M], fs[_M + 1], fs[_M + 2], fs[_M + 3], fs[_M + 4], fs[_M + 5], fs[_M + 6],
+        fs[_M + 7],
+    )  # fmt: skip
+    PH, PR, P0, DI, VL, TA, WE, PM, P1, OKP, UNI, PS, SZ, SW, WC, GC = (
+        ps_[_PH], ps_[_PR], ps_[_P0], ps_[_DI], ps_[_VL], ps_[_TA], ps_[_WE], ps_[_PM],
+        ps_[_P1], ps_[_OKP], ps_[_UNI], ps_[_PS], ps_[_SZ], ps_[_SW], ps_[_WC], ps_[_GC],
+    )  # fmt: skip
+    n_s = theta.shape[0]
+    for blk in range(blk_lo, blk_hi):
+        s0 = blk * BLOCK
+        nb = min(BLOCK, n_s - s0)
+        for j in range(n_p):
+            for b in range(nb):
+                s = s0 + b
+                PH[j, b] = phi[s, j]
+                PR[j, b] = pressure[s, j]
+                DI[j, b] = direction[s, j]
+                VL[j, b] = v_last[s, j]
+        for i in range(n_f):
+            for b in range(nb):
+                s = s0 + b
+                TH[i, b] = theta[s, i]
+                OM[i, b] = omega[s, i]
+                NE[i, b] = n_eff[s, i]
+                CY[i, b] = cycles[s, i]
+                AR[i, b] = armed[s, i]
+                XZ[i, b] = xi[s, i, 0]
+                XW[i, b] = xi[s, i, 1]
+                NEK[i, b] = soft_key[s, i]
+                SO[i, b] = soft[s, i]
+                STB[i, b] = 0.0
+                MOK[i, b] = 0.0
+        for b in range(nb):
+            dirty[b] = 1.0
+
+        # One motor command for the whole block and equal pump states: the pump is computed once,
+        # in column 0, which every sample then reads.
+        shared = stride == 0
+        if shared:
+            for j in range(n_p):
+                for b in range(1, nb):
+                    if (PH[j, b] != PH[j, 0] or PR[j, b] != PR[j, 0] or DI[j, b] != DI[j, 0]
+                            or VL[j, b] != VL[j, 0]):  # fmt: skip
+                        shared = False
+        n_pump = 1 if shared else nb
+        ps = 0 if shared else 1
+
+        need = True
+        for k in range(n_t):
+            # spread at the start of the step
+            for b in range(nb):
+                THN[0, b] = TH[0, b]
+                OMN[0, b] = TH[0, b]
+            for i in range(1, n_f):
+                for b in range(nb):
+                    THN[0, b] = min(THN[0, b], TH[i, b])
+                    OMN[0, b] = max(OMN[0, b], TH[i, b])
+            for b in range(nb):
+                spread = OMN[0, b] - THN[0, b]
+                ms = max_spread[s0 + b]
+                max_spread[s0 + b] = spread if spread > ms else ms
+            if record:
+                for b in range(nb):
+                    for i in range(n_f):
+                        theta_out[s0 + b, i, k] = TH[i, b]
+                    for j in range(n_p):
+                        p_out[s0 + b, j, k] = PR[j, b * ps]
+            for j in range(n_p):
+                for b in range(n_pump):
+                    PS[j, b] = PH[j, b]
+                    WC[j, b] = w_cmd[(s0 + b) * stride, j, k]
+                    GC[j, b] = goal[(s0 + b) * stride, j, k]
+            for _sub in range(substeps):
+                # ---- pumps (for a shared command only column 0)
+                n_uni_all = 0
+                for b in range(n_pump):
+                    pdirty[b] = 0.0
+                for j in range(n_p):
+                    bj, itj, pmj, stj = B[j], inv_tau_leak[j], max_pressure[j], stroke[j]
+                    if itj == 0.0:  # no leak: no exp, the loop vectorises
+                        for b in range(n_pump):
+                            (TA[j, b], WE[j, b], VL[j, b], DI[j, b], ch, PM[j, b], P1[j, b],
+                             OKP[j, b], UNI[j, b], pr, PH[j, b]) = _pump(
+                                WC[j, b], GC[j, b], PH[j, b], PR[j, b], VL[j, b],
+                                DI[j, b], stj, bj, 0.0, pmj, h)  # fmt: skip
+                            P0[j, b] = PR[j, b]
+                            PR[j, b] = pr
+                            pdirty[b] = ch if ch > pdirty[b] else pdirty[b]
+                    else:
+                        for b in range(n_pump):
+                            (TA[j, b], WE[j, b], VL[j, b], DI[j, b], ch, PM[j, b], P1[j, b],
+                             OKP[j, b], UNI[j, b], pr, PH[j, b]) = _pump(
+                                WC[j, b], GC[j, b], PH[j, b], PR[j, b], VL[j, b],
+                                DI[j, b], stj, bj, itj, pmj, h)  # fmt: skip
+                            P0[j, b] = PR[j, b]
+                            PR[j, b] = pr
+                            pdirty[b] = ch if ch > pdirty[b] else pdirty[b]
+                    n_uni = 0
+                    for b in range(n_pump):
+                        n_uni += 1 if UNI[j, b] == 1.0 else 0
+                    n_uni_all += n_uni if n_uni == n_pump else 0
+                all_uniform = n_uni_all == n_p * n_pump
+                for b in range(nb):
+                    pd = pdirty[b * ps]
+                    dirty[b] = pd if pd > dirty[b] else dirty[b]
+                # ---- parameters of samples whose speed, direction or cycle count changed
+                need = need or _any_set(dirty, nb)
+                if need:
+                    for j in range(n_p):
+                        if shared:
+                            _sigma_rows(VL[j], SZ[j], 1, tab_v, tab_sz, idx)
+                            _sigma_rows(VL[j], SW[j], 1, tab_v, tab_sw, idx)
+                            sz0, sw0, di0 = SZ[j, 0], SW[j, 0], DI[j, 0]
+                            for b in range(1, nb):
+                                SZ[j, b], SW[j, b], DI[j, b] = sz0, sw0, di0
+                        else:
+                            _sigma_rows(VL[j], SZ[j], nb, tab_v, tab_sz, idx)
+                            _sigma_rows(VL[j], SW[j], nb, tab_v, tab_sw, idx)
+                    for i in range(n_f):
+                        for b in range(nb):
+                            if dirty[b] == 1.0 and NEK[i, b] != NE[i, b]:
+                                SO[i, b] = 1.0 - d_inf * (1.0 - math.exp(-NE[i, b] / n_c))
+                                NEK[i, b] = NE[i, b]
+                        j = pump_of[i]
+                        zl, zu, c, wn0 = zeta_load[i], zeta_unload[i], spread_scale[i], wn_nom[i]
+                        for b in range(nb):
+                            cd, ks = _params(zl if DI[j, b] > 0.0 else zu, SZ[j, b], SW[j, b], c,
+                                             XZ[i, b], XW[i, b], wn0, SO[i, b])  # fmt: skip
+                            d = dirty[b] == 1.0
+                            CD[i, b] = cd if d else CD[i, b]
+                            KS[i, b] = ks if d else KS[i, b]
+                            STB[i, b] = 0.0 if d else STB[i, b]
+                            MOK[i, b] = 0.0 if d else MOK[i, b]
+                    for b in range(nb):
+                        dirty[b] = 0.0
+                    need = False
+                # ---- RK4 maps of linear fingers whose parameters have settled
+                if use_maps:
+                    for i in range(n_f):
+                        if k2[i] != 0.0 or k3[i] != 0.0:
+                            continue
+                        j = pump_of[i]
+                        a0, bj, itj = wn_nom[i] * wn_nom[i] * gain[i], B[j], inv_tau_leak[j]
+                        for b in range(nb):
+                            if MOK[i, b] == 1.0:
+                                continue
+                            STB[i, b] += 1.0
+                            if STB[i, b] < MAP_AFTER:
+                                continue
+                            cd, ks = CD[i, b], KS[i, b]
+                            M0[i, b], M4[i, b] = _rk4p(1.0, 0.0, h, 0.0, 0.0, 0.0, a0, cd, ks, 0.0,
+                                                       0.0)  # fmt: skip
+                            M1[i, b], M5[i, b] = _rk4p(0.0, 1.0, h, 0.0, 0.0, 0.0, a0, cd, ks, 0.0,
+                                                       0.0)  # fmt: skip
+                            pm = _pressure_free(1.0, 0.0, bj, itj, 0.5 * h)
+                            p1 = _pressure_free(1.0, 0.0, bj, itj, h)
+                            M2[i, b], M6[i, b] = _rk4p(0.0, 0.0, h, 1.0, pm, p1, a0, cd, ks, 0.0,
+                                                       0.0)  # fmt: skip
+                            pm = _pressure_free(0.0, 1.0, bj, itj, 0.5 * h)
+                            p1 = _pressure_free(0.0, 1.0, bj, itj, h)
+                            M3[i, b], M7[i, b] = _rk4p(0.0, 0.0, h, 0.0, pm, p1, a0, cd, ks, 0.0,
+                                                       0.0)  # fmt: skip
+                            MOK[i, b] = 1.0
+                # ---- fingers: integrate into THN, OMN, then stops and cycles
+                for i in range(n_f):
+                    j = pump_of[i]
+                    a0, k2i, k3i = wn_nom[i] * wn_nom[i] * gain[i], k2[i], k3[i]
+                    n_map = 0
+                    if use_maps:
+                        for b in range(nb):
+                            n_map += 1 if (OKP[j, b * ps] == 1.0 and MOK[i, b] == 1.0) else 0
+                    if n_map == nb:
+                        if shared:
+                            p0, we = P0[j, 0], WE[j, 0]
+                            for b in range(nb):
+                                THN[i, b], OMN[i, b] = _apply_map(
+                                    M0[i, b], M1[i, b], M2[i, b], M3[i, b], M4[i, b], M5[i, b],
+                                    M6[i, b], M7[i, b], TH[i, b], OM[i, b], p0, we)  # fmt: skip
+                        else:
+                            for b in range(nb):
+                                THN[i, b], OMN[i, b] = _apply_map(
+                                    M0[i, b], M1[i, b], M2[i, b], M3[i, b], M4[i, b], M5[i, b],
+                                    M6[i, b], M7[i, b], TH[i, b], OM[i, b], P0[j, b],
+                                    WE[j, b])  # fmt: skip
+                    else:
+                        if shared:
+                            p0, pm, p1 = P0[j, 0], PM[j, 0], P1[j, 0]
+                            for b in range(nb):
+                                THN[i, b], OMN[i, b] = _rk4p(
+                                    TH[i, b], OM[i, b], h, p0, pm, p1, a0, CD[i, b], KS[i, b],
+                                    k2i, k3i)  # fmt: skip
+                        else:
+                            for b in range(nb):
+                                THN[i, b], OMN[i, b] = _rk4p(TH[i, b], OM[i, b], h, P0[j, b],
+                                                             PM[j, b], P1[j, b], a0, CD[i, b],
+                                                             KS[i, b], k2i, k3i)  # fmt: skip
+                        if n_map > 0:
+                            for b in range(nb):
+                                bq = b * ps
+                                if OKP[j, bq] == 1.0 and MOK[i, b] == 1.0:
+                                    THN[i, b], OMN[i, b] = _apply_map(
+                                        M0[i, b], M1[i, b], M2[i, b], M3[i, b], M4[i, b],
+                                        M5[i, b], M6[i, b], M7[i, b], TH[i, b], OM[i, b],
+                                        P0[j, bq], WE[j, bq])  # fmt: skip
+                    if not all_uniform:
+                        # samples whose motor stops inside the substep: RK4 on [0, tau], [tau, h]
+                        bj, itj, pmj = B[j], inv_tau_leak[j], max_pressure[j]
+                        for b in range(nb):
+                            bq = b * ps
+                            if UNI[j, bq] == 1.0:
+                                continue
+                            t, p0, we = TA[j, bq], P0[j, bq], WE[j, bq]
+                            th, om = _rk4(TH[i, b], OM[i, b], t, p0, we, bj, itj, pmj, a0, CD[i, b],
+                                          KS[i, b], k2i, k3i)  # fmt: skip
+                            p_mid = _pressure(p0, we, bj, itj, pmj, t)
+                            THN[i, b], OMN[i, b] = _rk4(th, om, h - t, p_mid, 0.0, bj, itj, pmj, a0,
+                                                        CD[i, b], KS[i, b], k2i, k3i)  # fmt: skip
+                    tmax = theta_max[i]
+                    n_done = 0
+                    for b in range(nb):
+                        th, om, ar, done = _finish(THN[i, b], OMN[i, b], AR[i, b], tmax, thr,
+                                                   thr_lo)  # fmt: skip
+                        TH[i, b], OM[i, b], AR[i, b], DN[i, b] = th, om, ar, done
+                        n_done += 1 if done > 0.0 else 0
+                    if n_done > 0:
+                        for b in range(nb):
+                            if DN[i, b] > 0.0:
+                                CY[i, b] += 1.0
+                                NE[i, b] += 1.0
+                                dirty[b] = 1.0
+                                need = True
+                    if inv_tau_rec > 0.0:
+                        for b in range(nb):
+                            if TA[j, b * ps] == 0.0 and TH[i, b] < thr_lo and NE[i, b] > 0:
+                                NE[i, b] *= rec_decay
+                                dirty[b] = 1.0
+                                need = True
+            if record:
+                for b in range(nb):
+                    for j in range(n_p):
+                        w_out[s0 + b, j, k] = (PH[j, b * ps] - PS[j, b * ps]) / dt
+
+        for i in range(n_f):
+            for b in range(nb):
+                s = s0 + b
+                theta[s, i] = TH[i, b]
+                omega[s, i] = OM[i, b]
+                n_eff[s, i] = NE[i, b]
+                cycles[s, i] = np.int64(CY[i, b])
+                armed[s, i] = np.int8(AR[i, b])
+                soft_key[s, i] = NEK[i, b]
+                soft[s, i] = SO[i, b]
+        for j in range(n_p):
+            for b in range(nb):
+                s = s0 + b
+                phi[s, j] = PH[j, b * ps]
+                pressure[s, j] = PR[j, b * ps]
+                direction[s, j] = np.int8(DI[j, b * ps])
+                v_last[s, j] = VL[j, b * ps]
+
+
 @njit(cache=True, parallel=True)
 def rollout_kernel(
     pump_of, wn_nom, zeta_load, zeta_unload, gain, theta_max, k2, k3, spread_scale,
@@ -96,9 +526,9 @@ def rollout_kernel(
     xi,
     theta, omega, phi, pressure, direction, v_last, cycles, n_eff, armed,
     w_cmd, goal, dt, substeps,
-    record, theta_out, p_out, w_out, max_spread,
+    record, theta_out, p_out, w_out, max_spread, soft_key, soft,
 ):  # fmt: skip
-    """Advance every sample by ``w_cmd.shape[2]`` output steps, in place.
+    """Advance every sample by ``w_cmd.shape[2]`` output steps, in place, blocks in parallel.
 
     Shapes: S samples, F fingers, P pumps, T steps. ``xi`` (S, F, 2); finger state ``theta``,
     ``omega``, ``n_eff`` (S, F) float64, ``cycles`` (S, F) int64, ``armed`` (S, F) int8; pump
@@ -107,105 +537,61 @@ def rollout_kernel(
     goal (rad) per step. With ``record``, ``theta_out`` (S, F, T) and ``p_out`` (S, P, T) get the
     state at the start of each step and ``w_out`` (S, P, T) the mean motor speed over it;
     otherwise they may be empty. ``max_spread`` (S,) is raised to the largest finger spread
-    (max minus min angle) seen at the start of each step.
+    (max minus min angle) seen at the start of each step. ``soft`` (S, F) holds the softening
+    factor computed at the effective cycle count ``soft_key`` (S, F); an entry whose key differs
+    from ``n_eff`` (NaN, for instance) is recomputed, and both are left describing the state.
     """
     n_s = theta.shape[0]
     n_f = theta.shape[1]
     n_p = phi.shape[1]
-    n_t = w_cmd.shape[2]
-    stride = 1 if w_cmd.shape[0] > 1 else 0
-    h = dt / substeps
-    thr_lo = 0.5 * cycle_threshold
-    for s in prange(n_s):
-        si = s * stride
-        soft = np.empty(n_f)
-        for i in range(n_f):
-            soft[i] = 1.0 - d_inf * (1.0 - math.exp(-n_eff[s, i] / n_c))
-        tau = np.empty(n_p)
-        sz = np.empty(n_p)
-        sw = np.empty(n_p)
-        for k in range(n_t):
-            lo = 1e300
-            hi = -1e300
-            for i in range(n_f):
-                th = theta[s, i]
-                lo = min(lo, th)
-                hi = max(hi, th)
-            if hi - lo > max_spread[s]:
-                max_spread[s] = hi - lo
-            if record:
-                for i in range(n_f):
-                    theta_out[s, i, k] = theta[s, i]
-                for j in range(n_p):
-                    p_out[s, j, k] = pressure[s, j]
-            phi_start = np.empty(n_p)
-            for j in range(n_p):
-                phi_start[j] = phi[s, j]
-            for _sub in range(substeps):
-                for j in range(n_p):
-                    w = w_cmd[si, j, k]
-                    if w > 0.0:
-                        room = min(goal[si, j, k], stroke[j]) - phi[s, j]
-                        tau[j] = min(max(room / w, 0.0), h)
-                    elif w < 0.0:
-                        room = phi[s, j] - max(goal[si, j, k], 0.0)
-                        tau[j] = min(max(room / -w, 0.0), h)
-                    else:
-                        tau[j] = 0.0
-                    if tau[j] > 0.0:
-                        v_last[s, j] = abs(w)
-                        direction[s, j] = 1 if w > 0.0 else -1
-                    sz[j] = _sigma(v_last[s, j], tab_v, tab_sz)
-                    sw[j] = _sigma(v_last[s, j], tab_v, tab_sw)
-                for i in range(n_f):
-                    j = pump_of[i]
-                    w = w_cmd[si, j, k] if tau[j] > 0.0 else 0.0
-                    c = spread_scale[i]
-                    z_nom = zeta_load[i] if direction[s, j] > 0 else zeta_unload[i]
-                    zeta = max(z_nom + sz[j] * c * xi[s, i, 0], ZETA_FLOOR_FRACTION * z_nom)
-                    wn = max(wn_nom[i] + sw[j] * c * xi[s, i, 1], WN_FLOOR_FRACTION * wn_nom[i])
-                    a0 = wn_nom[i] * wn_nom[i] * gain[i]
-                    c_damp = 2.0 * zeta * wn
-                    k_stiff = soft[i] * wn * wn
-                    p0 = pressure[s, j]
-                    th, om = _rk4(
-                        theta[s, i], omega[s, i], tau[j], p0, w, B[j], inv_tau_leak[j],
-                        max_pressure[j], a0, c_damp, k_stiff, k2[i], k3[i],
-                    )  # fmt: skip
-                    p_mid = _pressure(p0, w, B[j], inv_tau_leak[j], max_pressure[j], tau[j])
-                    th, om = _rk4(
-                        th, om, h - tau[j], p_mid, 0.0, B[j], inv_tau_leak[j],
-                        max_pressure[j], a0, c_damp, k_stiff, k2[i], k3[i],
-                    )  # fmt: skip
-                    if th <= 0.0:
-                        th = 0.0
-                        om = max(om, 0.0)
-                    elif th >= theta_max[i]:
-                        th = theta_max[i]
-                        om = min(om, 0.0)
-                    theta[s, i] = th
-                    omega[s, i] = om
-                    changed = False
-                    if armed[s, i] == 0 and th > cycle_threshold:
-                        armed[s, i] = 1
-                    elif armed[s, i] == 1 and th < thr_lo:
-                        armed[s, i] = 0
-                        cycles[s, i] += 1
-                        n_eff[s, i] += 1.0
-                        changed = True
-                    if inv_tau_rec > 0.0 and tau[j] == 0.0 and th < thr_lo and n_eff[s, i] > 0:
-                        n_eff[s, i] *= math.exp(-h * inv_tau_rec)
-                        changed = True
-                    if changed:
-                        soft[i] = 1.0 - d_inf * (1.0 - math.exp(-n_eff[s, i] / n_c))
-                for j in range(n_p):
-                    w = w_cmd[si, j, k] if tau[j] > 0.0 else 0.0
-                    p0 = pressure[s, j]
-                    p_mid = _pressure(p0, w, B[j], inv_tau_leak[j], max_pressure[j], tau[j])
-                    pressure[s, j] = _pressure(
-                        p_mid, 0.0, B[j], inv_tau_leak[j], max_pressure[j], h - tau[j]
-                    )
-                    phi[s, j] = phi[s, j] + w * tau[j]
-            if record:
-                for j in range(n_p):
-                    w_out[s, j, k] = (phi[s, j] - phi_start[j]) / dt
+    n_blocks = (n_s + BLOCK - 1) // BLOCK
+    n_chunks = (n_blocks + BLOCKS_PER_CHUNK - 1) // BLOCKS_PER_CHUNK
+    for c in prange(n_chunks):
+        fs = np.empty((_N_FROWS, n_f, BLOCK))
+        ps_ = np.empty((_N_PROWS, n_p, BLOCK))
+        idx = np.empty(BLOCK, dtype=np.int64)
+        dirty = np.empty(BLOCK)
+        pdirty = np.empty(BLOCK)
+        _run_blocks(
+            c * n_blocks // n_chunks, (c + 1) * n_blocks // n_chunks, fs, ps_, idx, dirty, pdirty,
+            pump_of, wn_nom, zeta_load, zeta_unload, gain, theta_max, k2, k3, spread_scale,
+            B, max_pressure, stroke, inv_tau_leak,
+            tab_v, tab_sz, tab_sw,
+            d_inf, n_c, inv_tau_rec, cycle_threshold,
+            xi,
+            theta, omega, phi, pressure, direction, v_last, cycles, n_eff, armed,
+            w_cmd, goal, dt, substeps,
+            record, theta_out, p_out, w_out, max_spread, soft_key, soft,
+        )  # fmt: skip
+
+
+@njit(cache=True)
+def rollout_kernel_serial(
+    pump_of, wn_nom, zeta_load, zeta_unload, gain, theta_max, k2, k3, spread_scale,
+    B, max_pressure, stroke, inv_tau_leak,
+    tab_v, tab_sz, tab_sw,
+    d_inf, n_c, inv_tau_rec, cycle_threshold,
+    xi,
+    theta, omega, phi, pressure, direction, v_last, cycles, n_eff, armed,
+    w_cmd, goal, dt, substeps,
+    record, theta_out, p_out, w_out, max_spread, soft_key, soft,
+):  # fmt: skip
+    """:func:`rollout_kernel` on the calling thread, with one scratch buffer for all blocks
+    (for small batches: no thread-pool start-up)."""
+    n_blocks = (theta.shape[0] + BLOCK - 1) // BLOCK
+    fs = np.empty((_N_FROWS, theta.shape[1], BLOCK))
+    ps_ = np.empty((_N_PROWS, phi.shape[1], BLOCK))
+    idx = np.empty(BLOCK, dtype=np.int64)
+    dirty = np.empty(BLOCK)
+    pdirty = np.empty(BLOCK)
+    _run_blocks(
+        0, n_blocks, fs, ps_, idx, dirty, pdirty,
+        pump_of, wn_nom, zeta_load, zeta_unload, gain, theta_max, k2, k3, spread_scale,
+        B, max_pressure, stroke, inv_tau_leak,
+        tab_v, tab_sz, tab_sw,
+        d_inf, n_c, inv_tau_rec, cycle_threshold,
+        xi,
+        theta, omega, phi, pressure, direction, v_last, cycles, n_eff, armed,
+        w_cmd, goal, dt, substeps,
+        record, theta_out, p_out, w_out, max_spread, soft_key, soft,
+    )  # fmt: skip

@@ -49,9 +49,14 @@ def rollout_reference(
     xi,
     theta, omega, phi, pressure, direction, v_last, cycles, n_eff, armed,
     w_cmd, goal, dt, substeps,
-    record, theta_out, p_out, w_out, max_spread,
+    record, theta_out, p_out, w_out, max_spread, soft_key, soft,
 ):  # fmt: skip
-    """Numpy twin of the compiled kernel; mutates the state and output arrays the same way."""
+    """Numpy twin of the compiled kernel; mutates the state and output arrays the same way.
+
+    ``soft_key`` and ``soft`` (the kernel's softening cache) are not read: the softening factor
+    is computed from ``n_eff``; on return they describe the final state, as the kernel leaves
+    them.
+    """
     n_f = theta.shape[1]
     n_p = phi.shape[1]
     h = dt / substeps
@@ -115,3 +120,5 @@ def rollout_reference(
                 phi[:, j] = phi[:, j] + w_eff[:, j] * tau[:, j]
         if record:
             w_out[:, :, k] = (phi - phi_start) / dt
+    soft_key[:] = n_eff
+    soft[:] = softening_factor(n_eff, d_inf, n_c)

@@ -12,14 +12,24 @@ import numpy as np
 
 from ..model.params import GripperArrays
 
-__all__ = ["GripperState", "advance", "set_num_threads", "BACKENDS"]
+__all__ = ["GripperState", "advance", "set_num_threads", "BACKENDS", "PARALLEL_MIN_WORK"]
 
 BACKENDS = ("numba", "numpy")
+
+#: A call runs on numba's thread pool when it has at least two blocks of samples and this many
+#: sample-steps; smaller ones run on the calling thread, where a parallel region would cost
+#: more than it saves (on a busy machine, milliseconds).
+PARALLEL_MIN_WORK = 512
 
 
 @dataclass
 class GripperState:
-    """Mutable state of S sampled grippers: finger arrays (S, F), pump arrays (S, P)."""
+    """Mutable state of S sampled grippers: finger arrays (S, F), pump arrays (S, P).
+
+    ``soft`` and ``soft_key`` (S, F) are a cache the kernel keeps: the softening factor and the
+    effective cycle count it was computed at. They are filled on first use, never need resetting
+    (an entry whose key differs from ``n_eff`` is recomputed) and are not part of the physics.
+    """
 
     theta: np.ndarray
     omega: np.ndarray
@@ -31,6 +41,8 @@ class GripperState:
     direction: np.ndarray
     v_last: np.ndarray
     extra: dict = field(default_factory=dict)
+    soft_key: np.ndarray | None = None
+    soft: np.ndarray | None = None
 
     @classmethod
     def initial(cls, n_samples: int, arrays: GripperArrays, n_eff=None, cycles=None, armed=None):
@@ -72,6 +84,24 @@ class GripperState:
 _EMPTY3 = np.empty((0, 0, 0))
 
 
+def _softening_cache(state: GripperState, arrays: GripperArrays):
+    """The state's softening cache, (re)made when missing, resized or for another softening."""
+    shape = state.theta.shape
+    law = (arrays.d_inf, arrays.n_c)
+    if (state.soft is None or state.soft_key is None or state.soft.shape != shape
+            or state.soft_key.shape != shape or state.extra.get("_soft_law") != law):  # fmt: skip
+        state.soft_key = np.full(shape, np.nan)
+        state.soft = np.ones(shape)
+        state.extra["_soft_law"] = law
+    return state.soft_key, state.soft
+
+
+def _as_float(a: np.ndarray) -> np.ndarray:
+    if a.dtype == np.float64 and a.flags.c_contiguous:
+        return a
+    return np.ascontiguousarray(a, dtype=np.float64)
+
+
 def advance(
     arrays: GripperArrays,
     xi: np.ndarray,
@@ -90,6 +120,10 @@ def advance(
     ``w_cmd`` and ``goal`` are (1 or S, P, T) float arrays (rad/s and rad). Returns
     ``(theta, pressure, motor_speed, max_spread)``: the first three (S, F, T), (S, P, T),
     (S, P, T) when ``record`` else None; ``max_spread`` (S,) is updated in place if given.
+
+    Batches with at least two blocks of samples and :data:`PARALLEL_MIN_WORK` sample-steps run
+    on numba's threads (see :func:`set_num_threads`), smaller ones on the calling thread; the
+    results are the same either way, bit for bit.
     """
     n_s = state.theta.shape[0]
     n_t = w_cmd.shape[2]
@@ -101,23 +135,27 @@ def advance(
         w_out = np.empty((n_s, arrays.n_pumps, n_t))
     else:
         th_out = p_out = w_out = _EMPTY3
+    soft_key, soft = _softening_cache(state, arrays)
     a = arrays
     args = (
         a.pump_of, a.wn_nom, a.zeta_load, a.zeta_unload, a.gain, a.theta_max, a.k2, a.k3,
         a.spread_scale, a.B, a.max_pressure, a.stroke, a.inv_tau_leak,
         a.table_speed, a.table_sigma_zeta, a.table_sigma_wn,
         a.d_inf, a.n_c, a.inv_tau_rec, a.cycle_threshold,
-        np.ascontiguousarray(xi, dtype=np.float64),
+        _as_float(xi),
         state.theta, state.omega, state.phi, state.pressure, state.direction, state.v_last,
         state.cycles, state.n_eff, state.armed,
-        np.ascontiguousarray(w_cmd, dtype=np.float64), np.ascontiguousarray(goal, dtype=np.float64),
+        _as_float(w_cmd), _as_float(goal),
         float(dt), int(substeps),
-        bool(record), th_out, p_out, w_out, max_spread,
+        bool(record), th_out, p_out, w_out, max_spread, soft_key, soft,
     )  # fmt: skip
     if backend == "numba":
-        from .kernel import rollout_kernel
+        from .kernel import BLOCK, rollout_kernel, rollout_kernel_serial
 
-        rollout_kernel(*args)
+        if n_s > BLOCK and n_s * n_t >= PARALLEL_MIN_WORK:
+            rollout_kernel(*args)
+        else:
+            rollout_kernel_serial(*args)
     elif backend == "numpy":
         from .reference import rollout_reference
 
@@ -133,6 +171,6 @@ def set_num_threads(n: int) -> None:
     """Number of threads the compiled kernel runs on (numba's thread pool)."""
     import numba
 
-    if not 1 <= int(n) <= numba.config.NUMBA_NUM_THREADS:
-        raise ValueError(f"threads={n}: allowed 1..{numba.config.NUMBA_NUM_THREADS}")
+    if isinstance(n, bool) or int(n) != n or not 1 <= int(n) <= numba.config.NUMBA_NUM_THREADS:
+        raise ValueError(f"threads={n!r}: allowed a whole number 1..{numba.config.NUMBA_NUM_THREADS}")
     numba.set_num_threads(int(n))
