@@ -7,11 +7,13 @@
 2
 """
 
-from .commands import parse_speed
-from .config import ConfigError, GripperConfig, list_presets, load_config
-from .engine.rollout import set_num_threads
+from __future__ import annotations
+
+import importlib
+import importlib.util
+from typing import TYPE_CHECKING
+
 from .envs import register_envs
-from .sim import Gripper, MonteCarloResult, RunResult, monte_carlo, simulate, transfer_function
 
 __version__ = "0.1.0"
 
@@ -34,11 +36,43 @@ __all__ = [
     "__version__",
 ]
 
+# The public names and the submodule each lives in. A submodule is imported on first use of one
+# of its names, so `import softtwin` stays fast: it registers the environments (Gymnasium) but
+# loads neither pydantic and the config models nor the engine until they are needed.
+_LAZY = {
+    "ConfigError": "config",
+    "GripperConfig": "config",
+    "list_presets": "config",
+    "load_config": "config",
+    "parse_speed": "commands",
+    "set_num_threads": "engine.rollout",
+    "Gripper": "sim",
+    "MonteCarloResult": "sim",
+    "RunResult": "sim",
+    "monte_carlo": "sim",
+    "simulate": "sim",
+    "transfer_function": "sim",
+    "identify": "sysid",
+}
+
+if TYPE_CHECKING:  # for type checkers and IDEs; at run time the names load lazily
+    from .commands import parse_speed
+    from .config import ConfigError, GripperConfig, list_presets, load_config
+    from .engine.rollout import set_num_threads
+    from .sim import Gripper, MonteCarloResult, RunResult, monte_carlo, simulate, transfer_function
+    from .sysid import identify
+
 
 def __getattr__(name: str):
-    # Heavier parts load on first use, so `import softtwin` stays fast.
-    if name == "identify":
-        from .sysid import identify
-
-        return identify
+    module = _LAZY.get(name)
+    if module is not None:
+        value = getattr(importlib.import_module(f".{module}", __name__), name)
+        globals()[name] = value
+        return value
+    if not name.startswith("_") and importlib.util.find_spec(f"{__name__}.{name}") is not None:
+        return importlib.import_module(f".{name}", __name__)  # a submodule, e.g. softtwin.sim
     raise AttributeError(f"module 'softtwin' has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(set(globals()) | set(__all__))
