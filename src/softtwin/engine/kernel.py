@@ -1,9 +1,8 @@
 """The one numerical kernel of the twin (numba), batch-first over samples.
 
 Every face of the twin (``simulate``, ``monte_carlo``, the environments) advances its state with
-:func:`rollout_kernel` (or :func:`rollout_kernel_serial`, the same code on the calling thread,
-for small batches). :mod:`.reference` holds a plain numpy implementation of the same algorithm
-that the tests compare against.
+:func:`rollout_kernel`. :mod:`.reference` holds a plain numpy implementation of the same
+algorithm that the tests compare against.
 
 Algorithm, per sample, per output step of length ``dt`` split into ``substeps`` of length h:
 
@@ -27,8 +26,9 @@ How it is made fast (none of this changes the algorithm above):
 
 * Samples are processed in blocks of :data:`BLOCK`. Inside a block the state is held
   structure-of-arrays in one scratch buffer, and each stage is a branch-free loop over the
-  block's samples that LLVM vectorises. Groups of :data:`BLOCKS_PER_CHUNK` blocks run in
-  parallel (``prange``), each with its own scratch; nothing is allocated inside the time loop.
+  block's samples that LLVM vectorises; nothing is allocated inside the time loop. The kernel
+  releases the GIL, and the driver (:func:`softtwin.engine.rollout.advance`) runs disjoint
+  slices of a large batch on several threads.
 * The sampled zeta, wn and the softening factor change only when a pump's speed or direction
   or a finger's cycle count changes; they are recomputed then, not at every substep.
 * When the motor runs or stands for a whole substep, the two RK4 pieces of step 4 reduce to
@@ -55,22 +55,19 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 from ..model.params import WN_FLOOR_FRACTION, ZETA_FLOOR_FRACTION
 
 __all__ = [
     "rollout_kernel",
-    "rollout_kernel_serial",
     "BLOCK",
     "ZETA_FLOOR_FRACTION",
     "WN_FLOOR_FRACTION",
 ]
 
-#: Samples per block (the unit of vectorisation and of parallel work).
+#: Samples per block (the unit of vectorisation).
 BLOCK = 64
-#: Blocks per unit of parallel work (one scratch buffer each).
-BLOCKS_PER_CHUNK = 4
 #: Substeps with unchanged parameters before a linear finger switches to its RK4 map.
 MAP_AFTER = 2
 #: Shortest call (in substeps) in which the RK4 maps are used.
@@ -85,7 +82,7 @@ _PH, _PR, _P0, _DI, _VL, _TA, _WE, _PM, _P1, _OKP, _UNI, _PS, _SZ, _SW, _WC, _GC
 _N_PROWS = 16
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _pressure_free(p0, w, b, inv_tau, t):
     """Pressure after t seconds at motor speed w from p0, before clipping, kPa."""
     if inv_tau == 0.0:
@@ -94,17 +91,17 @@ def _pressure_free(p0, w, b, inv_tau, t):
     return p_inf + (p0 - p_inf) * math.exp(-t * inv_tau)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _pressure(p0, w, b, inv_tau, pmax, t):
     return min(max(_pressure_free(p0, w, b, inv_tau, t), 0.0), pmax)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _acc(th, om, pf, a0, c_damp, k_stiff, k2, k3):
     return a0 * pf - c_damp * om - k_stiff * th * (1.0 + k2 * th + k3 * th * th)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _rk4p(th, om, u, p0, pm, p1, a0, c_damp, k_stiff, k2, k3):
     """One RK4 step of length u > 0 given the pressure at its start, middle and end."""
     hu = 0.5 * u
@@ -121,7 +118,7 @@ def _rk4p(th, om, u, p0, pm, p1, a0, c_damp, k_stiff, k2, k3):
     return th_new, om_new
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _rk4(th, om, u, p0, w, b, inv_tau, pmax, a0, c_damp, k_stiff, k2, k3):
     """RK4 over u >= 0 at motor speed w from pressure p0 (identity for u = 0)."""
     if u <= 0.0:
@@ -131,7 +128,7 @@ def _rk4(th, om, u, p0, w, b, inv_tau, pmax, a0, c_damp, k_stiff, k2, k3):
     return _rk4p(th, om, u, p0, pm, p1, a0, c_damp, k_stiff, k2, k3)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _finish(th, om, ar, tmax, thr, thr_lo):
     """Hard stops and cycle counting after a substep: (theta, omega, armed, completed)."""
     om = max(om, 0.0) if th <= 0.0 else (min(om, 0.0) if th >= tmax else om)
@@ -141,7 +138,7 @@ def _finish(th, om, ar, tmax, thr, thr_lo):
     return th, om, ar, done
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _motion(w, g, ph, stj, h):
     """Time the motor moves within a substep, s (it stops at the goal or a stroke end)."""
     room = (min(g, stj) - ph) if w > 0.0 else (ph - max(g, 0.0))
@@ -149,7 +146,7 @@ def _motion(w, g, ph, stj, h):
     return min(max(room / aw, 0.0), h) if aw > 0.0 else 0.0
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _pump(w, g, ph, p0, vl, di, stj, bj, itj, pmj, h):
     """One pump over one substep; returns (tau, w_eff, v_last, direction, changed, p_mid_h,
     p_end_h, map_ok, p_new, phi_new): w_eff is w while moving else 0, p_mid_h and p_end_h the
@@ -175,7 +172,7 @@ def _pump(w, g, ph, p0, vl, di, stj, bj, itj, pmj, h):
     return t, we, vl, di, changed, pm, p1, ok, 1.0 if uni else 0.0, p_new, ph + we * t
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _params(z_nom, sz, sw, c, xz, xw, wn_nom, soft):
     """(2 zeta wn, s wn^2) of a sampled finger."""
     zeta = max(z_nom + sz * c * xz, ZETA_FLOOR_FRACTION * z_nom)
@@ -183,7 +180,7 @@ def _params(z_nom, sz, sw, c, xz, xw, wn_nom, soft):
     return 2.0 * zeta * wn, soft * wn * wn
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _apply_map(m0, m1, m2, m3, m4, m5, m6, m7, th, om, p0, w):
     """The RK4 map of a linear finger over one substep: (theta, omega) after it."""
     return m0 * th + m1 * om + m2 * p0 + m3 * w, m4 * th + m5 * om + m6 * p0 + m7 * w
@@ -259,11 +256,13 @@ def _run_blocks(
         fs[_M], fs[_M + 1], fs[_M + 2], fs[_M + 3], fs[_M + 4], fs[_M + 5], fs[_M + 6],
         fs[_M + 7],
     )  # fmt: skip
+    MAPS = fs[_M:]
     PH, PR, P0, DI, VL, TA, WE, PM, P1, OKP, UNI, PS, SZ, SW, WC, GC = (
         ps_[_PH], ps_[_PR], ps_[_P0], ps_[_DI], ps_[_VL], ps_[_TA], ps_[_WE], ps_[_PM],
         ps_[_P1], ps_[_OKP], ps_[_UNI], ps_[_PS], ps_[_SZ], ps_[_SW], ps_[_WC], ps_[_GC],
     )  # fmt: skip
     n_s = theta.shape[0]
+    spread_out = np.zeros(n_p, dtype=np.bool_)  # shared pump values copied to every column
     for blk in range(blk_lo, blk_hi):
         s0 = blk * BLOCK
         nb = min(BLOCK, n_s - s0)
@@ -331,6 +330,8 @@ def _run_blocks(
             for _sub in range(substeps):
                 # ---- pumps (for a shared command only column 0)
                 n_uni_all = 0
+                for j in range(n_p):
+                    spread_out[j] = False
                 for b in range(n_pump):
                     pdirty[b] = 0.0
                 for j in range(n_p):
@@ -406,18 +407,16 @@ def _run_blocks(
                             if STB[i, b] < MAP_AFTER:
                                 continue
                             cd, ks = CD[i, b], KS[i, b]
-                            M0[i, b], M4[i, b] = _rk4p(1.0, 0.0, h, 0.0, 0.0, 0.0, a0, cd, ks, 0.0,
-                                                       0.0)  # fmt: skip
-                            M1[i, b], M5[i, b] = _rk4p(0.0, 1.0, h, 0.0, 0.0, 0.0, a0, cd, ks, 0.0,
-                                                       0.0)  # fmt: skip
-                            pm = _pressure_free(1.0, 0.0, bj, itj, 0.5 * h)
-                            p1 = _pressure_free(1.0, 0.0, bj, itj, h)
-                            M2[i, b], M6[i, b] = _rk4p(0.0, 0.0, h, 1.0, pm, p1, a0, cd, ks, 0.0,
-                                                       0.0)  # fmt: skip
-                            pm = _pressure_free(0.0, 1.0, bj, itj, 0.5 * h)
-                            p1 = _pressure_free(0.0, 1.0, bj, itj, h)
-                            M3[i, b], M7[i, b] = _rk4p(0.0, 0.0, h, 0.0, pm, p1, a0, cd, ks, 0.0,
-                                                       0.0)  # fmt: skip
+                            for q in range(4):  # unit theta, omega, pressure, motor speed
+                                p0 = 1.0 if q == 2 else 0.0
+                                w = 1.0 if q == 3 else 0.0
+                                th_q, om_q = _rk4p(
+                                    1.0 if q == 0 else 0.0, 1.0 if q == 1 else 0.0, h, p0,
+                                    _pressure_free(p0, w, bj, itj, 0.5 * h),
+                                    _pressure_free(p0, w, bj, itj, h), a0, cd, ks, 0.0,
+                                    0.0)  # fmt: skip
+                                MAPS[q, i, b] = th_q
+                                MAPS[4 + q, i, b] = om_q
                             MOK[i, b] = 1.0
                 # ---- fingers: integrate into THN, OMN, then stops and cycles
                 for i in range(n_f):
@@ -427,39 +426,36 @@ def _run_blocks(
                     if use_maps:
                         for b in range(nb):
                             n_map += 1 if (OKP[j, b * ps] == 1.0 and MOK[i, b] == 1.0) else 0
-                    if n_map == nb:
-                        if shared:
-                            p0, we = P0[j, 0], WE[j, 0]
-                            for b in range(nb):
-                                THN[i, b], OMN[i, b] = _apply_map(
-                                    M0[i, b], M1[i, b], M2[i, b], M3[i, b], M4[i, b], M5[i, b],
-                                    M6[i, b], M7[i, b], TH[i, b], OM[i, b], p0, we)  # fmt: skip
-                        else:
-                            for b in range(nb):
-                                THN[i, b], OMN[i, b] = _apply_map(
-                                    M0[i, b], M1[i, b], M2[i, b], M3[i, b], M4[i, b], M5[i, b],
-                                    M6[i, b], M7[i, b], TH[i, b], OM[i, b], P0[j, b],
-                                    WE[j, b])  # fmt: skip
+                    if n_map == nb and shared:  # the common case of a Monte Carlo batch
+                        p0, we = P0[j, 0], WE[j, 0]
+                        for b in range(nb):
+                            THN[i, b], OMN[i, b] = _apply_map(
+                                M0[i, b], M1[i, b], M2[i, b], M3[i, b], M4[i, b], M5[i, b],
+                                M6[i, b], M7[i, b], TH[i, b], OM[i, b], p0, we)  # fmt: skip
+                    elif n_map == nb:
+                        for b in range(nb):
+                            THN[i, b], OMN[i, b] = _apply_map(
+                                M0[i, b], M1[i, b], M2[i, b], M3[i, b], M4[i, b], M5[i, b],
+                                M6[i, b], M7[i, b], TH[i, b], OM[i, b], P0[j, b],
+                                WE[j, b])  # fmt: skip
                     else:
-                        if shared:
-                            p0, pm, p1 = P0[j, 0], PM[j, 0], P1[j, 0]
-                            for b in range(nb):
-                                THN[i, b], OMN[i, b] = _rk4p(
-                                    TH[i, b], OM[i, b], h, p0, pm, p1, a0, CD[i, b], KS[i, b],
-                                    k2i, k3i)  # fmt: skip
-                        else:
-                            for b in range(nb):
-                                THN[i, b], OMN[i, b] = _rk4p(TH[i, b], OM[i, b], h, P0[j, b],
-                                                             PM[j, b], P1[j, b], a0, CD[i, b],
-                                                             KS[i, b], k2i, k3i)  # fmt: skip
+                        if shared and not spread_out[j]:  # the loops below read every column
+                            for row in (TA, WE, P0, PM, P1, OKP, UNI):
+                                v = row[j, 0]
+                                for b in range(1, nb):
+                                    row[j, b] = v
+                            spread_out[j] = True
+                        for b in range(nb):
+                            THN[i, b], OMN[i, b] = _rk4p(TH[i, b], OM[i, b], h, P0[j, b],
+                                                         PM[j, b], P1[j, b], a0, CD[i, b],
+                                                         KS[i, b], k2i, k3i)  # fmt: skip
                         if n_map > 0:
                             for b in range(nb):
-                                bq = b * ps
-                                if OKP[j, bq] == 1.0 and MOK[i, b] == 1.0:
+                                if OKP[j, b] == 1.0 and MOK[i, b] == 1.0:
                                     THN[i, b], OMN[i, b] = _apply_map(
                                         M0[i, b], M1[i, b], M2[i, b], M3[i, b], M4[i, b],
                                         M5[i, b], M6[i, b], M7[i, b], TH[i, b], OM[i, b],
-                                        P0[j, bq], WE[j, bq])  # fmt: skip
+                                        P0[j, b], WE[j, b])  # fmt: skip
                     if not all_uniform:
                         # samples whose motor stops inside the substep: RK4 on [0, tau], [tau, h]
                         bj, itj, pmj = B[j], inv_tau_leak[j], max_pressure[j]
@@ -467,12 +463,14 @@ def _run_blocks(
                             bq = b * ps
                             if UNI[j, bq] == 1.0:
                                 continue
-                            t, p0, we = TA[j, bq], P0[j, bq], WE[j, bq]
-                            th, om = _rk4(TH[i, b], OM[i, b], t, p0, we, bj, itj, pmj, a0, CD[i, b],
-                                          KS[i, b], k2i, k3i)  # fmt: skip
-                            p_mid = _pressure(p0, we, bj, itj, pmj, t)
-                            THN[i, b], OMN[i, b] = _rk4(th, om, h - t, p_mid, 0.0, bj, itj, pmj, a0,
-                                                        CD[i, b], KS[i, b], k2i, k3i)  # fmt: skip
+                            t, p_start, we = TA[j, bq], P0[j, bq], WE[j, bq]
+                            th, om = TH[i, b], OM[i, b]
+                            for piece in range(2):  # [0, tau] at speed w, then [tau, h] standing
+                                th, om = _rk4(th, om, t, p_start, we, bj, itj, pmj, a0, CD[i, b],
+                                              KS[i, b], k2i, k3i)  # fmt: skip
+                                p_start = _pressure(p_start, we, bj, itj, pmj, t)
+                                t, we = h - t, 0.0
+                            THN[i, b], OMN[i, b] = th, om
                     tmax = theta_max[i]
                     n_done = 0
                     for b in range(nb):
@@ -517,7 +515,7 @@ def _run_blocks(
                 v_last[s, j] = VL[j, b * ps]
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, nogil=True)
 def rollout_kernel(
     pump_of, wn_nom, zeta_load, zeta_unload, gain, theta_max, k2, k3, spread_scale,
     B, max_pressure, stroke, inv_tau_leak,
@@ -528,7 +526,7 @@ def rollout_kernel(
     w_cmd, goal, dt, substeps,
     record, theta_out, p_out, w_out, max_spread, soft_key, soft,
 ):  # fmt: skip
-    """Advance every sample by ``w_cmd.shape[2]`` output steps, in place, blocks in parallel.
+    """Advance every sample by ``w_cmd.shape[2]`` output steps, in place.
 
     Shapes: S samples, F fingers, P pumps, T steps. ``xi`` (S, F, 2); finger state ``theta``,
     ``omega``, ``n_eff`` (S, F) float64, ``cycles`` (S, F) int64, ``armed`` (S, F) int8; pump
@@ -540,44 +538,9 @@ def rollout_kernel(
     (max minus min angle) seen at the start of each step. ``soft`` (S, F) holds the softening
     factor computed at the effective cycle count ``soft_key`` (S, F); an entry whose key differs
     from ``n_eff`` (NaN, for instance) is recomputed, and both are left describing the state.
+
+    The GIL is released: the driver runs disjoint slices of samples on several threads.
     """
-    n_s = theta.shape[0]
-    n_f = theta.shape[1]
-    n_p = phi.shape[1]
-    n_blocks = (n_s + BLOCK - 1) // BLOCK
-    n_chunks = (n_blocks + BLOCKS_PER_CHUNK - 1) // BLOCKS_PER_CHUNK
-    for c in prange(n_chunks):
-        fs = np.empty((_N_FROWS, n_f, BLOCK))
-        ps_ = np.empty((_N_PROWS, n_p, BLOCK))
-        idx = np.empty(BLOCK, dtype=np.int64)
-        dirty = np.empty(BLOCK)
-        pdirty = np.empty(BLOCK)
-        _run_blocks(
-            c * n_blocks // n_chunks, (c + 1) * n_blocks // n_chunks, fs, ps_, idx, dirty, pdirty,
-            pump_of, wn_nom, zeta_load, zeta_unload, gain, theta_max, k2, k3, spread_scale,
-            B, max_pressure, stroke, inv_tau_leak,
-            tab_v, tab_sz, tab_sw,
-            d_inf, n_c, inv_tau_rec, cycle_threshold,
-            xi,
-            theta, omega, phi, pressure, direction, v_last, cycles, n_eff, armed,
-            w_cmd, goal, dt, substeps,
-            record, theta_out, p_out, w_out, max_spread, soft_key, soft,
-        )  # fmt: skip
-
-
-@njit(cache=True)
-def rollout_kernel_serial(
-    pump_of, wn_nom, zeta_load, zeta_unload, gain, theta_max, k2, k3, spread_scale,
-    B, max_pressure, stroke, inv_tau_leak,
-    tab_v, tab_sz, tab_sw,
-    d_inf, n_c, inv_tau_rec, cycle_threshold,
-    xi,
-    theta, omega, phi, pressure, direction, v_last, cycles, n_eff, armed,
-    w_cmd, goal, dt, substeps,
-    record, theta_out, p_out, w_out, max_spread, soft_key, soft,
-):  # fmt: skip
-    """:func:`rollout_kernel` on the calling thread, with one scratch buffer for all blocks
-    (for small batches: no thread-pool start-up)."""
     n_blocks = (theta.shape[0] + BLOCK - 1) // BLOCK
     fs = np.empty((_N_FROWS, theta.shape[1], BLOCK))
     ps_ = np.empty((_N_PROWS, phi.shape[1], BLOCK))

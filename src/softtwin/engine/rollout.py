@@ -6,20 +6,30 @@ calls either the compiled kernel or its numpy reference.
 
 from __future__ import annotations
 
+import os
+import threading
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from ..model.params import GripperArrays
 
-__all__ = ["GripperState", "advance", "set_num_threads", "BACKENDS", "PARALLEL_MIN_WORK"]
+__all__ = [
+    "GripperState",
+    "advance",
+    "set_num_threads",
+    "get_num_threads",
+    "BACKENDS",
+    "PARALLEL_MIN_WORK",
+]
 
 BACKENDS = ("numba", "numpy")
 
-#: A call runs on numba's thread pool when it has at least two blocks of samples and this many
-#: sample-steps; smaller ones run on the calling thread, where a parallel region would cost
-#: more than it saves (on a busy machine, milliseconds).
-PARALLEL_MIN_WORK = 512
+#: A call is split over threads only when it has at least this many sample-steps and two blocks
+#: of samples per thread; smaller ones run on the calling thread, where handing work to other
+#: threads would cost more than it saves.
+PARALLEL_MIN_WORK = 2048
 
 
 @dataclass
@@ -121,9 +131,9 @@ def advance(
     ``(theta, pressure, motor_speed, max_spread)``: the first three (S, F, T), (S, P, T),
     (S, P, T) when ``record`` else None; ``max_spread`` (S,) is updated in place if given.
 
-    Batches with at least two blocks of samples and :data:`PARALLEL_MIN_WORK` sample-steps run
-    on numba's threads (see :func:`set_num_threads`), smaller ones on the calling thread; the
-    results are the same either way, bit for bit.
+    Large batches (at least :data:`PARALLEL_MIN_WORK` sample-steps and two blocks of samples per
+    thread) are split into slices run on :func:`get_num_threads` threads, smaller ones run on the
+    calling thread; the results are the same either way, bit for bit.
     """
     n_s = state.theta.shape[0]
     n_t = w_cmd.shape[2]
@@ -137,29 +147,48 @@ def advance(
         th_out = p_out = w_out = _EMPTY3
     soft_key, soft = _softening_cache(state, arrays)
     a = arrays
-    args = (
+    params = (
         a.pump_of, a.wn_nom, a.zeta_load, a.zeta_unload, a.gain, a.theta_max, a.k2, a.k3,
         a.spread_scale, a.B, a.max_pressure, a.stroke, a.inv_tau_leak,
         a.table_speed, a.table_sigma_zeta, a.table_sigma_wn,
         a.d_inf, a.n_c, a.inv_tau_rec, a.cycle_threshold,
-        _as_float(xi),
-        state.theta, state.omega, state.phi, state.pressure, state.direction, state.v_last,
-        state.cycles, state.n_eff, state.armed,
-        _as_float(w_cmd), _as_float(goal),
-        float(dt), int(substeps),
-        bool(record), th_out, p_out, w_out, max_spread, soft_key, soft,
     )  # fmt: skip
-    if backend == "numba":
-        from .kernel import BLOCK, rollout_kernel, rollout_kernel_serial
+    xi, w_cmd, goal = _as_float(xi), _as_float(w_cmd), _as_float(goal)
+    per_sample = (
+        xi, state.theta, state.omega, state.phi, state.pressure, state.direction, state.v_last,
+        state.cycles, state.n_eff, state.armed,
+    )  # fmt: skip
+    outputs = (th_out, p_out, w_out, max_spread, soft_key, soft)
 
-        if n_s > BLOCK and n_s * n_t >= PARALLEL_MIN_WORK:
-            rollout_kernel(*args)
+    def args(lo=None, hi=None):
+        if lo is None:
+            return (*params, *per_sample, w_cmd, goal, float(dt), int(substeps), bool(record),
+                    *outputs)  # fmt: skip
+        cut = slice(lo, hi)
+        inputs = (w_cmd[cut], goal[cut]) if w_cmd.shape[0] > 1 else (w_cmd, goal)
+        outs = tuple(o[cut] if o.shape[0] else o for o in outputs)
+        return (*params, *(x[cut] for x in per_sample), *inputs, float(dt), int(substeps),
+                bool(record), *outs)  # fmt: skip
+
+    if backend == "numba":
+        from .kernel import BLOCK, rollout_kernel
+
+        bounds = _split(n_s, n_t, BLOCK)
+        if len(bounds) == 2:
+            rollout_kernel(*args())
         else:
-            rollout_kernel_serial(*args)
+            # disjoint slices of samples on several threads (the kernel releases the GIL); a
+            # sample's result does not depend on the slice it falls in
+            pool = _pool()
+            jobs = [pool.submit(rollout_kernel, *args(lo, hi))
+                    for lo, hi in zip(bounds[1:-1], bounds[2:])]  # fmt: skip
+            rollout_kernel(*args(bounds[0], bounds[1]))
+            for job in jobs:
+                job.result()
     elif backend == "numpy":
         from .reference import rollout_reference
 
-        rollout_reference(*args)
+        rollout_reference(*args())
     else:
         raise ValueError(f"backend={backend!r}: allowed: {', '.join(BACKENDS)}")
     if record:
@@ -167,10 +196,59 @@ def advance(
     return None, None, None, max_spread
 
 
+def _default_threads() -> int:
+    env = os.environ.get("NUMBA_NUM_THREADS")
+    if env is not None and env.strip().isdigit() and int(env) >= 1:
+        return int(env)
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover - not on Linux
+        return max(1, os.cpu_count() or 1)
+
+
+_threads = _default_threads()
+_pool_lock = threading.Lock()
+_pool_obj: ThreadPoolExecutor | None = None
+_pool_key = (0, 0)  # (process id, workers): a forked child or a new thread count makes a new pool
+
+
+def _split(n_s: int, n_t: int, block: int) -> list[int]:
+    """Sample boundaries of the slices a call is split into (whole blocks, one per thread)."""
+    n_slices = min(_threads, n_s // (2 * block))
+    if n_slices < 2 or n_s * n_t < PARALLEL_MIN_WORK:
+        return [0, n_s]
+    n_blocks = -(-n_s // block)
+    return [min(n_s, (q * n_blocks // n_slices) * block) for q in range(n_slices)] + [n_s]
+
+
+def _pool() -> ThreadPoolExecutor:
+    global _pool_obj, _pool_key
+    key = (os.getpid(), _threads - 1)
+    with _pool_lock:
+        if _pool_obj is None or _pool_key != key:
+            if _pool_obj is not None and _pool_key[0] == key[0]:
+                _pool_obj.shutdown(wait=False)
+            _pool_obj = ThreadPoolExecutor(max_workers=key[1], thread_name_prefix="softtwin")
+            _pool_key = key
+        return _pool_obj
+
+
 def set_num_threads(n: int) -> None:
-    """Number of threads the compiled kernel runs on (numba's thread pool)."""
+    """Number of threads a large batch is split over (and numba's thread-pool size).
+
+    The default is the number of CPUs this process may run on, or ``NUMBA_NUM_THREADS`` when
+    that is set. Results do not depend on it.
+    """
+    global _threads
     import numba
 
-    if isinstance(n, bool) or int(n) != n or not 1 <= int(n) <= numba.config.NUMBA_NUM_THREADS:
-        raise ValueError(f"threads={n!r}: allowed a whole number 1..{numba.config.NUMBA_NUM_THREADS}")
+    limit = numba.config.NUMBA_NUM_THREADS
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or not 1 <= n <= limit:
+        raise ValueError(f"threads = {n!r}: allowed a whole number 1..{limit}")
     numba.set_num_threads(int(n))
+    _threads = int(n)
+
+
+def get_num_threads() -> int:
+    """Number of threads a large batch is split over (see :func:`set_num_threads`)."""
+    return _threads
