@@ -158,7 +158,8 @@ def test_animate_bad_input_is_one_line_exit_2(tmp_path, capsys, args, message):
     assert not (tmp_path / "a.gif").exists()
 
 
-def test_animate_a_ppo_policy_file(tmp_path, capsys):
+@pytest.mark.parametrize("use_sde", [False, True])
+def test_animate_a_ppo_policy_file(tmp_path, capsys, use_sde):
     pytest.importorskip("stable_baselines3")  # the [rl] extra; CI installs it
     import json
 
@@ -167,12 +168,12 @@ def test_animate_a_ppo_policy_file(tmp_path, capsys):
     kwargs = {"action_deadband": 0.05}
     env = gym.make("softtwin/GripperControl-v0", **kwargs)
     model = PPO("MlpPolicy", env, n_steps=64, batch_size=32, n_epochs=1, seed=0, device="cpu",
-                policy_kwargs={"net_arch": [8, 8]})  # fmt: skip
+                use_sde=use_sde, policy_kwargs={"net_arch": [8, 8]})  # fmt: skip
     model.learn(64)
     path = tmp_path / "policy.zip"
     model.save(path)
     side = {"env_kwargs": kwargs,
-            "obs_norm": {"mean": [0.0] * 7, "var": [1.0] * 7, "epsilon": 1e-8, "clip": 10.0}}
+            "obs_norm": {"mean": [0.0] * 7, "var": [1.0] * 7, "epsilon": 0.0, "clip": 1e9}}
     (tmp_path / "policy.softtwin.json").write_text(json.dumps(side))
     out = tmp_path / "ep.gif"
     rc = main(["animate", "--policy", str(path), "--duration", "1", "--out", str(out)])
@@ -186,7 +187,29 @@ def test_animate_a_ppo_policy_file(tmp_path, capsys):
 
     runner = PolicyRunner(path, env.observation_space, env.action_space, side["obs_norm"])
     obs, _ = env.reset(seed=0)
-    np.testing.assert_allclose(runner(obs), model.predict(obs, deterministic=True)[0], atol=1e-6)
+    for _ in range(5):
+        expected = model.predict(obs, deterministic=True)[0]  # identity normalisation
+        np.testing.assert_allclose(runner(obs), expected, atol=1e-6)
+        obs, *_ = env.step(np.ones(1, np.float32))
+
+
+def test_policy_loader_refuses_pickled_settings(tmp_path):
+    """A zip whose policy_kwargs only exist as a pickle is refused, not unpickled."""
+    import json
+    import zipfile
+
+    from softtwin.cli_envs import load_ppo_policy
+    from softtwin.config import ConfigError
+
+    path = tmp_path / "evil.zip"
+    data = {"policy_class": {"__init__": "<function ActorCriticPolicy.__init__ at 0x0>"},
+            "policy_kwargs": {":type:": "<class 'dict'>", ":serialized:": "gAR9lC4="}}
+    with zipfile.ZipFile(path, "w") as z:
+        z.writestr("data", json.dumps(data))
+        z.writestr("policy.pth", b"")
+    env = gym.make("softtwin/GripperControl-v0")
+    with pytest.raises(ConfigError, match="pickled"):
+        load_ppo_policy(path, env.observation_space, env.action_space)
 
 
 def test_animate_runs_as_a_console_command(tmp_path):

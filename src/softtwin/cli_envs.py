@@ -148,8 +148,8 @@ def policy_sidecar(policy_path: Path) -> dict:
 def load_ppo_policy(path: Path, observation_space, action_space):
     """The actor-critic network of a Stable-Baselines3 PPO zip, without unpickling.
 
-    Reads the zip's JSON ``data`` for the policy class and its keyword arguments (which must be
-    plain JSON) and loads ``policy.pth`` with ``torch.load(weights_only=True)``.
+    Reads the zip's JSON ``data`` for the policy class, ``use_sde`` and the policy's keyword
+    arguments (which must be plain JSON) and loads ``policy.pth`` with ``torch.load(weights_only=True)``.
 
     Raises
     ------
@@ -186,12 +186,16 @@ def load_ppo_policy(path: Path, observation_space, action_space):
     if shape is not None and tuple(shape) != observation_space.shape:
         raise ConfigError(f"policy {path}: observations of shape {tuple(shape)}, the environment "
                           f"gives {observation_space.shape}")  # fmt: skip
-    net = ActorCriticPolicy(observation_space, action_space, lr_schedule=lambda _: 0.0, **kwargs)
+    use_sde = data.get("use_sde", False)
+    if not isinstance(use_sde, bool):
+        raise ConfigError(f"policy {path}: use_sde = {use_sde!r} is not a bool")
+    net = ActorCriticPolicy(observation_space, action_space, lr_schedule=lambda _: 0.0,
+                            use_sde=use_sde, **kwargs)  # fmt: skip
     state = torch.load(io.BytesIO(weights), map_location="cpu", weights_only=True)
     try:
         net.load_state_dict(state)
     except RuntimeError as err:
-        first = str(err).splitlines()[0]
+        first = " ".join(line.strip() for line in str(err).splitlines()[:2])
         raise ConfigError(f"policy {path}: weights do not fit the environment ({first})") from None
     net.set_training_mode(False)
     return net

@@ -40,6 +40,11 @@ __all__ = [
     "check_actions",
     "reset_options",
     "observation_labels",
+    "VALUE_COLUMNS",
+    "FLAG_COLUMNS",
+    "OpenLoopGrasp",
+    "EpisodeStats",
+    "evaluate_policy",
 ]
 
 #: Named reward terms, in the order they are summed and logged.
@@ -60,10 +65,6 @@ NOISE_CHANNELS = {"angle": "rad", "velocity": "rad/s", "pressure": "kPa"}
 #: Control steps of sensor noise drawn at once per gripper.
 NOISE_BLOCK = 64
 
-#: Batches smaller than this advance on one numba thread: a parallel region costs more than
-#: it saves for a few grippers, and on a busy machine it can cost milliseconds.
-PARALLEL_MIN_BATCH = 512
-
 TARGET_MODES = ("pump", "finger")
 
 _NO_NOISE = np.zeros((0, 1, 1))
@@ -72,6 +73,9 @@ _NO_POS = np.zeros(0, dtype=np.int64)
 
 class _one_thread:
     """Run numba's parallel kernels of this thread on one thread, restoring the count after.
+
+    Not used by the control environments any more (the engine now runs small batches serially
+    itself); kept for :mod:`softtwin.envs.grasp_env`, which imports it.
 
     numba's public ``get_num_threads``/``set_num_threads`` take a lock each call (about 5 us);
     once its thread pool is up, the pool's own ctypes entry points do the same in well under a
@@ -299,11 +303,13 @@ def observation_labels(settings: ControlSettings) -> list[str]:
 
 
 def check_actions(action, shape: tuple[int, ...]) -> np.ndarray:
-    """Actions as a float64 array of ``shape`` (a flat array of the right size is reshaped).
+    """Actions as a float array of ``shape`` (a flat array of the right size is reshaped).
 
-    Clipping and the NaN check happen in :meth:`GripperBatch.step`.
+    Clipping, the deadband and the NaN check happen in :meth:`GripperBatch.step`.
     """
-    a = np.asarray(action, dtype=np.float64)
+    a = action if isinstance(action, np.ndarray) else np.asarray(action, dtype=np.float64)
+    if a.dtype.kind != "f":
+        a = a.astype(np.float64)
     if a.shape != shape:
         if a.size != math.prod(shape):
             raise ValueError(f"action: expected shape {shape[1:] if shape[0] == 1 else shape}; "
@@ -334,12 +340,18 @@ def _prepare_inputs(action, max_speed, stroke, deadband, clipped, w_cmd,
     return -1
 
 
-@njit(cache=True)
-def _reward_terms(theta, omega, pressure, target, action, max_pressure, omega_limit, weights,
-                  dt, terms, reward, err, spread, over, unstable, terminated,
-                  elapsed):  # pragma: no cover - numba
-    """Per gripper: the five weighted reward terms (N, 5), their sum, the tracking error and
-    finger spread (rad), the two terminal events and their union; count the step; in place."""
+#: Columns of :attr:`GripperBatch.values`: the five weighted reward terms, then these.
+VALUE_COLUMNS = tuple(f"reward_{t}" for t in REWARD_TERMS) + ("reward", "tracking_error", "spread")
+#: Columns of :attr:`GripperBatch.flags`.
+FLAG_COLUMNS = ("over_pressure", "unstable", "terminated")
+
+
+@njit(cache=True, inline="always")
+def _reward_rows(theta, omega, pressure, target, action, max_pressure, omega_limit, weights,
+                 dt, values, flags, elapsed):  # pragma: no cover - numba
+    """Per gripper: the five weighted reward terms, their sum, the tracking error and finger
+    spread (rad) into ``values`` (N, 8); the two terminal events and their union into ``flags``
+    (N, 3); count the step in ``elapsed``."""
     n, f = theta.shape
     p = pressure.shape[1]
     for r in range(n):
@@ -373,25 +385,31 @@ def _reward_terms(theta, omega, pressure, target, action, max_pressure, omega_li
             e = 0.0
             lo = hi = 0.0
         bad = fast or not finite
-        terms[r, 0] = -weights[0] * dt * e
-        terms[r, 1] = -weights[1] * dt * (hi - lo)
-        terms[r, 2] = -weights[2] * dt * u
-        terms[r, 3] = -weights[3] if o else 0.0
-        terms[r, 4] = -weights[4] if bad else 0.0
-        reward[r] = terms[r, 0] + terms[r, 1] + terms[r, 2] + terms[r, 3] + terms[r, 4]
-        err[r] = e
-        spread[r] = hi - lo
-        over[r] = o
-        unstable[r] = bad
-        terminated[r] = o or bad
+        t0 = -weights[0] * dt * e
+        t1 = -weights[1] * dt * (hi - lo)
+        t2 = -weights[2] * dt * u
+        t3 = -weights[3] if o else 0.0
+        t4 = -weights[4] if bad else 0.0
+        values[r, 0] = t0
+        values[r, 1] = t1
+        values[r, 2] = t2
+        values[r, 3] = t3
+        values[r, 4] = t4
+        values[r, 5] = t0 + t1 + t2 + t3 + t4
+        values[r, 6] = e
+        values[r, 7] = hi - lo
+        flags[r, 0] = o
+        flags[r, 1] = bad
+        flags[r, 2] = o or bad
         elapsed[r] += 1
 
 
-@njit(cache=True)
-def _observe(theta, omega, pressure, target, noise, noise_pos, noise_std, low, high,
-             obs):  # pragma: no cover - numba
-    """Observation rows [theta, omega, pressure, target] with noise (when ``noise`` has rows),
-    clipped to [low, high], NaN as 0, into ``obs`` (N, D) float32."""
+@njit(cache=True, inline="always")
+def _observe_rows(theta, omega, pressure, target, noise, noise_pos, noise_std, low, high,
+                  obs):  # pragma: no cover - numba
+    """Observation rows [theta, omega, pressure, target] with noise (when ``noise`` has rows;
+    each row's noise cursor then advances), clipped to [low, high], NaN as 0, into ``obs``
+    (N, D) float32."""
     n, f = theta.shape
     p = pressure.shape[1]
     with_noise = noise.shape[0] > 0
@@ -411,6 +429,31 @@ def _observe(theta, omega, pressure, target, noise, noise_pos, noise_std, low, h
                 v = 0.0
             x = np.float32(v)
             obs[r, c] = min(max(x, low[c]), high[c])
+        if with_noise:
+            noise_pos[r] += 1
+
+
+@njit(cache=True)
+def _reward(theta, omega, pressure, target, action, max_pressure, omega_limit, weights, dt,
+            values, flags, elapsed):  # pragma: no cover - numba
+    _reward_rows(theta, omega, pressure, target, action, max_pressure, omega_limit, weights, dt,
+                 values, flags, elapsed)  # fmt: skip
+
+
+@njit(cache=True)
+def _observe(theta, omega, pressure, target, noise, noise_pos, noise_std, low, high,
+             obs):  # pragma: no cover - numba
+    _observe_rows(theta, omega, pressure, target, noise, noise_pos, noise_std, low, high, obs)
+
+
+@njit(cache=True)
+def _reward_and_observe(theta, omega, pressure, target, action, max_pressure, omega_limit,
+                        weights, dt, values, flags, elapsed, noise, noise_pos, noise_std, low,
+                        high, obs):  # pragma: no cover - numba
+    """:func:`_reward_rows` then :func:`_observe_rows` in one call (one dispatch per step)."""
+    _reward_rows(theta, omega, pressure, target, action, max_pressure, omega_limit, weights, dt,
+                 values, flags, elapsed)  # fmt: skip
+    _observe_rows(theta, omega, pressure, target, noise, noise_pos, noise_std, low, high, obs)
 
 
 def reset_options(options, settings: ControlSettings, n: int) -> tuple[np.ndarray | None, bool]:
@@ -456,7 +499,8 @@ class GripperBatch:
     """N grippers of one config, their episode state and the arrays the kernel reads and writes.
 
     Shapes: N grippers, F fingers, P pumps. Everything the hot path needs is allocated here
-    once; :meth:`step` does vectorised numpy work around one :func:`advance` call.
+    once; :meth:`step` is one :func:`advance` call between two small compiled loops (action
+    checks before, rewards after) that read the kernel's state and never integrate it.
     """
 
     def __init__(self, settings: ControlSettings, n: int):
@@ -471,10 +515,8 @@ class GripperBatch:
         self.w_cmd = np.zeros((n, p, 1))
         self.goal = np.zeros((n, p, 1))
         self._spread = np.zeros(n)  # advance's running max spread (unused)
-        self._serial = None
         self._obs = np.zeros((n, s.obs_size), dtype=np.float32)
         self._rows = np.arange(n)
-        self._pump_of = a.pump_of
         self._target_map = a.pump_of if s.target_per == "pump" else np.arange(f)
         self._n_target_draws = p if s.target_per == "pump" else f
         n_noise = 2 * f + p
@@ -486,13 +528,31 @@ class GripperBatch:
             self._noise_pos = None
         self._weights = np.array([s.reward_weights[t] for t in REWARD_TERMS])
         self.action = np.zeros((n, p))
-        self.terms = np.zeros((n, len(REWARD_TERMS)))
-        self.reward = np.zeros(n)
-        self.tracking_error = np.zeros(n)
-        self.spread = np.zeros(n)
-        self.over_pressure = np.zeros(n, dtype=bool)
-        self.unstable = np.zeros(n, dtype=bool)
-        self.terminated = np.zeros(n, dtype=bool)
+        # packed results of a step, and named views of them
+        self.values = np.zeros((n, len(VALUE_COLUMNS)))
+        self.flags = np.zeros((n, len(FLAG_COLUMNS)), dtype=bool)
+        self._bind_views()
+
+    _VIEWS = ("terms", "reward", "tracking_error", "spread", "over_pressure", "unstable",
+              "terminated")  # fmt: skip
+
+    def _bind_views(self) -> None:
+        k = len(REWARD_TERMS)
+        self.terms = self.values[:, :k]
+        self.reward = self.values[:, k]
+        self.tracking_error = self.values[:, k + 1]
+        self.spread = self.values[:, k + 2]
+        self.over_pressure = self.flags[:, 0]
+        self.unstable = self.flags[:, 1]
+        self.terminated = self.flags[:, 2]
+
+    def __getstate__(self):
+        # views do not survive pickling as views; they are bound again on loading
+        return {k: v for k, v in self.__dict__.items() if k not in self._VIEWS}
+
+    def __setstate__(self, state):
+        self.__dict__.update(state)
+        self._bind_views()
 
     # ------------------------------------------------------------------ reset
     def reset(self, rows: np.ndarray, rngs: Sequence[np.random.Generator],
@@ -532,48 +592,42 @@ class GripperBatch:
         self.elapsed[mask] = 0
 
     # ------------------------------------------------------------------- step
-    def step(self, action: np.ndarray) -> np.ndarray:
-        """Advance every gripper by one control period under ``action`` (N, P) float64.
+    def step(self, action: np.ndarray, rngs_of_rows=None) -> np.ndarray | None:
+        """Advance every gripper by one control period under ``action`` (N, P).
 
-        Actions are clipped to [-1, 1] component by component; a NaN raises ValueError before
-        anything moves. Returns ``terminated`` (N,) bool (a view: copy before keeping it); the
-        step's quantities are left in :attr:`terms` (N, 5: the weighted reward terms in the
-        order of :data:`REWARD_TERMS`), :attr:`reward`, :attr:`tracking_error` (rad, mean over
-        fingers), :attr:`spread` (rad), :attr:`over_pressure`, :attr:`unstable` and
-        :attr:`action` (N, P, clipped); motor speeds are ``w_cmd[:, :, 0]`` (rad/s).
+        Actions are clipped to [-1, 1] component by component and zeroed inside the deadband; a
+        NaN raises ValueError before anything moves. The step's quantities are left in
+        :attr:`values` (N, 8; columns :data:`VALUE_COLUMNS`) and :attr:`flags` (N, 3; columns
+        :data:`FLAG_COLUMNS`), with named views :attr:`terms` (N, 5), :attr:`reward`,
+        :attr:`tracking_error` (rad, mean over fingers), :attr:`spread` (rad),
+        :attr:`over_pressure`, :attr:`unstable`, :attr:`terminated`; :attr:`action` holds the
+        applied actions and ``w_cmd[:, :, 0]`` the commanded motor speeds (rad/s).
+
+        With ``rngs_of_rows`` (see :meth:`observe`) the observations of the new state are made in
+        the same compiled call and returned (a view of an internal buffer); without, None.
         """
         s, st = self.settings, self.state
         a = s.arrays
         bad = _prepare_inputs(action, a.max_speed, a.stroke, s.action_deadband, self.action,
-                              self.w_cmd, self.goal)
+                              self.w_cmd, self.goal)  # fmt: skip
         if bad >= 0:
             r, j = divmod(bad, s.n_pumps)
             where = f"action[{j}]" if self.n == 1 else f"action[{r}, {j}]"
             raise ValueError(f"{where} is NaN: allowed a value in [-1, 1] (larger ones are clipped)")
-        self._advance()
-        _reward_terms(
+        advance(a, self.xi, st, self.w_cmd, self.goal, s.control_period, s.substeps,
+                max_spread=self._spread)  # fmt: skip
+        if rngs_of_rows is None:
+            _reward(st.theta, st.omega, st.pressure, self.target, self.action, a.max_pressure,
+                    s.omega_limit, self._weights, s.control_period, self.values, self.flags,
+                    self.elapsed)  # fmt: skip
+            return None
+        noise, pos = self._noise_for(rngs_of_rows)
+        _reward_and_observe(
             st.theta, st.omega, st.pressure, self.target, self.action, a.max_pressure,
-            s.omega_limit, self._weights, s.control_period, self.terms, self.reward,
-            self.tracking_error, self.spread, self.over_pressure, self.unstable,
-            self.terminated, self.elapsed,
+            s.omega_limit, self._weights, s.control_period, self.values, self.flags, self.elapsed,
+            noise, pos, s.noise_std, s.obs_low, s.obs_high, self._obs,
         )  # fmt: skip
-        return self.terminated
-
-    def __getstate__(self):
-        state = self.__dict__.copy()
-        state["_serial"] = None  # holds ctypes entry points; rebuilt on first use
-        return state
-
-    def _advance(self) -> None:
-        s = self.settings
-        args = (s.arrays, self.xi, self.state, self.w_cmd, self.goal, s.control_period, s.substeps)
-        if self.n >= PARALLEL_MIN_BATCH:
-            advance(*args, max_spread=self._spread)
-            return
-        if self._serial is None:
-            self._serial = _one_thread()
-        with self._serial:
-            advance(*args, max_spread=self._spread)
+        return self._obs
 
     # ------------------------------------------------------------ observation
     def observe(self, rngs_of_rows) -> np.ndarray:
@@ -584,16 +638,16 @@ class GripperBatch:
         used up its block of noise (the next block is drawn then).
         """
         s, st = self.settings, self.state
-        if self._noise is not None:
-            self._refill_noise(rngs_of_rows)
-            noise, pos = self._noise, self._noise_pos
-        else:
-            noise, pos = _NO_NOISE, _NO_POS
+        noise, pos = self._noise_for(rngs_of_rows)
         _observe(st.theta, st.omega, st.pressure, self.target, noise, pos, s.noise_std,
                  s.obs_low, s.obs_high, self._obs)  # fmt: skip
-        if self._noise is not None:
-            self._noise_pos += 1
         return self._obs
+
+    def _noise_for(self, rngs_of_rows):
+        if self._noise is None:
+            return _NO_NOISE, _NO_POS
+        self._refill_noise(rngs_of_rows)
+        return self._noise, self._noise_pos
 
     def _refill_noise(self, rngs_of_rows) -> None:
         done = np.flatnonzero(self._noise_pos >= NOISE_BLOCK)
@@ -625,3 +679,120 @@ class GripperBatch:
     def restore_softening(self, rows: np.ndarray, saved) -> None:
         st = self.state
         st.n_eff[rows], st.cycles[rows], st.armed[rows] = saved
+
+
+class OpenLoopGrasp:
+    """The paper's constant-speed grasp command as a policy of the control environments.
+
+    At the reset of an episode with targets ``target`` (F,) rad, every pump ``j`` is given
+    ``n_j = round(travel_j / (speed * dt))`` control periods at ``speed`` and then stands still,
+    ``travel_j`` being the motor travel that brings its nominal fingers to their target
+    (:func:`softtwin.model.pump.travel_for_target`). So the motor stops at the control step
+    nearest to where the paper's command stops it (a travel error of at most half a step,
+    ``speed * dt / 2``); it never runs below ``speed``, which keeps the uncertainty of the fast
+    motion. It ignores the observations: an open-loop baseline for learned policies.
+
+    >>> import gymnasium as gym, softtwin
+    >>> env = gym.make("softtwin/GripperControl-v0")
+    >>> obs, info = env.reset(seed=0)
+    >>> policy = OpenLoopGrasp(env.unwrapped.settings, speed=6.283185307179586)
+    >>> policy.reset(info["target"])
+    >>> float(policy(obs)[0])
+    1.0
+    """
+
+    def __init__(self, settings: ControlSettings, speed: float):
+        a = settings.arrays
+        vmax = a.max_speed
+        if not math.isfinite(speed) or speed <= 0 or np.any(speed > vmax * (1 + 1e-12)):
+            raise ConfigError(f"speed = {speed!r} rad/s: allowed 0 < speed <= max_speed = "
+                              f"{float(vmax.min()):.6g}")  # fmt: skip
+        self.settings = settings
+        self.speed = float(speed)
+        self._action = (self.speed / vmax).astype(np.float32)
+        self._zero = np.zeros(a.n_pumps, dtype=np.float32)
+        self.steps = np.zeros(a.n_pumps, dtype=np.int64)
+        self._k = 0
+
+    def reset(self, target) -> None:
+        """Plan the episode for ``target`` (one angle or one per finger, rad)."""
+        from ..model.pump import travel_for_target
+
+        travel = travel_for_target(self.settings.arrays, target)
+        self.steps = np.rint(travel / (self.speed * self.settings.control_period)).astype(np.int64)
+        self._k = 0
+
+    def __call__(self, obs=None) -> np.ndarray:
+        """The action of the next step (the observation is not used)."""
+        out = np.where(self._k < self.steps, self._action, self._zero)
+        self._k += 1
+        return out
+
+
+@dataclass
+class EpisodeStats:
+    """Per-episode results of :func:`evaluate_policy`, arrays (episodes,)."""
+
+    seeds: np.ndarray
+    episode_return: np.ndarray  # sum of rewards
+    final_tracking_error: np.ndarray  # rad, mean over fingers and over the last ``tail`` steps
+    max_spread_deg: np.ndarray  # largest finger spread (max minus min angle) of the episode
+    cycles: np.ndarray  # (episodes, F) completed cycles at the start of each episode
+
+    def summary(self) -> dict[str, float]:
+        """Means over the episodes (and the standard error of the mean return)."""
+        n = self.episode_return.size
+        sem = float(self.episode_return.std(ddof=1) / math.sqrt(n)) if n > 1 else float("nan")
+        return {
+            "episodes": int(n),
+            "mean_return": float(self.episode_return.mean()),
+            "sem_return": sem,
+            "final_tracking_error_rad": float(self.final_tracking_error.mean()),
+            "max_spread_deg": float(self.max_spread_deg.mean()),
+        }
+
+
+def evaluate_policy(env, policy, seeds, *, new_gripper_each: bool = True, tail: int = 40) -> EpisodeStats:
+    """Run one episode per seed of a control environment with ``policy`` and measure it.
+
+    Parameters
+    ----------
+    env
+        A ``softtwin/GripperControl-v0`` environment (from ``gymnasium.make``, so that it
+        truncates).
+    policy
+        ``policy(obs) -> action``; if it has a ``reset(target)`` method (as
+        :class:`OpenLoopGrasp`), that is called with the episode's targets after each reset.
+    seeds
+        One reset seed per episode; the same seeds give every policy the same parameter draws
+        and targets.
+    new_gripper_each
+        True: every episode starts with a fresh gripper. False: the first does and the gripper
+        then ages over the episodes (softening carries across resets), the environment's
+        default behaviour.
+    tail
+        Steps at the end of an episode over which the final tracking error is averaged.
+    """
+    seeds = [int(s) for s in seeds]
+    n_f = env.unwrapped.settings.n_fingers
+    ret = np.zeros(len(seeds))
+    err = np.zeros(len(seeds))
+    spread = np.zeros(len(seeds))
+    cycles = np.zeros((len(seeds), n_f), dtype=np.int64)
+    for k, seed in enumerate(seeds):
+        fresh = new_gripper_each or k == 0
+        obs, info = env.reset(seed=seed, options={"new_gripper": True} if fresh else None)
+        cycles[k] = info["cycles"]
+        if hasattr(policy, "reset"):
+            policy.reset(info["target"])
+        errors, worst, total, done = [], 0.0, 0.0, False
+        while not done:
+            obs, reward, terminated, truncated, info = env.step(policy(obs))
+            total += reward
+            errors.append(info["tracking_error"])
+            worst = max(worst, info["spread"])
+            done = terminated or truncated
+        ret[k] = total
+        err[k] = float(np.mean(errors[-tail:]))
+        spread[k] = math.degrees(worst)
+    return EpisodeStats(np.array(seeds), ret, err, spread, cycles)

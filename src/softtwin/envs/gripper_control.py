@@ -9,15 +9,13 @@ import numpy as np
 from gymnasium import spaces
 
 from ..config import GripperConfig
-from .common import REWARD_TERMS, GripperBatch, check_actions, make_settings, reset_options
+from .common import GripperBatch, check_actions, make_settings, reset_options
 from .render import has_display
 
 __all__ = ["GripperControlEnv", "RENDER_MODES", "RENDER_FPS"]
 
 #: Render modes of this machine: "human" only where a window can be opened.
 RENDER_MODES = ["rgb_array", "human"] if has_display() else ["rgb_array"]
-#: ``info`` keys of the reward terms, in the order of :data:`~softtwin.envs.common.REWARD_TERMS`.
-INFO_REWARD_KEYS = tuple(f"reward_{t}" for t in REWARD_TERMS)
 #: Frames per second of "human" rendering and of the default control period.
 RENDER_FPS = 20
 
@@ -161,6 +159,7 @@ class GripperControlEnv(gym.Env):
         self._batch = GripperBatch(s, 1)
         self._row = np.zeros(1, dtype=np.int64)
         self._action_shape = (1, s.n_pumps)
+        self._period = s.control_period
         self._started = False
         self._drawing = None
 
@@ -181,22 +180,26 @@ class GripperControlEnv(gym.Env):
         if not self._started:
             raise RuntimeError("GripperControlEnv: call reset() before step()")
         b = self._batch
-        b.step(check_actions(action, self._action_shape))
-        obs = b.observe(self._rngs)[0].copy()
-        terms = b.terms[0].tolist()
-        info = {name: terms[k] for k, name in enumerate(INFO_REWARD_KEYS)}
-        info.update(
-            tracking_error=float(b.tracking_error[0]),
-            spread=float(b.spread[0]),
-            over_pressure=bool(b.over_pressure[0]),
-            unstable=bool(b.unstable[0]),
-            motor_speed=b.w_cmd[0, :, 0].copy(),
-            time=float(b.elapsed[0]) * self.settings.control_period,
-            cycles=b.state.cycles[0].copy(),
-        )
+        obs = b.step(check_actions(action, self._action_shape), self._rngs)[0].copy()
+        v = b.values[0].tolist()
+        over, unstable, terminated = b.flags[0].tolist()
+        info = {
+            "reward_tracking": v[0],
+            "reward_spread": v[1],
+            "reward_effort": v[2],
+            "reward_over_pressure": v[3],
+            "reward_unstable": v[4],
+            "tracking_error": v[6],
+            "spread": v[7],
+            "over_pressure": over,
+            "unstable": unstable,
+            "motor_speed": b.w_cmd[0, :, 0].copy(),
+            "time": int(b.elapsed[0]) * self._period,
+            "cycles": b.state.cycles[0].copy(),
+        }
         if self.render_mode == "human":
             self.render()
-        return obs, float(b.reward[0]), bool(b.terminated[0]), False, info
+        return obs, v[5], terminated, False, info
 
     def render(self):
         if self.render_mode is None:

@@ -138,23 +138,27 @@ class GripperControlVectorEnv(VectorEnv):
         b = self._batch
         b_actions = check_actions(actions, self._action_shape)
         rows = np.flatnonzero(self._autoreset)
-        if rows.size:
+        if rows.size == 0:
+            obs = b.step(b_actions, self._rows_rngs).copy()
+            terminated = b.terminated.copy()
+            reward = b.reward.copy()
+            terms = b.terms
+        else:
             saved = b.softening_state(rows)
-            b_actions = b_actions.copy()
+            b_actions = np.array(b_actions, dtype=np.float64)
             b_actions[rows] = 0.0  # ignored: these sub-environments are reset below
-        b.step(b_actions)
-        terminated = b.terminated.copy()
-        reward = b.reward.copy()
-        terms = b.terms
-        if rows.size:
+            b.step(b_actions)
+            terminated = b.terminated.copy()
+            reward = b.reward.copy()
+            terms = b.terms
             b.restore_softening(rows, saved)
             b.reset(rows, [self._rngs[i] for i in rows])
             terminated[rows] = False
             reward[rows] = 0.0
             terms[rows] = 0.0
+            obs = b.observe(self._rows_rngs).copy()
         np.greater_equal(b.elapsed, self.max_episode_steps, out=self._truncated)
         truncated = self._truncated.copy()
-        obs = b.observe(self._rows_rngs).copy()
         np.logical_or(terminated, truncated, out=self._autoreset)
         info = {f"reward_{t}": terms[:, k].copy() for k, t in enumerate(REWARD_TERMS)}
         info.update(

@@ -1,0 +1,224 @@
+"""PPO on ``softtwin/GripperControl-v0``, against the paper's best constant-speed command.
+
+A single-file training script in the manner of CleanRL, using Stable-Baselines3's PPO
+(``pip install 'softtwin[rl]'``). It trains a feedback policy for the motor speed of the paper's
+two-finger, one-pump gripper, then evaluates it and the open-loop constant-speed grasp command
+at each of the paper's six speeds on the same held-out episodes (same parameter draws, same
+targets) and prints mean episode return, settled tracking error and finger spread for each.
+
+Two evaluation protocols, both over ``--eval-episodes`` seeded episodes:
+
+- ``fresh``: a new gripper in every episode;
+- ``aging``: one gripper through all episodes, softening as it works (the environment's default
+  across resets).
+
+Run (about 100k steps; a few minutes on a free core)::
+
+    python examples/ppo_gripper_control.py --total-timesteps 100000 --seed 0
+
+Outputs in ``--out`` (default ``runs/ppo_gripper``): ``model.zip`` (Stable-Baselines3),
+``model.softtwin.json`` (environment arguments and observation normalisation, read by
+``softtwin animate --policy``) and ``results.json`` (all numbers printed).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+
+import softtwin  # noqa: F401  (registers the environments)
+from softtwin.envs.common import OpenLoopGrasp, evaluate_policy
+from softtwin.io import write_json_atomic
+
+ENV_ID = "softtwin/GripperControl-v0"
+
+
+@dataclass
+class Args:
+    seed: int = 0
+    """seed of the run: environment draws, network initialisation, exploration"""
+    total_timesteps: int = 100_000
+    """environment steps of training"""
+    num_envs: int = 8
+    """parallel environments (Stable-Baselines3 DummyVecEnv)"""
+    n_steps: int = 128
+    """steps per environment per PPO rollout"""
+    batch_size: int = 256
+    """minibatch size of the PPO update"""
+    n_epochs: int = 10
+    """passes over each rollout"""
+    learning_rate: float = 1e-3
+    """Adam step size"""
+    gamma: float = 0.99
+    """discount factor"""
+    gae_lambda: float = 0.95
+    """GAE lambda"""
+    use_sde: bool = True
+    """state-dependent exploration (gSDE): smooth exploration noise, resampled every 4 steps"""
+    net_arch: list[int] = field(default_factory=lambda: [64, 64])
+    """hidden layers of the policy and value networks"""
+    action_deadband: float = 0.1
+    """environment argument: commands below this fraction of max_speed stop the motor"""
+    new_gripper_every: int = 0
+    """training only: every n-th episode of an environment starts with a fresh gripper (0 =
+    never: each training gripper ages from new to worn, the environment's default)"""
+    eval_episodes: int = 100
+    """held-out evaluation episodes per protocol"""
+    eval_seed: int = 1_000_000
+    """evaluation episode k is reset with seed eval_seed + k (training streams never use these)"""
+    torch_threads: int = 1
+    """torch CPU threads"""
+    out: str = "runs/ppo_gripper"
+    """folder of the model, its sidecar and results.json"""
+
+
+def parse_args() -> Args:
+    """Command-line flags from the fields of :class:`Args` (``--total-timesteps 5000``)."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    for f in dataclasses.fields(Args):
+        flag = "--" + f.name.replace("_", "-")
+        default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
+        if isinstance(default, bool):
+            parser.add_argument(flag, type=lambda s: s.lower() in ("1", "true", "yes"),
+                                default=default, metavar="BOOL")  # fmt: skip
+        elif isinstance(default, list):
+            parser.add_argument(flag, type=int, nargs="+", default=default)
+        else:
+            parser.add_argument(flag, type=type(default), default=default)
+    return Args(**vars(parser.parse_args()))
+
+
+class FreshGripperEvery(gym.Wrapper):
+    """Start every n-th episode with a fresh gripper (``reset(options={"new_gripper": True})``)."""
+
+    def __init__(self, env: gym.Env, every: int):
+        super().__init__(env)
+        self.every = every
+        self.episodes = 0
+
+    def reset(self, *, seed=None, options=None):
+        self.episodes += 1
+        if self.every and self.episodes % self.every == 0:
+            options = {**(options or {}), "new_gripper": True}
+        return self.env.reset(seed=seed, options=options)
+
+
+def make_policy_fn(model, vec_normalize):
+    """Deterministic actions for raw observations, normalised as during training."""
+    rms, eps, clip = vec_normalize.obs_rms, vec_normalize.epsilon, vec_normalize.clip_obs
+
+    def act(obs):
+        x = np.clip((obs - rms.mean) / np.sqrt(rms.var + eps), -clip, clip)
+        return model.predict(x.astype(np.float32), deterministic=True)[0]
+
+    return act
+
+
+def main(args: Args) -> dict:
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.utils import set_random_seed
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    # Python's, numpy's global and torch's generators (SB3 draws minibatch orders and network
+    # weights from them); the environments draw from their own seeded generators.
+    set_random_seed(args.seed)
+    torch.set_num_threads(args.torch_threads)
+    env_kwargs = {"action_deadband": args.action_deadband}
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+
+    def make_env():
+        return FreshGripperEvery(gym.make(ENV_ID, **env_kwargs), args.new_gripper_every)
+
+    venv = make_vec_env(make_env, n_envs=args.num_envs, seed=args.seed)
+    venv = VecNormalize(venv, norm_obs=True, norm_reward=True, gamma=args.gamma)
+
+    class Log(BaseCallback):
+        """Steps per second and the mean return of the last 20 episodes, once per rollout."""
+
+        def _on_training_start(self):
+            self.t0 = time.perf_counter()
+
+        def _on_step(self):
+            return True
+
+        def _on_rollout_end(self):
+            buf = [e["r"] for e in self.model.ep_info_buffer][-20:]
+            sps = self.num_timesteps / (time.perf_counter() - self.t0)
+            ret = f"{np.mean(buf):8.4f}" if buf else "     n/a"
+            print(f"step {self.num_timesteps:7d}  SPS {sps:6.0f}  mean return (20 ep) {ret}",
+                  flush=True)  # fmt: skip
+
+    model = PPO(
+        "MlpPolicy", venv, n_steps=args.n_steps, batch_size=args.batch_size,
+        n_epochs=args.n_epochs, learning_rate=args.learning_rate, gamma=args.gamma,
+        gae_lambda=args.gae_lambda, use_sde=args.use_sde, sde_sample_freq=4,
+        policy_kwargs={"net_arch": list(args.net_arch)}, seed=args.seed, device="cpu", verbose=0,
+    )  # fmt: skip
+    t0 = time.perf_counter()
+    model.learn(args.total_timesteps, callback=Log())
+    train_s = time.perf_counter() - t0
+    model.save(out / "model.zip")
+    rms = venv.obs_rms
+    sidecar = {
+        "env_id": ENV_ID,
+        "env_kwargs": env_kwargs,
+        "obs_norm": {"mean": rms.mean.tolist(), "var": rms.var.tolist(),
+                     "epsilon": venv.epsilon, "clip": venv.clip_obs},
+        "args": dataclasses.asdict(args),
+    }  # fmt: skip
+    write_json_atomic(out / "model.softtwin.json", sidecar)
+
+    # ---------------------------------------------------------------- evaluation
+    env = gym.make(ENV_ID, **env_kwargs)
+    seeds = range(args.eval_seed, args.eval_seed + args.eval_episodes)
+    ppo = make_policy_fn(model, venv)
+    speeds = [k * math.pi / 3 for k in range(1, 7)]  # the paper's six speeds
+    results = {"train_seconds": train_s, "train_sps": args.total_timesteps / train_s,
+               "protocols": {}}  # fmt: skip
+    for protocol, fresh in (("fresh", True), ("aging", False)):
+        stats = {"ppo": evaluate_policy(env, ppo, seeds, new_gripper_each=fresh)}
+        for v in speeds:
+            grasp = OpenLoopGrasp(env.unwrapped.settings, v)
+            stats[f"constant {v / math.pi:.3f}pi"] = evaluate_policy(env, grasp, seeds,
+                                                                     new_gripper_each=fresh)
+        rows = {name: st.summary() for name, st in stats.items()}
+        best = max((k for k in rows if k != "ppo"), key=lambda k: rows[k]["mean_return"])
+        # same episodes for both: the paired difference of returns and its standard error
+        diff = stats["ppo"].episode_return - stats[best].episode_return
+        sem = float(diff.std(ddof=1) / math.sqrt(diff.size)) if diff.size > 1 else float("nan")
+        results["protocols"][protocol] = {
+            "rows": rows, "best_constant": best,
+            "ppo_minus_best_return": float(diff.mean()), "ppo_minus_best_sem": sem,
+            "ppo_beats_best_constant": rows["ppo"]["mean_return"] > rows[best]["mean_return"],
+        }  # fmt: skip
+        print(f"\n{protocol} gripper, {args.eval_episodes} held-out episodes "
+              f"(seeds {args.eval_seed}..{args.eval_seed + args.eval_episodes - 1}):")  # fmt: skip
+        print(f"  {'policy':18s} {'return':>9s} {'+-sem':>7s} {'e_final (rad)':>14s} "
+              f"{'max spread (deg)':>17s}")  # fmt: skip
+        for name, r in rows.items():
+            mark = "  <- best constant" if name == best else ""
+            print(f"  {name:18s} {r['mean_return']:9.4f} {r['sem_return']:7.4f} "
+                  f"{r['final_tracking_error_rad']:14.4f} {r['max_spread_deg']:17.2f}{mark}")  # fmt: skip
+        verdict = "beats" if results["protocols"][protocol]["ppo_beats_best_constant"] else "does NOT beat"
+        print(f"  PPO {verdict} the best constant speed ({best}) in mean return: paired "
+              f"difference {diff.mean():+.4f} +- {sem:.4f} (sem)")  # fmt: skip
+    write_json_atomic(out / "results.json", {"args": dataclasses.asdict(args), **results})
+    env.close()
+    venv.close()
+    return results
+
+
+if __name__ == "__main__":
+    main(parse_args())
