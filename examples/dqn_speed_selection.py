@@ -1,6 +1,6 @@
 """DQN on ``softtwin/SpeedSelection-v0``: the paper's speed search with function approximation.
 
-The paper (Yang & Lin, Sec. VI-A) names DQN as the next step after its tabular Q-learning of
+The paper (Yang & Lin, Sec. V-A) names DQN as the next step after its tabular Q-learning of
 the motor speed. This single-file script in the manner of CleanRL trains Stable-Baselines3's DQN
 (``pip install 'softtwin[rl]'``) on the same environment: each step commands one grasp at one
 of the six speeds and is rewarded with minus the spread of the fingers' steady-state errors

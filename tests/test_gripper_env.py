@@ -407,3 +407,39 @@ def test_human_render_mode_only_with_a_display(monkeypatch):
     import sys
 
     assert has_display() == (sys.platform in ("darwin", "win32"))
+
+
+# ------------------------------------------------------------------ open-loop baseline
+def test_open_loop_grasp_is_the_paper_command_stopped_at_the_nearest_step():
+    env = make(domain_randomization=False)
+    settings = env.unwrapped.settings
+    speed = 5 * np.pi / 3
+    policy = common.OpenLoopGrasp(settings, speed)
+    obs, info = env.reset(seed=0, options={"target": 1.0})
+    policy.reset(info["target"])
+    travel = travel_for_target(settings.arrays, 1.0)[0]
+    n = int(round(travel / (speed * 0.05)))
+    acts = [float(policy(obs)[0]) for _ in range(n + 5)]
+    assert acts[:n] == [pytest.approx(speed / (2 * np.pi))] * n and acts[n:] == [0.0] * 5
+    policy.reset(info["target"])
+    stats = common.evaluate_policy(env, policy, [0, 1])
+    assert stats.episode_return.shape == (2,) and np.all(stats.episode_return < 0)
+    # nominal twin, no draws: the fingers settle near the target (nearest-step stop, softening)
+    assert np.all(stats.final_tracking_error < 0.05)
+    with pytest.raises(ValueError, match="max_speed"):
+        common.OpenLoopGrasp(settings, 7.0)
+    with pytest.raises(ValueError, match="deadband"):
+        common.OpenLoopGrasp(make(action_deadband=0.2).unwrapped.settings, 1.0)
+
+
+def test_evaluate_policy_fresh_and_aging_protocols():
+    env = make()
+    settings = env.unwrapped.settings
+    policy = common.OpenLoopGrasp(settings, 2 * np.pi)
+    fresh = common.evaluate_policy(env, policy, range(5), new_gripper_each=True)
+    aging = common.evaluate_policy(env, policy, range(5), new_gripper_each=False)
+    assert np.all(fresh.cycles == 0)
+    # one grasp per episode; the kernel counts it at the first step after the reset (the release)
+    assert aging.cycles[:, 0].tolist() == [0, 0, 1, 2, 3]
+    assert fresh.episode_return[0] == aging.episode_return[0]  # same first episode
+    assert fresh.summary()["episodes"] == 5

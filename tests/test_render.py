@@ -48,12 +48,15 @@ def test_semicircle_and_straight_finger():
     np.testing.assert_allclose(arc_points(0.0, 1.0, 5)[:, 0], 0.0)
 
 
-def test_fingers_bend_towards_the_middle():
+def test_two_fingers_face_each_other_more_stand_in_a_row_without_crossing():
     x, d = finger_layout(2)
     assert x.tolist() == [-0.5, 0.5] and d.tolist() == [1.0, -1.0]
-    x, d = finger_layout(3)
-    assert d.tolist() == [1.0, 1.0, -1.0]
     assert finger_layout(1)[0].tolist() == [0.0]
+    x, d = finger_layout(4)
+    assert np.all(d == 1.0) and np.allclose(np.diff(x), 0.75)
+    # the widest a finger of length 1 gets (at any angle up to pi) is less than the spacing
+    widest = max(arc_points(t, 1.0, 201)[:, 0].max() for t in np.linspace(0, np.pi, 50))
+    assert widest < 0.75
 
 
 # ---------------------------------------------------------------------------- drawing

@@ -707,9 +707,13 @@ class OpenLoopGrasp:
         if not math.isfinite(speed) or speed <= 0 or np.any(speed > vmax * (1 + 1e-12)):
             raise ConfigError(f"speed = {speed!r} rad/s: allowed 0 < speed <= max_speed = "
                               f"{float(vmax.min()):.6g}")  # fmt: skip
+        frac = float(speed) / vmax
+        if np.any(frac < settings.action_deadband):
+            raise ConfigError(f"speed = {speed!r} rad/s: inside the action deadband "
+                              f"({settings.action_deadband} of max_speed), the motor would not move")  # fmt: skip
         self.settings = settings
         self.speed = float(speed)
-        self._action = (self.speed / vmax).astype(np.float32)
+        self._action = frac.astype(np.float32)
         self._zero = np.zeros(a.n_pumps, dtype=np.float32)
         self.steps = np.zeros(a.n_pumps, dtype=np.int64)
         self._k = 0

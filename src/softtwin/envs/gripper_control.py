@@ -31,7 +31,8 @@ class GripperControlEnv(gym.Env):
     control period; the twin (:func:`softtwin.engine.rollout.advance`, the same kernel as
     :func:`softtwin.simulate`) integrates the pressure, the fingers, their load/unload hysteresis,
     softening and the speed-dependent parameter spread. This is the step the source paper (Yang
-    & Lin, Sec. V) names after its discrete speed choice: learning the input command itself.
+    & Lin, Secs. IV-C and V-A) names after its discrete speed choice: learning the input command
+    itself, with function approximation.
 
     ## Action Space
 
@@ -39,7 +40,9 @@ class GripperControlEnv(gym.Env):
     ``w_j = a_j * max_speed_j`` rad/s for the whole control period (zero-order hold); a motor
     stops at the ends of its stroke [0, stroke]. Rule for actions outside the box: each component
     is clipped to [-1, 1] on its own (``+inf`` counts as 1, ``-inf`` as -1); a NaN component
-    raises ``ValueError``.
+    raises ``ValueError``. With ``action_deadband = d > 0``, a component with ``abs(a_j) < d``
+    stops motor ``j`` (a motor driver's minimum speed; it lets a policy stand still without
+    producing an exact zero).
 
     ## Observation Space
 
@@ -67,7 +70,7 @@ class GripperControlEnv(gym.Env):
     |-----------------|------------------------------------------------------------|---------|
     | tracking        | -w dt mean_i abs(theta_i - target_i)  (rad s)               | [1.0]   |
     | spread          | -w dt (max_i theta_i - min_i theta_i)  (rad s)              | [1.0]   |
-    | effort          | -w dt mean_j a_j^2                                          | [0.01]  |
+    | effort          | -w dt mean_j a_j^2 (applied: clipped, deadband zeroed)      | [0.01]  |
     | over_pressure   | -w once, when a pump reaches its max_pressure (terminates)  | [100]   |
     | unstable        | -w once, on a NaN state or abs(omega) > omega_limit (terminates) | [100] |
 
@@ -84,7 +87,8 @@ class GripperControlEnv(gym.Env):
     pump shared by its fingers or one per finger, see ``target_per``), then sensor noise.
     Softening carries over: the cycles the fingers completed in earlier episodes of this
     environment keep them softer (a reset releases the fingers, which completes the cycle of a
-    finger bent above the threshold). ``reset(options={"new_gripper": True})`` starts with a
+    finger bent above the threshold; the kernel counts it at the first step of the new episode,
+    so ``info["cycles"]`` of a reset does not include it yet). ``reset(options={"new_gripper": True})`` starts with a
     fresh gripper; ``options={"target": x}`` (one angle or one per finger, rad) sets the targets
     instead of drawing them.
 
@@ -101,7 +105,7 @@ class GripperControlEnv(gym.Env):
     gymnasium.make("softtwin/GripperControl-v0", config="paper", control_period=0.05,
                    substeps=2, target_range=None, target_per="pump",
                    domain_randomization=True, sensor_noise=None, reward_weights=None,
-                   omega_limit=None, render_mode=None)
+                   omega_limit=None, action_deadband=0.0, render_mode=None)
     ```
 
     | Argument             | Meaning                                                          |
@@ -117,6 +121,7 @@ class GripperControlEnv(gym.Env):
     | reward_weights       | dict of weights of the reward terms above (missing keep defaults)|
     | omega_limit          | rad/s, velocity bound and instability threshold; default         |
     |                      | 4 max(wn) max(theta_max)                                        |
+    | action_deadband      | in [0, 1): actions with abs(a) below it stop the motor (default 0)|
     | render_mode          | None, "rgb_array" or (where a display exists) "human"            |
 
     Invalid arguments raise ``ValueError`` (``softtwin.ConfigError``) naming the argument, its
@@ -124,7 +129,8 @@ class GripperControlEnv(gym.Env):
 
     ``info`` of a step holds the five ``reward_<term>`` values, ``tracking_error`` (rad, mean
     over fingers), ``spread`` (rad), ``over_pressure`` and ``unstable`` (bool), ``motor_speed``
-    (P,) rad/s, ``time`` (s since the reset) and ``cycles`` (F,) completed; ``info`` of a reset
+    (P,) rad/s (commanded: at a stroke end the motor stands although a speed is commanded),
+    ``time`` (s since the reset) and ``cycles`` (F,) completed; ``info`` of a reset
     holds ``target`` (F,) rad, ``cycles`` (F,) and ``softening`` (F,), the stiffness factor s(N).
 
     ## Version History

@@ -60,7 +60,7 @@ class GripperControlVectorEnv(VectorEnv):
     **kwargs
         The single environment's arguments (``config``, ``control_period``, ``substeps``,
         ``target_range``, ``target_per``, ``domain_randomization``, ``sensor_noise``,
-        ``reward_weights``, ``omega_limit``, ``render_mode``).
+        ``reward_weights``, ``omega_limit``, ``action_deadband``, ``render_mode``).
     """
 
     metadata = {

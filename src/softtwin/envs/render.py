@@ -51,14 +51,14 @@ def arc_points(theta: float, length: float = 1.0, n: int = ARC_POINTS) -> np.nda
 def finger_layout(n_fingers: int, length: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
     """Base x positions along the palm and bending directions (+1 right, -1 left) per finger.
 
-    Fingers are spread evenly over a palm as wide as one finger length (two fingers: at
-    -L/2 and +L/2) and bend towards the middle (a middle finger bends right).
+    Two fingers face each other, at -L/2 and +L/2, and bend towards the middle, as a two-finger
+    gripper seen from the front. Any other count stands in a row, 3/4 L apart, all bending to
+    the right, so that no two arcs cross at any angle up to 180 deg.
     """
-    if n_fingers == 1:
-        return np.zeros(1), np.ones(1)
-    x = np.linspace(-0.5, 0.5, n_fingers) * length
-    direction = np.where(x > 1e-12, -1.0, 1.0)
-    return x, direction
+    if n_fingers == 2:
+        return np.array([-0.5, 0.5]) * length, np.array([1.0, -1.0])
+    x = (np.arange(n_fingers) - (n_fingers - 1) / 2.0) * 0.75 * length
+    return x, np.ones(n_fingers)
 
 
 class GripperDrawing:
@@ -109,12 +109,17 @@ class GripperDrawing:
         self._build()
 
     def _build(self) -> None:
-        ax = self.fig.add_axes((0.02, 0.02, 0.96, 0.88))
+        ax = self.fig.add_axes((0.02, 0.02, 0.96, 0.84))
         self.ax = ax
         base_x, self.direction = finger_layout(self.n_fingers)
         self.base_x = base_x
-        ax.set_xlim(-1.15, 1.15)
-        ax.set_ylim(-1.15, 0.2)
+        reach = np.where(self.direction > 0, 0.75, -0.75)  # widest tip offset drawn, L
+        lo = min(float((base_x + np.minimum(reach, 0)).min()), -0.6) - 0.15
+        hi = max(float((base_x + np.maximum(reach, 0)).max()), 0.6) + 0.15
+        half = max(hi - lo, 1.35) / 2
+        mid = (hi + lo) / 2
+        ax.set_xlim(mid - half, mid + half)
+        ax.set_ylim(-0.5 - half, -0.5 + half)
         ax.set_aspect("equal")
         ax.axis("off")
         ax.plot([base_x.min() - 0.15, base_x.max() + 0.15], [0.0, 0.0], color="0.25", lw=8,
@@ -123,7 +128,7 @@ class GripperDrawing:
         self._fingers = [ax.plot([], [], color=c, lw=7, solid_capstyle="round")[0] for c in colors]
         self._targets = [ax.plot([], [], color=c, lw=1.2, ls="--", alpha=0.8)[0] for c in colors]
         self._tips = [ax.plot([], [], marker="x", color="k", ms=7, ls="")[0] for _ in colors]
-        self._text = self.fig.text(0.5, 0.97, "", ha="center", va="top", fontsize=9,
+        self._text = self.fig.text(0.5, 0.98, "", ha="center", va="top", fontsize=8,
                                    family="monospace")  # fmt: skip
 
     def _place(self, i: int, theta: float) -> np.ndarray:
@@ -131,8 +136,11 @@ class GripperDrawing:
         pts[:, 0] = self.base_x[i] + self.direction[i] * pts[:, 0]
         return pts
 
-    def draw(self, theta, target=None, pressure=None, time: float | None = None) -> np.ndarray:
-        """Draw the fingers at ``theta`` (F,) rad with ``target`` (F,) rad marked; RGB frame."""
+    def draw(self, theta, target=None, pressure=None, time: float | None = None):
+        """Draw the fingers at ``theta`` (F,) rad with ``target`` (F,) rad marked.
+
+        Returns the RGB frame (H, W, 3) uint8, or None when drawing in a window.
+        """
         theta = np.asarray(theta, dtype=float)
         for i in range(self.n_fingers):
             pts = self._place(i, theta[i])
@@ -141,19 +149,19 @@ class GripperDrawing:
                 tp = self._place(i, float(np.asarray(target)[i]))
                 self._targets[i].set_data(tp[:, 0], tp[:, 1])
                 self._tips[i].set_data([tp[-1, 0]], [tp[-1, 1]])
-        parts = [self.title] if self.title else []
+        head = [self.title] if self.title else []
         if time is not None:
-            parts.append(f"t={time:5.2f} s")
+            head.append(f"t = {time:5.2f} s")
+        lines = [" | ".join(head)] if head else []
         if pressure is not None:
-            parts.append(" ".join(f"p{j}={p:5.1f} kPa" for j, p in enumerate(np.atleast_1d(pressure))))
-        parts.append("deg: " + " ".join(f"{np.degrees(t):5.1f}" for t in theta))
-        self._text.set_text("\n".join([" | ".join(parts[:-1]), parts[-1]]) if len(parts) > 1
-                            else parts[0])  # fmt: skip
+            lines.append("  ".join(f"p{j} {p:5.1f} kPa" for j, p in enumerate(np.atleast_1d(pressure))))
+        lines.append("deg  " + " ".join(f"{np.degrees(t):5.1f}" for t in theta))
+        self._text.set_text("\n".join(lines))
         if self.window:
             self.fig.canvas.draw_idle()
             self._plt.pause(0.001)
-        else:
-            self.fig.canvas.draw()
+            return None
+        self.fig.canvas.draw()
         buf = np.asarray(self.fig.canvas.buffer_rgba())
         return np.array(buf[:, :, :3])
 
