@@ -187,13 +187,14 @@ def _apply_map(m0, m1, m2, m3, m4, m5, m6, m7, th, om, p0, w):
 
 
 @njit(cache=True)
-def _sigma_rows(v, out, n, tab_v, tab_s, idx):
-    """out[b] = spread at speed v[b] from the table (linear inside, extrapolated below and
-    floored at 0, flat above), for b < n."""
+def _sigma_rows(v, out_z, out_w, n, tab_v, tab_sz, tab_sw, idx):
+    """out_z[b], out_w[b] = spreads of zeta and wn at speed v[b] from the table (linear inside,
+    extrapolated below and floored at 0, flat above), for b < n."""
     k = tab_v.shape[0]
     if k < 2:
         for b in range(n):
-            out[b] = tab_s[0]
+            out_z[b] = tab_sz[0]
+            out_w[b] = tab_sw[0]
         return
     for b in range(n):
         idx[b] = 0
@@ -201,14 +202,19 @@ def _sigma_rows(v, out, n, tab_v, tab_s, idx):
         tq = tab_v[q]
         for b in range(n):
             idx[b] = q if v[b] >= tq else idx[b]
-    slope = (tab_s[1] - tab_s[0]) / (tab_v[1] - tab_v[0])
+    slope_z = (tab_sz[1] - tab_sz[0]) / (tab_v[1] - tab_v[0])
+    slope_w = (tab_sw[1] - tab_sw[0]) / (tab_v[1] - tab_v[0])
+    v_lo, v_hi = tab_v[0], tab_v[k - 1]
     for b in range(n):
         x = v[b]
         m = idx[b]
         frac = (x - tab_v[m]) / (tab_v[m + 1] - tab_v[m])
-        inside = tab_s[m] + frac * (tab_s[m + 1] - tab_s[m])
-        below = max(tab_s[0] + slope * (x - tab_v[0]), 0.0)
-        out[b] = below if x < tab_v[0] else (tab_s[k - 1] if x >= tab_v[k - 1] else inside)
+        z = tab_sz[m] + frac * (tab_sz[m + 1] - tab_sz[m])
+        w = tab_sw[m] + frac * (tab_sw[m + 1] - tab_sw[m])
+        z_below = max(tab_sz[0] + slope_z * (x - v_lo), 0.0)
+        w_below = max(tab_sw[0] + slope_w * (x - v_lo), 0.0)
+        out_z[b] = z_below if x < v_lo else (tab_sz[k - 1] if x >= v_hi else z)
+        out_w[b] = w_below if x < v_lo else (tab_sw[k - 1] if x >= v_hi else w)
 
 
 @njit(cache=True)
@@ -367,14 +373,12 @@ def _run_blocks(
                 if need:
                     for j in range(n_p):
                         if shared:
-                            _sigma_rows(VL[j], SZ[j], 1, tab_v, tab_sz, idx)
-                            _sigma_rows(VL[j], SW[j], 1, tab_v, tab_sw, idx)
+                            _sigma_rows(VL[j], SZ[j], SW[j], 1, tab_v, tab_sz, tab_sw, idx)
                             sz0, sw0, di0 = SZ[j, 0], SW[j, 0], DI[j, 0]
                             for b in range(1, nb):
                                 SZ[j, b], SW[j, b], DI[j, b] = sz0, sw0, di0
                         else:
-                            _sigma_rows(VL[j], SZ[j], nb, tab_v, tab_sz, idx)
-                            _sigma_rows(VL[j], SW[j], nb, tab_v, tab_sw, idx)
+                            _sigma_rows(VL[j], SZ[j], SW[j], nb, tab_v, tab_sz, tab_sw, idx)
                     for i in range(n_f):
                         for b in range(nb):
                             if dirty[b] == 1.0 and NEK[i, b] != NE[i, b]:
