@@ -76,7 +76,9 @@ def test_step_is_the_library_monte_carlo():
     env.reset(seed=11)
     obs, reward, terminated, truncated, info = env.step(4)
     mc = st.monte_carlo("paper", speed=PAPER_SPEEDS[4], samples=16, seed=info["mc_seed"])
-    np.testing.assert_array_equal(info["sigma_ess"], mc.sigma_ess)
+    # same draws, same kernel; numpy's SIMD reductions may round the std differently by an ulp
+    # depending on how the arrays are aligned, so equal to rounding, not to the bit
+    np.testing.assert_allclose(info["sigma_ess"], mc.sigma_ess, rtol=1e-12, atol=0)
     assert reward == pytest.approx(-mc.sigma_ess.mean())
     assert obs.tolist() == sigma_levels(mc.sigma_ess, DEFAULT_SIGMA_EDGES).tolist()
     assert terminated is False and truncated is False
