@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import os
 import threading
+import weakref
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
@@ -94,22 +95,61 @@ class GripperState:
 _EMPTY3 = np.empty((0, 0, 0))
 
 
-def _softening_cache(state: GripperState, arrays: GripperArrays):
+def _softening_cache(state: GripperState, law: tuple):
     """The state's softening cache, (re)made when missing, resized or for another softening."""
+    soft, key = state.soft, state.soft_key
     shape = state.theta.shape
-    law = (arrays.d_inf, arrays.n_c)
-    if (state.soft is None or state.soft_key is None or state.soft.shape != shape
-            or state.soft_key.shape != shape or state.extra.get("_soft_law") != law):  # fmt: skip
-        state.soft_key = np.full(shape, np.nan)
-        state.soft = np.ones(shape)
+    if (soft is None or key is None or soft.shape != shape or key.shape != shape
+            or state.extra.get("_soft_law") != law):  # fmt: skip
+        state.soft_key = key = np.full(shape, np.nan)
+        state.soft = soft = np.ones(shape)
         state.extra["_soft_law"] = law
-    return state.soft_key, state.soft
+    return key, soft
+
+
+# The kernel's parameter arguments of each GripperArrays in use, made once per object (a call
+# then costs a dict look-up instead of twenty attribute reads). Entries go with their object.
+_PARAMS: dict[int, tuple] = {}
+
+
+def _params(a: GripperArrays) -> tuple:
+    entry = _PARAMS.get(id(a))
+    if entry is not None and entry[0]() is a:
+        return entry[1]
+    params = (
+        a.pump_of, a.wn_nom, a.zeta_load, a.zeta_unload, a.gain, a.theta_max, a.k2, a.k3,
+        a.spread_scale, a.B, a.max_pressure, a.stroke, a.inv_tau_leak,
+        a.table_speed, a.table_sigma_zeta, a.table_sigma_wn,
+        float(a.d_inf), float(a.n_c), float(a.inv_tau_rec), float(a.cycle_threshold),
+    )  # fmt: skip
+    law = (float(a.d_inf), float(a.n_c))
+    try:
+        ref = weakref.ref(a, lambda _, key=id(a): _PARAMS.pop(key, None))
+    except TypeError:  # not weak-referenceable: no caching
+        return params, law
+    _PARAMS[id(a)] = (ref, (params, law))
+    return params, law
 
 
 def _as_float(a: np.ndarray) -> np.ndarray:
     if a.dtype == np.float64 and a.flags.c_contiguous:
         return a
     return np.ascontiguousarray(a, dtype=np.float64)
+
+
+_kernel = None
+
+
+def _compiled():
+    """The compiled kernel, imported on first use (importing numba takes a while)."""
+    global _kernel
+    if _kernel is None:
+        from .kernel import BLOCK, rollout_kernel
+
+        if BLOCK != _BLOCK:  # pragma: no cover - a maintenance slip, not a user error
+            raise RuntimeError(f"kernel.BLOCK = {BLOCK} but rollout._BLOCK = {_BLOCK}")
+        _kernel = rollout_kernel
+    return _kernel
 
 
 def advance(
@@ -145,50 +185,43 @@ def advance(
         w_out = np.empty((n_s, arrays.n_pumps, n_t))
     else:
         th_out = p_out = w_out = _EMPTY3
-    soft_key, soft = _softening_cache(state, arrays)
-    a = arrays
-    params = (
-        a.pump_of, a.wn_nom, a.zeta_load, a.zeta_unload, a.gain, a.theta_max, a.k2, a.k3,
-        a.spread_scale, a.B, a.max_pressure, a.stroke, a.inv_tau_leak,
-        a.table_speed, a.table_sigma_zeta, a.table_sigma_wn,
-        a.d_inf, a.n_c, a.inv_tau_rec, a.cycle_threshold,
-    )  # fmt: skip
+    params, law = _params(arrays)
+    soft_key, soft = _softening_cache(state, law)
     xi, w_cmd, goal = _as_float(xi), _as_float(w_cmd), _as_float(goal)
-    per_sample = (
-        xi, state.theta, state.omega, state.phi, state.pressure, state.direction, state.v_last,
-        state.cycles, state.n_eff, state.armed,
-    )  # fmt: skip
-    outputs = (th_out, p_out, w_out, max_spread, soft_key, soft)
-
-    def args(lo=None, hi=None):
-        if lo is None:
-            return (*params, *per_sample, w_cmd, goal, float(dt), int(substeps), bool(record),
-                    *outputs)  # fmt: skip
-        cut = slice(lo, hi)
-        inputs = (w_cmd[cut], goal[cut]) if w_cmd.shape[0] > 1 else (w_cmd, goal)
-        outs = tuple(o[cut] if o.shape[0] else o for o in outputs)
-        return (*params, *(x[cut] for x in per_sample), *inputs, float(dt), int(substeps),
-                bool(record), *outs)  # fmt: skip
-
+    dt, substeps, record = float(dt), int(substeps), bool(record)
+    st = state
     if backend == "numba":
-        from .kernel import BLOCK, rollout_kernel
-
-        bounds = _split(n_s, n_t, BLOCK)
-        if len(bounds) == 2:
-            rollout_kernel(*args())
+        kernel = _compiled()
+        bounds = _split(n_s, n_t)
+        if bounds is None:
+            kernel(*params, xi, st.theta, st.omega, st.phi, st.pressure, st.direction,
+                   st.v_last, st.cycles, st.n_eff, st.armed, w_cmd, goal, dt, substeps, record,
+                   th_out, p_out, w_out, max_spread, soft_key, soft)  # fmt: skip
         else:
             # disjoint slices of samples on several threads (the kernel releases the GIL); a
             # sample's result does not depend on the slice it falls in
+            per_sample = (xi, st.theta, st.omega, st.phi, st.pressure, st.direction, st.v_last,
+                          st.cycles, st.n_eff, st.armed)  # fmt: skip
+            outputs = (th_out, p_out, w_out, max_spread, soft_key, soft)
+            shared = w_cmd.shape[0] == 1
+
+            def piece(lo, hi):
+                cut = slice(lo, hi)
+                return (*params, *(x[cut] for x in per_sample),
+                        w_cmd if shared else w_cmd[cut], goal if shared else goal[cut], dt,
+                        substeps, record, *(o[cut] if o.shape[0] else o for o in outputs))  # fmt: skip
+
             pool = _pool()
-            jobs = [pool.submit(rollout_kernel, *args(lo, hi))
-                    for lo, hi in zip(bounds[1:-1], bounds[2:])]  # fmt: skip
-            rollout_kernel(*args(bounds[0], bounds[1]))
+            jobs = [pool.submit(kernel, *piece(lo, hi)) for lo, hi in zip(bounds[1:-1], bounds[2:])]
+            kernel(*piece(bounds[0], bounds[1]))
             for job in jobs:
                 job.result()
     elif backend == "numpy":
         from .reference import rollout_reference
 
-        rollout_reference(*args())
+        rollout_reference(*params, xi, st.theta, st.omega, st.phi, st.pressure, st.direction,
+                          st.v_last, st.cycles, st.n_eff, st.armed, w_cmd, goal, dt, substeps,
+                          record, th_out, p_out, w_out, max_spread, soft_key, soft)  # fmt: skip
     else:
         raise ValueError(f"backend={backend!r}: allowed: {', '.join(BACKENDS)}")
     if record:
@@ -212,13 +245,21 @@ _pool_obj: ThreadPoolExecutor | None = None
 _pool_key = (0, 0)  # (process id, workers): a forked child or a new thread count makes a new pool
 
 
-def _split(n_s: int, n_t: int, block: int) -> list[int]:
-    """Sample boundaries of the slices a call is split into (whole blocks, one per thread)."""
-    n_slices = min(_threads, n_s // (2 * block))
-    if n_slices < 2 or n_s * n_t < PARALLEL_MIN_WORK:
-        return [0, n_s]
-    n_blocks = -(-n_s // block)
-    return [min(n_s, (q * n_blocks // n_slices) * block) for q in range(n_slices)] + [n_s]
+#: Samples per block of the kernel (kernel.BLOCK; repeated here so that deciding how to split a
+#: call does not import numba).
+_BLOCK = 64
+
+
+def _split(n_s: int, n_t: int) -> list[int] | None:
+    """Sample boundaries of the slices a call is split into (whole blocks, one per thread), or
+    None to run it in one piece on the calling thread."""
+    if _threads < 2 or n_s * n_t < PARALLEL_MIN_WORK:
+        return None
+    n_slices = min(_threads, n_s // (2 * _BLOCK))
+    if n_slices < 2:
+        return None
+    n_blocks = -(-n_s // _BLOCK)
+    return [min(n_s, (q * n_blocks // n_slices) * _BLOCK) for q in range(n_slices)] + [n_s]
 
 
 def _pool() -> ThreadPoolExecutor:
