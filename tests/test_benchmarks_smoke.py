@@ -1,0 +1,116 @@
+"""Smoke test of the benchmark suite: ``python benchmarks/run.py --quick`` runs end to end.
+
+No timing is asserted (the machine is shared and timings are noisy); the test checks that every
+workload runs and reports what it claims: positive rates, ratios that are the quotient of the
+figures they come from, baselines that computed the same trials as the twin, and effects that
+were really engaged.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+RUN = ROOT / "benchmarks" / "run.py"
+
+
+@pytest.fixture(scope="module")
+def quick(tmp_path_factory):
+    out = tmp_path_factory.mktemp("bench") / "results.json"
+    proc = subprocess.run(
+        [sys.executable, str(RUN), "--quick", "--json", "--output", str(out)],
+        capture_output=True, text=True, timeout=900, cwd=out.parent,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return json.loads(proc.stdout), json.loads(out.read_text()), out.parent
+
+
+def positive(x) -> bool:
+    return isinstance(x, (int, float)) and math.isfinite(x) and x > 0
+
+
+def test_every_workload_reports(quick):
+    doc, saved, folder = quick
+    assert saved == doc  # --output writes what --json prints
+    assert doc["mode"] == "quick"
+    assert set(doc["workloads"]) == {"1", "2", "3", "4", "5", "6"}
+    m = doc["machine"]
+    for key in ("cpu", "usable_cpus", "python", "numpy", "numba"):
+        assert m[key]
+    # the run wrote nothing but the file it was asked for
+    assert sorted(p.name for p in folder.iterdir()) == ["results.json"]
+
+
+def test_monte_carlo_figures_and_baselines(quick):
+    doc = quick[0]
+    w1 = doc["workloads"]["1"]
+    fr, ivp = w1["baseline_forced_response"], w1["baseline_solve_ivp"]
+    for x in (w1["finger_steps_per_s"], fr["finger_steps_per_s"], ivp["finger_steps_per_s"]):
+        assert positive(x)
+    assert w1["ratio_vs_forced_response"] == pytest.approx(
+        w1["finger_steps_per_s"] / fr["finger_steps_per_s"]
+    )
+    assert w1["ratio_vs_solve_ivp"] == pytest.approx(
+        w1["finger_steps_per_s"] / ivp["finger_steps_per_s"]
+    )
+    # the baselines integrated the same sampled trials: their final angles agree with the twin's
+    # (forced_response holds the input first-order between grid points, hence the looser bound)
+    assert fr["max_abs_final_angle_difference_rad"] < 2e-2
+    assert ivp["max_abs_final_angle_difference_rad"] < 1e-3
+    # the paper's spread at 2pi rad/s
+    assert all(0.03 < s < 0.1 for s in w1["sigma_ess_rad"])
+    w2 = doc["workloads"]["2"]
+    assert positive(w2["finger_steps_per_s"])
+    assert w2["mean_cycles_per_finger"] == pytest.approx(1.0)  # grasp + release: one cycle
+    assert w2["fraction_fingers_on_upper_stop"] > 0
+    assert w2["fraction_fingers_on_lower_stop_after_release"] > 0
+
+
+def test_environment_and_scaling_workloads(quick):
+    doc = quick[0]
+    for wid, base in (("3", "baseline_cartpole_vector_env_steps_per_s"),
+                      ("4", "baseline_cartpole_env_steps_per_s")):  # fmt: skip
+        w = doc["workloads"][wid]
+        if w["available"]:
+            assert positive(w["env_steps_per_s"]) and positive(w[base])
+            assert w["ratio_vs_cartpole"] == pytest.approx(w["env_steps_per_s"] / w[base])
+        else:
+            assert w["reason"]
+    w5 = doc["workloads"]["5"]
+    assert [r["samples"] for r in w5["against_samples"]] == [1_000, 10_000]
+    assert all(positive(r["seconds"]) for r in w5["against_samples"] + w5["against_fingers"])
+    assert w5["memory"]["peak_rss_mb"] >= w5["memory"]["rss_before_mb"] > 0
+    w6 = doc["workloads"]["6"]
+    assert positive(w6["import_s"])
+    assert w6["numba_imported_by_import"] is False  # nothing is compiled at import
+    assert w6["reproduce"]["available"], w6["reproduce"]
+
+
+def test_table_rows_match_the_figures(quick):
+    doc = quick[0]
+    rows = doc["table"]
+    assert {r["workload"] for r in rows} == {1, 2, 3, 4, 5, 6}
+    for r in rows:
+        assert r["met"] in (None, True, False)
+        if r["met"] is not None:
+            x = r["ratio"] if r["ratio"] is not None else r["measured"]
+            assert r["met"] == (x >= r["target"] if r["target_op"] == ">=" else x <= r["target"])
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [(["--only", "9"], "--only '9'"), (["--threads", "0", "--only", "6"], "--threads 0"),
+     (["--output", "/nonexistent-folder/x.json"], "does not exist")],
+)  # fmt: skip
+def test_bad_arguments_give_one_line_and_exit_2(args, message):
+    proc = subprocess.run([sys.executable, str(RUN), *args], capture_output=True, text=True,
+                          timeout=120)  # fmt: skip
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0]
