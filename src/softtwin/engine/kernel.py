@@ -228,10 +228,7 @@ def _any_set(flags, n):
 @njit(cache=True)
 def _run_blocks(
     blk_lo, blk_hi, fs, ps_, idx, dirty, pdirty,
-    pump_of, wn_nom, zeta_load, zeta_unload, gain, theta_max, k2, k3, spread_scale,
-    B, max_pressure, stroke, inv_tau_leak,
-    tab_v, tab_sz, tab_sw,
-    d_inf, n_c, inv_tau_rec, cycle_threshold,
+    pump_of, fpar, ppar, table, spar,
     xi,
     theta, omega, phi, pressure, direction, v_last, cycles, n_eff, armed,
     w_cmd, goal, dt, substeps,
@@ -242,6 +239,12 @@ def _run_blocks(
     ``fs`` (rows, F, BLOCK), ``ps_`` (rows, P, BLOCK), ``idx`` (BLOCK,) int and ``dirty``
     (BLOCK,) are scratch, reused from block to block.
     """
+    wn_nom, zeta_load, zeta_unload, gain, theta_max, k2, k3, spread_scale = (
+        fpar[0], fpar[1], fpar[2], fpar[3], fpar[4], fpar[5], fpar[6], fpar[7]
+    )  # fmt: skip
+    B, max_pressure, stroke, inv_tau_leak = ppar[0], ppar[1], ppar[2], ppar[3]
+    tab_v, tab_sz, tab_sw = table[0], table[1], table[2]
+    d_inf, n_c, inv_tau_rec, cycle_threshold = spar[0], spar[1], spar[2], spar[3]
     n_f = theta.shape[1]
     n_p = phi.shape[1]
     n_t = w_cmd.shape[2]
@@ -521,16 +524,19 @@ def _run_blocks(
 
 @njit(cache=True, nogil=True)
 def rollout_kernel(
-    pump_of, wn_nom, zeta_load, zeta_unload, gain, theta_max, k2, k3, spread_scale,
-    B, max_pressure, stroke, inv_tau_leak,
-    tab_v, tab_sz, tab_sw,
-    d_inf, n_c, inv_tau_rec, cycle_threshold,
+    pump_of, fpar, ppar, table, spar,
     xi,
     theta, omega, phi, pressure, direction, v_last, cycles, n_eff, armed,
     w_cmd, goal, dt, substeps,
     record, theta_out, p_out, w_out, max_spread, soft_key, soft,
 ):  # fmt: skip
     """Advance every sample by ``w_cmd.shape[2]`` output steps, in place.
+
+    Parameters, packed (fewer arguments make a call cheaper): ``pump_of`` (F,) int64;
+    ``fpar`` (8, F) rows wn_nom, zeta_load, zeta_unload, gain, theta_max, k2, k3, spread_scale;
+    ``ppar`` (4, P) rows B, max_pressure, stroke, inv_tau_leak; ``table`` (3, K) rows speed,
+    sigma_zeta, sigma_wn; ``spar`` (4,) d_inf, n_c, inv_tau_rec, cycle_threshold (units as in
+    :class:`softtwin.model.params.GripperArrays`).
 
     Shapes: S samples, F fingers, P pumps, T steps. ``xi`` (S, F, 2); finger state ``theta``,
     ``omega``, ``n_eff`` (S, F) float64, ``cycles`` (S, F) int64, ``armed`` (S, F) int8; pump
@@ -553,10 +559,7 @@ def rollout_kernel(
     pdirty = np.empty(BLOCK)
     _run_blocks(
         0, n_blocks, fs, ps_, idx, dirty, pdirty,
-        pump_of, wn_nom, zeta_load, zeta_unload, gain, theta_max, k2, k3, spread_scale,
-        B, max_pressure, stroke, inv_tau_leak,
-        tab_v, tab_sz, tab_sw,
-        d_inf, n_c, inv_tau_rec, cycle_threshold,
+        pump_of, fpar, ppar, table, spar,
         xi,
         theta, omega, phi, pressure, direction, v_last, cycles, n_eff, armed,
         w_cmd, goal, dt, substeps,

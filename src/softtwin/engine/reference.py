@@ -1,6 +1,7 @@
 """Plain numpy implementation of :func:`softtwin.engine.kernel.rollout_kernel`.
 
-Same arguments, same algorithm, vectorised over samples instead of compiled. It is slow and
+Same arguments (the parameters packed the same way), same algorithm, vectorised over samples
+instead of compiled. It is slow and
 exists so the tests can check the compiled kernel against code that is easy to read; see the
 kernel's module docstring for the algorithm.
 """
@@ -42,10 +43,7 @@ def _rk4(th, om, u, p0, w, b, inv_tau, pmax, a0, c_damp, k_stiff, k2, k3):
 
 
 def rollout_reference(
-    pump_of, wn_nom, zeta_load, zeta_unload, gain, theta_max, k2, k3, spread_scale,
-    B, max_pressure, stroke, inv_tau_leak,
-    tab_v, tab_sz, tab_sw,
-    d_inf, n_c, inv_tau_rec, cycle_threshold,
+    pump_of, fpar, ppar, table, spar,
     xi,
     theta, omega, phi, pressure, direction, v_last, cycles, n_eff, armed,
     w_cmd, goal, dt, substeps,
@@ -57,6 +55,12 @@ def rollout_reference(
     is computed from ``n_eff``; on return they describe the final state, as the kernel leaves
     them.
     """
+    wn_nom, zeta_load, zeta_unload, gain, theta_max, k2, k3, spread_scale = (
+        fpar[0], fpar[1], fpar[2], fpar[3], fpar[4], fpar[5], fpar[6], fpar[7]
+    )  # fmt: skip
+    B, max_pressure, stroke, inv_tau_leak = ppar[0], ppar[1], ppar[2], ppar[3]
+    tab_v, tab_sz, tab_sw = table[0], table[1], table[2]
+    d_inf, n_c, inv_tau_rec, cycle_threshold = spar[0], spar[1], spar[2], spar[3]
     n_f = theta.shape[1]
     n_p = phi.shape[1]
     h = dt / substeps

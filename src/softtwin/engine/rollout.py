@@ -107,8 +107,9 @@ def _softening_cache(state: GripperState, law: tuple):
     return key, soft
 
 
-# The kernel's parameter arguments of each GripperArrays in use, made once per object (a call
-# then costs a dict look-up instead of twenty attribute reads). Entries go with their object.
+# The kernel's parameter arguments of each GripperArrays in use, packed into five arrays once
+# per object (a call then costs a dict look-up, and numba checks five arguments instead of
+# twenty). Entries go with their object.
 _PARAMS: dict[int, tuple] = {}
 
 
@@ -117,10 +118,14 @@ def _params(a: GripperArrays) -> tuple:
     if entry is not None and entry[0]() is a:
         return entry[1]
     params = (
-        a.pump_of, a.wn_nom, a.zeta_load, a.zeta_unload, a.gain, a.theta_max, a.k2, a.k3,
-        a.spread_scale, a.B, a.max_pressure, a.stroke, a.inv_tau_leak,
-        a.table_speed, a.table_sigma_zeta, a.table_sigma_wn,
-        float(a.d_inf), float(a.n_c), float(a.inv_tau_rec), float(a.cycle_threshold),
+        np.ascontiguousarray(a.pump_of, dtype=np.int64),
+        np.ascontiguousarray(np.stack([a.wn_nom, a.zeta_load, a.zeta_unload, a.gain, a.theta_max,
+                                       a.k2, a.k3, a.spread_scale]), dtype=np.float64),
+        np.ascontiguousarray(np.stack([a.B, a.max_pressure, a.stroke, a.inv_tau_leak]),
+                             dtype=np.float64),
+        np.ascontiguousarray(np.stack([a.table_speed, a.table_sigma_zeta, a.table_sigma_wn]),
+                             dtype=np.float64),
+        np.array([a.d_inf, a.n_c, a.inv_tau_rec, a.cycle_threshold], dtype=np.float64),
     )  # fmt: skip
     law = (float(a.d_inf), float(a.n_c))
     try:
