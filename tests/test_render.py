@@ -217,8 +217,7 @@ def test_policy_loader_refuses_pickled_settings(tmp_path):
 
 def test_animate_runs_as_a_console_command(tmp_path):
     exe = Path(PY).with_name("softtwin")
-    if not exe.exists():
-        pytest.skip("console script not installed in this environment")
+    assert exe.exists(), "the softtwin console script is installed with the package"
     out = tmp_path / "g.gif"
     proc = subprocess.run([str(exe), "animate", "--duration", "1", "--out", str(out), "-q"],
                           capture_output=True, text=True, timeout=300,
