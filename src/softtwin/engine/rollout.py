@@ -118,7 +118,7 @@ def _params(a: GripperArrays) -> tuple:
     if entry is not None and entry[0]() is a:
         return entry[1]
     params = (
-        np.ascontiguousarray(a.pump_of, dtype=np.int64),
+        np.array(a.pump_of, dtype=np.int64),  # a writable copy: one compiled signature
         np.ascontiguousarray(np.stack([a.wn_nom, a.zeta_load, a.zeta_unload, a.gain, a.theta_max,
                                        a.k2, a.k3, a.spread_scale]), dtype=np.float64),
         np.ascontiguousarray(np.stack([a.B, a.max_pressure, a.stroke, a.inv_tau_leak]),
@@ -137,9 +137,11 @@ def _params(a: GripperArrays) -> tuple:
 
 
 def _as_float(a: np.ndarray) -> np.ndarray:
-    if a.dtype == np.float64 and a.flags.c_contiguous:
+    """A C-contiguous, writable float64 array (numba compiles one version of the kernel per
+    layout and per read-only flag, so inputs are normalised rather than compiled for)."""
+    if a.dtype == np.float64 and a.flags.c_contiguous and a.flags.writeable:
         return a
-    return np.ascontiguousarray(a, dtype=np.float64)
+    return np.array(a, dtype=np.float64, order="C")
 
 
 _kernel = None
