@@ -129,13 +129,14 @@ def test_hard_stop_matches_event_driven_solve_ivp(paper):
     assert np.max(np.abs(run.theta[0] - ref)) < 5e-3
 
 
-def random_case(rng, n_samples=7, n_steps=600):
+def random_case(rng, n_samples=7, n_steps=600, linear=False):
     """A config with every effect on, a mixed-sign profile for two pumps, and random draws."""
     cfg = st.load_config("four-finger-two-pump")
     updates = {"pumps.0.tau_leak": 5.0, "softening.tau_rec": 3.0, "softening.cycle_threshold": 0.15}
     for i in range(4):
-        updates[f"fingers.{i}.k2"] = float(rng.uniform(-0.05, 0.1))
-        updates[f"fingers.{i}.k3"] = float(rng.uniform(0.0, 0.2))
+        k2, k3 = float(rng.uniform(-0.05, 0.1)), float(rng.uniform(0.0, 0.2))  # same draws either way
+        updates[f"fingers.{i}.k2"] = 0.0 if linear else k2
+        updates[f"fingers.{i}.k3"] = 0.0 if linear else k3
         updates[f"fingers.{i}.theta_max"] = float(rng.uniform(0.35, 0.6))
         updates[f"fingers.{i}.spread_scale"] = float(rng.uniform(0.5, 1.5))
     cfg = cfg.with_updates(updates)
@@ -151,9 +152,10 @@ def random_case(rng, n_samples=7, n_steps=600):
     return cfg, a, xi, w_cmd, np.broadcast_to(goal, w_cmd.shape).copy()
 
 
-def test_numba_kernel_matches_numpy_reference():
+@pytest.mark.parametrize("linear", [False, True])  # linear fingers take the kernel's fast paths
+def test_numba_kernel_matches_numpy_reference(linear):
     rng = np.random.default_rng(1234)
-    cfg, a, xi, w_cmd, goal = random_case(rng)
+    cfg, a, xi, w_cmd, goal = random_case(rng, linear=linear)
     results = {}
     for backend in ("numba", "numpy"):
         state = GripperState.initial(xi.shape[0], a, n_eff=[2.0, 0.0, 1.0, 5.0])
