@@ -165,7 +165,8 @@ def test_numba_functions_match_numpy_twins():
         ovx, ovy = rng.normal(0, 0.05, 200), rng.normal(0, 0.05, 200)
         b = list(body)
         fast = np.array([f.finger_contact(*row, L, W, th[k], om[k], b[0], b[1], b[2], ovx[k],
-                                          ovy[k], *b[5:], 7e4, 1e5) for k in range(200)])  # fmt: skip
+                                          ovy[k], *b[5:], 7e4, 1e5)
+                         for k in range(200)])  # fmt: skip
         slow = np.stack(f.finger_contact_np(*row, L, W, th, om, b[0], b[1], b[2], ovx, ovy, *b[5:],
                                             7e4, 1e5), axis=1)  # fmt: skip
         np.testing.assert_allclose(fast, slow, rtol=1e-11, atol=1e-13)

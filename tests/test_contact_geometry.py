@@ -137,7 +137,8 @@ def test_box_sdf_against_brute_force_and_finite_differences(angle):
               - g.box_sdf(px - e, py, cx, cy, ca, sa, hx, hy)[0]) / (2 * e)  # fmt: skip
         fy = (g.box_sdf(px, py + e, cx, cy, ca, sa, hx, hy)[0]
               - g.box_sdf(px, py - e, cx, cy, ca, sa, hx, hy)[0]) / (2 * e)  # fmt: skip
-        if abs(abs(qx) - hx) > 1e-5 and abs(abs(qy) - hy) > 1e-5 and abs(abs(qx) - hx - abs(qy) + hy) > 1e-5:
+        ex, ey = abs(qx) - hx, abs(qy) - hy
+        if abs(ex) > 1e-5 and abs(ey) > 1e-5 and abs(ex - ey) > 1e-5:  # away from the kinks
             assert fx == pytest.approx(gx, abs=1e-5) and fy == pytest.approx(gy, abs=1e-5)
 
 
@@ -159,10 +160,12 @@ def test_box_contact_point_is_the_brute_force_minimum(theta, cx, cy, angle, hx, 
     sd = g.box_sdf_np(ax, ay, cx, cy, ca, sa, hx, hy)[0]
     gap, s_star, ux, uy = g.box_contact_point(*row, L, theta, cx, cy, ca, sa, hx, hy)
     assert math.hypot(ux, uy) == pytest.approx(1.0)
-    # it is the signed distance of one point of the arc, so never below the minimum
-    assert gap >= sd.min() - 1e-8
+    # it is the signed distance of one point of the arc, so never below the minimum; the
+    # samples miss the minimum by at most half their spacing (a distance is 1-Lipschitz)
+    half_spacing = 0.5 * (s[1] - s[0])
+    assert gap >= sd.min() - half_spacing
     if sd.min() > 0.0:
-        assert gap == pytest.approx(sd.min(), abs=2e-6)
+        assert gap == pytest.approx(sd.min(), abs=half_spacing)
 
 
 def test_circle_contact_point_gap_and_normal():

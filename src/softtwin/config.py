@@ -193,7 +193,7 @@ class ContactConfig(_Model):
     modulus: float = _si(0.5e6, "Young's modulus of the finger's surface, Pa", gt=0)
     poisson: float = _si(0.49, "Poisson ratio of the finger", ge=0, le=0.5)
     damping: float = _si(1.0, "Hunt-Crossley damping factor alpha, s/m", ge=0)
-    slip_velocity: float = _si(1e-4, "regularisation velocity eps of Coulomb friction, m/s", gt=0)
+    slip_velocity: float = _si(1e-5, "regularisation velocity eps of Coulomb friction, m/s", gt=0)
     inertia: float = _si(
         0.01, "finger inertia about its base, kg m^2: sets the torque J wn^2 per rad of the "
         "finger equation (0.01: about E I / L of a 0.5 MPa, 20 x 16 mm, 0.1 m finger)", gt=0

@@ -325,7 +325,8 @@ def contact_solve(u, vbz, inv_j, omega0, omega_star, fn, ux, uy, jn, jt, d, vx0,
     base's lift speed, m/s.
 
     The implicit step minimises a strictly convex objective (:func:`_objective`) by Newton's
-    method with a backtracking line search, so it converges from any start; it starts from the
+    method with a backtracking line search (skipped for steps below eps / 10, where the
+    quadratic model holds), so it converges from any start; it starts from the
     velocities at the start of the step, which are close to the solution while contacts stick
     (the last step's friction already balances the load). The object stays on
     its support (z = 0) when the free solution would move it down; ``n_sup`` is then the
@@ -409,10 +410,13 @@ def contact_solve(u, vbz, inv_j, omega0, omega_star, fn, ux, uy, jn, jt, d, vx0,
             for r in range(n):
                 slope += g[r] * step[r]
                 big = max(big, abs(step[r]))
-            if big < tol:
+            if big < tol:  # converged: take the last (tiny) step and stop
+                for r in range(n):
+                    x[r] += step[r]
                 break
             a = 1.0
-            for _ls in range(40):
+            # a step below eps / 10 stays where the quadratic model holds: no line search
+            for _ls in range(40 if big >= 0.1 * eps else 0):
                 for r in range(n):
                     sq[1, 0, r] = x[r] + a * step[r]
                 trial = _objective(sq[1, 0], x_pred, mdiag, n_f, u, vbz, fn, ux, uy, jt, qa, qb,
@@ -606,9 +610,11 @@ def contact_solve_np(u, vbz, inv_j, omega0, omega_star, fn, ux, uy, jn, jt, d, v
             step = np.linalg.solve(h, -g[..., None])[..., 0]
             slope = np.sum(g * step, axis=1)
             big = np.max(np.abs(step), axis=1)
-            run &= ~(big < tol)
+            done = run & (big < tol)  # converged: take the last (tiny) step and stop
+            x = np.where(done[:, None], x + step, x)
+            run &= ~done
             a = np.ones(n_s)
-            search = run.copy()
+            search = run & (big >= 0.1 * eps)
             for _ls in range(40):
                 if not search.any():
                     break

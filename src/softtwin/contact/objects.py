@@ -74,7 +74,8 @@ class Box(_Object):
     width: float = Field(gt=0, allow_inf_nan=False, description="size along its own x axis, m")
     depth: float = Field(gt=0, allow_inf_nan=False, description="size along its own y axis, m")
     angle: float = Field(
-        default=0.0, ge=-math.pi, le=math.pi, description="turn of its x axis from the plane's x, rad"
+        default=0.0, ge=-math.pi, le=math.pi,
+        description="turn of its x axis from the plane's x axis, rad",
     )
 
     @property
@@ -91,8 +92,8 @@ class GraspTask(_Model):
 
     1. Close: a grasp command at the given motor speed to ``target`` (the config's
        ``default_target`` when None); the object stands on the support. Lasts until the motor
-       stops plus ``close_settle`` (default: half of :func:`softtwin.commands.settle_time`,
-       five time constants of the slowest plausible finger).
+       stops plus ``close_settle`` (default: five time constants of the slowest nominal
+       finger, half of :func:`softtwin.commands.settle_time` without spread).
     2. Lift: the gripper rises by ``lift_height`` with a trapezoidal speed profile (acceleration
        ``lift_accel`` up to ``lift_speed``, then deceleration).
     3. Hold: the gripper stays up for ``hold_time``.
@@ -126,7 +127,8 @@ def _format(err: ValidationError, prefix: str) -> str:
     msg = first["msg"].removeprefix("Value error, ")
     if first["type"] == "extra_forbidden":
         msg = "unknown field"
-    shown = "" if first["type"] in ("extra_forbidden", "missing") else f" (got {first.get('input')!r})"
+    hidden = first["type"] in ("extra_forbidden", "missing")
+    shown = "" if hidden else f" (got {first.get('input')!r})"
     return f"{where}: {msg}{shown}"
 
 

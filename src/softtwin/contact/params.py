@@ -68,8 +68,9 @@ def finger_placements(cfg: GripperConfig) -> list[tuple[tuple[float, float], flo
 
 def grasp_centre(cfg: GripperConfig) -> tuple[float, float]:
     """Default object position: the mean base point moved half a finger length along the mean
-    finger direction, m."""
-    places = finger_placements(cfg)
+    finger direction (over distinct placements), m."""
+    # distinct placements only: fingers stacked on one base count once
+    places = sorted({(p[0], round(p[1], 12)) for p in finger_placements(cfg)})
     bx = np.mean([p[0][0] for p in places])
     by = np.mean([p[0][1] for p in places])
     dx = np.mean([math.cos(p[1]) for p in places])
@@ -78,7 +79,8 @@ def grasp_centre(cfg: GripperConfig) -> tuple[float, float]:
     if norm < 1e-9:
         return float(bx), float(by)
     half = 0.5 * cfg.contact.length
-    return float(bx + half * dx / norm), float(by + half * dy / norm)
+    # round off what the mean of opposed directions leaves (1e-18 m is not a position)
+    return float(np.round(bx + half * dx / norm, 12)), float(np.round(by + half * dy / norm, 12))
 
 
 def _layout(cfg: GripperConfig) -> np.ndarray:
@@ -118,8 +120,8 @@ def _check_clear(cfg: GripperConfig, layout: np.ndarray, obj: Cylinder | Box, x:
                        + abs(math.cos(obj.angle)) * 0.5 * obj.depth)  # fmt: skip
         if low < palm_y:
             raise ConfigError(
-                f"object.position = ({x:.4g}, {y:.4g}) m: the object reaches {1e3 * (palm_y - low):.3g}"
-                f" mm into the palm (contact.palm_y = {palm_y:.4g} m) at the start; allowed: "
+                f"object.position = ({x:.4g}, {y:.4g}) m: the object reaches "
+                f"{1e3 * (palm_y - low):.3g} mm into the palm (contact.palm_y = {palm_y:.4g} m) at the start; allowed: "
                 f"y >= {palm_y + (y - low):.4g} m"
             )
     gaps = _gaps(layout, obj, x, y)
