@@ -19,6 +19,12 @@ Algorithm, per sample, per output step of length ``dt`` split into ``substeps`` 
 6. Cycle counting: a finger arms above ``cycle_threshold`` and completes a cycle when it falls
    back below half of it; the softening factor s is updated from the effective count. With
    recovery on, the effective count decays at rest (pump idle, finger below half the threshold).
+7. Contact (only with an object, see :mod:`softtwin.contact` and docs/contact.md): when a
+   finger or the palm may reach the object within the substep, steps 4-5 are replaced, for that
+   sample, by micro-steps in which each finger's RK4 step carries its normal contact torque
+   Q / J at every stage (the object held still) and then the fingers' bending speeds and the
+   object's velocity are solved together, implicitly in friction; otherwise the object moves
+   freely (gravity, support). Far from the object a sample takes exactly the steps above.
 
 All config values are arguments, never compile-time constants, so no config recompiles.
 
@@ -57,10 +63,20 @@ import math
 import numpy as np
 from numba import njit
 
+from ..contact.dynamics import (
+    NEAR_ABS,
+    contact_solve,
+    contact_substeps,
+    free_object_step,
+    palm_contact,
+    surface_gap,
+)
+from ..contact.forces import finger_contact
 from ..model.params import WN_FLOOR_FRACTION, ZETA_FLOOR_FRACTION
 
 __all__ = [
     "rollout_kernel",
+    "rollout_kernel_contact",
     "BLOCK",
     "ZETA_FLOOR_FRACTION",
     "WN_FLOOR_FRACTION",
@@ -226,6 +242,196 @@ def _any_set(flags, n):
 
 
 @njit(cache=True)
+def _stage(th, om, pf, a0, c_damp, k_stiff, k2, k3, lay_i, inv_j, shape, ox, oy, ovx, ovy,
+           radius, ca, sa, hx, hy, kc, lam):  # fmt: skip
+    """One RK4 stage of the finger equation with the normal contact torque: (Q, Fx, Fy, acc)."""
+    fn, ux, uy, jn, _jt, _d = finger_contact(
+        lay_i[0], lay_i[1], lay_i[2], lay_i[3], lay_i[4], lay_i[5], lay_i[6], lay_i[7],
+        lay_i[8], th, om, shape, ox, oy, ovx, ovy, radius, ca, sa, hx, hy, kc, lam)  # fmt: skip
+    q = -fn * jn
+    return q, fn * ux, fn * uy, _acc(th, om, pf, a0, c_damp, k_stiff, k2, k3) + q * inv_j
+
+
+@njit(cache=True)
+def _rk4_contact(th, om, u, p0, w, b, inv_tau, pmax, a0, c_damp, k_stiff, k2, k3,
+                 lay_i, inv_j, shape, ox, oy, ovx, ovy, radius, ca, sa, hx, hy, kc, lam):  # fmt: skip
+    """:func:`_rk4` with the normal contact torque Q / J at every stage, the object held still.
+
+    Returns (theta, omega, impulse_x, impulse_y, work): the impulse (N s) of the finger's normal
+    force on the object and the work (J) of the contact torque on the finger over the step, both
+    with the RK4 weights.
+    """
+    if u <= 0.0:
+        return th, om, 0.0, 0.0, 0.0
+    pm = _pressure(p0, w, b, inv_tau, pmax, 0.5 * u)
+    p1 = _pressure(p0, w, b, inv_tau, pmax, u)
+    hu = 0.5 * u
+    q1, f1x, f1y, k1o = _stage(th, om, p0, a0, c_damp, k_stiff, k2, k3, lay_i, inv_j, shape, ox,
+                               oy, ovx, ovy, radius, ca, sa, hx, hy, kc, lam)  # fmt: skip
+    k1t = om
+    k2t = om + hu * k1o
+    q2, f2x, f2y, k2o = _stage(th + hu * k1t, k2t, pm, a0, c_damp, k_stiff, k2, k3, lay_i, inv_j,
+                               shape, ox, oy, ovx, ovy, radius, ca, sa, hx, hy, kc, lam)  # fmt: skip
+    k3t = om + hu * k2o
+    q3, f3x, f3y, k3o = _stage(th + hu * k2t, k3t, pm, a0, c_damp, k_stiff, k2, k3, lay_i, inv_j,
+                               shape, ox, oy, ovx, ovy, radius, ca, sa, hx, hy, kc, lam)  # fmt: skip
+    k4t = om + u * k3o
+    q4, f4x, f4y, k4o = _stage(th + u * k3t, k4t, p1, a0, c_damp, k_stiff, k2, k3, lay_i, inv_j,
+                               shape, ox, oy, ovx, ovy, radius, ca, sa, hx, hy, kc, lam)  # fmt: skip
+    g = u / 6.0
+    th_new = th + g * (k1t + 2.0 * k2t + 2.0 * k3t + k4t)
+    om_new = om + g * (k1o + 2.0 * k2o + 2.0 * k3o + k4o)
+    ix = g * (f1x + 2.0 * f2x + 2.0 * f3x + f4x)
+    iy = g * (f1y + 2.0 * f2y + 2.0 * f3y + f4y)
+    work = g * (q1 * k1t + 2.0 * q2 * k2t + 2.0 * q3 * k3t + q4 * k4t)
+    return th_new, om_new, ix, iy, work
+
+
+@njit(cache=True)
+def _contact_near(theta_s, omega_s, obj_s, lay, obj_par, h):
+    """True when a finger's surface or the palm may reach the object within this substep."""
+    shape = int(obj_par[0])
+    speed = math.sqrt(obj_s[2] * obj_s[2] + obj_s[3] * obj_s[3])
+    w_fast = 0.0
+    reach = 0.0
+    for i in range(lay.shape[0]):
+        w_fast = max(w_fast, abs(omega_s[i]))
+        reach = max(reach, lay[i, 7] + lay[i, 8])
+    margin = 2.0 * h * (speed + w_fast * reach) + NEAR_ABS
+    if obj_par[14] > 0.0:
+        _f, d, _r = palm_contact(obj_s[1], obj_s[3], shape, obj_par[1], obj_par[2], obj_par[3],
+                                 obj_par[4], obj_par[5], obj_par[15], 1.0, 0.0)  # fmt: skip
+        if -d < margin:
+            return True
+    for i in range(lay.shape[0]):
+        gap = surface_gap(lay[i, 0], lay[i, 1], lay[i, 2], lay[i, 3], lay[i, 4], lay[i, 5],
+                          lay[i, 7], lay[i, 8], theta_s[i], shape, obj_s[0], obj_s[1],
+                          obj_par[1], obj_par[2], obj_par[3], obj_par[4], obj_par[5])  # fmt: skip
+        if gap < margin:
+            return True
+    return False
+
+
+@njit(cache=True)
+def _contact_substep(h, n_cap, vbz, w_s, tau, p_s, fa0, fcd, fks, pump_of, theta_max,
+                     k2, k3, B, max_pressure, inv_tau_leak, theta_s, omega_s, lay, inv_j,
+                     obj_par, obj_s, cforce_s, cmax_s, cwork_s, scratch, svec, sm):  # fmt: skip
+    """Advance one sample's fingers and object over a substep ``h`` in contact micro-steps.
+
+    ``w_s`` (P,) motor speeds, ``tau`` (P,) how long each motor runs in the substep, ``p_s``
+    (P,) pressures at its start; ``fa0``, ``fcd``, ``fks`` (F,) each finger's input gain,
+    damping and stiffness coefficients. Finger and object state are updated in place; hard
+    stops apply after every micro-step. Scratch: rows 0-9 of ``scratch`` (.., >= F), ``svec``
+    (9, F+3), ``sm`` (2, F+3, F+3).
+    """
+    n_f = theta_s.shape[0]
+    shape = int(obj_par[0])
+    radius, ca, sa, hx, hy = obj_par[1], obj_par[2], obj_par[3], obj_par[4], obj_par[5]
+    inv_m, mass, kc, lam, mu, eps = (obj_par[6], obj_par[7], obj_par[8], obj_par[9],
+                                     obj_par[10], obj_par[11])  # fmt: skip
+    grav, mu_s, palm, palm_y = obj_par[12], obj_par[13], obj_par[14], obj_par[15]
+    fn = scratch[0, :n_f]
+    ux = scratch[1, :n_f]
+    uy = scratch[2, :n_f]
+    jn = scratch[3, :n_f]
+    jt = scratch[4, :n_f]
+    dd = scratch[5, :n_f]
+    om_star = scratch[6, :n_f]
+    om_new = scratch[7, :n_f]
+    wk = scratch[8, :n_f]
+    om0 = scratch[9, :n_f]
+
+    f_now = 0.0
+    inv_j_max = 0.0
+    len_max = 0.0
+    for i in range(n_f):
+        f_now = max(f_now, cforce_s[i])
+        inv_j_max = max(inv_j_max, inv_j[i])
+        len_max = max(len_max, lay[i, 7])
+    n_sub = contact_substeps(f_now, n_f, kc, lam, inv_m, inv_j_max, len_max, h, n_cap)
+    u = h / n_sub
+    for m in range(n_sub):
+        t0 = m * u
+        ox, oy, ovx, ovy = obj_s[0], obj_s[1], obj_s[2], obj_s[3]
+        for i in range(n_f):
+            fn[i], ux[i], uy[i], jn[i], jt[i], dd[i] = finger_contact(
+                lay[i, 0], lay[i, 1], lay[i, 2], lay[i, 3], lay[i, 4], lay[i, 5], lay[i, 6],
+                lay[i, 7], lay[i, 8], theta_s[i], omega_s[i], shape, ox, oy, ovx, ovy,
+                radius, ca, sa, hx, hy, kc, lam)  # fmt: skip
+            cforce_s[i] = fn[i]
+            om0[i] = omega_s[i]
+            if fn[i] > cmax_s[i]:
+                cmax_s[i] = fn[i]
+            wk[i] = 0.0
+        fp = dp = rp = 0.0
+        if palm > 0.0:
+            fp, dp, rp = palm_contact(oy, ovy, shape, radius, ca, sa, hx, hy, palm_y, kc, lam)
+        px = py = 0.0
+        for i in range(n_f):
+            j = pump_of[i]
+            w = w_s[j] if tau[j] > 0.0 else 0.0
+            p0 = p_s[j]
+            if t0 <= tau[j]:
+                p_st = _pressure(p0, w, B[j], inv_tau_leak[j], max_pressure[j], t0)
+            else:
+                p_run = _pressure(p0, w, B[j], inv_tau_leak[j], max_pressure[j], tau[j])
+                p_st = _pressure(p_run, 0.0, B[j], inv_tau_leak[j], max_pressure[j], t0 - tau[j])
+            t_run = min(max(tau[j] - t0, 0.0), u)
+            th, om, ix, iy, w1 = _rk4_contact(
+                theta_s[i], omega_s[i], t_run, p_st, w, B[j], inv_tau_leak[j], max_pressure[j],
+                fa0[i], fcd[i], fks[i], k2[i], k3[i], lay[i], inv_j[i], shape, ox, oy, ovx, ovy,
+                radius, ca, sa, hx, hy, kc, lam)  # fmt: skip
+            px += ix
+            py += iy
+            p_mid = _pressure(p_st, w, B[j], inv_tau_leak[j], max_pressure[j], t_run)
+            th, om, ix, iy, w2 = _rk4_contact(
+                th, om, u - t_run, p_mid, 0.0, B[j], inv_tau_leak[j], max_pressure[j],
+                fa0[i], fcd[i], fks[i], k2[i], k3[i], lay[i], inv_j[i], shape, ox, oy, ovx, ovy,
+                radius, ca, sa, hx, hy, kc, lam)  # fmt: skip
+            px += ix
+            py += iy
+            for wseg in (w1, w2):
+                if wseg < 0.0:
+                    cwork_s[i, 0] -= wseg
+                else:
+                    cwork_s[i, 1] += wseg
+            theta_s[i] = th
+            om_star[i] = om
+        vx_new, vy_new, vz_new, n_sup = contact_solve(
+            u, vbz, inv_j, om0, om_star, fn, ux, uy, jn, jt, dd, ovx, ovy, obj_s[4], obj_s[5],
+            obj_s[7], px, py, fp, dp, rp, mass, inv_m, kc, lam, mu, eps, grav, mu_s, svec, sm,
+            om_new, wk)  # fmt: skip
+        for i in range(n_f):
+            if wk[i] < 0.0:
+                cwork_s[i, 0] -= wk[i]
+            else:
+                cwork_s[i, 1] += wk[i]
+            th = theta_s[i] + u * (om_new[i] - om_star[i])
+            om = om_new[i]
+            if th <= 0.0:
+                th = 0.0
+                om = max(om, 0.0)
+            elif th >= theta_max[i]:
+                th = theta_max[i]
+                om = min(om, 0.0)
+            theta_s[i] = th
+            omega_s[i] = om
+        if inv_m > 0.0:
+            obj_s[0] = ox + u * vx_new
+            obj_s[1] = oy + u * vy_new
+            obj_s[2] = vx_new
+            obj_s[3] = vy_new
+            z_new = obj_s[4] + u * vz_new
+            if z_new < 0.0:
+                z_new = 0.0
+                vz_new = 0.0
+            obj_s[4] = z_new
+            obj_s[5] = vz_new
+            obj_s[7] = n_sup
+        obj_s[6] += u * vbz
+
+
+@njit(cache=True)
 def _run_blocks(
     blk_lo, blk_hi, fs, ps_, idx, dirty, pdirty,
     pump_of, fpar, ppar, table, spar,
@@ -233,11 +439,17 @@ def _run_blocks(
     theta, omega, phi, pressure, direction, v_last, cycles, n_eff, armed,
     w_cmd, goal, dt, substeps,
     record, theta_out, p_out, w_out, max_spread, soft_key, soft,
+    lay, inv_j, obj_par, n_cap, obj, cforce, cmax, cwork, base_vz, obj_out, force_out,
+    cth, com, cnear, c_scr, c_vec, c_mat,
 ):  # fmt: skip
     """Advance the samples of blocks blk_lo .. blk_hi-1 through all steps; see rollout_kernel.
 
     ``fs`` (rows, F, BLOCK), ``ps_`` (rows, P, BLOCK), ``idx`` (BLOCK,) int and ``dirty``
-    (BLOCK,) are scratch, reused from block to block.
+    (BLOCK,) are scratch, reused from block to block; so are the contact's ``cth``, ``com``
+    (F, BLOCK), ``cnear`` (BLOCK,), ``c_scr`` (18, max(F, P)), ``c_vec`` (9, F+3) and ``c_mat``
+    (2, F+3, F+3). Without an object ``lay`` is None: numba then drops every contact branch
+    (``if lay is not None``) when it compiles, so the core twin compiles and runs as it would
+    without them.
     """
     wn_nom, zeta_load, zeta_unload, gain, theta_max, k2, k3, spread_scale = (
         fpar[0], fpar[1], fpar[2], fpar[3], fpar[4], fpar[5], fpar[6], fpar[7]
@@ -254,6 +466,7 @@ def _run_blocks(
     thr_lo = 0.5 * cycle_threshold
     rec_decay = math.exp(-h * inv_tau_rec)
     use_maps = n_t * substeps >= MAP_MIN_SUBSTEPS
+    c_stride = 1 if base_vz.shape[0] > 1 else 0
 
     TH, OM, NE, NEK, CY, AR, SO, CD, KS = (
         fs[_TH], fs[_OM], fs[_NE], fs[_NEK], fs[_CY], fs[_AR], fs[_SO], fs[_CD], fs[_KS]
@@ -331,6 +544,14 @@ def _run_blocks(
                         theta_out[s0 + b, i, k] = TH[i, b]
                     for j in range(n_p):
                         p_out[s0 + b, j, k] = PR[j, b * ps]
+                    if lay is not None:
+                        s = s0 + b
+                        obj_out[s, 0, k] = obj[s, 0]
+                        obj_out[s, 1, k] = obj[s, 1]
+                        obj_out[s, 2, k] = obj[s, 4]
+                        obj_out[s, 3, k] = obj[s, 6]
+                        for i in range(n_f):
+                            force_out[s, i, k] = cforce[s, i]
             for j in range(n_p):
                 for b in range(n_pump):
                     PS[j, b] = PH[j, b]
@@ -425,6 +646,45 @@ def _run_blocks(
                                 MAPS[q, i, b] = th_q
                                 MAPS[4 + q, i, b] = om_q
                             MOK[i, b] = 1.0
+                # ---- contact: samples near the object advance fingers and object together,
+                # into cth, com; the others' object moves freely
+                n_near = 0
+                if lay is not None:
+                    for b in range(nb):
+                        s = s0 + b
+                        vbz = base_vz[s * c_stride, k]
+                        for i in range(n_f):
+                            c_scr[16, i] = TH[i, b]
+                            c_scr[17, i] = OM[i, b]
+                        near = _contact_near(c_scr[16, :n_f], c_scr[17, :n_f], obj[s], lay,
+                                             obj_par, h)  # fmt: skip
+                        cnear[b] = 1.0 if near else 0.0
+                        if near:
+                            n_near += 1
+                            for i in range(n_f):
+                                c_scr[10, i] = wn_nom[i] * wn_nom[i] * gain[i]
+                                c_scr[11, i] = CD[i, b]
+                                c_scr[12, i] = KS[i, b]
+                            for j in range(n_p):  # a shared pump lives in column 0
+                                c_scr[13, j] = WE[j, b * ps]
+                                c_scr[14, j] = TA[j, b * ps]
+                                c_scr[15, j] = P0[j, b * ps]
+                            _contact_substep(
+                                h, n_cap, vbz, c_scr[13, :n_p], c_scr[14, :n_p], c_scr[15, :n_p],
+                                c_scr[10, :n_f], c_scr[11, :n_f], c_scr[12, :n_f], pump_of,
+                                theta_max, k2, k3, B, max_pressure, inv_tau_leak,
+                                c_scr[16, :n_f], c_scr[17, :n_f], lay, inv_j, obj_par, obj[s],
+                                cforce[s], cmax[s], cwork[s], c_scr, c_vec, c_mat)  # fmt: skip
+                            for i in range(n_f):
+                                cth[i, b] = c_scr[16, i]
+                                com[i, b] = c_scr[17, i]
+                        else:
+                            o = obj[s]
+                            for i in range(n_f):
+                                cforce[s, i] = 0.0
+                            (o[0], o[1], o[2], o[3], o[4], o[5], o[6], o[7]) = free_object_step(
+                                o[0], o[1], o[2], o[3], o[4], o[5], o[6], h, vbz, obj_par[7],
+                                obj_par[6], obj_par[12], obj_par[13], obj_par[11])  # fmt: skip
                 # ---- fingers: integrate into THN, OMN, then stops and cycles
                 for i in range(n_f):
                     j = pump_of[i]
@@ -478,6 +738,10 @@ def _run_blocks(
                                 p_start = _pressure(p_start, we, bj, itj, pmj, t)
                                 t, we = h - t, 0.0
                             THN[i, b], OMN[i, b] = th, om
+                    if n_near > 0:  # fingers in contact moved with the object already
+                        for b in range(nb):
+                            if cnear[b] == 1.0:
+                                THN[i, b], OMN[i, b] = cth[i, b], com[i, b]
                     tmax = theta_max[i]
                     n_done = 0
                     for b in range(nb):
@@ -557,6 +821,8 @@ def rollout_kernel(
     idx = np.empty(BLOCK, dtype=np.int64)
     dirty = np.empty(BLOCK)
     pdirty = np.empty(BLOCK)
+    # no object: lay is None and the contact arguments are never read; existing scratch stands in
+    e1, e2, e3 = pdirty, fs[0], fs
     _run_blocks(
         0, n_blocks, fs, ps_, idx, dirty, pdirty,
         pump_of, fpar, ppar, table, spar,
@@ -564,4 +830,44 @@ def rollout_kernel(
         theta, omega, phi, pressure, direction, v_last, cycles, n_eff, armed,
         w_cmd, goal, dt, substeps,
         record, theta_out, p_out, w_out, max_spread, soft_key, soft,
+        None, e1, e1, 1, e2, e2, e2, e3, e2, e3, e3, e2, e2, e1, e2, e2, e3,
+    )  # fmt: skip
+
+
+@njit(cache=True, nogil=True)
+def rollout_kernel_contact(
+    pump_of, fpar, ppar, table, spar,
+    xi,
+    theta, omega, phi, pressure, direction, v_last, cycles, n_eff, armed,
+    w_cmd, goal, dt, substeps,
+    record, theta_out, p_out, w_out, max_spread, soft_key, soft,
+    lay, inv_j, obj_par, n_cap, obj, cforce, cmax, cwork, base_vz, obj_out, force_out,
+):  # fmt: skip
+    """:func:`rollout_kernel` with an object to grasp (:mod:`softtwin.contact`).
+
+    Extra arguments: ``lay`` (F, 9) the finger layout, ``inv_j`` (F,) 1/(kg m^2), ``obj_par``
+    (16,) the object, ``n_cap`` the most micro-steps per substep; per sample ``obj`` (S, 8) the
+    object's state, ``cforce``, ``cmax`` (S, F) the normal forces now and at most, ``cwork``
+    (S, F, 2) the contact's work taken from and given back to each finger, all advanced in
+    place; input ``base_vz`` (1 or S, T), the base's lift speed in m/s; with ``record``,
+    ``obj_out`` (S, 4, T) the object's x, y, z and the base's height and ``force_out``
+    (S, F, T) the normal forces at the start of each step.
+    """
+    n_blocks = (theta.shape[0] + BLOCK - 1) // BLOCK
+    n_f, n_p = theta.shape[1], phi.shape[1]
+    fs = np.empty((_N_FROWS, n_f, BLOCK))
+    ps_ = np.empty((_N_PROWS, n_p, BLOCK))
+    idx = np.empty(BLOCK, dtype=np.int64)
+    dirty = np.empty(BLOCK)
+    pdirty = np.empty(BLOCK)
+    _run_blocks(
+        0, n_blocks, fs, ps_, idx, dirty, pdirty,
+        pump_of, fpar, ppar, table, spar,
+        xi,
+        theta, omega, phi, pressure, direction, v_last, cycles, n_eff, armed,
+        w_cmd, goal, dt, substeps,
+        record, theta_out, p_out, w_out, max_spread, soft_key, soft,
+        lay, inv_j, obj_par, n_cap, obj, cforce, cmax, cwork, base_vz, obj_out, force_out,
+        np.empty((n_f, BLOCK)), np.empty((n_f, BLOCK)), np.empty(BLOCK),
+        np.empty((18, max(n_f, n_p))), np.empty((9, n_f + 3)), np.empty((2, n_f + 3, n_f + 3)),
     )  # fmt: skip

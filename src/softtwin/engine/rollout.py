@@ -169,6 +169,8 @@ def advance(
     substeps: int,
     *,
     record: bool = False,
+    contact=None,
+    lift: np.ndarray | None = None,
     max_spread: np.ndarray | None = None,
     backend: str = "numba",
 ):
@@ -176,6 +178,11 @@ def advance(
 
     ``w_cmd`` and ``goal`` are (1 or S, P, T) float arrays (rad/s and rad). Returns
     ``(theta, pressure, motor_speed, max_spread)``: the first three (S, F, T), (S, P, T),
+    ``contact``: a :class:`softtwin.contact.state.ContactState` of the same S samples, to grasp
+    an object (None, the default: no object, and exactly the call without the argument). It is
+    advanced in place and, with ``record``, gets ``obj_out`` (S, 4, T) and ``force_out``
+    (S, F, T). ``lift``: the gripper base's lift speed per step, (1 or S, T) m/s (default 0).
+
     (S, P, T) when ``record`` else None; ``max_spread`` (S,) is updated in place if given.
 
     Large batches (at least :data:`PARALLEL_MIN_WORK` sample-steps and two blocks of samples per
@@ -197,7 +204,11 @@ def advance(
     xi, w_cmd, goal = _as_float(xi), _as_float(w_cmd), _as_float(goal)
     dt, substeps, record = float(dt), int(substeps), bool(record)
     st = state
-    if backend == "numba":
+    if contact is not None or lift is not None:
+        _advance_contact(arrays, params, xi, st, w_cmd, goal, dt, substeps, record,
+                         (th_out, p_out, w_out, max_spread, soft_key, soft), contact, lift,
+                         backend)  # fmt: skip
+    elif backend == "numba":
         kernel = _compiled()
         bounds = _split(n_s, n_t)
         if bounds is None:
@@ -234,6 +245,68 @@ def advance(
     if record:
         return th_out, p_out, w_out, max_spread
     return None, None, None, max_spread
+
+
+def _contact_args(arrays: GripperArrays, contact, lift, n_s: int, n_t: int, record: bool):
+    """The kernel's contact arguments: (parameters, per-sample state, lift, outputs)."""
+    if contact is None:
+        raise ValueError("lift: given without an object (contact=None)")
+    n_f = arrays.n_fingers
+    if contact.obj.shape != (n_s, 8) or contact.force.shape != (n_s, n_f):
+        raise ValueError(
+            f"contact: a state of {contact.obj.shape[0]} samples x {contact.force.shape[1]} "
+            f"fingers for a gripper state of {n_s} x {n_f}"
+        )
+    lift = np.zeros((1, n_t)) if lift is None else np.ascontiguousarray(lift, dtype=np.float64)
+    if lift.ndim != 2 or lift.shape[1] != n_t or lift.shape[0] not in (1, n_s):
+        raise ValueError(f"lift: expected shape (1 or {n_s}, {n_t}); got {lift.shape}")
+    if record:
+        contact.obj_out = np.empty((n_s, 4, n_t))
+        contact.force_out = np.empty((n_s, n_f, n_t))
+    c = contact.arrays
+    # writable copies: the kernel is compiled for writable arrays (one signature for all callers)
+    params = (np.array(c.layout), np.array(c.inv_inertia), np.array(c.obj), int(contact.n_cap))
+    outs = (contact.obj_out, contact.force_out) if record else (_EMPTY3, _EMPTY3)
+    return params, (contact.obj, contact.force, contact.force_max, contact.work), lift, outs
+
+
+def _advance_contact(arrays, params, xi, st, w_cmd, goal, dt, substeps, record, outputs, contact,
+                     lift, backend):  # fmt: skip
+    """:func:`advance` with an object: the contact kernel (or its reference), split over
+    threads the same way."""
+    n_s, n_t = st.theta.shape[0], w_cmd.shape[2]
+    c_par, c_state, c_lift, c_outs = _contact_args(arrays, contact, lift, n_s, n_t, record)
+    per_sample = (xi, st.theta, st.omega, st.phi, st.pressure, st.direction, st.v_last,
+                  st.cycles, st.n_eff, st.armed)  # fmt: skip
+    if backend == "numpy":
+        from .reference import rollout_reference
+
+        rollout_reference(*params, *per_sample, w_cmd, goal, dt, substeps, record, *outputs,
+                          True, *c_par, *c_state, c_lift, *c_outs)  # fmt: skip
+        return
+    if backend != "numba":
+        raise ValueError(f"backend={backend!r}: allowed: {', '.join(BACKENDS)}")
+    from .kernel import rollout_kernel_contact as kernel
+
+    shared = w_cmd.shape[0] == 1
+
+    def piece(lo, hi):
+        cut = slice(lo, hi)
+        return (*params, *(x[cut] for x in per_sample), w_cmd if shared else w_cmd[cut],
+                goal if shared else goal[cut], dt, substeps, record,
+                *(o[cut] if o.shape[0] else o for o in outputs), *c_par,
+                *(x[cut] for x in c_state), c_lift if c_lift.shape[0] == 1 else c_lift[cut],
+                *(o[cut] if o.shape[0] else o for o in c_outs))  # fmt: skip
+
+    bounds = _split(n_s, n_t)
+    if bounds is None:
+        kernel(*piece(0, n_s))
+        return
+    pool = _pool()
+    jobs = [pool.submit(kernel, *piece(lo, hi)) for lo, hi in zip(bounds[1:-1], bounds[2:])]
+    kernel(*piece(bounds[0], bounds[1]))
+    for job in jobs:
+        job.result()
 
 
 def _default_threads() -> int:
