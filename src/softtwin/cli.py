@@ -197,7 +197,7 @@ def _check_out_file(path: Path, suffix: str) -> None:
 
 
 # Commands defined in their own modules register on `app` when imported here.
-from . import cli_envs, cli_reproduce, cli_sweep, cli_sysid  # noqa: E402,F401
+from . import cli_envs, cli_grasp, cli_reproduce, cli_sweep, cli_sysid  # noqa: E402,F401
 
 
 def main(argv: Optional[list[str]] = None) -> int:

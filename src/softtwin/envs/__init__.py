@@ -29,3 +29,9 @@ def register_envs() -> None:
             vector_entry_point="softtwin.envs.gripper_vector:GripperControlVectorEnv",
             max_episode_steps=200,
         )
+    if "softtwin/Grasp-v0" not in registry:
+        gym.register(
+            id="softtwin/Grasp-v0",
+            entry_point="softtwin.envs.grasp_env:GraspEnv",
+            max_episode_steps=400,
+        )
