@@ -173,3 +173,11 @@ def test_three_fingers_and_boxes_run(paper):
     box = dict(kind="box", width=0.055, depth=0.04, mass=0.05, mu=0.6)
     res = gr.grasp_success(paper, box, 2 * math.pi, samples=6, seed=0, task=FAST)
     assert np.all(res.force_max.max(axis=1) > 0)
+
+
+def test_the_top_level_call_of_the_issue(paper):
+    """``st.grasp_success(cfg, obj, speed=..., samples=..., seed=...)`` is the documented entry."""
+    obj = st.Cylinder(radius=0.03, mass=0.05)
+    res = st.grasp_success(paper, obj, speed=2 * math.pi, samples=6, seed=1, task=FAST)
+    same = gr.grasp_success(paper, obj.model_dump(), 2 * math.pi, 6, 1, FAST)
+    assert res.outcome.tolist() == same.outcome.tolist() and res.ci == same.ci

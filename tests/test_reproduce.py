@@ -16,7 +16,8 @@ from softtwin.cli import main
 from softtwin.reproduce import LOW_SPEED, OUTPUT_FILES, format_headline, reproduce
 
 PNG = b"\x89PNG\r\n\x1a\n"
-SMALL = {"samples": 40, "seed": 3, "episodes": 2, "fan_samples": 12, "grasps": 6, "q_samples": 16}
+SMALL = {"samples": 40, "seed": 3, "episodes": 2, "fan_samples": 12, "grasps": 6, "q_samples": 16,
+         "grasp_samples": 12}
 
 
 @pytest.fixture(scope="module")
@@ -93,6 +94,38 @@ def test_softening_is_one_ageing_gripper(small_run):
     assert so["ess_drift"][0] < 0  # softer fingers bend further than the target
 
 
+def test_grasp_success_is_the_library_sweep(small_run):
+    from softtwin.contact import grasp_run, success_vs_speed
+    from softtwin.reproduce import GRASP_OBJECT
+
+    _, summary = small_run
+    g = summary["grasp"]
+    sweep = success_vs_speed("paper", GRASP_OBJECT, samples=12, seed=3)
+    np.testing.assert_allclose(g["speeds"], sweep.speeds)
+    assert g["success_rate"] == sweep.success_rate.tolist()
+    assert g["ci_low"] == sweep.ci_low.tolist() and g["failures"] == sweep.failures
+    drawn = grasp_run("paper", GRASP_OBJECT, summary["q_learning"]["best_speed"])
+    assert g["drawn"]["outcome"] == drawn.outcome
+    assert summary["headline"][-1]["paper"] == "not modelled (future work)"
+
+
+def test_the_grasp_experiment_can_be_skipped(tmp_path):
+    summary = reproduce("paper", tmp_path, **{**SMALL, "grasp_samples": 0})
+    assert summary["grasp"] is None
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(
+        f for f in OUTPUT_FILES if not f.startswith("grasp")
+    )
+    assert summary["files"] == [f for f in OUTPUT_FILES if not f.startswith("grasp")]
+
+
+def test_a_config_the_object_does_not_fit_is_refused_before_any_work(tmp_path):
+    cfg = st.load_config("paper").with_updates({"contact.spacing": 0.05})
+    out = tmp_path / "o"
+    with pytest.raises(st.ConfigError, match="grasp_samples.*0 skips it"):
+        reproduce(cfg, out, **SMALL)
+    assert not out.exists()
+
+
 def test_headline_table(small_run):
     _, summary = small_run
     rows = summary["headline"]
@@ -121,6 +154,7 @@ def test_refuses_an_out_path_that_is_a_file(tmp_path):
         (["--speeds", "pi/3,7"], "allowed 0 <"),
         (["--episodes", "0"], "episodes"),
         (["--samples", "1"], "samples"),
+        (["--grasp-samples", "-1"], "grasp_samples"),
         (["--out", "afile"], "existing file"),
         (["--bogus"], "No such option"),
     ],
@@ -152,7 +186,7 @@ def test_installed_script_end_to_end(tmp_path):
     env = {**os.environ, "COLUMNS": "200"}
     done = subprocess.run(
         [_script(), "reproduce", "--out", str(out), "--samples", "30", "--episodes", "1",
-         "--grasps", "3", "--seed", "1", "--quiet"],
+         "--grasps", "3", "--grasp-samples", "4", "--seed", "1", "--quiet"],
         capture_output=True, text=True, env=env, timeout=600,
     )  # fmt: skip
     assert done.returncode == 0, done.stderr

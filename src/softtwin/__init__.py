@@ -33,6 +33,9 @@ __all__ = [
     "simulate",
     "transfer_function",
     "identify",
+    "grasp_success",
+    "Cylinder",
+    "Box",
     "__version__",
 ]
 
@@ -53,6 +56,9 @@ _LAZY = {
     "simulate": "sim",
     "transfer_function": "sim",
     "identify": "sysid",
+    "grasp_success": "contact",
+    "Cylinder": "contact",
+    "Box": "contact",
 }
 
 if TYPE_CHECKING:  # for type checkers and IDEs; at run time the names load lazily
@@ -61,6 +67,7 @@ if TYPE_CHECKING:  # for type checkers and IDEs; at run time the names load lazi
     from .engine.rollout import set_num_threads
     from .sim import Gripper, MonteCarloResult, RunResult, monte_carlo, simulate, transfer_function
     from .sysid import identify
+    from .contact import Box, Cylinder, grasp_success
 
 
 def __getattr__(name: str):

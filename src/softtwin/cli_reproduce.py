@@ -109,12 +109,16 @@ def reproduce(
     seed: int = typer.Option(0, help="the one seed every draw derives from"),
     episodes: int = typer.Option(10, help="Q-learning episodes (paper: 10)"),
     grasps: int = typer.Option(200, help="repeated grasps of the softening experiment"),
+    grasp_samples: int = typer.Option(
+        200, help="sampled grippers per speed of the grasp-success experiment (0 skips it)"
+    ),
     preset: str = PresetOpt,
     config: Optional[Path] = ConfigOpt,
     speeds: Optional[str] = SpeedsOpt,
     quiet: bool = QuietOpt,
 ) -> None:
-    """Reproduce the paper's results: six figures, summary.json and a headline table."""
+    """Reproduce the paper's results: figures, summary.json and a headline table (and the grasp
+    success the paper names as its next step)."""
     from .reproduce import format_headline, reproduce as run_reproduce
 
     with user_errors():
@@ -123,7 +127,8 @@ def reproduce(
             raise ConfigError(f"--out {out}: is an existing file, expected a folder")
         with progress_bar("reproduce", show_progress(quiet)) as update:
             summary = run_reproduce(cfg, out, samples=samples, seed=seed, episodes=episodes,
-                                    grasps=grasps, speeds=_speeds(speeds),
+                                    grasps=grasps, grasp_samples=grasp_samples,
+                                    speeds=_speeds(speeds),
                                     progress=update)  # fmt: skip
     typer.echo(f"{cfg.name}: seed {seed}, {samples} trials per speed, {episodes} episodes, "
                f"{summary['timing_s']['total']:.1f} s")  # fmt: skip

@@ -10,7 +10,11 @@ random draw derives from one ``seed``:
   those batches;
 - the Q-learning is :func:`softtwin.agents.train_speed_selection` with ``seed``;
 - the softening run is one :class:`softtwin.Gripper` grasping ``grasps`` times with
-  ``simulate(..., seed=seed, release=True)``: the same sampled gripper every time, ageing.
+  ``simulate(..., seed=seed, release=True)``: the same sampled gripper every time, ageing;
+- the grasp experiment (the paper's outlook) is
+  :func:`softtwin.contact.success_vs_speed` of :data:`GRASP_OBJECT` at the search speeds with
+  ``grasp_samples`` and ``seed``, and the grasp drawn is the nominal gripper's at the learned
+  speed.
 
 So each number in the summary can be recomputed with one library call (see docs/reproduce.md).
 """
@@ -49,8 +53,14 @@ OUTPUT_FILES = (
     "q_learning.png",
     "coordination.png",
     "softening.png",
+    "grasp_success.png",
+    "grasp.png",
     "summary.json",
 )
+
+#: The object of the grasp experiment: a 60 mm cylinder near what the paper's fingers can hold
+#: (about 70 g with mu = 0.5), where the speed's effect on the parameter spread shows.
+GRASP_OBJECT = {"kind": "cylinder", "radius": 0.03, "mass": 0.065, "mu": 0.5}
 
 #: What the paper reports, for the headline table.
 PAPER = {
@@ -60,6 +70,7 @@ PAPER = {
     "diff_high": "below 5 deg (transient)",
     "diff_low": "above 10 deg possible",
     "softening": "not quantified (future work)",
+    "grasp": "not modelled (future work)",
 }
 
 ProgressFn = Callable[[int, int], None]
@@ -94,6 +105,7 @@ def reproduce(
     fan_samples: int = 200,
     grasps: int = 200,
     q_samples: int = 128,
+    grasp_samples: int = 200,
     progress: ProgressFn | None = None,
 ) -> dict:
     """Run the paper's experiments, write the figures and ``summary.json``; return the summary.
@@ -121,6 +133,9 @@ def reproduce(
         Repeated grasps of the softening experiment.
     q_samples
         Monte Carlo trials per Q-learning step.
+    grasp_samples
+        Sampled grippers per speed of the grasp-success experiment; 0 skips it (its two
+        figures are then not written).
     progress
         ``progress(done, total)`` after each unit of work.
     """
@@ -132,16 +147,20 @@ def reproduce(
     fan_samples = min(_whole(fan_samples, "fan_samples", 2), samples)
     grasps = _whole(grasps, "grasps", 1)
     q_samples = _whole(q_samples, "q_samples", 2)
+    grasp_samples = _whole(grasp_samples, "grasp_samples", 0)
     from .envs.speed_selection import SpeedSelectionEnv
 
     # validates the speeds against the config, and gives the default list
     search_speeds = SpeedSelectionEnv(cfg, speeds=speeds, samples=q_samples).speeds
+    if grasp_samples:  # the object must fit this config's fingers: refused before any work
+        _check_grasp(cfg)
     out = check_out_dir(out_dir)  # the folder is made only once every argument is valid
     v_high = float(search_speeds.max())
     v_low = LOW_SPEED
     sweep = sorted({*map(float, search_speeds), v_low})
     grasp_units = max(1, grasps // 20)
-    total = 2 + len(sweep) + episodes + 1 + grasp_units + 1
+    n_grasp = len(search_speeds) + 1 if grasp_samples else 0
+    total = 2 + len(sweep) + episodes + 1 + grasp_units + n_grasp + 1
     done = [0]
 
     def tick(n: int = 1) -> None:
@@ -267,6 +286,23 @@ def reproduce(
     }
     timing["softening"] = time.perf_counter() - t0
 
+    # 7. grasp success against speed (the paper's outlook), and one grasp drawn at its hold
+    grasp_summary = None
+    if grasp_samples:
+        t0 = time.perf_counter()
+        from .contact.figures import plot_grasp, plot_success_vs_speed
+        from .contact.grasp import grasp_run, success_vs_speed
+
+        gsweep = success_vs_speed(cfg, GRASP_OBJECT, search_speeds, grasp_samples, seed,
+                                  progress=lambda k, n: tick())  # fmt: skip
+        figures["grasp_success.png"] = plot_success_vs_speed(gsweep)
+        grun = grasp_run(cfg, GRASP_OBJECT, v_soft)
+        figures["grasp.png"] = plot_grasp(grun)
+        tick()
+        grasp_summary = {**gsweep.to_dict(), "drawn": {"speed": v_soft, "outcome": grun.outcome,
+                                                       "gripper": "nominal"}}  # fmt: skip
+        timing["grasp"] = time.perf_counter() - t0
+
     t0 = time.perf_counter()
     for name, fig in figures.items():
         save_figure(fig, out / name)
@@ -287,13 +323,26 @@ def reproduce(
         "q_learning": q_summary,
         "coordination": coord_summary,
         "softening": soft_summary,
-        "files": list(OUTPUT_FILES),
+        "grasp": grasp_summary,
+        "files": [f for f in OUTPUT_FILES if f in figures or f == "summary.json"],
         "timing_s": {k: round(v, 3) for k, v in timing.items()},
     }
     summary["headline"] = headline_rows(summary)
     write_json_atomic(out / "summary.json", summary)
     tick()
     return summary
+
+
+def _check_grasp(cfg: GripperConfig) -> None:
+    """Refuse, before any work, a config whose fingers cannot take :data:`GRASP_OBJECT`."""
+    from .contact.objects import make_object
+    from .contact.params import contact_arrays
+
+    try:
+        contact_arrays(cfg, make_object(GRASP_OBJECT))
+    except ConfigError as err:
+        raise ConfigError(f"grasp_samples: the grasp experiment cannot run on {cfg.name}: {err} "
+                          f"(grasp_samples = 0 skips it)") from None  # fmt: skip
 
 
 def steady_state_angle(run) -> np.ndarray:
@@ -355,7 +404,7 @@ def headline_rows(summary: dict) -> list[dict]:
     def fingers(values, fmt="{:.3f}"):
         return " / ".join(fmt.format(v) for v in values)
 
-    return [
+    rows = [
         {"quantity": f"sigma(e_ss) at {speed_label(speeds[k_lo])} rad/s, per finger (rad)",
          "paper": PAPER["sigma_low"], "softtwin": fingers(sig[k_lo])},
         {"quantity": f"sigma(e_ss) at {speed_label(speeds[k_hi])} rad/s, per finger (rad)",
@@ -378,6 +427,17 @@ def headline_rows(summary: dict) -> list[dict]:
                      "rad/s, per finger (rad)",
          "paper": PAPER["softening"], "softtwin": fingers(so["ess_drift"], "{:+.3f}")},
     ]  # fmt: skip
+    g = summary.get("grasp")
+    if g:
+        obj = g["object"]
+        ends = (int(np.argmin(g["speeds"])), int(np.argmax(g["speeds"])))
+        rates = "; ".join(f"{speed_label(g['speeds'][k])}: {g['success_rate'][k]:.2f} "
+                          f"({g['ci_low'][k]:.2f}..{g['ci_high'][k]:.2f})" for k in ends)  # fmt: skip
+        rows.append({"quantity": f"grasp success, {1000 * obj['mass']:.0f} g cylinder of "
+                                 f"{2000 * obj['radius']:.0f} mm, mu {obj['mu']} "
+                                 f"({g['samples']} grippers per speed, 95% interval)",
+                     "paper": PAPER["grasp"], "softtwin": rates})  # fmt: skip
+    return rows
 
 
 def format_headline(rows: list[dict]) -> str:
