@@ -203,3 +203,59 @@ def test_sweep_plot(tmp_path, reference):
     assert main(["sweep-plot", str(out), "--x", "speed", "--x2", "fingers.0.wn",
                  "--y", "spread_median_deg", "--out", str(heat)]) == 0  # fmt: skip
     assert heat.exists()
+
+
+GRASP_SPEC = """
+base = "paper"
+job = "grasp"
+seeds = [4]
+[command]
+object = "cylinder"
+radius = 0.03
+mass = 0.065
+mu = 0.5
+samples = 24
+[grid]
+"fingers.0.wn" = [1.6, 2.2]
+speed = ["pi/3", "2pi"]
+"""
+
+
+def test_grasp_sweep_rows_are_grasp_predictions(tmp_path):
+    import numpy as np
+
+    import softtwin as st
+
+    path = tmp_path / "grasp.toml"
+    path.write_text(GRASP_SPEC, encoding="utf-8")
+    df = run_sweep(load_spec(path), tmp_path / "g.parquet", workers=0)
+    assert list(df["status"]) == ["ok"] * 4
+    base = st.load_config("paper")
+    for _, row in df.iterrows():
+        cfg = base.with_updates({"fingers.0.wn": row["fingers.0.wn"]})
+        obj = st.Cylinder(radius=0.03, mass=0.065, mu=0.5)
+        res = st.grasp_success(cfg, obj, speed=row["speed"], samples=24, seed=4)
+        assert row["success_rate"] == res.success_rate
+        assert (row["ci_low"], row["ci_high"]) == res.ci
+        assert row["failed_slipped"] == res.failures["slipped"]
+        assert row["samples"] == 24
+    # the varied stiffness changes the prediction: same speed, same seed, different success
+    assert np.isfinite(df["force_max_median"]).all()
+    assert df.groupby("speed")["force_max_median"].nunique().eq(2).all()
+
+
+@pytest.mark.parametrize(
+    "change,fragment",
+    [
+        ("mass = 0.065\n", "object.mass"),  # removed: the object needs a mass
+        ("radius = 0.03\n", "object.radius"),  # removed
+        ("mass = 0.065\n", None),
+    ],
+)  # fmt: skip
+def test_bad_grasp_specs_are_refused_before_work(tmp_path, change, fragment):
+    body = GRASP_SPEC.replace(change, "") if fragment else GRASP_SPEC.replace(
+        "radius = 0.03", "radius = 0.045")  # wider than the opening
+    path = tmp_path / "bad.toml"
+    path.write_text(body, encoding="utf-8")
+    with pytest.raises(ConfigError, match=fragment or "wider than the opening"):
+        load_spec(path)

@@ -14,7 +14,7 @@ import numpy as np
 from ..config import GripperConfig
 from .spec import COMMAND_FIELDS
 
-__all__ = ["run_point", "run_task"]
+__all__ = ["run_point", "run_task", "grasp_inputs", "OBJECT_FIELDS"]
 
 
 def _split(values: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
@@ -38,15 +38,30 @@ def _montecarlo(cfg: GripperConfig, cmd: dict, seed: int) -> dict[str, float]:
     return row
 
 
-def _grasp(cfg: GripperConfig, cmd: dict, seed: int) -> dict[str, float]:
-    from ..contact.grasp import grasp_success, make_object
+OBJECT_FIELDS = ("mass", "radius", "width", "depth", "mu")
 
-    obj = make_object(cmd.get("object", "cylinder"),
-                      **{k: cmd[k] for k in ("mass", "radius", "width", "mu") if k in cmd})  # fmt: skip
-    res = grasp_success(cfg, obj, speed=cmd["speed"], target=cmd.get("target"),
-                        samples=cmd.get("samples", 500), seed=seed)  # fmt: skip
+
+def grasp_inputs(cfg: GripperConfig, cmd: dict):
+    """The validated object and task of a grasp point (raises ConfigError naming the field)."""
+    from ..contact.objects import make_object, make_task
+    from ..contact.params import contact_arrays
+
+    fields = {k: cmd[k] for k in OBJECT_FIELDS if k in cmd}
+    obj = make_object({"kind": cmd.get("object", "cylinder"), **fields})
+    task = make_task({"target": cmd["target"]} if "target" in cmd else None)
+    contact_arrays(cfg, obj)  # the object must fit between this config's fingers
+    return obj, task
+
+
+def _grasp(cfg: GripperConfig, cmd: dict, seed: int) -> dict[str, float]:
+    from ..contact.grasp import grasp_success
+
+    obj, task = grasp_inputs(cfg, cmd)
+    res = grasp_success(cfg, obj, cmd["speed"], samples=cmd.get("samples", 500), seed=seed,
+                        task=task)  # fmt: skip
     row = {"success_rate": float(res.success_rate), "ci_low": float(res.ci[0]),
-           "ci_high": float(res.ci[1])}  # fmt: skip
+           "ci_high": float(res.ci[1]), "samples": int(res.samples),
+           "force_max_median": float(np.median(res.force_max.max(axis=1)))}  # fmt: skip
     for mode, count in res.failures.items():
         row[f"failed_{mode}"] = int(count)
     return row

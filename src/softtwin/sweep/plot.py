@@ -7,7 +7,22 @@ import numpy as np
 from ..config import ConfigError
 from ..plots import new_axes
 
-__all__ = ["plot_sweep"]
+__all__ = ["plot_sweep", "axis_label"]
+
+#: Units of the command fields and of common summaries, for axis labels.
+UNITS = {"speed": "rad/s", "target": "rad", "mass": "kg", "radius": "m", "width": "m",
+         "depth": "m", "wn": "rad/s", "zeta": "", "G": "rad/kPa", "stroke": "rad",
+         "sigma_ess": "rad", "mean_ess": "rad", "deg": "deg", "best_speed": "rad/s",
+         "force_max_median": "N"}  # fmt: skip
+
+
+def axis_label(name: str) -> str:
+    """``name`` with its unit when one is known, e.g. ``speed (rad/s)``."""
+    for key in (name, name.split(".")[-1], name.rsplit("_", 1)[0], name.rsplit("_", 1)[-1]):
+        unit = UNITS.get(key)
+        if unit:
+            return f"{name} ({unit})"
+    return name
 
 
 def _interval(group, y: str):
@@ -41,8 +56,8 @@ def plot_sweep(df, x: str, y: str, x2: str | None = None, ax=None):
             lo.append(m - a)
             hi.append(b - m)
         ax.errorbar(xs, means, yerr=[lo, hi], marker="o", capsize=3, label=f"{y} (95% interval)")
-        ax.set_xlabel(x)
-        ax.set_ylabel(y)
+        ax.set_xlabel(axis_label(x))
+        ax.set_ylabel(axis_label(y))
         ax.legend()
         ax.set_title(f"{y} against {x}")
     else:
@@ -50,8 +65,15 @@ def plot_sweep(df, x: str, y: str, x2: str | None = None, ax=None):
         mesh = ax.imshow(table.to_numpy(), origin="lower", aspect="auto", cmap="viridis")
         ax.set_xticks(range(table.shape[1]), [f"{v:.3g}" for v in table.columns])
         ax.set_yticks(range(table.shape[0]), [f"{v:.3g}" for v in table.index])
-        ax.set_xlabel(x)
-        ax.set_ylabel(x2)
-        fig.colorbar(mesh, ax=ax, label=f"mean {y}")
+        values = table.to_numpy()
+        span = np.nanmax(values) - np.nanmin(values)
+        for (r, c), v in np.ndenumerate(values):  # the value in each cell
+            if np.isfinite(v):
+                light = span > 0 and v < np.nanmin(values) + 0.6 * span
+                ax.text(c, r, f"{v:.3g}", ha="center", va="center", fontsize=8,
+                        color="white" if light else "black")  # fmt: skip
+        ax.set_xlabel(axis_label(x))
+        ax.set_ylabel(axis_label(x2))
+        fig.colorbar(mesh, ax=ax, label=f"mean {axis_label(y)}")
         ax.set_title(f"{y} over {x} and {x2}")
     return fig

@@ -55,6 +55,7 @@ COMMAND_FIELDS = {
     "mass": ("grasp",),
     "radius": ("grasp",),
     "width": ("grasp",),
+    "depth": ("grasp",),
     "mu": ("grasp",),
 }
 
@@ -182,6 +183,8 @@ def spec_from_dict(data: dict, source: str = "sweep spec", root: Path | None = N
     keys = list(grid)
     combos = [dict(zip(keys, c)) for c in itertools.product(*grid.values())] if keys else [{}]
     values_list = [{**c, **d} for c in combos for d in (draws or [{}])]
+    if raw.job == "grasp":
+        _check_grasp_points(base, command, values_list, source)
     points = []
     for values in values_list:
         for seed in seeds:
@@ -189,6 +192,30 @@ def spec_from_dict(data: dict, source: str = "sweep spec", root: Path | None = N
             points.append(Point(len(points), pid, int(seed), values))
     varied = tuple(keys) + tuple(k for k in (draws[0] if draws else {}) if k not in keys)
     return SweepSpec(base, raw.job, command, varied, tuple(points), raw.points_per_task)
+
+
+def _check_grasp_points(base: GripperConfig, command: dict, values_list: list[dict],
+                        source: str) -> None:  # fmt: skip
+    """Every grasp point's object must be valid and fit its config's fingers: checked here, so
+    a bad object stops the sweep before any work (one check per distinct object and layout)."""
+    from .jobs import grasp_inputs
+
+    seen = set()
+    for values in values_list:
+        cmd = {**command, **{k: v for k, v in values.items() if k in COMMAND_FIELDS}}
+        updates = {k: v for k, v in values.items() if k not in COMMAND_FIELDS}
+        geometry = {k: v for k, v in updates.items() if k.startswith("contact.")}
+        key = json.dumps([cmd.get(k) for k in ("object", "mass", "radius", "width", "depth", "mu",
+                                               "target")] + sorted(geometry.items()))  # fmt: skip
+        if key in seen:
+            continue
+        seen.add(key)
+        cfg = base.with_updates(geometry) if geometry else base
+        try:
+            grasp_inputs(cfg, cmd)
+        except ConfigError as err:
+            where = ", ".join(f"{k} = {v}" for k, v in values.items()) or "every point"
+            raise ConfigError(f"{source}: grasp point ({where}): {err}") from None
 
 
 def _random_draws(section: dict, base: GripperConfig, job: str, source: str) -> list[dict]:
