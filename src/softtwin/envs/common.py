@@ -31,6 +31,7 @@ from ..model.softening import softening_factor
 
 __all__ = [
     "REWARD_TERMS",
+    "RowGenerators",
     "DEFAULT_REWARD_WEIGHTS",
     "NOISE_CHANNELS",
     "NOISE_BLOCK",
@@ -69,6 +70,7 @@ TARGET_MODES = ("pump", "finger")
 
 _NO_NOISE = np.zeros((0, 1, 1))
 _NO_POS = np.zeros(0, dtype=np.int64)
+_NO_ROWS = np.zeros(0, dtype=bool)
 
 
 class _one_thread:
@@ -319,15 +321,18 @@ def check_actions(action, shape: tuple[int, ...]) -> np.ndarray:
 
 
 @njit(cache=True)
-def _prepare_inputs(action, max_speed, stroke, deadband, clipped, w_cmd,
+def _prepare_inputs(action, skip, max_speed, stroke, deadband, clipped, w_cmd,
                     goal):  # pragma: no cover - numba
     """Clip actions (N, P) to [-1, 1], zero them inside the deadband, into ``clipped``; scale
     them to motor speeds and travel goals (N, P, 1); return the flat index of the first NaN
-    action, or -1."""
+    action, or -1. Rows with ``skip[r]`` (``skip`` (N,) bool, or empty for none) get action 0
+    whatever was given (NaN included): the vector environment's rows that are being reset."""
     n, p = action.shape
+    with_skip = skip.shape[0] > 0
     for r in range(n):
+        ignore = with_skip and skip[r]
         for j in range(p):
-            a = action[r, j]
+            a = 0.0 if ignore else action[r, j]
             if a != a:
                 return r * p + j
             a = min(max(a, -1.0), 1.0)
@@ -336,8 +341,23 @@ def _prepare_inputs(action, max_speed, stroke, deadband, clipped, w_cmd,
             clipped[r, j] = a
             w = a * max_speed[j]
             w_cmd[r, j, 0] = w
-            goal[r, j, 0] = stroke[j] if w > 0.0 else 0.0
+            s_j = stroke[j]  # read before the select: a load under the condition is a branch
+            goal[r, j, 0] = s_j if w > 0.0 else 0.0
     return -1
+
+
+def _prepare_inputs_reference(action, skip, max_speed, stroke, deadband):
+    """Plain numpy form of :func:`_prepare_inputs`: (first NaN index or -1, clipped, w_cmd,
+    goal)."""
+    a = np.array(action, dtype=np.float64)
+    if skip.shape[0]:
+        a[skip] = 0.0
+    nan = np.flatnonzero(np.isnan(a.ravel()))
+    a = np.clip(a, -1.0, 1.0)
+    a[np.abs(a) < deadband] = 0.0
+    w = a * max_speed
+    goal = np.where(w > 0.0, stroke, 0.0)
+    return (int(nan[0]) if nan.size else -1), a, w[:, :, None], goal[:, :, None]
 
 
 #: Columns of :attr:`GripperBatch.values`: the five weighted reward terms, then these.
@@ -346,50 +366,61 @@ VALUE_COLUMNS = tuple(f"reward_{t}" for t in REWARD_TERMS) + ("reward", "trackin
 FLAG_COLUMNS = ("over_pressure", "unstable", "terminated")
 
 
+@njit(cache=True)
+def _reward_row(theta, omega, pressure, target, action, r, max_pressure, omega_limit, weights,
+                dt):  # pragma: no cover - numba
+    """Gripper ``r``'s step quantities: (the five weighted reward terms, tracking error, spread
+    (rad), over_pressure, unstable)."""
+    f = theta.shape[1]
+    p = pressure.shape[1]
+    e = 0.0
+    lo = np.inf
+    hi = -np.inf
+    finite = True
+    fast = False
+    for i in range(f):
+        th = theta[r, i]
+        om = omega[r, i]
+        if not (np.isfinite(th) and np.isfinite(om)):
+            finite = False
+        e += abs(th - target[r, i])
+        lo = min(lo, th)
+        hi = max(hi, th)
+        if abs(om) > omega_limit:
+            fast = True
+    e /= f
+    u = 0.0
+    o = False
+    for j in range(p):
+        pj = pressure[r, j]
+        if not np.isfinite(pj):
+            finite = False
+        elif pj >= max_pressure[j]:
+            o = True
+        u += action[r, j] * action[r, j]
+    u /= p
+    if not finite:
+        e = 0.0
+        lo = hi = 0.0
+    bad = fast or not finite
+    t0 = -weights[0] * dt * e
+    t1 = -weights[1] * dt * (hi - lo)
+    t2 = -weights[2] * dt * u
+    t3 = -weights[3] if o else 0.0
+    t4 = -weights[4] if bad else 0.0
+    return t0, t1, t2, t3, t4, e, hi - lo, o, bad
+
+
 @njit(cache=True, inline="always")
 def _reward_rows(theta, omega, pressure, target, action, max_pressure, omega_limit, weights,
                  dt, values, flags, elapsed):  # pragma: no cover - numba
     """Per gripper: the five weighted reward terms, their sum, the tracking error and finger
     spread (rad) into ``values`` (N, 8); the two terminal events and their union into ``flags``
     (N, 3); count the step in ``elapsed``."""
-    n, f = theta.shape
-    p = pressure.shape[1]
+    n = theta.shape[0]
     for r in range(n):
-        e = 0.0
-        lo = np.inf
-        hi = -np.inf
-        finite = True
-        fast = False
-        for i in range(f):
-            th = theta[r, i]
-            om = omega[r, i]
-            if not (np.isfinite(th) and np.isfinite(om)):
-                finite = False
-            e += abs(th - target[r, i])
-            lo = min(lo, th)
-            hi = max(hi, th)
-            if abs(om) > omega_limit:
-                fast = True
-        e /= f
-        u = 0.0
-        o = False
-        for j in range(p):
-            pj = pressure[r, j]
-            if not np.isfinite(pj):
-                finite = False
-            elif pj >= max_pressure[j]:
-                o = True
-            u += action[r, j] * action[r, j]
-        u /= p
-        if not finite:
-            e = 0.0
-            lo = hi = 0.0
-        bad = fast or not finite
-        t0 = -weights[0] * dt * e
-        t1 = -weights[1] * dt * (hi - lo)
-        t2 = -weights[2] * dt * u
-        t3 = -weights[3] if o else 0.0
-        t4 = -weights[4] if bad else 0.0
+        t0, t1, t2, t3, t4, e, spread, o, bad = _reward_row(
+            theta, omega, pressure, target, action, r, max_pressure, omega_limit, weights, dt)
         values[r, 0] = t0
         values[r, 1] = t1
         values[r, 2] = t2
@@ -397,7 +428,7 @@ def _reward_rows(theta, omega, pressure, target, action, max_pressure, omega_lim
         values[r, 4] = t4
         values[r, 5] = t0 + t1 + t2 + t3 + t4
         values[r, 6] = e
-        values[r, 7] = hi - lo
+        values[r, 7] = spread
         flags[r, 0] = o
         flags[r, 1] = bad
         flags[r, 2] = o or bad
@@ -409,27 +440,34 @@ def _observe_rows(theta, omega, pressure, target, noise, noise_pos, noise_std, l
                   obs):  # pragma: no cover - numba
     """Observation rows [theta, omega, pressure, target] with noise (when ``noise`` has rows;
     each row's noise cursor then advances), clipped to [low, high], NaN as 0, into ``obs``
-    (N, D) float32."""
+    (N, D) float32. Column by column: the inner loop runs over the grippers, which LLVM
+    vectorises (a loop over one gripper's few entries does not)."""
     n, f = theta.shape
     p = pressure.shape[1]
     with_noise = noise.shape[0] > 0
-    for r in range(n):
-        for c in range(3 * f + p):
-            if c < f:
-                v = theta[r, c]
-            elif c < 2 * f:
-                v = omega[r, c - f]
-            elif c < 2 * f + p:
-                v = pressure[r, c - 2 * f]
-            else:
-                v = target[r, c - 2 * f - p]
-            if with_noise and c < 2 * f + p:
-                v += noise[r, noise_pos[r], c] * noise_std[c]
-            if v != v:
-                v = 0.0
-            x = np.float32(v)
-            obs[r, c] = min(max(x, low[c]), high[c])
-        if with_noise:
+    for c in range(3 * f + p):
+        if c < f:
+            src, k = theta, c
+        elif c < 2 * f:
+            src, k = omega, c - f
+        elif c < 2 * f + p:
+            src, k = pressure, c - 2 * f
+        else:
+            src, k = target, c - 2 * f - p
+        lo_c, hi_c = low[c], high[c]
+        if with_noise and c < 2 * f + p:
+            std_c = noise_std[c]
+            for r in range(n):
+                v = src[r, k] + noise[r, noise_pos[r], c] * std_c
+                v = 0.0 if v != v else v
+                obs[r, c] = min(max(np.float32(v), lo_c), hi_c)
+        else:
+            for r in range(n):
+                v = src[r, k]
+                v = 0.0 if v != v else v
+                obs[r, c] = min(max(np.float32(v), lo_c), hi_c)
+    if with_noise:
+        for r in range(n):
             noise_pos[r] += 1
 
 
@@ -454,6 +492,220 @@ def _reward_and_observe(theta, omega, pressure, target, action, max_pressure, om
     _reward_rows(theta, omega, pressure, target, action, max_pressure, omega_limit, weights, dt,
                  values, flags, elapsed)  # fmt: skip
     _observe_rows(theta, omega, pressure, target, noise, noise_pos, noise_std, low, high, obs)
+
+
+#: Rows of the float block of a vector step (:func:`_vector_step`): the five weighted reward
+#: terms, then these.
+VECTOR_VALUE_ROWS = tuple(f"reward_{t}" for t in REWARD_TERMS) + ("reward", "tracking_error",
+                                                                  "spread", "time")  # fmt: skip
+#: Rows of the bool block of a vector step.
+VECTOR_FLAG_ROWS = ("terminated", "truncated", "over_pressure", "unstable")
+
+
+@njit(cache=True, inline="always")
+def _vector_reward_rows(theta, omega, pressure, target, action, max_pressure, omega_limit,
+                        weights, dt, elapsed, resetting, values, flags):  # pragma: no cover - numba
+    """Phase 1 of a vector step (after the kernel): per gripper the reward terms, their sum,
+    tracking error and spread into rows 0-7 of ``values`` (9, N), terminated, over_pressure and
+    unstable into rows 0, 2, 3 of ``flags`` (4, N); count the step in ``elapsed``. Grippers with
+    ``resetting[r]`` report zeros and False (their step is discarded)."""
+    for r in range(theta.shape[0]):
+        t0, t1, t2, t3, t4, e, spread, o, bad = _reward_row(
+            theta, omega, pressure, target, action, r, max_pressure, omega_limit, weights, dt)
+        elapsed[r] += 1
+        if resetting[r]:
+            for k in range(8):
+                values[k, r] = 0.0
+            flags[0, r] = False
+            flags[2, r] = False
+            flags[3, r] = False
+        else:
+            values[0, r] = t0
+            values[1, r] = t1
+            values[2, r] = t2
+            values[3, r] = t3
+            values[4, r] = t4
+            values[5, r] = t0 + t1 + t2 + t3 + t4
+            values[6, r] = e
+            values[7, r] = spread
+            flags[0, r] = o or bad
+            flags[2, r] = o
+            flags[3, r] = bad
+
+
+@njit(cache=True, inline="always")
+def _vector_observe_rows(theta, omega, pressure, target, noise, noise_pos, noise_std, low, high,
+                         w_cmd, cycles, elapsed, max_steps, dt, resetting, obs, values, flags,
+                         motor, cycles_out, done):  # pragma: no cover - numba
+    """Phase 2 of a vector step (after any resets): observations into ``obs`` (N, D), time
+    (s) into row 8 of ``values``, truncation into row 1 of ``flags``, the commanded motor speeds
+    (N, P; 0 for ``resetting`` rows) and completed cycles (N, F); ``done[r]`` = terminated or
+    truncated (the rows the next step resets). Returns how many are done."""
+    n, f = theta.shape
+    p = pressure.shape[1]
+    _observe_rows(theta, omega, pressure, target, noise, noise_pos, noise_std, low, high, obs)
+    n_done = 0
+    for r in range(n):
+        t = elapsed[r]
+        values[8, r] = t * dt
+        trunc = t >= max_steps
+        flags[1, r] = trunc
+        d = flags[0, r] or trunc
+        done[r] = d
+        n_done += 1 if d else 0
+    for j in range(p):
+        for r in range(n):
+            w = w_cmd[r, j, 0]
+            motor[r, j] = 0.0 if resetting[r] else w
+    for r in range(n):
+        for i in range(f):
+            cycles_out[r, i] = cycles[r, i]
+    return n_done
+
+
+@njit(cache=True)
+def _vector_rewards(theta, omega, pressure, target, action, max_pressure, omega_limit, weights,
+                    dt, elapsed, resetting, values, flags):  # pragma: no cover - numba
+    _vector_reward_rows(theta, omega, pressure, target, action, max_pressure, omega_limit,
+                        weights, dt, elapsed, resetting, values, flags)  # fmt: skip
+
+
+@njit(cache=True)
+def _vector_observe(theta, omega, pressure, target, noise, noise_pos, noise_std, low, high,
+                    w_cmd, cycles, elapsed, max_steps, dt, resetting, obs, values, flags, motor,
+                    cycles_out, done):  # pragma: no cover - numba
+    return _vector_observe_rows(theta, omega, pressure, target, noise, noise_pos, noise_std, low,
+                                high, w_cmd, cycles, elapsed, max_steps, dt, resetting, obs,
+                                values, flags, motor, cycles_out, done)  # fmt: skip
+
+
+@njit(cache=True)
+def _vector_step(theta, omega, pressure, target, action, max_pressure, omega_limit, weights, dt,
+                 noise, noise_pos, noise_std, low, high, w_cmd, cycles, elapsed, max_steps,
+                 resetting, obs, values, flags, motor, cycles_out,
+                 done):  # pragma: no cover - numba
+    """Both phases of a vector step in one call (a step without resets): returns the number of
+    rows done."""
+    _vector_reward_rows(theta, omega, pressure, target, action, max_pressure, omega_limit,
+                        weights, dt, elapsed, resetting, values, flags)  # fmt: skip
+    return _vector_observe_rows(theta, omega, pressure, target, noise, noise_pos, noise_std, low,
+                                high, w_cmd, cycles, elapsed, max_steps, dt, resetting, obs,
+                                values, flags, motor, cycles_out, done)  # fmt: skip
+
+
+def _vector_step_reference(theta, omega, pressure, target, action, max_pressure, omega_limit,
+                           weights, dt, noise, noise_pos, noise_std, low, high, w_cmd, cycles,
+                           elapsed, max_steps, resetting):  # fmt: skip
+    """Plain numpy form of :func:`_vector_step` (no resets in between): returns (elapsed after,
+    noise_pos after, obs, values, flags, motor, cycles_out, done)."""
+    theta, omega, pressure = (np.asarray(x, dtype=np.float64) for x in (theta, omega, pressure))
+    f, p = theta.shape[1], pressure.shape[1]
+    finite = (np.isfinite(theta).all(1) & np.isfinite(omega).all(1)
+              & np.isfinite(pressure).all(1))  # fmt: skip
+    with np.errstate(invalid="ignore"):
+        e = np.where(finite, np.abs(theta - target).sum(1) / f, 0.0)
+        spread = np.where(finite, theta.max(1) - theta.min(1), 0.0)
+        over = (np.isfinite(pressure) & (pressure >= max_pressure)).any(1)
+        fast = (np.abs(omega) > omega_limit).any(1)
+    u = (action * action).sum(1) / p
+    bad = fast | ~finite
+    terms = np.stack([-weights[0] * dt * e, -weights[1] * dt * spread, -weights[2] * dt * u,
+                      np.where(over, -weights[3], 0.0), np.where(bad, -weights[4], 0.0)])  # fmt: skip
+    reward = terms[0] + terms[1] + terms[2] + terms[3] + terms[4]
+    values = np.vstack([terms, reward, e, spread, np.zeros_like(e)])
+    flags = np.stack([over | bad, np.zeros_like(over), over, bad])
+    values[:8, resetting] = 0.0
+    flags[0, resetting] = flags[2, resetting] = flags[3, resetting] = False
+    elapsed = elapsed + 1
+    raw = np.hstack([theta, omega, pressure, target])
+    pos = np.array(noise_pos, copy=True)
+    if noise.shape[0]:
+        k = 2 * f + p
+        raw[:, :k] += noise[np.arange(raw.shape[0]), pos, :] * noise_std
+        pos += 1
+    raw[np.isnan(raw)] = 0.0
+    obs = np.minimum(np.maximum(raw.astype(np.float32), low), high)
+    values[8] = elapsed * dt
+    flags[1] = elapsed >= max_steps
+    done = flags[0] | flags[1]
+    motor = np.where(resetting[:, None], 0.0, w_cmd[:, :, 0])
+    return elapsed, pos, obs, values, flags, motor, np.array(cycles), done
+
+
+class RowGenerators:
+    """The N generators of a vector environment, one per gripper, also as a numba typed list.
+
+    Draws at a reset go through :func:`_draw_episodes`, one compiled call for all the rows being
+    reset, in the order and with the algorithms of numpy's own ``standard_normal`` and
+    ``random`` (numba implements numpy's); the generators' states advance exactly as they would
+    under :meth:`GripperBatch.reset`'s per-row numpy calls. Making the typed list unboxes every
+    generator (about 20 us each); it is made once per set of generators and again after
+    unpickling (a typed list does not pickle).
+    """
+
+    def __init__(self, rngs: Sequence[np.random.Generator]):
+        self.rngs = list(rngs)
+        self._typed = None
+
+    def __len__(self) -> int:
+        return len(self.rngs)
+
+    def __getitem__(self, i) -> np.random.Generator:
+        return self.rngs[i]
+
+    @property
+    def typed(self):
+        if self._typed is None:
+            self._typed = _typed_generators(self.rngs)
+        return self._typed
+
+    def __getstate__(self):
+        return {"rngs": self.rngs}
+
+    def __setstate__(self, state):
+        self.rngs = state["rngs"]
+        self._typed = None
+
+
+@njit(cache=True)
+def _push_generator(lst, g):  # pragma: no cover - numba
+    lst.append(g)
+
+
+def _typed_generators(rngs):
+    from numba import typed, typeof
+
+    lst = typed.List.empty_list(typeof(rngs[0]))
+    for g in rngs:
+        _push_generator(lst, g)
+    return lst
+
+
+@njit(cache=True)
+def _draw_episodes(gens, rows, xi, target, lo, hi, target_map, n_target_draws, draw_xi,
+                   draw_target, noise, noise_pos, u):  # pragma: no cover - numba
+    """The draws of a reset for ``rows``, row by row from ``gens[row]``, in
+    :meth:`GripperBatch.reset`'s order: xi (F, 2) standard normal (if ``draw_xi``), targets
+    ``lo + (hi - lo) * u`` from ``n_target_draws`` uniforms (if ``draw_target``; ``u`` is
+    scratch), a block of sensor noise (if ``noise`` has rows; its cursor goes to 0)."""
+    f = xi.shape[1]
+    for k in range(rows.shape[0]):
+        r = rows[k]
+        g = gens[r]
+        if draw_xi:
+            for i in range(f):
+                for c in range(2):
+                    xi[r, i, c] = g.standard_normal()
+        if draw_target:
+            for q in range(n_target_draws):
+                u[q] = g.random()
+            for i in range(f):
+                target[r, i] = lo + (hi - lo) * u[target_map[i]]
+        if noise.shape[0] > 0:
+            for q in range(noise.shape[1]):
+                for c in range(noise.shape[2]):
+                    noise[r, q, c] = g.standard_normal()
+            noise_pos[r] = 0
 
 
 def reset_options(options, settings: ControlSettings, n: int) -> tuple[np.ndarray | None, bool]:
@@ -527,6 +779,7 @@ class GripperBatch:
             self._noise = None
             self._noise_pos = None
         self._weights = np.array([s.reward_weights[t] for t in REWARD_TERMS])
+        self._u = np.zeros(max(f, p))  # scratch of the target draws
         self.action = np.zeros((n, p))
         # packed results of a step, and named views of them
         self.values = np.zeros((n, len(VALUE_COLUMNS)))
@@ -557,7 +810,8 @@ class GripperBatch:
     # ------------------------------------------------------------------ reset
     def reset(self, rows: np.ndarray, rngs: Sequence[np.random.Generator],
               targets: np.ndarray | None = None, new_gripper: bool = False) -> None:  # fmt: skip
-        """Start new episodes for ``rows`` (indices), drawing from ``rngs`` (one per row).
+        """Start new episodes for ``rows`` (indices), drawing from ``rngs`` (one per row, or a
+        :class:`RowGenerators` of all N grippers: the same draws, in one compiled call).
 
         Per row, in this order: parameter draws xi (F, 2) (standard normal, when domain
         randomisation is on), targets (``low + (high - low) * u`` with P or F uniform draws u in
@@ -569,6 +823,17 @@ class GripperBatch:
         f = s.n_fingers
         lo, hi = s.target_range
         rows = np.asarray(rows, dtype=np.int64)
+        if isinstance(rngs, RowGenerators):  # all rows' draws in one compiled call
+            if targets is not None:
+                self.target[rows] = targets
+            noise = self._noise if self._noise is not None else _NO_NOISE
+            pos = self._noise_pos if self._noise is not None else _NO_POS
+            _draw_episodes(rngs.typed, rows, self.xi, self.target, lo, hi,
+                           np.asarray(self._target_map, dtype=np.int64), self._n_target_draws,
+                           s.domain_randomization, targets is None, noise, pos,
+                           self._u)  # fmt: skip
+            self._restart(rows, new_gripper)
+            return
         rngs = list(rngs)
         # one generator call per row and quantity, gathered into one assignment each
         if s.domain_randomization:
@@ -582,6 +847,9 @@ class GripperBatch:
             shape = self._noise.shape[1:]
             self._noise[rows] = np.stack([rng.standard_normal(shape) for rng in rngs])
             self._noise_pos[rows] = 0
+        self._restart(rows, new_gripper)
+
+    def _restart(self, rows: np.ndarray, new_gripper: bool) -> None:
         mask = np.zeros(self.n, dtype=bool)
         mask[rows] = True
         st = self.state
@@ -608,14 +876,8 @@ class GripperBatch:
         """
         s, st = self.settings, self.state
         a = s.arrays
-        bad = _prepare_inputs(action, a.max_speed, a.stroke, s.action_deadband, self.action,
-                              self.w_cmd, self.goal)  # fmt: skip
-        if bad >= 0:
-            r, j = divmod(bad, s.n_pumps)
-            where = f"action[{j}]" if self.n == 1 else f"action[{r}, {j}]"
-            raise ValueError(f"{where} is NaN: allowed a value in [-1, 1] (larger ones are clipped)")
-        advance(a, self.xi, st, self.w_cmd, self.goal, s.control_period, s.substeps,
-                max_spread=self._spread)  # fmt: skip
+        self.apply_actions(action)
+        self.advance_period()
         if rngs_of_rows is None:
             _reward(st.theta, st.omega, st.pressure, self.target, self.action, a.max_pressure,
                     s.omega_limit, self._weights, s.control_period, self.values, self.flags,
@@ -628,6 +890,26 @@ class GripperBatch:
             noise, pos, s.noise_std, s.obs_low, s.obs_high, self._obs,
         )  # fmt: skip
         return self._obs
+
+    def apply_actions(self, action: np.ndarray, skip: np.ndarray = _NO_ROWS) -> None:
+        """Clip ``action`` (N, P), apply the deadband and set the motor commands of the next
+        :meth:`advance_period`; rows with ``skip[r]`` ((N,) bool) get action 0. A NaN raises
+        ValueError naming it."""
+        s = self.settings
+        a = s.arrays
+        bad = _prepare_inputs(action, skip, a.max_speed, a.stroke, s.action_deadband, self.action,
+                              self.w_cmd, self.goal)  # fmt: skip
+        if bad >= 0:
+            r, j = divmod(bad, s.n_pumps)
+            where = f"action[{j}]" if self.n == 1 else f"action[{r}, {j}]"
+            raise ValueError(f"{where} is NaN: allowed a value in [-1, 1] (larger ones are clipped)")
+
+    def advance_period(self) -> None:
+        """Advance every gripper by one control period under the commands set by
+        :meth:`apply_actions` (one kernel call)."""
+        s = self.settings
+        advance(s.arrays, self.xi, self.state, self.w_cmd, self.goal, s.control_period,
+                s.substeps, max_spread=self._spread)  # fmt: skip
 
     # ------------------------------------------------------------ observation
     def observe(self, rngs_of_rows) -> np.ndarray:
@@ -642,6 +924,11 @@ class GripperBatch:
         _observe(st.theta, st.omega, st.pressure, self.target, noise, pos, s.noise_std,
                  s.obs_low, s.obs_high, self._obs)  # fmt: skip
         return self._obs
+
+    def noise_for(self, rngs_of_rows):
+        """(noise, cursors) of the next observation, refilling used-up blocks (see
+        :meth:`observe`); empty arrays without sensor noise."""
+        return self._noise_for(rngs_of_rows)
 
     def _noise_for(self, rngs_of_rows):
         if self._noise is None:

@@ -11,7 +11,19 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from ..config import ConfigError, GripperConfig
-from .common import REWARD_TERMS, GripperBatch, check_actions, make_settings, reset_options
+from .common import (
+    REWARD_TERMS,
+    VECTOR_FLAG_ROWS,
+    VECTOR_VALUE_ROWS,
+    GripperBatch,
+    RowGenerators,
+    _vector_observe,
+    _vector_rewards,
+    _vector_step,
+    check_actions,
+    make_settings,
+    reset_options,
+)
 from .gripper_control import RENDER_FPS, check_render_mode, new_drawing
 
 __all__ = ["GripperControlVectorEnv"]
@@ -41,13 +53,17 @@ class GripperControlVectorEnv(VectorEnv):
       ``GripperControlEnv.reset(seed=s + i)`` would create (``gymnasium.utils.seeding.np_random(s
       + i)``), the rule of Gymnasium's ``SyncVectorEnv``; a list of N seeds sets them one by one.
       With the same seeds and actions the vector environment matches N single environments step
-      for step.
+      for step. The draws of a reset go through one compiled call for all the rows being reset
+      (numba's implementation of numpy's generators, the same numbers); to make that possible a
+      seeded reset also hands the N generators to numba once, about 20 us each.
     - **info** is a dict of arrays with a leading axis of N: ``reward_<term>``,
       ``tracking_error``, ``spread``, ``over_pressure``, ``unstable``, ``motor_speed`` (N, P),
       ``time``, ``cycles`` (N, F) after a step (each with its ``_<key>`` mask, all True; the
       reward terms of a sub-environment being reset are 0), and ``target``, ``cycles``,
       ``softening`` after a reset. ``reset(options=...)`` takes the single environment's options;
-      ``"target"`` may also be an (N, F) array, one row per sub-environment.
+      ``"target"`` may also be an (N, F) array, one row per sub-environment. Every array a
+      step returns is new (none is reused by a later step); the per-env scalars of a step
+      (rewards, their terms, errors, time; the bool flags) are rows of one fresh 2-D block each.
     - **render** (``render_mode="rgb_array"``) returns a tuple of frames of the first
       ``RENDER_MAX_ENVS`` (4) sub-environments.
 
@@ -99,12 +115,14 @@ class GripperControlVectorEnv(VectorEnv):
         self.action_space = batch_space(self.single_action_space, n)
         self.observation_space = batch_space(self.single_observation_space, n)
         self._batch = GripperBatch(s, n)
-        self._rngs: list[np.random.Generator] = [seeding.np_random()[0] for _ in range(n)]
+        self._rngs = RowGenerators([seeding.np_random()[0] for _ in range(n)])
         self._all = np.arange(n)
         self._ones = np.ones(n, dtype=bool)
         self._ones.setflags(write=False)  # the one "_key" mask of every info key
-        self._autoreset = np.zeros(n, dtype=bool)
-        self._truncated = np.zeros(n, dtype=bool)
+        self._masks = {f"_{k}": self._ones for k in _STEP_INFO_KEYS}
+        self._autoreset = np.zeros(n, dtype=bool)  # rows the next step resets
+        self._done = np.zeros(n, dtype=bool)  # written by a step, then swapped with _autoreset
+        self._n_autoreset = 0
         self._action_shape = (n, s.n_pumps)
         self._started = False
         self._drawings: list = []
@@ -123,11 +141,12 @@ class GripperControlVectorEnv(VectorEnv):
             if len(seeds) != n:
                 raise ValueError(f"seed: give one int or {n} seeds (one per sub-env); got {len(seeds)}")
         if seeds is not None:
-            self._rngs = [seeding.np_random(s)[0] for s in seeds]
+            self._rngs = RowGenerators([seeding.np_random(s)[0] for s in seeds])
         targets, new_gripper = reset_options(options, self.settings, n)
         b = self._batch
         b.reset(self._all, self._rngs, targets, new_gripper)
         self._autoreset[:] = False
+        self._n_autoreset = 0
         self._started = True
         obs = b.observe(self._rows_rngs).copy()
         return obs, self._with_masks(b.reset_info())
@@ -135,46 +154,53 @@ class GripperControlVectorEnv(VectorEnv):
     def step(self, actions):
         if not self._started:
             raise RuntimeError("GripperControlVectorEnv: call reset() before step()")
-        b = self._batch
-        b_actions = check_actions(actions, self._action_shape)
-        rows = np.flatnonzero(self._autoreset)
-        if rows.size == 0:
-            obs = b.step(b_actions, self._rows_rngs).copy()
-            terminated = b.terminated.copy()
-            reward = b.reward.copy()
-            terms = b.terms
+        b, s = self._batch, self.settings
+        st = b.state
+        n, f, p = self.num_envs, s.n_fingers, s.n_pumps
+        acts = check_actions(actions, self._action_shape)
+        resetting = self._autoreset
+        # fresh arrays every step (a caller may keep them): one float and one bool block whose
+        # rows are the per-env scalars, the observations, motor speeds and cycles
+        obs = np.empty((n, s.obs_size), dtype=np.float32)
+        values = np.empty((len(VECTOR_VALUE_ROWS), n))
+        flags = np.empty((len(VECTOR_FLAG_ROWS), n), dtype=bool)
+        motor = np.empty((n, p))
+        cycles = np.empty((n, f), dtype=np.int64)
+        a = s.arrays
+        if self._n_autoreset == 0:
+            b.apply_actions(acts)
+            b.advance_period()
+            noise, pos = b.noise_for(self._rows_rngs)
+            n_done = _vector_step(
+                st.theta, st.omega, st.pressure, b.target, b.action, a.max_pressure,
+                s.omega_limit, b._weights, s.control_period, noise, pos, s.noise_std, s.obs_low,
+                s.obs_high, b.w_cmd, st.cycles, b.elapsed, self.max_episode_steps, resetting,
+                obs, values, flags, motor, cycles, self._done,
+            )  # fmt: skip
         else:
+            # the rows done at the last step are reset now: their action is ignored (0), their
+            # step is discarded (softening restored) and they report their first observation
+            rows = np.flatnonzero(resetting)
+            b.apply_actions(acts, resetting)
             saved = b.softening_state(rows)
-            b_actions = np.array(b_actions, dtype=np.float64)
-            b_actions[rows] = 0.0  # ignored: these sub-environments are reset below
-            b.step(b_actions)
-            terminated = b.terminated.copy()
-            reward = b.reward.copy()
-            terms = b.terms
+            b.advance_period()
+            _vector_rewards(st.theta, st.omega, st.pressure, b.target, b.action, a.max_pressure,
+                            s.omega_limit, b._weights, s.control_period, b.elapsed, resetting,
+                            values, flags)  # fmt: skip
             b.restore_softening(rows, saved)
-            b.reset(rows, [self._rngs[i] for i in rows])
-            terminated[rows] = False
-            reward[rows] = 0.0
-            terms[rows] = 0.0
-            obs = b.observe(self._rows_rngs).copy()
-        np.greater_equal(b.elapsed, self.max_episode_steps, out=self._truncated)
-        truncated = self._truncated.copy()
-        np.logical_or(terminated, truncated, out=self._autoreset)
-        info = {f"reward_{t}": terms[:, k].copy() for k, t in enumerate(REWARD_TERMS)}
-        info.update(
-            tracking_error=b.tracking_error.copy(),
-            spread=b.spread.copy(),
-            over_pressure=b.over_pressure.copy(),
-            unstable=b.unstable.copy(),
-            motor_speed=b.w_cmd[:, :, 0].copy(),
-            time=b.elapsed * self.settings.control_period,
-            cycles=b.state.cycles.copy(),
-        )
-        if rows.size:
-            for key in ("tracking_error", "spread", "over_pressure", "unstable"):
-                info[key][rows] = 0
-            info["motor_speed"][rows] = 0.0
-        return obs, reward, terminated, truncated, self._with_masks(info)
+            b.reset(rows, self._rngs)
+            noise, pos = b.noise_for(self._rows_rngs)
+            n_done = _vector_observe(
+                st.theta, st.omega, st.pressure, b.target, noise, pos, s.noise_std, s.obs_low,
+                s.obs_high, b.w_cmd, st.cycles, b.elapsed, self.max_episode_steps,
+                s.control_period, resetting, obs, values, flags, motor, cycles, self._done,
+            )  # fmt: skip
+        self._autoreset, self._done = self._done, self._autoreset
+        self._n_autoreset = n_done
+        info = dict(zip(_STEP_INFO_KEYS, (*values[:5], values[6], values[7], flags[2], flags[3],
+                                          motor, values[8], cycles)))  # fmt: skip
+        info.update(self._masks)
+        return obs, values[5], flags[0], flags[1], info
 
     def render(self):
         if self.render_mode is None:
@@ -217,6 +243,12 @@ class GripperControlVectorEnv(VectorEnv):
         state = self.__dict__.copy()
         state["_drawings"] = []
         return state
+
+
+#: Keys of the info of a step, in order (each also with its "_key" mask).
+_STEP_INFO_KEYS = tuple(f"reward_{t}" for t in REWARD_TERMS) + (
+    "tracking_error", "spread", "over_pressure", "unstable", "motor_speed", "time", "cycles",
+)  # fmt: skip
 
 
 def _whole(value, name: str) -> int:
