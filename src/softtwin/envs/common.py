@@ -32,6 +32,7 @@ from ..model.softening import softening_factor
 __all__ = [
     "REWARD_TERMS",
     "RowGenerators",
+    "vector_step_arrays",
     "DEFAULT_REWARD_WEIGHTS",
     "NOISE_CHANNELS",
     "NOISE_BLOCK",
@@ -500,6 +501,23 @@ VECTOR_VALUE_ROWS = tuple(f"reward_{t}" for t in REWARD_TERMS) + ("reward", "tra
                                                                   "spread", "time")  # fmt: skip
 #: Rows of the bool block of a vector step.
 VECTOR_FLAG_ROWS = ("terminated", "truncated", "over_pressure", "unstable")
+
+
+def vector_step_arrays(n: int, settings: ControlSettings):
+    """Fresh output arrays of one vector step: (obs (N, D) float32, values (9, N), flags (4, N)
+    bool, motor (N, P), cycles (N, F) int64); rows of ``values`` and ``flags`` as in
+    :data:`VECTOR_VALUE_ROWS` and :data:`VECTOR_FLAG_ROWS`, each row contiguous.
+
+    The rows of the two blocks are padded by 8 entries: rows exactly 32 KiB apart (N = 4096) put
+    the stores of one gripper into the same L1 cache set and made the compiled loop 1.5 times
+    slower.
+    """
+    m = n + 8
+    return (np.empty((n, settings.obs_size), dtype=np.float32),
+            np.empty((len(VECTOR_VALUE_ROWS), m))[:, :n],
+            np.empty((len(VECTOR_FLAG_ROWS), m), dtype=bool)[:, :n],
+            np.empty((n, settings.n_pumps)),
+            np.empty((n, settings.n_fingers), dtype=np.int64))  # fmt: skip
 
 
 @njit(cache=True, inline="always")

@@ -13,8 +13,6 @@ from gymnasium.vector.utils import batch_space
 from ..config import ConfigError, GripperConfig
 from .common import (
     REWARD_TERMS,
-    VECTOR_FLAG_ROWS,
-    VECTOR_VALUE_ROWS,
     GripperBatch,
     RowGenerators,
     _vector_observe,
@@ -23,6 +21,7 @@ from .common import (
     check_actions,
     make_settings,
     reset_options,
+    vector_step_arrays,
 )
 from .gripper_control import RENDER_FPS, check_render_mode, new_drawing
 
@@ -156,16 +155,12 @@ class GripperControlVectorEnv(VectorEnv):
             raise RuntimeError("GripperControlVectorEnv: call reset() before step()")
         b, s = self._batch, self.settings
         st = b.state
-        n, f, p = self.num_envs, s.n_fingers, s.n_pumps
+        n = self.num_envs
         acts = check_actions(actions, self._action_shape)
         resetting = self._autoreset
         # fresh arrays every step (a caller may keep them): one float and one bool block whose
-        # rows are the per-env scalars, the observations, motor speeds and cycles
-        obs = np.empty((n, s.obs_size), dtype=np.float32)
-        values = np.empty((len(VECTOR_VALUE_ROWS), n))
-        flags = np.empty((len(VECTOR_FLAG_ROWS), n), dtype=bool)
-        motor = np.empty((n, p))
-        cycles = np.empty((n, f), dtype=np.int64)
+        # rows are the per-env scalars, then observations, motor speeds and cycles
+        obs, values, flags, motor, cycles = vector_step_arrays(n, s)
         a = s.arrays
         if self._n_autoreset == 0:
             b.apply_actions(acts)
