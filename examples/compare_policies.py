@@ -71,7 +71,8 @@ def main(args: Args) -> dict:
 
     sidecar = policy_sidecar(policy_path)
     env = gym.make(ENV_ID, **sidecar.get("env_kwargs", {}))
-    ppo = PolicyRunner(policy_path, env.observation_space, env.action_space, sidecar.get("obs_norm"))
+    ppo = PolicyRunner(policy_path, env.observation_space, env.action_space, sidecar.get("obs_norm"),
+                       sidecar.get("action_mode", "continuous"))
     grasp = OpenLoopGrasp(env.unwrapped.settings, speed)
     seeds = range(args.eval_seed, args.eval_seed + args.eval_episodes)
     results = {"args": dataclasses.asdict(args), "q_best_speed": speed, "protocols": {}}

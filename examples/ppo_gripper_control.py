@@ -36,6 +36,7 @@ import numpy as np
 
 import softtwin  # noqa: F401  (registers the environments)
 from softtwin.envs.common import OpenLoopGrasp, evaluate_policy
+from softtwin.envs.wrappers import ACTION_MODES, FullSpeedActions, full_speed_action
 from softtwin.io import write_json_atomic
 
 ENV_ID = "softtwin/GripperControl-v0"
@@ -67,6 +68,9 @@ class Args:
     """hidden layers of the policy and value networks"""
     action_deadband: float = 0.1
     """environment argument: commands below this fraction of max_speed stop the motor"""
+    action_mode: str = "continuous"
+    """continuous: PPO sets each motor speed in [-1, 1]; full-speed: PPO chooses per motor
+    stop, full speed forward or full speed back (MultiDiscrete), mapped to -1, 0, 1"""
     new_gripper_every: int = 0
     """training only: every n-th episode of an environment starts with a fresh gripper (0 =
     never: each training gripper ages from new to worn, the environment's default)"""
@@ -111,13 +115,15 @@ class FreshGripperEvery(gym.Wrapper):
         return self.env.reset(seed=seed, options=options)
 
 
-def make_policy_fn(model, vec_normalize):
-    """Deterministic actions for raw observations, normalised as during training."""
+def make_policy_fn(model, vec_normalize, action_mode: str = "continuous"):
+    """Deterministic actions of the raw environment for raw observations, normalised as during
+    training (and mapped from the full-speed choices when ``action_mode`` is full-speed)."""
     rms, eps, clip = vec_normalize.obs_rms, vec_normalize.epsilon, vec_normalize.clip_obs
 
     def act(obs):
         x = np.clip((obs - rms.mean) / np.sqrt(rms.var + eps), -clip, clip)
-        return model.predict(x.astype(np.float32), deterministic=True)[0]
+        a = model.predict(x.astype(np.float32), deterministic=True)[0]
+        return full_speed_action(a) if action_mode == "full-speed" else a
 
     return act
 
@@ -138,8 +144,12 @@ def main(args: Args) -> dict:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
 
+    if args.action_mode not in ACTION_MODES:
+        raise SystemExit(f"--action-mode {args.action_mode!r}: allowed {', '.join(ACTION_MODES)}")
+
     def make_env():
-        return FreshGripperEvery(gym.make(ENV_ID, **env_kwargs), args.new_gripper_every)
+        env = FreshGripperEvery(gym.make(ENV_ID, **env_kwargs), args.new_gripper_every)
+        return FullSpeedActions(env) if args.action_mode == "full-speed" else env
 
     venv = make_vec_env(make_env, n_envs=args.num_envs, seed=args.seed)
     venv = VecNormalize(venv, norm_obs=True, norm_reward=True, gamma=args.gamma)
@@ -163,7 +173,8 @@ def main(args: Args) -> dict:
     model = PPO(
         "MlpPolicy", venv, n_steps=args.n_steps, batch_size=args.batch_size,
         n_epochs=args.n_epochs, learning_rate=args.learning_rate, gamma=args.gamma,
-        gae_lambda=args.gae_lambda, use_sde=args.use_sde, sde_sample_freq=4,
+        gae_lambda=args.gae_lambda, use_sde=args.use_sde and args.action_mode == "continuous",
+        sde_sample_freq=4,
         policy_kwargs={"net_arch": list(args.net_arch)}, seed=args.seed, device="cpu", verbose=0,
     )  # fmt: skip
     t0 = time.perf_counter()
@@ -174,6 +185,7 @@ def main(args: Args) -> dict:
     sidecar = {
         "env_id": ENV_ID,
         "env_kwargs": env_kwargs,
+        "action_mode": args.action_mode,
         "obs_norm": {"mean": rms.mean.tolist(), "var": rms.var.tolist(),
                      "epsilon": venv.epsilon, "clip": venv.clip_obs},
         "args": dataclasses.asdict(args),
@@ -183,7 +195,7 @@ def main(args: Args) -> dict:
     # ---------------------------------------------------------------- evaluation
     env = gym.make(ENV_ID, **env_kwargs)
     seeds = range(args.eval_seed, args.eval_seed + args.eval_episodes)
-    ppo = make_policy_fn(model, venv)
+    ppo = make_policy_fn(model, venv, args.action_mode)
     speeds = [k * math.pi / 3 for k in range(1, 7)]  # the paper's six speeds
     results = {"train_seconds": train_s, "train_sps": args.total_timesteps / train_s,
                "protocols": {}}  # fmt: skip

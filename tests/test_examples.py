@@ -75,6 +75,38 @@ def test_saved_policy_reloads_safely_and_reproduces_the_evaluation(ppo_run):
     assert stats.summary()["mean_return"] == pytest.approx(expected, rel=1e-5)
 
 
+def test_full_speed_policy_trains_reloads_and_reproduces_its_evaluation(tmp_path):
+    """The full-speed action mode: PPO over MultiDiscrete choices, saved with its mode in the
+    sidecar, reloaded without unpickling and scored exactly as the example scored it."""
+    from softtwin.cli_envs import PolicyRunner, policy_sidecar
+    from softtwin.envs.common import evaluate_policy
+
+    run_example(
+        "ppo_gripper_control.py", "--total-timesteps", "512", "--num-envs", "2", "--n-steps", "128",
+        "--batch-size", "64", "--n-epochs", "2", "--eval-episodes", "2", "--seed", "4",
+        "--action-mode", "full-speed", "--new-gripper-every", "1", "--out", str(tmp_path),
+    )  # fmt: skip
+    side = policy_sidecar(tmp_path / "model.zip")
+    assert side["action_mode"] == "full-speed" and side["args"]["new_gripper_every"] == 1
+    env = gym.make("softtwin/GripperControl-v0", **side["env_kwargs"])
+    runner = PolicyRunner(tmp_path / "model.zip", env.observation_space, env.action_space,
+                          side["obs_norm"], side["action_mode"])  # fmt: skip
+    obs, _ = env.reset(seed=0)
+    assert set(runner(obs).tolist()) <= {0.0, 1.0, -1.0}  # every motion at full speed or none
+    results = json.loads((tmp_path / "results.json").read_text())
+    seed0 = results["args"]["eval_seed"]
+    stats = evaluate_policy(env, runner, range(seed0, seed0 + 2))
+    expected = results["protocols"]["fresh"]["rows"]["ppo"]["mean_return"]
+    assert stats.summary()["mean_return"] == pytest.approx(expected, rel=1e-5)
+
+
+def test_an_unknown_action_mode_is_refused(tmp_path):
+    proc = subprocess.run([sys.executable, str(EXAMPLES / "ppo_gripper_control.py"),
+                           "--action-mode", "fast", "--out", str(tmp_path)], capture_output=True,
+                          text=True, timeout=300, env=ENV)  # fmt: skip
+    assert proc.returncode != 0 and "allowed continuous, full-speed" in proc.stderr
+
+
 def test_compare_example_uses_q_learning_speed_and_the_ppo_policy(ppo_run, tmp_path):
     out, _ = ppo_run
     dest = tmp_path / "compare.json"

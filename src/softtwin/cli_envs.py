@@ -107,7 +107,8 @@ def _policy_frames(cfg, policy_path, target, seed, duration, fps):
     env = GripperControlEnv(config=cfg, render_mode="rgb_array", **env_kwargs)
     try:
         runner = PolicyRunner(policy_path, env.observation_space, env.action_space,
-                              sidecar.get("obs_norm"))  # fmt: skip
+                              sidecar.get("obs_norm"),
+                              sidecar.get("action_mode", "continuous"))  # fmt: skip
         period = env.settings.control_period
         n_steps = 200 if duration is None else int(round(duration / period))
         if n_steps < 1:
@@ -206,9 +207,22 @@ class PolicyRunner:
 
     ``obs_norm`` (from the sidecar) holds ``mean``, ``var``, ``epsilon`` and ``clip`` of
     Stable-Baselines3's ``VecNormalize``; observations are normalised the same way first.
+    ``action_mode`` (from the sidecar): "continuous", or "full-speed" for a policy trained
+    through :class:`softtwin.envs.wrappers.FullSpeedActions` (its choices are mapped back).
     """
 
-    def __init__(self, path, observation_space, action_space, obs_norm: dict | None = None):
+    def __init__(self, path, observation_space, action_space, obs_norm: dict | None = None,
+                 action_mode: str = "continuous"):  # fmt: skip
+        from .envs.wrappers import ACTION_MODES
+
+        if action_mode not in ACTION_MODES:
+            raise ConfigError(f"policy sidecar action_mode = {action_mode!r}: allowed "
+                              f"{', '.join(ACTION_MODES)}")  # fmt: skip
+        self.full_speed = action_mode == "full-speed"
+        if self.full_speed:
+            import gymnasium as gym
+
+            action_space = gym.spaces.MultiDiscrete([3] * action_space.shape[0])
         self.net = load_ppo_policy(path, observation_space, action_space)
         self.norm = None
         if obs_norm:
@@ -228,4 +242,8 @@ class PolicyRunner:
             mean, scale, clip = self.norm
             x = np.clip((x - mean) / scale, -clip, clip)
         action, _ = self.net.predict(x.astype(np.float32), deterministic=True)
+        if self.full_speed:
+            from .envs.wrappers import full_speed_action
+
+            return full_speed_action(action)
         return action
