@@ -51,7 +51,7 @@ def test_vector_step_matches_numpy_reference(config, noise):
     ref = _vector_step_reference(*args, noise_arr, pos, s.noise_std, s.obs_low, s.obs_high, w_cmd,
                                  cycles, elapsed, 200, resetting)  # fmt: skip
     el, ps = elapsed.copy(), pos.copy()
-    obs, values, flags, motor, cyc = common.vector_step_arrays(n, s)
+    obs, values, flags, motor, cyc = common.vector_step_arrays(n, s.obs_size, p, f)
     done = np.empty(n, bool)
     n_done = _vector_step(*args, noise_arr, ps, s.noise_std, s.obs_low, s.obs_high, w_cmd, cycles,
                           el, 200, resetting, obs, values, flags, motor, cyc, done)  # fmt: skip

@@ -503,9 +503,10 @@ VECTOR_VALUE_ROWS = tuple(f"reward_{t}" for t in REWARD_TERMS) + ("reward", "tra
 VECTOR_FLAG_ROWS = ("terminated", "truncated", "over_pressure", "unstable")
 
 
-def vector_step_arrays(n: int, settings: ControlSettings):
-    """Fresh output arrays of one vector step: (obs (N, D) float32, values (9, N), flags (4, N)
-    bool, motor (N, P), cycles (N, F) int64); rows of ``values`` and ``flags`` as in
+def vector_step_arrays(n: int, d: int, p: int, f: int):
+    """Fresh output arrays of one vector step of N grippers with D observation entries, P pumps
+    and F fingers: (obs (N, D) float32, values (9, N), flags (4, N) bool, motor (N, P), cycles
+    (N, F) int64); rows of ``values`` and ``flags`` as in
     :data:`VECTOR_VALUE_ROWS` and :data:`VECTOR_FLAG_ROWS`, each row contiguous.
 
     The rows of the two blocks are padded by 8 entries: rows exactly 32 KiB apart (N = 4096) put
@@ -513,11 +514,11 @@ def vector_step_arrays(n: int, settings: ControlSettings):
     slower.
     """
     m = n + 8
-    return (np.empty((n, settings.obs_size), dtype=np.float32),
+    return (np.empty((n, d), dtype=np.float32),
             np.empty((len(VECTOR_VALUE_ROWS), m))[:, :n],
             np.empty((len(VECTOR_FLAG_ROWS), m), dtype=bool)[:, :n],
-            np.empty((n, settings.n_pumps)),
-            np.empty((n, settings.n_fingers), dtype=np.int64))  # fmt: skip
+            np.empty((n, p)),
+            np.empty((n, f), dtype=np.int64))  # fmt: skip
 
 
 @njit(cache=True, inline="always")

@@ -123,6 +123,7 @@ class GripperControlVectorEnv(VectorEnv):
         self._done = np.zeros(n, dtype=bool)  # written by a step, then swapped with _autoreset
         self._n_autoreset = 0
         self._action_shape = (n, s.n_pumps)
+        self._out_shape = (n, s.obs_size, s.n_pumps, s.n_fingers)
         self._started = False
         self._drawings: list = []
 
@@ -155,12 +156,11 @@ class GripperControlVectorEnv(VectorEnv):
             raise RuntimeError("GripperControlVectorEnv: call reset() before step()")
         b, s = self._batch, self.settings
         st = b.state
-        n = self.num_envs
         acts = check_actions(actions, self._action_shape)
         resetting = self._autoreset
         # fresh arrays every step (a caller may keep them): one float and one bool block whose
         # rows are the per-env scalars, then observations, motor speeds and cycles
-        obs, values, flags, motor, cycles = vector_step_arrays(n, s)
+        obs, values, flags, motor, cycles = vector_step_arrays(*self._out_shape)
         a = s.arrays
         if self._n_autoreset == 0:
             b.apply_actions(acts)
