@@ -12,9 +12,14 @@ Two evaluation protocols, both over ``--eval-episodes`` seeded episodes:
 - ``aging``: one gripper through all episodes, softening as it works (the environment's default
   across resets).
 
-Run (about 100k steps; a few minutes on a free core)::
+By default PPO chooses, per motor and control period, stop, full speed forward or full speed
+back (``--action-mode full-speed``): the twin's parameter spread grows when a pump moves slowly,
+so corrections pay only at full speed. ``--action-mode continuous`` gives PPO the environment's
+continuous speeds instead (with gSDE exploration). Training grippers are fresh every episode.
 
-    python examples/ppo_gripper_control.py --total-timesteps 100000 --seed 0
+Run (300k steps; two to three minutes on this 2-core machine)::
+
+    python examples/ppo_gripper_control.py --seed 0
 
 Outputs in ``--out`` (default ``runs/ppo_gripper``): ``model.zip`` (Stable-Baselines3),
 ``model.softtwin.json`` (environment arguments and observation normalisation, read by
@@ -46,8 +51,8 @@ ENV_ID = "softtwin/GripperControl-v0"
 class Args:
     seed: int = 0
     """seed of the run: environment draws, network initialisation, exploration"""
-    total_timesteps: int = 100_000
-    """environment steps of training"""
+    total_timesteps: int = 300_000
+    """environment steps of training (about two to three minutes on this 2-core machine)"""
     num_envs: int = 8
     """parallel environments (Stable-Baselines3 DummyVecEnv)"""
     n_steps: int = 128
@@ -68,12 +73,12 @@ class Args:
     """hidden layers of the policy and value networks"""
     action_deadband: float = 0.1
     """environment argument: commands below this fraction of max_speed stop the motor"""
-    action_mode: str = "continuous"
-    """continuous: PPO sets each motor speed in [-1, 1]; full-speed: PPO chooses per motor
-    stop, full speed forward or full speed back (MultiDiscrete), mapped to -1, 0, 1"""
-    new_gripper_every: int = 0
-    """training only: every n-th episode of an environment starts with a fresh gripper (0 =
-    never: each training gripper ages from new to worn, the environment's default)"""
+    action_mode: str = "full-speed"
+    """full-speed: PPO chooses per motor stop, full speed forward or full speed back
+    (softtwin.envs.wrappers.FullSpeedActions); continuous: PPO sets each motor speed in [-1, 1]"""
+    new_gripper_every: int = 1
+    """training only: every n-th episode of an environment starts with a fresh gripper (1: every
+    episode; 0 = never: each training gripper ages from new to worn, the environment's default)"""
     eval_episodes: int = 100
     """held-out evaluation episodes per protocol"""
     eval_seed: int = 1_000_000

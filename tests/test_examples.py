@@ -34,7 +34,7 @@ def ppo_run(tmp_path_factory):
     proc = run_example(
         "ppo_gripper_control.py", "--total-timesteps", "512", "--num-envs", "2", "--n-steps", "128",
         "--batch-size", "64", "--n-epochs", "2", "--eval-episodes", "2", "--seed", "3",
-        "--out", str(out),
+        "--action-mode", "continuous", "--new-gripper-every", "0", "--out", str(out),
     )  # fmt: skip
     return out, proc.stdout
 
@@ -68,7 +68,7 @@ def test_saved_policy_reloads_safely_and_reproduces_the_evaluation(ppo_run):
     side = policy_sidecar(out / "model.zip")
     env = gym.make("softtwin/GripperControl-v0", **side["env_kwargs"])
     runner = PolicyRunner(out / "model.zip", env.observation_space, env.action_space,
-                          side["obs_norm"])  # fmt: skip
+                          side["obs_norm"], side["action_mode"])  # fmt: skip
     seed0 = results["args"]["eval_seed"]
     stats = evaluate_policy(env, runner, range(seed0, seed0 + 2))
     expected = results["protocols"]["fresh"]["rows"]["ppo"]["mean_return"]
