@@ -222,3 +222,28 @@ def test_chunking_and_thread_count_do_not_change_a_grasp(paper):
         np.testing.assert_array_equal(a.outcome, other.outcome)
         np.testing.assert_array_equal(a.force_max, other.force_max)
         np.testing.assert_array_equal(a.lift_z, other.lift_z)
+
+
+def test_a_blocked_finger_stops_bending_while_the_pump_keeps_pressurising(paper):
+    """A fixed cylinder between the fingers: each finger stops where it touches it, the pump's
+    pressure follows the command exactly as without the object, and the torque of that pressure
+    goes into the contact force."""
+    # slowly, so that the fingers touch without an impact
+    w, goal = grasp_inputs(paper, target=1.2, speed=math.pi / 3, duration=14.0)
+    xi = np.zeros((1, 2, 2))
+    wall = make_object(kind="cylinder", radius=0.03, mass=0.05, fixed=True)
+    g0, _, free = rollout(paper, None, w, goal, xi)
+    g1, c1, held = rollout(paper, wall, w, goal, xi)
+    np.testing.assert_array_equal(free[1], held[1])  # the same pressure, step for step
+    theta_free, theta_held = free[0][0], held[0][0]
+    assert np.all(theta_held[:, -1] < 0.6 * theta_free[:, -1])  # blocked well short of free
+    # blocked: the last second moves the finger by less than 0.1 mrad while the pressure that
+    # drives it grew in the first part of that run
+    assert np.all(np.ptp(theta_held[:, -100:], axis=1) < 1e-4)
+    assert np.all(g1.omega == pytest.approx(0.0, abs=1e-3))
+    force = c1.force_out[0]
+    assert np.all(force[:, -1] > 0.5)  # N: the pressure's torque now presses on the object
+    # and the force grew with the pressure while the finger stood still
+    k_touch = np.argmax(force > 0, axis=1)
+    assert np.all(k_touch < theta_held.shape[1] // 2)
+    assert np.all(force[:, -1] > force[np.arange(2), k_touch + 20])
