@@ -68,19 +68,22 @@ class Sizes:
     memory_samples: int
     cold_cache: bool  # workload 6
     reproduce_args: tuple[str, ...]
+    grasp_samples: int  # workload 7
 
 
 FULL = Sizes(
     repeat=3, mc_samples=20_000, fr_samples=200, ivp_samples=20, vec_envs=4096, vec_steps=300,
     single_steps=20_000, scale_samples=(1_000, 10_000, 100_000, 1_000_000),
     scale_fingers=(2, 4, 8, 16), scale_fingers_samples=20_000, memory_samples=1_000_000,
-    cold_cache=True, reproduce_args=(),
+    cold_cache=True, reproduce_args=(), grasp_samples=500,
 )  # fmt: skip
 QUICK = Sizes(
     repeat=1, mc_samples=2_000, fr_samples=10, ivp_samples=2, vec_envs=256, vec_steps=20,
     single_steps=1_000, scale_samples=(1_000, 10_000), scale_fingers=(2, 4),
     scale_fingers_samples=2_000, memory_samples=100_000, cold_cache=False,
-    reproduce_args=("--samples", "200", "--episodes", "2", "--grasps", "20"),
+    reproduce_args=("--samples", "200", "--episodes", "2", "--grasps", "20", "--grasp-samples",
+                    "10"),
+    grasp_samples=20,
 )  # fmt: skip
 
 TARGETS = {
@@ -90,6 +93,7 @@ TARGETS = {
     "single_env_vs_cartpole": 0.5,
     "import_s": 0.5,
     "memory_peak_mb": 1000.0,
+    "grasp_500_s": 10.0,
 }
 
 
@@ -550,6 +554,26 @@ def workload_startup(sz: Sizes) -> dict:
 
 
 # --------------------------------------------------------------------------- report
+# --------------------------------------------------------------------------- workload 7
+def workload_grasp(sz: Sizes) -> dict:
+    """Grasp prediction (issue 6): ``grasp_success`` of a 60 mm, 50 g cylinder on the paper
+    preset with ``grasp_samples`` sampled grippers, at the fastest and the slowest search speed
+    (the slow close lasts longer), after a warm-up call that compiles the contact kernel."""
+    from softtwin.contact import grasp_success
+
+    obj = {"kind": "cylinder", "radius": 0.03, "mass": 0.05, "mu": 0.5}
+    t0 = time.perf_counter()
+    grasp_success("paper", obj, 2 * PI, samples=2, seed=0)
+    warm = time.perf_counter() - t0
+    out = {"samples": sz.grasp_samples, "object": obj, "first_call_s": warm, "speeds": []}
+    for v in (2 * PI, PI / 3):
+        secs, res = best_time(lambda v=v: grasp_success("paper", obj, v, samples=sz.grasp_samples,
+                                                        seed=0), sz.repeat)  # fmt: skip
+        out["speeds"].append({"speed": v, "seconds": secs, "success_rate": res.success_rate,
+                              "samples_per_s": sz.grasp_samples / secs})  # fmt: skip
+    return out
+
+
 def _fmt(x: float) -> str:
     if x is None or (isinstance(x, float) and not math.isfinite(x)):
         return "-"
@@ -628,6 +652,13 @@ def table_rows(results: dict) -> list[dict]:
             row(6, f"softtwin reproduce{extra}, warm cache", rep["seconds"], "s")
         else:
             row(6, "softtwin reproduce: not available", None, "")
+    w = results.get("7")
+    if w:
+        for r in w["speeds"]:
+            label = "2pi" if abs(r["speed"] - 2 * PI) < 1e-9 else "pi/3"
+            target = TARGETS["grasp_500_s"] if w["samples"] == 500 else None
+            row(7, f"grasp prediction, {w['samples']} samples at {label}", r["seconds"], "s",
+                target=target, higher=False)  # fmt: skip
     return rows
 
 
@@ -654,6 +685,7 @@ WORKLOADS = {
     "4": ("single environment", workload_single_env),
     "5": ("scaling and memory", workload_scaling),
     "6": ("start-up", workload_startup),
+    "7": ("grasp prediction", workload_grasp),
 }
 
 
@@ -675,7 +707,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     only = [w.strip() for w in args.only.split(",") if w.strip()]
     bad = [w for w in only if w not in WORKLOADS]
     if bad:
-        p.error(f"--only {args.only!r}: unknown workload(s) {', '.join(bad)}; allowed 1..6")
+        p.error(f"--only {args.only!r}: unknown workload(s) {', '.join(bad)}; allowed 1..7")
     args.only = only or list(WORKLOADS)
     if args.output is not None and not args.output.parent.is_dir():
         p.error(f"--output {args.output}: folder {args.output.parent} does not exist")

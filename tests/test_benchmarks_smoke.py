@@ -39,7 +39,7 @@ def test_every_workload_reports(quick):
     doc, saved, folder = quick
     assert saved == doc  # --output writes what --json prints
     assert doc["mode"] == "quick"
-    assert set(doc["workloads"]) == {"1", "2", "3", "4", "5", "6"}
+    assert set(doc["workloads"]) == {"1", "2", "3", "4", "5", "6", "7"}
     m = doc["machine"]
     for key in ("cpu", "usable_cpus", "python", "numpy", "numba"):
         assert m[key]
@@ -90,12 +90,16 @@ def test_environment_and_scaling_workloads(quick):
     assert positive(w6["import_s"])
     assert w6["numba_imported_by_import"] is False  # nothing is compiled at import
     assert w6["reproduce"]["available"], w6["reproduce"]
+    w7 = doc["workloads"]["7"]
+    assert [round(r["speed"], 6) for r in w7["speeds"]] == [round(2 * math.pi, 6),
+                                                            round(math.pi / 3, 6)]  # fmt: skip
+    assert all(positive(r["seconds"]) and r["success_rate"] == 1.0 for r in w7["speeds"])
 
 
 def test_table_rows_match_the_figures(quick):
     doc = quick[0]
     rows = doc["table"]
-    assert {r["workload"] for r in rows} == {1, 2, 3, 4, 5, 6}
+    assert {r["workload"] for r in rows} == {1, 2, 3, 4, 5, 6, 7}
     for r in rows:
         assert r["met"] in (None, True, False)
         if r["met"] is not None:
