@@ -32,6 +32,7 @@ Nothing outside a temporary folder is written unless ``--output`` is given.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import datetime as _dt
 import json
 import math
@@ -122,13 +123,11 @@ def machine() -> dict:
     from softtwin.engine.rollout import get_num_threads
 
     cpu = platform.processor()
-    try:
+    with contextlib.suppress(OSError):  # no /proc/cpuinfo: platform.processor() stands
         for line in Path("/proc/cpuinfo").read_text().splitlines():
             if line.startswith("model name"):
                 cpu = line.split(":", 1)[1].strip()
                 break
-    except OSError:
-        pass
     try:
         usable = len(os.sched_getaffinity(0))
     except AttributeError:
