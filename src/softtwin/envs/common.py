@@ -243,6 +243,15 @@ def _target_range(arrays: GripperArrays, cfg: GripperConfig, target_range):
     return lo, hi
 
 
+def _nonnegative(value) -> float | None:
+    """``value`` as a finite float >= 0, or None when it is not one."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        return None
+    return v if math.isfinite(v) and v >= 0 else None
+
+
 def _sensor_noise(arrays: GripperArrays, sensor_noise) -> np.ndarray:
     f, p = arrays.n_fingers, arrays.n_pumps
     std = {k: 0.0 for k in NOISE_CHANNELS}
@@ -257,11 +266,8 @@ def _sensor_noise(arrays: GripperArrays, sensor_noise) -> np.ndarray:
                 raise ConfigError(
                     f"sensor_noise: unknown channel {key!r}; allowed: {', '.join(NOISE_CHANNELS)}"
                 )
-            try:
-                v = float(value)
-            except (TypeError, ValueError):
-                v = float("nan")
-            if not math.isfinite(v) or v < 0:
+            v = _nonnegative(value)
+            if v is None:
                 raise ConfigError(
                     f"sensor_noise[{key!r}] = {value!r}: allowed a standard deviation >= 0 "
                     f"({NOISE_CHANNELS[key]})"
@@ -284,11 +290,8 @@ def _reward_weights(reward_weights) -> dict[str, float]:
             raise ConfigError(
                 f"reward_weights: unknown reward term {key!r}; allowed: {', '.join(REWARD_TERMS)}"
             )
-        try:
-            v = float(value)
-        except (TypeError, ValueError):
-            v = float("nan")
-        if not math.isfinite(v) or v < 0:
+        v = _nonnegative(value)
+        if v is None:
             raise ConfigError(f"reward_weights[{key!r}] = {value!r}: allowed a weight >= 0")
         weights[key] = v
     return weights
