@@ -9,8 +9,9 @@ import numpy as np
 import pytest
 from gymnasium.vector import AutoresetMode, VectorEnv
 
-import softtwin  # noqa: F401  (registers the environments)
+import softtwin  # (also registers the environments)
 from softtwin.config import load_config
+from softtwin.engine.kernel import BLOCK
 from softtwin.envs import common
 from softtwin.envs.gripper_vector import GripperControlVectorEnv
 
@@ -87,20 +88,78 @@ def test_vector_matches_single_envs_step_for_step(kwargs):
         assert terminations > 0  # the long stroke reaches max_pressure
 
 
-def test_one_kernel_call_per_step_for_all_envs(monkeypatch):
+@pytest.mark.parametrize("n, threads, region", [(64, 2, True), (3000, 1, True), (3000, 2, True),
+                                               (3000, 2, False)])  # fmt: skip
+def test_one_compiled_call_per_thread_slice_per_step(monkeypatch, n, threads, region):
+    """A step advances all N grippers in compiled calls, one per thread slice (no Python per
+    gripper): one parallel region over the slices, or (``region`` refused, as in a forked child)
+    one thread-pool call per slice; either way the block ranges tile the batch."""
     calls = []
-    real = common.advance
+    real_blocks, real_region = common._vector_step_blocks, common._vector_step_parallel
 
-    def counting(*args, **kwargs):
-        calls.append(args[2].theta.shape[0])
-        return real(*args, **kwargs)
+    def counting(lo, hi, *args):
+        calls.append(("blocks", lo, hi))
+        return real_blocks(lo, hi, *args)
 
-    monkeypatch.setattr(common, "advance", counting)
-    env = make_vec(64)
-    env.reset(seed=0)
-    for _ in range(5):
-        env.step(np.full((64, 1), 0.5, np.float32))
-    assert calls == [64] * 5
+    def counting_region(bounds, *args):
+        calls.extend(("region", lo, hi) for lo, hi in zip(bounds[:-1], bounds[1:]))
+        return real_region(bounds, *args)
+
+    monkeypatch.setattr(common, "_vector_step_blocks", counting)
+    monkeypatch.setattr(common, "_vector_step_parallel", counting_region)
+    monkeypatch.setattr(common, "advance", None)  # the step must not go through advance
+    if not region:
+        monkeypatch.setattr(common, "parallel_region_begin", lambda: False)
+    before = softtwin.engine.rollout.get_num_threads()
+    softtwin.set_num_threads(threads)
+    try:
+        env = make_vec(n)
+        env.reset(seed=0)
+        for _ in range(5):
+            calls.clear()
+            env.step(np.full((n, 1), 0.5, np.float32))
+            kinds = {c[0] for c in calls}
+            ranges = sorted(c[1:] for c in calls)
+            n_blocks = -(-n // BLOCK)
+            assert ranges[0][0] == 0 and ranges[-1][1] == n_blocks
+            assert all(a[1] == b[0] for a, b in zip(ranges, ranges[1:]))
+            split = threads == 2 and n >= 2048
+            assert len(ranges) == (2 if split else 1)
+            assert kinds == ({"region"} if split and region else {"blocks"})
+    finally:
+        softtwin.set_num_threads(before)
+
+
+@pytest.mark.parametrize("path", ["region", "pool"])
+def test_split_steps_match_one_thread_bit_for_bit(monkeypatch, path):
+    """4096 copies stepped on two threads (a parallel region, or the thread pool) give the
+    numbers of one thread, through autoresets, sensor noise included."""
+    n = 4096
+    kwargs = {"sensor_noise": {"angle": 0.01, "velocity": 0.02, "pressure": 0.5}}
+    runs = []
+    before = softtwin.engine.rollout.get_num_threads()
+    try:
+        for threads in (1, 2):
+            if path == "pool":
+                monkeypatch.setattr(common, "parallel_region_begin", lambda: False)
+            softtwin.set_num_threads(threads)
+            env = make_vec(n, max_episode_steps=7, **kwargs)
+            env.reset(seed=11)
+            rng = np.random.default_rng(3)
+            out = []
+            for _ in range(16):
+                obs, rew, term, trunc, info = env.step(rng.uniform(-1, 1, (n, 1)).astype(np.float32))
+                out.append((obs, rew, term, trunc, info["motor_speed"], info["cycles"]))
+            runs.append((out, env.unwrapped.gripper_state))
+    finally:
+        softtwin.set_num_threads(before)
+    (o1, s1), (o2, s2) = runs
+    for step1, step2 in zip(o1, o2):
+        for x, y in zip(step1, step2):
+            np.testing.assert_array_equal(x, y)
+    for name in ("theta", "omega", "phi", "pressure", "cycles", "n_eff", "armed"):
+        np.testing.assert_array_equal(getattr(s1, name), getattr(s2, name))
+    assert sum(int(s[3].sum()) for s in o1) >= n  # every copy was truncated and reset
 
 
 def test_autoreset_next_step_and_own_truncation():

@@ -40,6 +40,8 @@ How it is made fast (none of this changes the algorithm above):
 * When the motor runs or stands for a whole substep, the two RK4 pieces of step 4 reduce to
   one (the other has length zero), so the common case is a single RK4 step; the general split
   is taken only by the samples whose motor stops inside the substep.
+* A linear finger (k2 = k3 = 0) takes RK4 steps without the nonlinear stiffness terms, which
+  are exactly zero for it (the same numbers, fewer operations).
 * For a linear finger (k2 = k3 = 0) whose parameters have not changed for two substeps, in a
   call long enough to pay for it, the RK4 step is a fixed linear map of (theta, omega, p, w)
   as long as the pressure stays inside [0, max_pressure]. The kernel obtains that map by
@@ -76,23 +78,30 @@ from ..model.params import WN_FLOOR_FRACTION, ZETA_FLOOR_FRACTION
 
 __all__ = [
     "rollout_kernel",
+    "rollout_blocks",
     "rollout_kernel_contact",
     "BLOCK",
     "ZETA_FLOOR_FRACTION",
     "WN_FLOOR_FRACTION",
 ]
 
-#: Samples per block (the unit of vectorisation).
-BLOCK = 64
+#: Samples per block (the unit of vectorisation). 128 rather than 64: a stage's fixed cost per
+#: block weighs less (one control period of 4096 grippers on one thread, rows padded: about
+#: 475 us with 64, 450 with 128, about the same with 256 or 512).
+BLOCK = 128
+#: Padding of each scratch row, in entries: rows a power of two apart in memory share L1 cache
+#: sets (unpadded blocks of 256 made a one-period call 40% slower).
+_PAD = 8
 #: Substeps with unchanged parameters before a linear finger switches to its RK4 map.
 MAP_AFTER = 2
 #: Shortest call (in substeps) in which the RK4 maps are used.
 MAP_MIN_SUBSTEPS = 16
 
-# rows of the per-finger scratch (finger, sample)
-_TH, _OM, _NE, _NEK, _CY, _AR, _SO, _CD, _KS, _XZ, _XW, _STB, _MOK, _DN, _THN, _OMN = range(16)
-_M = 16  # 8 rows of the RK4 map: theta' = M0 th + M1 om + M2 p + M3 w, omega' = M4 th + ...
-_N_FROWS = 24
+# rows of the per-finger scratch (finger, sample); the completed cycles and the softening cache
+# are updated in the state arrays themselves (they change rarely: no copy in and out)
+_TH, _OM, _NE, _AR, _CD, _KS, _XZ, _XW, _STB, _MOK, _DN, _THN, _OMN = range(13)
+_M = 13  # 8 rows of the RK4 map: theta' = M0 th + M1 om + M2 p + M3 w, omega' = M4 th + ...
+_N_FROWS = 21
 # rows of the per-pump scratch (pump, sample)
 _PH, _PR, _P0, _DI, _VL, _TA, _WE, _PM, _P1, _OKP, _UNI, _PS, _SZ, _SW, _WC, _GC = range(16)
 _N_PROWS = 16
@@ -135,12 +144,39 @@ def _rk4p(th, om, u, p0, pm, p1, a0, c_damp, k_stiff, k2, k3):
 
 
 @njit(cache=True)
+def _acc_linear(th, om, pf, a0, c_damp, k_stiff):
+    """:func:`_acc` for k2 = k3 = 0, the same value bit for bit (k th (1 + 0 + 0) = k th)."""
+    return a0 * pf - c_damp * om - k_stiff * th
+
+
+@njit(cache=True)
+def _rk4p_linear(th, om, u, p0, pm, p1, a0, c_damp, k_stiff):
+    """:func:`_rk4p` for a linear finger (k2 = k3 = 0): the same steps, four fewer products a
+    stage. Callers choose it outside their loops over samples (a choice inside would stop LLVM
+    from vectorising them)."""
+    hu = 0.5 * u
+    k1t = om
+    k1o = _acc_linear(th, om, p0, a0, c_damp, k_stiff)
+    k2t = om + hu * k1o
+    k2o = _acc_linear(th + hu * k1t, om + hu * k1o, pm, a0, c_damp, k_stiff)
+    k3t = om + hu * k2o
+    k3o = _acc_linear(th + hu * k2t, om + hu * k2o, pm, a0, c_damp, k_stiff)
+    k4t = om + u * k3o
+    k4o = _acc_linear(th + u * k3t, om + u * k3o, p1, a0, c_damp, k_stiff)
+    th_new = th + u / 6.0 * (k1t + 2.0 * k2t + 2.0 * k3t + k4t)
+    om_new = om + u / 6.0 * (k1o + 2.0 * k2o + 2.0 * k3o + k4o)
+    return th_new, om_new
+
+
+@njit(cache=True)
 def _rk4(th, om, u, p0, w, b, inv_tau, pmax, a0, c_damp, k_stiff, k2, k3):
     """RK4 over u >= 0 at motor speed w from pressure p0 (identity for u = 0)."""
     if u <= 0.0:
         return th, om
     pm = _pressure(p0, w, b, inv_tau, pmax, 0.5 * u)
     p1 = _pressure(p0, w, b, inv_tau, pmax, u)
+    if k2 == 0.0 and k3 == 0.0:
+        return _rk4p_linear(th, om, u, p0, pm, p1, a0, c_damp, k_stiff)
     return _rk4p(th, om, u, p0, pm, p1, a0, c_damp, k_stiff, k2, k3)
 
 
@@ -212,21 +248,25 @@ def _sigma_rows(v, out_z, out_w, n, tab_v, tab_sz, tab_sw, idx):
             out_z[b] = tab_sz[0]
             out_w[b] = tab_sw[0]
         return
+    # idx is unsigned: numba then indexes the table without its negative-index handling
     for b in range(n):
         idx[b] = 0
     for q in range(1, k - 1):
         tq = tab_v[q]
+        uq = np.uint64(q)
         for b in range(n):
-            idx[b] = q if v[b] >= tq else idx[b]
+            idx[b] = uq if v[b] >= tq else idx[b]
     slope_z = (tab_sz[1] - tab_sz[0]) / (tab_v[1] - tab_v[0])
     slope_w = (tab_sw[1] - tab_sw[0]) / (tab_v[1] - tab_v[0])
     v_lo, v_hi = tab_v[0], tab_v[k - 1]
+    one = np.uint64(1)
     for b in range(n):
         x = v[b]
         m = idx[b]
-        frac = (x - tab_v[m]) / (tab_v[m + 1] - tab_v[m])
-        z = tab_sz[m] + frac * (tab_sz[m + 1] - tab_sz[m])
-        w = tab_sw[m] + frac * (tab_sw[m + 1] - tab_sw[m])
+        m1 = m + one
+        frac = (x - tab_v[m]) / (tab_v[m1] - tab_v[m])
+        z = tab_sz[m] + frac * (tab_sz[m1] - tab_sz[m])
+        w = tab_sw[m] + frac * (tab_sw[m1] - tab_sw[m])
         z_below = max(tab_sz[0] + slope_z * (x - v_lo), 0.0)
         w_below = max(tab_sw[0] + slope_w * (x - v_lo), 0.0)
         out_z[b] = z_below if x < v_lo else (tab_sz[k - 1] if x >= v_hi else z)
@@ -466,11 +506,10 @@ def _run_blocks(
     thr_lo = 0.5 * cycle_threshold
     rec_decay = math.exp(-h * inv_tau_rec)
     use_maps = n_t * substeps >= MAP_MIN_SUBSTEPS
+    track_spread = max_spread.shape[0] > 0
     c_stride = 1 if base_vz.shape[0] > 1 else 0
 
-    TH, OM, NE, NEK, CY, AR, SO, CD, KS = (
-        fs[_TH], fs[_OM], fs[_NE], fs[_NEK], fs[_CY], fs[_AR], fs[_SO], fs[_CD], fs[_KS]
-    )  # fmt: skip
+    TH, OM, NE, AR, CD, KS = fs[_TH], fs[_OM], fs[_NE], fs[_AR], fs[_CD], fs[_KS]
     XZ, XW, STB, MOK, DN, THN, OMN = (
         fs[_XZ], fs[_XW], fs[_STB], fs[_MOK], fs[_DN], fs[_THN], fs[_OMN]
     )  # fmt: skip
@@ -501,14 +540,14 @@ def _run_blocks(
                 TH[i, b] = theta[s, i]
                 OM[i, b] = omega[s, i]
                 NE[i, b] = n_eff[s, i]
-                CY[i, b] = cycles[s, i]
                 AR[i, b] = armed[s, i]
                 XZ[i, b] = xi[s, i, 0]
                 XW[i, b] = xi[s, i, 1]
-                NEK[i, b] = soft_key[s, i]
-                SO[i, b] = soft[s, i]
-                STB[i, b] = 0.0
-                MOK[i, b] = 0.0
+        if use_maps:  # the maps' bookkeeping (see below); unused by shorter calls
+            for i in range(n_f):
+                for b in range(nb):
+                    STB[i, b] = 0.0
+                    MOK[i, b] = 0.0
         for b in range(nb):
             dirty[b] = 1.0
 
@@ -526,18 +565,19 @@ def _run_blocks(
 
         need = True
         for k in range(n_t):
-            # spread at the start of the step
-            for b in range(nb):
-                THN[0, b] = TH[0, b]
-                OMN[0, b] = TH[0, b]
-            for i in range(1, n_f):
+            # spread at the start of the step (unless not tracked: max_spread empty)
+            if track_spread:
                 for b in range(nb):
-                    THN[0, b] = min(THN[0, b], TH[i, b])
-                    OMN[0, b] = max(OMN[0, b], TH[i, b])
-            for b in range(nb):
-                spread = OMN[0, b] - THN[0, b]
-                ms = max_spread[s0 + b]
-                max_spread[s0 + b] = spread if spread > ms else ms
+                    THN[0, b] = TH[0, b]
+                    OMN[0, b] = TH[0, b]
+                for i in range(1, n_f):
+                    for b in range(nb):
+                        THN[0, b] = min(THN[0, b], TH[i, b])
+                        OMN[0, b] = max(OMN[0, b], TH[i, b])
+                for b in range(nb):
+                    spread = OMN[0, b] - THN[0, b]
+                    ms = max_spread[s0 + b]
+                    max_spread[s0 + b] = spread if spread > ms else ms
             if record:
                 for b in range(nb):
                     for i in range(n_f):
@@ -605,19 +645,23 @@ def _run_blocks(
                             _sigma_rows(VL[j], SZ[j], SW[j], nb, tab_v, tab_sz, tab_sw, idx)
                     for i in range(n_f):
                         for b in range(nb):
-                            if dirty[b] == 1.0 and NEK[i, b] != NE[i, b]:
-                                SO[i, b] = 1.0 - d_inf * (1.0 - math.exp(-NE[i, b] / n_c))
-                                NEK[i, b] = NE[i, b]
+                            s = s0 + b
+                            if dirty[b] == 1.0 and soft_key[s, i] != NE[i, b]:
+                                soft[s, i] = 1.0 - d_inf * (1.0 - math.exp(-NE[i, b] / n_c))
+                                soft_key[s, i] = NE[i, b]
                         j = pump_of[i]
                         zl, zu, c, wn0 = zeta_load[i], zeta_unload[i], spread_scale[i], wn_nom[i]
                         for b in range(nb):
                             cd, ks = _params(zl if DI[j, b] > 0.0 else zu, SZ[j, b], SW[j, b], c,
-                                             XZ[i, b], XW[i, b], wn0, SO[i, b])  # fmt: skip
+                                             XZ[i, b], XW[i, b], wn0, soft[s0 + b, i])  # fmt: skip
                             d = dirty[b] == 1.0
                             CD[i, b] = cd if d else CD[i, b]
                             KS[i, b] = ks if d else KS[i, b]
-                            STB[i, b] = 0.0 if d else STB[i, b]
-                            MOK[i, b] = 0.0 if d else MOK[i, b]
+                        if use_maps:
+                            for b in range(nb):
+                                d = dirty[b] == 1.0
+                                STB[i, b] = 0.0 if d else STB[i, b]
+                                MOK[i, b] = 0.0 if d else MOK[i, b]
                     for b in range(nb):
                         dirty[b] = 0.0
                     need = False
@@ -712,10 +756,16 @@ def _run_blocks(
                                 for b in range(1, nb):
                                     row[j, b] = v
                             spread_out[j] = True
-                        for b in range(nb):
-                            THN[i, b], OMN[i, b] = _rk4p(TH[i, b], OM[i, b], h, P0[j, b],
-                                                         PM[j, b], P1[j, b], a0, CD[i, b],
-                                                         KS[i, b], k2i, k3i)  # fmt: skip
+                        if k2i == 0.0 and k3i == 0.0:
+                            for b in range(nb):
+                                THN[i, b], OMN[i, b] = _rk4p_linear(
+                                    TH[i, b], OM[i, b], h, P0[j, b], PM[j, b], P1[j, b], a0,
+                                    CD[i, b], KS[i, b])  # fmt: skip
+                        else:
+                            for b in range(nb):
+                                THN[i, b], OMN[i, b] = _rk4p(
+                                    TH[i, b], OM[i, b], h, P0[j, b], PM[j, b], P1[j, b], a0,
+                                    CD[i, b], KS[i, b], k2i, k3i)  # fmt: skip
                         if n_map > 0:
                             for b in range(nb):
                                 if OKP[j, b] == 1.0 and MOK[i, b] == 1.0:
@@ -752,7 +802,7 @@ def _run_blocks(
                     if n_done > 0:
                         for b in range(nb):
                             if DN[i, b] > 0.0:
-                                CY[i, b] += 1.0
+                                cycles[s0 + b, i] += 1
                                 NE[i, b] += 1.0
                                 dirty[b] = 1.0
                                 need = True
@@ -773,10 +823,7 @@ def _run_blocks(
                 theta[s, i] = TH[i, b]
                 omega[s, i] = OM[i, b]
                 n_eff[s, i] = NE[i, b]
-                cycles[s, i] = np.int64(CY[i, b])
                 armed[s, i] = np.int8(AR[i, b])
-                soft_key[s, i] = NEK[i, b]
-                soft[s, i] = SO[i, b]
         for j in range(n_p):
             for b in range(nb):
                 s = s0 + b
@@ -809,16 +856,16 @@ def rollout_kernel(
     goal (rad) per step. With ``record``, ``theta_out`` (S, F, T) and ``p_out`` (S, P, T) get the
     state at the start of each step and ``w_out`` (S, P, T) the mean motor speed over it;
     otherwise they may be empty. ``max_spread`` (S,) is raised to the largest finger spread
-    (max minus min angle) seen at the start of each step. ``soft`` (S, F) holds the softening
+    (max minus min angle) seen at the start of each step; empty, the spread is not tracked. ``soft`` (S, F) holds the softening
     factor computed at the effective cycle count ``soft_key`` (S, F); an entry whose key differs
     from ``n_eff`` (NaN, for instance) is recomputed, and both are left describing the state.
 
     The GIL is released: the driver runs disjoint slices of samples on several threads.
     """
     n_blocks = (theta.shape[0] + BLOCK - 1) // BLOCK
-    fs = np.empty((_N_FROWS, theta.shape[1], BLOCK))
-    ps_ = np.empty((_N_PROWS, phi.shape[1], BLOCK))
-    idx = np.empty(BLOCK, dtype=np.int64)
+    fs = np.empty((_N_FROWS, theta.shape[1], BLOCK + _PAD))
+    ps_ = np.empty((_N_PROWS, phi.shape[1], BLOCK + _PAD))
+    idx = np.empty(BLOCK, dtype=np.uint64)
     dirty = np.empty(BLOCK)
     pdirty = np.empty(BLOCK)
     # no object: lay is None and the contact arguments are never read; existing scratch stands in
@@ -831,6 +878,43 @@ def rollout_kernel(
         w_cmd, goal, dt, substeps,
         record, theta_out, p_out, w_out, max_spread, soft_key, soft,
         None, e1, e1, 1, e2, e2, e2, e3, e2, e3, e3, e2, e2, e1, e2, e2, e3,
+    )  # fmt: skip
+
+
+@njit(cache=True, nogil=True)
+def rollout_blocks(
+    blk_lo, blk_hi,
+    pump_of, fpar, ppar, table, spar,
+    xi,
+    theta, omega, phi, pressure, direction, v_last, cycles, n_eff, armed,
+    w_cmd, goal, dt, substeps,
+    record, theta_out, p_out, w_out, max_spread, soft_key, soft,
+):  # fmt: skip
+    """:func:`rollout_kernel` for the samples of blocks ``blk_lo`` .. ``blk_hi - 1`` only
+    (samples ``blk_lo * BLOCK`` up to ``min(blk_hi * BLOCK, S)``), the others untouched.
+
+    The arrays are the whole batch's: disjoint block ranges may run on several threads at once
+    (the driver's split), and compiled callers (the vector environment's step) advance their
+    rows without slicing every array in Python. The slices are taken here (numba keeps them
+    C-contiguous) and the kernel runs on them from sample 0: with a first index known to be 0
+    numba's negative-index handling drops out of the loops, which then run about 20% faster
+    than with the block range passed down.
+    """
+    lo = blk_lo * BLOCK
+    hi = min(blk_hi * BLOCK, theta.shape[0])
+    if hi <= lo:
+        return
+    shared = w_cmd.shape[0] == 1
+    rec = theta_out.shape[0] > 0
+    rollout_kernel(
+        pump_of, fpar, ppar, table, spar,
+        xi[lo:hi],
+        theta[lo:hi], omega[lo:hi], phi[lo:hi], pressure[lo:hi], direction[lo:hi],
+        v_last[lo:hi], cycles[lo:hi], n_eff[lo:hi], armed[lo:hi],
+        w_cmd if shared else w_cmd[lo:hi], goal if shared else goal[lo:hi], dt, substeps,
+        record, theta_out[lo:hi] if rec else theta_out, p_out[lo:hi] if rec else p_out,
+        w_out[lo:hi] if rec else w_out, max_spread[lo:hi] if max_spread.shape[0] else max_spread,
+        soft_key[lo:hi], soft[lo:hi],
     )  # fmt: skip
 
 
@@ -855,9 +939,9 @@ def rollout_kernel_contact(
     """
     n_blocks = (theta.shape[0] + BLOCK - 1) // BLOCK
     n_f, n_p = theta.shape[1], phi.shape[1]
-    fs = np.empty((_N_FROWS, n_f, BLOCK))
-    ps_ = np.empty((_N_PROWS, n_p, BLOCK))
-    idx = np.empty(BLOCK, dtype=np.int64)
+    fs = np.empty((_N_FROWS, n_f, BLOCK + _PAD))
+    ps_ = np.empty((_N_PROWS, n_p, BLOCK + _PAD))
+    idx = np.empty(BLOCK, dtype=np.uint64)
     dirty = np.empty(BLOCK)
     pdirty = np.empty(BLOCK)
     _run_blocks(

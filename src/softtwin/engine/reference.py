@@ -218,7 +218,8 @@ def rollout_reference(
     thr_lo = 0.5 * cycle_threshold
     soft = softening_factor(n_eff, d_inf, n_c)
     for k in range(w_cmd.shape[2]):
-        np.maximum(max_spread, theta.max(axis=1) - theta.min(axis=1), out=max_spread)
+        if max_spread.shape[0]:  # empty: not tracked
+            np.maximum(max_spread, theta.max(axis=1) - theta.min(axis=1), out=max_spread)
         if record:
             theta_out[:, :, k] = theta
             p_out[:, :, k] = pressure

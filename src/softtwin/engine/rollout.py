@@ -23,6 +23,11 @@ __all__ = [
     "get_num_threads",
     "BACKENDS",
     "PARALLEL_MIN_WORK",
+    "kernel_arguments",
+    "split_bounds",
+    "run_split",
+    "parallel_region_begin",
+    "parallel_region_end",
 ]
 
 BACKENDS = ("numba", "numpy")
@@ -145,6 +150,92 @@ def _as_float(a: np.ndarray) -> np.ndarray:
 
 
 _kernel = None
+_blocks = None
+
+
+def _blocks_kernel():
+    """The compiled :func:`softtwin.engine.kernel.rollout_blocks` (a block range of a batch)."""
+    global _blocks
+    if _blocks is None:
+        _compiled()  # checks the block size
+        from .kernel import rollout_blocks
+
+        _blocks = rollout_blocks
+    return _blocks
+
+
+def kernel_arguments(arrays: GripperArrays, xi: np.ndarray, state: GripperState,
+                     w_cmd: np.ndarray, goal: np.ndarray, dt: float, substeps: int,
+                     max_spread: np.ndarray) -> tuple:  # fmt: skip
+    """The arguments of :func:`softtwin.engine.kernel.rollout_blocks` after the block range,
+    for advancing ``state`` without recording (what :func:`advance` passes), for compiled
+    callers that advance their rows themselves (the vector environment's step).
+
+    The arrays must be the kernel's types: ``xi``, ``w_cmd``, ``goal`` and ``max_spread``
+    C-contiguous writable float64 (as :func:`advance` would make them), the state as made by
+    :class:`GripperState`. ``max_spread`` may be empty (``np.zeros(0)``): the spread is then not
+    tracked.
+    """
+    params, law = _params(arrays)
+    soft_key, soft = _softening_cache(state, law)
+    st = state
+    return (*params, xi, st.theta, st.omega, st.phi, st.pressure, st.direction, st.v_last,
+            st.cycles, st.n_eff, st.armed, w_cmd, goal, float(dt), int(substeps), False, _EMPTY3,
+            _EMPTY3, _EMPTY3, max_spread, soft_key, soft)  # fmt: skip
+
+
+def split_bounds(n_s: int, n_t: int = 1) -> list[int] | None:
+    """Block boundaries of the slices a call of ``n_s`` samples and ``n_t`` steps is split into
+    (one slice per thread; see :func:`advance`), or None to run it on the calling thread."""
+    bounds = _split(n_s, n_t)
+    if bounds is None:
+        return None
+    return [-(-b // _BLOCK) for b in bounds]
+
+
+def run_split(block_bounds: list[int], job) -> list:
+    """Run ``job(blk_lo, blk_hi)`` for consecutive pairs of ``block_bounds`` (from
+    :func:`split_bounds`), the first on the calling thread and the others on the engine's
+    thread pool; return their results in order. ``job`` must release the GIL to gain anything
+    (a compiled ``nogil`` function) and must not depend on the order the slices run in."""
+    pairs = list(zip(block_bounds[:-1], block_bounds[1:]))
+    pool = _pool()
+    jobs = [pool.submit(job, lo, hi) for lo, hi in pairs[1:]]
+    try:
+        first = job(*pairs[0])
+    finally:
+        rest = [j.result() for j in jobs]  # every slice has ended before this returns
+    return [first, *rest]
+
+
+# Compiled parallel regions (numba ``parallel=True``, used by the vector environment's step):
+# their threads hand work over in microseconds where the thread pool takes tens, but numba's
+# OpenMP layer cannot be used in a child forked after it started, and its workqueue layer not
+# by two threads at once. So a region runs only in the process that ran the first one, one at a
+# time; a caller that is refused uses run_split instead (same results).
+_region_lock = threading.Lock()
+_region_pid: int | None = None
+
+
+def parallel_region_begin() -> bool:
+    """Whether the caller may run a compiled parallel region now; if True, it must call
+    :func:`parallel_region_end` afterwards. False with one thread, in a forked child of the
+    process that ran the first region, or while another thread runs one."""
+    global _region_pid
+    if _threads < 2:
+        return False
+    pid = os.getpid()
+    if _region_pid is not None and _region_pid != pid:
+        return False
+    if not _region_lock.acquire(blocking=False):
+        return False
+    _region_pid = pid
+    return True
+
+
+def parallel_region_end() -> None:
+    """End the region begun by a successful :func:`parallel_region_begin`."""
+    _region_lock.release()
 
 
 def _compiled():
@@ -209,31 +300,17 @@ def advance(
                          (th_out, p_out, w_out, max_spread, soft_key, soft), contact, lift,
                          backend)  # fmt: skip
     elif backend == "numba":
-        kernel = _compiled()
-        bounds = _split(n_s, n_t)
+        args = (*params, xi, st.theta, st.omega, st.phi, st.pressure, st.direction, st.v_last,
+                st.cycles, st.n_eff, st.armed, w_cmd, goal, dt, substeps, record, th_out, p_out,
+                w_out, max_spread, soft_key, soft)  # fmt: skip
+        bounds = split_bounds(n_s, n_t)
         if bounds is None:
-            kernel(*params, xi, st.theta, st.omega, st.phi, st.pressure, st.direction,
-                   st.v_last, st.cycles, st.n_eff, st.armed, w_cmd, goal, dt, substeps, record,
-                   th_out, p_out, w_out, max_spread, soft_key, soft)  # fmt: skip
+            _compiled()(*args)
         else:
-            # disjoint slices of samples on several threads (the kernel releases the GIL); a
-            # sample's result does not depend on the slice it falls in
-            per_sample = (xi, st.theta, st.omega, st.phi, st.pressure, st.direction, st.v_last,
-                          st.cycles, st.n_eff, st.armed)  # fmt: skip
-            outputs = (th_out, p_out, w_out, max_spread, soft_key, soft)
-            shared = w_cmd.shape[0] == 1
-
-            def piece(lo, hi):
-                cut = slice(lo, hi)
-                return (*params, *(x[cut] for x in per_sample),
-                        w_cmd if shared else w_cmd[cut], goal if shared else goal[cut], dt,
-                        substeps, record, *(o[cut] if o.shape[0] else o for o in outputs))  # fmt: skip
-
-            pool = _pool()
-            jobs = [pool.submit(kernel, *piece(lo, hi)) for lo, hi in zip(bounds[1:-1], bounds[2:])]
-            kernel(*piece(bounds[0], bounds[1]))
-            for job in jobs:
-                job.result()
+            # disjoint block ranges on several threads (the kernel releases the GIL); a sample's
+            # result does not depend on the range it falls in
+            blocks = _blocks_kernel()
+            run_split(bounds, lambda lo, hi: blocks(lo, hi, *args))
     elif backend == "numpy":
         from .reference import rollout_reference
 
@@ -327,7 +404,7 @@ _pool_key = (0, 0)  # (process id, workers): a forked child or a new thread coun
 
 #: Samples per block of the kernel (kernel.BLOCK; repeated here so that deciding how to split a
 #: call does not import numba).
-_BLOCK = 64
+_BLOCK = 128
 
 
 def _split(n_s: int, n_t: int) -> list[int] | None:

@@ -21,11 +21,20 @@ from dataclasses import dataclass
 from typing import Any, Mapping, Sequence
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 from ..commands import check_target
 from ..config import ConfigError, GripperConfig, load_config
-from ..engine.rollout import GripperState, advance
+from ..engine.kernel import BLOCK, rollout_blocks
+from ..engine.rollout import (
+    GripperState,
+    advance,
+    kernel_arguments,
+    parallel_region_begin,
+    parallel_region_end,
+    run_split,
+    split_bounds,
+)
 from ..model.params import GripperArrays
 from ..model.softening import softening_factor
 
@@ -615,6 +624,89 @@ def _vector_step(theta, omega, pressure, target, action, max_pressure, omega_lim
                                 values, flags, motor, cycles_out, done)  # fmt: skip
 
 
+@njit(cache=True)
+def _first_nan(action):  # pragma: no cover - numba
+    """Flat index of the first NaN in ``action`` (N, P), or -1. (Counted first in one flat loop,
+    which vectorises; located only when there is one.)"""
+    flat = action.reshape(-1)
+    count = 0
+    for k in range(flat.shape[0]):
+        x = flat[k]
+        count += 1 if x != x else 0
+    if count == 0:
+        return -1
+    for k in range(flat.shape[0]):
+        if flat[k] != flat[k]:
+            return k
+    return -1
+
+
+@njit(cache=True, nogil=True)
+def _vector_step_blocks(
+    blk_lo, blk_hi, action, max_speed, stroke, deadband, clipped,
+    pump_of, fpar, ppar, table, spar, xi, theta, omega, phi, pressure, direction, v_last, cycles,
+    n_eff, armed, w_cmd, goal, k_dt, substeps, record, theta_out, p_out, w_out, max_spread,
+    soft_key, soft,
+    target, max_pressure, omega_limit, weights, dt, noise, noise_pos, noise_std, low, high,
+    elapsed, max_steps, resetting, obs, values, flags, motor, cycles_out, done,
+):  # fmt: skip  # pragma: no cover - numba
+    """A whole vector step (no resets) for the grippers of kernel blocks ``blk_lo`` ..
+    ``blk_hi - 1``: :func:`_prepare_inputs` (the actions were checked for NaN before), one
+    control period of the kernel (:func:`softtwin.engine.kernel.rollout_blocks`; its arguments,
+    ``pump_of`` to ``soft``, as :func:`softtwin.engine.rollout.kernel_arguments` makes them),
+    then :func:`_vector_step`, each on those rows. Releases the GIL, so disjoint block ranges run
+    on several threads at once; returns the number of those rows done.
+
+    The arguments are flat (numba's dispatcher checks a tuple argument much more slowly than
+    arrays), and the rows are slices taken here, so that the loops index from 0: with a first
+    row only known at run time numba's negative-index handling stays in them and they no longer
+    vectorise.
+    """
+    lo = blk_lo * BLOCK
+    hi = min(blk_hi * BLOCK, theta.shape[0])
+    if hi <= lo:
+        return 0
+    w, g, a = w_cmd[lo:hi], goal[lo:hi], clipped[lo:hi]
+    _prepare_inputs(action[lo:hi], _NO_ROWS, max_speed, stroke, deadband, a, w, g)
+    rollout_blocks(blk_lo, blk_hi, pump_of, fpar, ppar, table, spar, xi, theta, omega, phi,
+                   pressure, direction, v_last, cycles, n_eff, armed, w_cmd, goal, k_dt,
+                   substeps, record, theta_out, p_out, w_out, max_spread, soft_key,
+                   soft)  # fmt: skip
+    with_noise = noise.shape[0] > 0
+    return _vector_step(
+        theta[lo:hi], omega[lo:hi], pressure[lo:hi], target[lo:hi], a, max_pressure,
+        omega_limit, weights, dt, noise[lo:hi] if with_noise else noise,
+        noise_pos[lo:hi] if with_noise else noise_pos, noise_std, low, high, w, cycles[lo:hi],
+        elapsed[lo:hi], max_steps, resetting[lo:hi], obs[lo:hi], values[:, lo:hi],
+        flags[:, lo:hi], motor[lo:hi], cycles_out[lo:hi], done[lo:hi],
+    )  # fmt: skip
+
+
+@njit(cache=True, nogil=True, parallel=True)
+def _vector_step_parallel(
+    bounds, action, max_speed, stroke, deadband, clipped,
+    pump_of, fpar, ppar, table, spar, xi, theta, omega, phi, pressure, direction, v_last, cycles,
+    n_eff, armed, w_cmd, goal, k_dt, substeps, record, theta_out, p_out, w_out, max_spread,
+    soft_key, soft,
+    target, max_pressure, omega_limit, weights, dt, noise, noise_pos, noise_std, low, high,
+    elapsed, max_steps, resetting, obs, values, flags, motor, cycles_out, done,
+):  # fmt: skip  # pragma: no cover - numba
+    """:func:`_vector_step_blocks` for the block ranges ``bounds[c]`` .. ``bounds[c + 1]``, one
+    per thread of a numba parallel region; returns the number of rows done."""
+    n = bounds.shape[0] - 1
+    counts = np.zeros(n, dtype=np.int64)
+    for c in prange(n):
+        counts[c] = _vector_step_blocks(
+            bounds[c], bounds[c + 1], action, max_speed, stroke, deadband, clipped,
+            pump_of, fpar, ppar, table, spar, xi, theta, omega, phi, pressure, direction, v_last,
+            cycles, n_eff, armed, w_cmd, goal, k_dt, substeps, record, theta_out, p_out, w_out,
+            max_spread, soft_key, soft,
+            target, max_pressure, omega_limit, weights, dt, noise, noise_pos, noise_std, low,
+            high, elapsed, max_steps, resetting, obs, values, flags, motor, cycles_out, done,
+        )  # fmt: skip
+    return counts.sum()
+
+
 def _vector_step_reference(theta, omega, pressure, target, action, max_pressure, omega_limit,
                            weights, dt, noise, noise_pos, noise_std, low, high, w_cmd, cycles,
                            elapsed, max_steps, resetting):  # fmt: skip
@@ -788,7 +880,7 @@ class GripperBatch:
         self.elapsed = np.zeros(n, dtype=np.int64)
         self.w_cmd = np.zeros((n, p, 1))
         self.goal = np.zeros((n, p, 1))
-        self._spread = np.zeros(n)  # advance's running max spread (unused)
+        self._spread = np.zeros(0)  # advance's running max spread: not tracked (unused here)
         self._obs = np.zeros((n, s.obs_size), dtype=np.float32)
         self._rows = np.arange(n)
         self._target_map = a.pump_of if s.target_per == "pump" else np.arange(f)
@@ -921,10 +1013,39 @@ class GripperBatch:
         a = s.arrays
         bad = _prepare_inputs(action, skip, a.max_speed, a.stroke, s.action_deadband, self.action,
                               self.w_cmd, self.goal)  # fmt: skip
+        self._raise_nan(bad)
+
+    def _raise_nan(self, bad: int) -> None:
         if bad >= 0:
-            r, j = divmod(bad, s.n_pumps)
+            r, j = divmod(bad, self.settings.n_pumps)
             where = f"action[{j}]" if self.n == 1 else f"action[{r}, {j}]"
             raise ValueError(f"{where} is NaN: allowed a value in [-1, 1] (larger ones are clipped)")
+
+    def vector_step(self, action, noise, noise_pos, max_steps, resetting, obs, values, flags,
+                    motor, cycles_out, done) -> int:
+        """One step of every gripper, none being reset: :meth:`apply_actions`,
+        :meth:`advance_period` and :func:`_vector_step` in one compiled call per thread (the
+        batch split into block ranges as :func:`advance` splits it). The results are the same,
+        bit for bit, as those three calls in turn; returns the number of rows done."""
+        action = np.ascontiguousarray(action)
+        self._raise_nan(_first_nan(action))
+        s = self.settings
+        a = s.arrays
+        kargs = kernel_arguments(a, self.xi, self.state, self.w_cmd, self.goal, s.control_period,
+                                 s.substeps, self._spread)  # fmt: skip
+        tail = (a.max_speed, a.stroke, s.action_deadband, self.action, *kargs, self.target,
+                a.max_pressure, s.omega_limit, self._weights, s.control_period, noise, noise_pos,
+                s.noise_std, s.obs_low, s.obs_high, self.elapsed, max_steps, resetting, obs,
+                values, flags, motor, cycles_out, done)  # fmt: skip
+        bounds = split_bounds(self.n, 1)
+        if bounds is None:
+            return _vector_step_blocks(0, -(-self.n // BLOCK), action, *tail)
+        if parallel_region_begin():  # a numba parallel region: a cheaper hand-over
+            try:
+                return int(_vector_step_parallel(np.array(bounds, dtype=np.int64), action, *tail))
+            finally:
+                parallel_region_end()
+        return sum(run_split(bounds, lambda lo, hi: _vector_step_blocks(lo, hi, action, *tail)))
 
     def advance_period(self) -> None:
         """Advance every gripper by one control period under the commands set by

@@ -17,7 +17,6 @@ from .common import (
     RowGenerators,
     _vector_observe,
     _vector_rewards,
-    _vector_step,
     check_actions,
     make_settings,
     reset_options,
@@ -163,15 +162,9 @@ class GripperControlVectorEnv(VectorEnv):
         obs, values, flags, motor, cycles = vector_step_arrays(*self._out_shape)
         a = s.arrays
         if self._n_autoreset == 0:
-            b.apply_actions(acts)
-            b.advance_period()
             noise, pos = b.noise_for(self._rows_rngs)
-            n_done = _vector_step(
-                st.theta, st.omega, st.pressure, b.target, b.action, a.max_pressure,
-                s.omega_limit, b._weights, s.control_period, noise, pos, s.noise_std, s.obs_low,
-                s.obs_high, b.w_cmd, st.cycles, b.elapsed, self.max_episode_steps, resetting,
-                obs, values, flags, motor, cycles, self._done,
-            )  # fmt: skip
+            n_done = b.vector_step(acts, noise, pos, self.max_episode_steps, resetting, obs,
+                                   values, flags, motor, cycles, self._done)  # fmt: skip
         else:
             # the rows done at the last step are reset now: their action is ignored (0), their
             # step is discarded (softening restored) and they report their first observation
