@@ -142,3 +142,26 @@ def test_parallel_regions_one_at_a_time_and_not_in_a_fork(monkeypatch):
         assert not rollout.parallel_region_begin()
     finally:
         st.set_num_threads(before)
+
+
+@pytest.mark.parametrize("preset", ["paper", "nonlinear", "three-finger"])
+def test_kernel_spread_table_is_the_references_interpolation_bit_for_bit(preset):
+    """The kernel's look-up of the sampled spreads equals model.uncertainty.sigma_at (numpy's
+    interp inside the table, the linear extrapolation floored at 0 below it, flat above), at
+    random speeds, at the table's speeds and next to them."""
+    from softtwin.engine.kernel import _sigma_rows, _table_slopes
+    from softtwin.model.uncertainty import sigma_at
+
+    a = GripperArrays.from_config(load_config(preset))
+    tv, tz, tw = a.table_speed, a.table_sigma_zeta, a.table_sigma_wn
+    rng = np.random.default_rng(0)
+    v = np.concatenate([rng.uniform(0.0, 1.5 * tv[-1], 4000), tv, np.nextafter(tv, 0.0),
+                        np.nextafter(tv, np.inf), [0.0]])  # fmt: skip
+    n = v.size
+    out_z, out_w, idx = np.empty(n), np.empty(n), np.empty(n, dtype=np.uint64)
+    slope_z, slope_w = np.zeros(max(tv.size - 1, 1)), np.zeros(max(tv.size - 1, 1))
+    _table_slopes(tv, tz, slope_z)
+    _table_slopes(tv, tw, slope_w)
+    _sigma_rows(v, out_z, out_w, n, tv, tz, tw, slope_z, slope_w, idx)
+    np.testing.assert_array_equal(out_z, sigma_at(v, tv, tz))
+    np.testing.assert_array_equal(out_w, sigma_at(v, tv, tw))

@@ -239,9 +239,18 @@ def _apply_map(m0, m1, m2, m3, m4, m5, m6, m7, th, om, p0, w):
 
 
 @njit(cache=True)
-def _sigma_rows(v, out_z, out_w, n, tab_v, tab_sz, tab_sw, idx):
+def _table_slopes(tab_v, tab_s, out):
+    """out[m] = slope of the table's segment m (m < K - 1), as numpy.interp computes it."""
+    for m in range(tab_v.shape[0] - 1):
+        out[m] = (tab_s[m + 1] - tab_s[m]) / (tab_v[m + 1] - tab_v[m])
+
+
+@njit(cache=True)
+def _sigma_rows(v, out_z, out_w, n, tab_v, tab_sz, tab_sw, slope_z, slope_w, idx):
     """out_z[b], out_w[b] = spreads of zeta and wn at speed v[b] from the table (linear inside,
-    extrapolated below and floored at 0, flat above), for b < n."""
+    extrapolated below and floored at 0, flat above), for b < n: inside the table the numbers
+    of :func:`numpy.interp` (the reference's), bit for bit, from the segments' slopes
+    ``slope_z``, ``slope_w`` (:func:`_table_slopes`)."""
     k = tab_v.shape[0]
     if k < 2:
         for b in range(n):
@@ -256,19 +265,17 @@ def _sigma_rows(v, out_z, out_w, n, tab_v, tab_sz, tab_sw, idx):
         uq = np.uint64(q)
         for b in range(n):
             idx[b] = uq if v[b] >= tq else idx[b]
-    slope_z = (tab_sz[1] - tab_sz[0]) / (tab_v[1] - tab_v[0])
-    slope_w = (tab_sw[1] - tab_sw[0]) / (tab_v[1] - tab_v[0])
     v_lo, v_hi = tab_v[0], tab_v[k - 1]
-    one = np.uint64(1)
+    below_z, below_w = slope_z[0], slope_w[0]
     for b in range(n):
         x = v[b]
         m = idx[b]
-        m1 = m + one
-        frac = (x - tab_v[m]) / (tab_v[m1] - tab_v[m])
-        z = tab_sz[m] + frac * (tab_sz[m1] - tab_sz[m])
-        w = tab_sw[m] + frac * (tab_sw[m1] - tab_sw[m])
-        z_below = max(tab_sz[0] + slope_z * (x - v_lo), 0.0)
-        w_below = max(tab_sw[0] + slope_w * (x - v_lo), 0.0)
+        vm = tab_v[m]
+        at = x == vm  # numpy.interp takes the table's value there
+        z = tab_sz[m] if at else slope_z[m] * (x - vm) + tab_sz[m]
+        w = tab_sw[m] if at else slope_w[m] * (x - vm) + tab_sw[m]
+        z_below = max(tab_sz[0] + below_z * (x - v_lo), 0.0)
+        w_below = max(tab_sw[0] + below_w * (x - v_lo), 0.0)
         out_z[b] = z_below if x < v_lo else (tab_sz[k - 1] if x >= v_hi else z)
         out_w[b] = w_below if x < v_lo else (tab_sw[k - 1] if x >= v_hi else w)
 
@@ -524,6 +531,10 @@ def _run_blocks(
     )  # fmt: skip
     n_s = theta.shape[0]
     spread_out = np.zeros(n_p, dtype=np.bool_)  # shared pump values copied to every column
+    slope_z = np.zeros(max(tab_v.shape[0] - 1, 1))
+    slope_w = np.zeros(max(tab_v.shape[0] - 1, 1))
+    _table_slopes(tab_v, tab_sz, slope_z)
+    _table_slopes(tab_v, tab_sw, slope_w)
     for blk in range(blk_lo, blk_hi):
         s0 = blk * BLOCK
         nb = min(BLOCK, n_s - s0)
@@ -637,12 +648,14 @@ def _run_blocks(
                 if need:
                     for j in range(n_p):
                         if shared:
-                            _sigma_rows(VL[j], SZ[j], SW[j], 1, tab_v, tab_sz, tab_sw, idx)
+                            _sigma_rows(VL[j], SZ[j], SW[j], 1, tab_v, tab_sz, tab_sw, slope_z,
+                                        slope_w, idx)  # fmt: skip
                             sz0, sw0, di0 = SZ[j, 0], SW[j, 0], DI[j, 0]
                             for b in range(1, nb):
                                 SZ[j, b], SW[j, b], DI[j, b] = sz0, sw0, di0
                         else:
-                            _sigma_rows(VL[j], SZ[j], SW[j], nb, tab_v, tab_sz, tab_sw, idx)
+                            _sigma_rows(VL[j], SZ[j], SW[j], nb, tab_v, tab_sz, tab_sw, slope_z,
+                                        slope_w, idx)  # fmt: skip
                     for i in range(n_f):
                         for b in range(nb):
                             s = s0 + b
