@@ -246,3 +246,37 @@ def test_pickle_round_trip_and_close_twice():
 def test_bad_kwargs_raise_value_error_naming_the_argument(kwargs, name):
     with pytest.raises(ValueError, match=name):
         GripperControlVectorEnv(**{"num_envs": 2, **kwargs})
+
+
+def _step_in_child(queue):
+    env = make_vec(4096)
+    env.reset(seed=5)
+    obs = None
+    for _ in range(3):
+        obs, *_ = env.step(np.full((4096, 1), 0.7, np.float32))
+    queue.put(obs[:8].tolist())
+
+
+def test_a_child_forked_after_a_parallel_step_still_steps():
+    """numba's GNU OpenMP layer ends a forked child that starts it again; the vector env's step
+    must not (it takes the thread pool there) and must give the parent's numbers."""
+    import multiprocessing as mp
+
+    before = softtwin.engine.rollout.get_num_threads()
+    softtwin.set_num_threads(2)
+    try:
+        env = make_vec(4096)
+        env.reset(seed=5)
+        for _ in range(3):
+            obs, *_ = env.step(np.full((4096, 1), 0.7, np.float32))
+        assert softtwin.engine.rollout._region_pid is not None  # the parent ran a region
+        ctx = mp.get_context("fork")
+        queue = ctx.Queue()
+        child = ctx.Process(target=_step_in_child, args=(queue,))
+        child.start()
+        child_obs = queue.get(timeout=120)
+        child.join(timeout=60)
+    finally:
+        softtwin.set_num_threads(before)
+    assert child.exitcode == 0
+    np.testing.assert_array_equal(np.array(child_obs, dtype=np.float32), obs[:8])

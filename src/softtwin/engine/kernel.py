@@ -31,12 +31,17 @@ All config values are arguments, never compile-time constants, so no config reco
 How it is made fast (none of this changes the algorithm above):
 
 * Samples are processed in blocks of :data:`BLOCK`. Inside a block the state is held
-  structure-of-arrays in one scratch buffer, and each stage is a branch-free loop over the
-  block's samples that LLVM vectorises; nothing is allocated inside the time loop. The kernel
-  releases the GIL, and the driver (:func:`softtwin.engine.rollout.advance`) runs disjoint
-  slices of a large batch on several threads.
+  structure-of-arrays in one scratch buffer (rows padded so that they do not share L1 cache
+  sets), and each stage is a branch-free loop over the block's samples that LLVM vectorises;
+  nothing is allocated inside the time loop. What changes rarely (completed cycles, the
+  softening cache) is updated in the state arrays themselves rather than copied in and out.
+  The kernel releases the GIL; :func:`rollout_blocks` advances a range of blocks, so that the
+  driver (:func:`softtwin.engine.rollout.advance`) and the vector environment run disjoint
+  ranges of a large batch on several threads.
 * The sampled zeta, wn and the softening factor change only when a pump's speed or direction
-  or a finger's cycle count changes; they are recomputed then, not at every substep.
+  or a finger's cycle count changes; they are recomputed then, not at every substep. The
+  spread table is looked up with the segments' slopes computed once per call, the arithmetic
+  of :func:`numpy.interp` (so the reference's numbers, bit for bit).
 * When the motor runs or stands for a whole substep, the two RK4 pieces of step 4 reduce to
   one (the other has length zero), so the common case is a single RK4 step; the general split
   is taken only by the samples whose motor stops inside the substep.

@@ -865,8 +865,9 @@ class GripperBatch:
     """N grippers of one config, their episode state and the arrays the kernel reads and writes.
 
     Shapes: N grippers, F fingers, P pumps. Everything the hot path needs is allocated here
-    once; :meth:`step` is one :func:`advance` call between two small compiled loops (action
-    checks before, rewards after) that read the kernel's state and never integrate it.
+    once; a step is one :func:`advance` call between two small compiled loops (action checks
+    before, rewards after) that read the kernel's state and never integrate it, or, for the
+    vector environment, all three in one compiled call per thread (:meth:`vector_step`).
     """
 
     def __init__(self, settings: ControlSettings, n: int):
@@ -1024,9 +1025,13 @@ class GripperBatch:
     def vector_step(self, action, noise, noise_pos, max_steps, resetting, obs, values, flags,
                     motor, cycles_out, done) -> int:
         """One step of every gripper, none being reset: :meth:`apply_actions`,
-        :meth:`advance_period` and :func:`_vector_step` in one compiled call per thread (the
-        batch split into block ranges as :func:`advance` splits it). The results are the same,
-        bit for bit, as those three calls in turn; returns the number of rows done."""
+        :meth:`advance_period` and :func:`_vector_step` in one compiled call per thread, the
+        batch split into block ranges as :func:`advance` splits it. The ranges run in a numba
+        parallel region (a hand-over of microseconds) when
+        :func:`softtwin.engine.rollout.parallel_region_begin` allows it, else on the engine's
+        thread pool (tens of microseconds); a NaN action raises before anything changes. The
+        results are the same, bit for bit, as those three calls in turn whatever the path;
+        returns the number of rows done."""
         action = np.ascontiguousarray(action)
         self._raise_nan(_first_nan(action))
         s = self.settings

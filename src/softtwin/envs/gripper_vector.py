@@ -1,4 +1,5 @@
-"""Native vector form of ``softtwin/GripperControl-v0``: N grippers in one kernel call per step."""
+"""Native vector form of ``softtwin/GripperControl-v0``: N grippers in one compiled call per step
+(one per thread)."""
 
 from __future__ import annotations
 
@@ -35,9 +36,11 @@ class GripperControlVectorEnv(VectorEnv):
 
     Made by ``gymnasium.make_vec("softtwin/GripperControl-v0", num_envs=N,
     vectorization_mode="vector_entry_point", **env_kwargs)``. The spaces, dynamics, rewards,
-    starting state and arguments are those of the single environment (see its docstring); all
-    N grippers advance in one call of :func:`softtwin.engine.rollout.advance` per step, so a
-    step costs one kernel call, not N.
+    starting state and arguments are those of the single environment (see its docstring). A
+    step is one compiled call for all N grippers (the motor commands, one control period of the
+    twin's kernel, rewards and observations; :meth:`GripperBatch.vector_step
+    <softtwin.envs.common.GripperBatch.vector_step>`), split into block ranges over the
+    engine's threads for large N, so a step costs one call, not N.
 
     Differences from a list of single environments:
 
