@@ -5,7 +5,7 @@ VENV   ?= .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: run test venv clean figures bench
+.PHONY: run test venv clean clean-cache figures bench
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -36,5 +36,10 @@ test: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/python benchmarks/run.py
 
-clean:
+clean: clean-cache
 	rm -rf $(VENV) .pytest_cache
+
+# numba's compiled-function cache (rebuilt on next use); clear it after editing the engine:
+# numba does not notice a change in a function compiled into another file's (docs/performance.md)
+clean-cache:
+	find src -name '*.nbi' -delete -o -name '*.nbc' -delete

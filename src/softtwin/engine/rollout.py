@@ -412,10 +412,10 @@ def _split(n_s: int, n_t: int) -> list[int] | None:
     None to run it in one piece on the calling thread."""
     if _threads < 2 or n_s * n_t < PARALLEL_MIN_WORK:
         return None
-    n_slices = min(_threads, n_s // (2 * _BLOCK))
+    n_blocks = -(-n_s // _BLOCK)  # a partial last block counts: 500 samples are 4 blocks of 128
+    n_slices = min(_threads, n_blocks // 2)
     if n_slices < 2:
         return None
-    n_blocks = -(-n_s // _BLOCK)
     return [min(n_s, (q * n_blocks // n_slices) * _BLOCK) for q in range(n_slices)] + [n_s]
 
 
