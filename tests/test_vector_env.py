@@ -93,20 +93,22 @@ def test_vector_matches_single_envs_step_for_step(kwargs):
 def test_one_compiled_call_per_thread_slice_per_step(monkeypatch, n, threads, region):
     """A step advances all N grippers in compiled calls, one per thread slice (no Python per
     gripper): one parallel region over the slices, or (``region`` refused, as in a forked child)
-    one thread-pool call per slice; either way the block ranges tile the batch."""
+    one thread-pool call per slice, or for small N or one thread a single call; the block
+    ranges tile the batch. (The compiled functions themselves are not replaced: numba resolves
+    the functions a compiled one calls when it compiles it.)"""
     calls = []
-    real_blocks, real_region = common._vector_step_blocks, common._vector_step_parallel
-
-    def counting(lo, hi, *args):
-        calls.append(("blocks", lo, hi))
-        return real_blocks(lo, hi, *args)
+    real_region, real_split = common._vector_step_parallel, common.run_split
 
     def counting_region(bounds, *args):
         calls.extend(("region", lo, hi) for lo, hi in zip(bounds[:-1], bounds[1:]))
         return real_region(bounds, *args)
 
-    monkeypatch.setattr(common, "_vector_step_blocks", counting)
+    def counting_split(bounds, job):
+        calls.extend(("pool", lo, hi) for lo, hi in zip(bounds[:-1], bounds[1:]))
+        return real_split(bounds, job)
+
     monkeypatch.setattr(common, "_vector_step_parallel", counting_region)
+    monkeypatch.setattr(common, "run_split", counting_split)
     monkeypatch.setattr(common, "advance", None)  # the step must not go through advance
     if not region:
         monkeypatch.setattr(common, "parallel_region_begin", lambda: False)
@@ -117,15 +119,18 @@ def test_one_compiled_call_per_thread_slice_per_step(monkeypatch, n, threads, re
         env.reset(seed=0)
         for _ in range(5):
             calls.clear()
+            theta = env.unwrapped.gripper_state.theta.copy()
             env.step(np.full((n, 1), 0.5, np.float32))
-            kinds = {c[0] for c in calls}
-            ranges = sorted(c[1:] for c in calls)
-            n_blocks = -(-n // BLOCK)
-            assert ranges[0][0] == 0 and ranges[-1][1] == n_blocks
-            assert all(a[1] == b[0] for a, b in zip(ranges, ranges[1:]))
+            assert (env.unwrapped.gripper_state.theta != theta).all()  # every gripper moved
             split = threads == 2 and n >= 2048
-            assert len(ranges) == (2 if split else 1)
-            assert kinds == ({"region"} if split and region else {"blocks"})
+            if not split:
+                assert calls == []  # one direct call for the whole batch
+                continue
+            assert {c[0] for c in calls} == ({"region"} if region else {"pool"})
+            ranges = sorted(c[1:] for c in calls)
+            assert len(ranges) == 2
+            assert ranges[0][0] == 0 and ranges[-1][1] == -(-n // BLOCK)
+            assert ranges[0][1] == ranges[1][0]
     finally:
         softtwin.set_num_threads(before)
 
