@@ -851,6 +851,14 @@ def _run_blocks(
                 v_last[s, j] = VL[j, b * ps]
 
 
+@njit(cache=True)
+def _block_scratch(n_f, n_p):
+    """The scratch :func:`_run_blocks` reuses from block to block: finger rows (rows, F, BLOCK +
+    pad), pump rows (rows, P, BLOCK + pad), the table indices and two dirty flags (BLOCK,)."""
+    return (np.empty((_N_FROWS, n_f, BLOCK + _PAD)), np.empty((_N_PROWS, n_p, BLOCK + _PAD)),
+            np.empty(BLOCK, dtype=np.uint64), np.empty(BLOCK), np.empty(BLOCK))  # fmt: skip
+
+
 @njit(cache=True, nogil=True)
 def rollout_kernel(
     pump_of, fpar, ppar, table, spar,
@@ -881,11 +889,7 @@ def rollout_kernel(
     The GIL is released: the driver runs disjoint slices of samples on several threads.
     """
     n_blocks = (theta.shape[0] + BLOCK - 1) // BLOCK
-    fs = np.empty((_N_FROWS, theta.shape[1], BLOCK + _PAD))
-    ps_ = np.empty((_N_PROWS, phi.shape[1], BLOCK + _PAD))
-    idx = np.empty(BLOCK, dtype=np.uint64)
-    dirty = np.empty(BLOCK)
-    pdirty = np.empty(BLOCK)
+    fs, ps_, idx, dirty, pdirty = _block_scratch(theta.shape[1], phi.shape[1])
     # no object: lay is None and the contact arguments are never read; existing scratch stands in
     e1, e2, e3 = pdirty, fs[0], fs
     _run_blocks(
@@ -957,11 +961,7 @@ def rollout_kernel_contact(
     """
     n_blocks = (theta.shape[0] + BLOCK - 1) // BLOCK
     n_f, n_p = theta.shape[1], phi.shape[1]
-    fs = np.empty((_N_FROWS, n_f, BLOCK + _PAD))
-    ps_ = np.empty((_N_PROWS, n_p, BLOCK + _PAD))
-    idx = np.empty(BLOCK, dtype=np.uint64)
-    dirty = np.empty(BLOCK)
-    pdirty = np.empty(BLOCK)
+    fs, ps_, idx, dirty, pdirty = _block_scratch(n_f, n_p)
     _run_blocks(
         0, n_blocks, fs, ps_, idx, dirty, pdirty,
         pump_of, fpar, ppar, table, spar,
