@@ -165,3 +165,26 @@ def test_kernel_spread_table_is_the_references_interpolation_bit_for_bit(preset)
     _sigma_rows(v, out_z, out_w, n, tv, tz, tw, slope_z, slope_w, idx)
     np.testing.assert_array_equal(out_z, sigma_at(v, tv, tz))
     np.testing.assert_array_equal(out_w, sigma_at(v, tv, tw))
+
+
+def test_a_grasp_split_over_threads_matches_one_thread():
+    """The contact kernel split over two threads (600 grippers: five blocks, two ranges) gives
+    the outcomes and forces of one thread, bit for bit."""
+    from softtwin.contact.grasp import grasp_success
+
+    paper = load_config("paper")
+    obj = dict(kind="cylinder", radius=0.03, mass=0.065)
+    before = rollout.get_num_threads()
+    runs = []
+    try:
+        for threads in (1, 2):
+            st.set_num_threads(threads)
+            assert (rollout.split_bounds(600, 100) is None) == (threads == 1)
+            runs.append(grasp_success(paper, obj, np.pi / 3, samples=600, seed=4))
+    finally:
+        st.set_num_threads(before)
+    one, two = runs
+    np.testing.assert_array_equal(one.outcome, two.outcome)
+    np.testing.assert_array_equal(one.force_max, two.force_max)
+    np.testing.assert_array_equal(one.lift_z, two.lift_z)
+    assert len(set(one.outcome.tolist())) > 1  # held and failed grasps both occur

@@ -375,15 +375,11 @@ def _advance_contact(arrays, params, xi, st, w_cmd, goal, dt, substeps, record, 
                 *(x[cut] for x in c_state), c_lift if c_lift.shape[0] == 1 else c_lift[cut],
                 *(o[cut] if o.shape[0] else o for o in c_outs))  # fmt: skip
 
-    bounds = _split(n_s, n_t)
+    bounds = split_bounds(n_s, n_t)
     if bounds is None:
         kernel(*piece(0, n_s))
         return
-    pool = _pool()
-    jobs = [pool.submit(kernel, *piece(lo, hi)) for lo, hi in zip(bounds[1:-1], bounds[2:])]
-    kernel(*piece(bounds[0], bounds[1]))
-    for job in jobs:
-        job.result()
+    run_split(bounds, lambda lo, hi: kernel(*piece(lo * _BLOCK, min(hi * _BLOCK, n_s))))
 
 
 def _default_threads() -> int:
