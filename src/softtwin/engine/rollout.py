@@ -178,10 +178,15 @@ def kernel_arguments(arrays: GripperArrays, xi: np.ndarray, state: GripperState,
     """
     params, law = _params(arrays)
     soft_key, soft = _softening_cache(state, law)
-    st = state
+    return _pack(params, xi, state, w_cmd, goal, float(dt), int(substeps), False,
+                 (_EMPTY3, _EMPTY3, _EMPTY3), max_spread, soft_key, soft)  # fmt: skip
+
+
+def _pack(params, xi, st, w_cmd, goal, dt, substeps, record, outs, max_spread, soft_key, soft):
+    """The arguments of the kernel and of its numpy reference, in their order."""
     return (*params, xi, st.theta, st.omega, st.phi, st.pressure, st.direction, st.v_last,
-            st.cycles, st.n_eff, st.armed, w_cmd, goal, float(dt), int(substeps), False, _EMPTY3,
-            _EMPTY3, _EMPTY3, max_spread, soft_key, soft)  # fmt: skip
+            st.cycles, st.n_eff, st.armed, w_cmd, goal, dt, substeps, record, *outs, max_spread,
+            soft_key, soft)  # fmt: skip
 
 
 def split_bounds(n_s: int, n_t: int = 1) -> list[int] | None:
@@ -300,9 +305,8 @@ def advance(
                          (th_out, p_out, w_out, max_spread, soft_key, soft), contact, lift,
                          backend)  # fmt: skip
     elif backend == "numba":
-        args = (*params, xi, st.theta, st.omega, st.phi, st.pressure, st.direction, st.v_last,
-                st.cycles, st.n_eff, st.armed, w_cmd, goal, dt, substeps, record, th_out, p_out,
-                w_out, max_spread, soft_key, soft)  # fmt: skip
+        args = _pack(params, xi, st, w_cmd, goal, dt, substeps, record, (th_out, p_out, w_out),
+                     max_spread, soft_key, soft)  # fmt: skip
         bounds = split_bounds(n_s, n_t)
         if bounds is None:
             _compiled()(*args)
@@ -314,9 +318,8 @@ def advance(
     elif backend == "numpy":
         from .reference import rollout_reference
 
-        rollout_reference(*params, xi, st.theta, st.omega, st.phi, st.pressure, st.direction,
-                          st.v_last, st.cycles, st.n_eff, st.armed, w_cmd, goal, dt, substeps,
-                          record, th_out, p_out, w_out, max_spread, soft_key, soft)  # fmt: skip
+        rollout_reference(*_pack(params, xi, st, w_cmd, goal, dt, substeps, record,
+                                 (th_out, p_out, w_out), max_spread, soft_key, soft))  # fmt: skip
     else:
         raise ValueError(f"backend={backend!r}: allowed: {', '.join(BACKENDS)}")
     if record:
