@@ -43,9 +43,9 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 
@@ -73,19 +73,46 @@ class Sizes:
 
 
 FULL = Sizes(
-    repeat=3, mc_samples=20_000, fr_samples=200, ivp_samples=20, vec_envs=4096, vec_steps=300,
-    single_steps=20_000, scale_samples=(1_000, 10_000, 100_000, 1_000_000),
-    scale_fingers=(2, 4, 8, 16), scale_fingers_samples=20_000, memory_samples=1_000_000,
-    cold_cache=True, reproduce_args=(), grasp_samples=500,
-)  # fmt: skip
+    repeat=3,
+    mc_samples=20_000,
+    fr_samples=200,
+    ivp_samples=20,
+    vec_envs=4096,
+    vec_steps=300,
+    single_steps=20_000,
+    scale_samples=(1_000, 10_000, 100_000, 1_000_000),
+    scale_fingers=(2, 4, 8, 16),
+    scale_fingers_samples=20_000,
+    memory_samples=1_000_000,
+    cold_cache=True,
+    reproduce_args=(),
+    grasp_samples=500,
+)
 QUICK = Sizes(
-    repeat=1, mc_samples=2_000, fr_samples=10, ivp_samples=2, vec_envs=256, vec_steps=20,
-    single_steps=1_000, scale_samples=(1_000, 10_000), scale_fingers=(2, 4),
-    scale_fingers_samples=2_000, memory_samples=100_000, cold_cache=False,
-    reproduce_args=("--samples", "200", "--episodes", "2", "--grasps", "20", "--grasp-samples",
-                    "10"),
+    repeat=1,
+    mc_samples=2_000,
+    fr_samples=10,
+    ivp_samples=2,
+    vec_envs=256,
+    vec_steps=20,
+    single_steps=1_000,
+    scale_samples=(1_000, 10_000),
+    scale_fingers=(2, 4),
+    scale_fingers_samples=2_000,
+    memory_samples=100_000,
+    cold_cache=False,
+    reproduce_args=(
+        "--samples",
+        "200",
+        "--episodes",
+        "2",
+        "--grasps",
+        "20",
+        "--grasp-samples",
+        "10",
+    ),
     grasp_samples=20,
-)  # fmt: skip
+)
 
 TARGETS = {
     "mc_linear_vs_forced_response": 1000.0,
@@ -120,7 +147,7 @@ def machine() -> dict:
     import scipy
 
     import softtwin
-    from softtwin.engine.rollout import get_num_threads
+    from softtwin.engine.threads import get_num_threads
 
     cpu = platform.processor()
     with contextlib.suppress(OSError):  # no /proc/cpuinfo: platform.processor() stands
@@ -207,8 +234,7 @@ def solve_ivp_loop(cfg, mc, t, speed: float, t_stop: float, n: int) -> dict:
                 th, om = y[1 : 1 + f], y[1 + f :]
                 return np.concatenate(([b * w], om, a0 * y[0] - c * om - k * th))
 
-            sol = solve_ivp(rhs, (t[0], t[-1]), np.zeros(1 + 2 * f), t_eval=t, rtol=1e-6,
-                            atol=1e-9)  # fmt: skip
+            sol = solve_ivp(rhs, (t[0], t[-1]), np.zeros(1 + 2 * f), t_eval=t, rtol=1e-6, atol=1e-9)
             final[s] = sol.y[1 : 1 + f, -1]
 
     elapsed, _ = best_time(loop, 1)
@@ -280,15 +306,24 @@ def _run_batch(cfg, plan, samples: int, seed: int, chunk: int = 65536, record: b
         hi = min(samples, lo + chunk)
         state = GripperState.initial(hi - lo, a)
         xi = standard_draws(seed, lo, hi, a.n_fingers)
-        out = advance(a, xi, state, plan.w_cmd[None], plan.goal[None], cfg.dt, cfg.substeps,
-                      record=record, max_spread=spread[lo:hi])  # fmt: skip
+        out = advance(
+            a,
+            xi,
+            state,
+            plan.w_cmd[None],
+            plan.goal[None],
+            cfg.dt,
+            cfg.substeps,
+            record=record,
+            max_spread=spread[lo:hi],
+        )
         cycles[lo:hi] = state.cycles
         theta = out[0]
     return cycles, spread, theta
 
 
 def workload_mc_all_effects(sz: Sizes, fr_rate: float) -> dict:
-    from softtwin.commands import plan_grasp
+    from softtwin.model.command import plan_grasp
     from softtwin.model.params import GripperArrays
 
     cfg = all_effects_config()
@@ -451,32 +486,50 @@ def workload_scaling(sz: Sizes) -> dict:
         log(f"    {n} samples ...")
         elapsed, mc = best_time(lambda: st.monte_carlo(cfg, 1.0, 2 * PI, samples=n, seed=0), rep)
         n_t = int(round(mc.duration / mc.dt))
-        rows.append({"samples": n, "seconds": elapsed,
-                     "ns_per_finger_step": elapsed / (n * cfg.n_fingers * n_t) * 1e9})  # fmt: skip
+        rows.append(
+            {
+                "samples": n,
+                "seconds": elapsed,
+                "ns_per_finger_step": elapsed / (n * cfg.n_fingers * n_t) * 1e9,
+            }
+        )
     frows = []
     n = sz.scale_fingers_samples
     for f in sz.scale_fingers:
         cfg_f = _fingers_config(f)
         st.monte_carlo(cfg_f, 1.0, 2 * PI, samples=64, seed=0)
         log(f"    {f} fingers ...")
-        elapsed, mc = best_time(lambda: st.monte_carlo(cfg_f, 1.0, 2 * PI, samples=n, seed=0),
-                                sz.repeat)  # fmt: skip
+        elapsed, mc = best_time(
+            lambda: st.monte_carlo(cfg_f, 1.0, 2 * PI, samples=n, seed=0), sz.repeat
+        )
         n_t = int(round(mc.duration / mc.dt))
-        frows.append({"fingers": f, "samples": n, "seconds": elapsed,
-                      "ns_per_finger_step": elapsed / (n * f * n_t) * 1e9})  # fmt: skip
+        frows.append(
+            {
+                "fingers": f,
+                "samples": n,
+                "seconds": elapsed,
+                "ns_per_finger_step": elapsed / (n * f * n_t) * 1e9,
+            }
+        )
     big = [r for r in rows if r["samples"] >= 10_000]  # below, fixed costs still show
     big = big if len(big) >= 2 else rows
     log(f"    peak memory of {sz.memory_samples} samples (subprocess) ...")
-    proc = subprocess.run([sys.executable, "-c", _MEMORY_SCRIPT, str(sz.memory_samples)],
-                          capture_output=True, text=True, check=True)  # fmt: skip
+    proc = subprocess.run(
+        [sys.executable, "-c", _MEMORY_SCRIPT, str(sz.memory_samples)],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
     mem = json.loads(proc.stdout.strip().splitlines()[-1])
     return {
         "against_samples": rows,
-        "loglog_slope_time_vs_samples": _loglog_slope([r["samples"] for r in big],
-                                                      [r["seconds"] for r in big]),  # fmt: skip
+        "loglog_slope_time_vs_samples": _loglog_slope(
+            [r["samples"] for r in big], [r["seconds"] for r in big]
+        ),
         "against_fingers": frows,
-        "loglog_slope_time_vs_fingers": _loglog_slope([r["fingers"] for r in frows],
-                                                      [r["seconds"] for r in frows]),  # fmt: skip
+        "loglog_slope_time_vs_fingers": _loglog_slope(
+            [r["fingers"] for r in frows], [r["seconds"] for r in frows]
+        ),
         "memory": {
             "samples": mem["samples"],
             "peak_rss_mb": mem["peak_rss_kib"] / 1024,
@@ -516,23 +569,36 @@ def _softtwin_script() -> str | None:
 def workload_startup(sz: Sizes) -> dict:
     times, numba_loaded = [], False
     for _ in range(5):
-        out = subprocess.run([sys.executable, "-c", _IMPORT_SCRIPT], capture_output=True,
-                             text=True, check=True).stdout.split()  # fmt: skip
+        out = subprocess.run(
+            [sys.executable, "-c", _IMPORT_SCRIPT], capture_output=True, text=True, check=True
+        ).stdout.split()
         times.append(float(out[0]))
         numba_loaded |= bool(int(out[1]))
     res = {"import_s": min(times), "numba_imported_by_import": numba_loaded}
-    out = subprocess.run([sys.executable, "-c", _FIRST_CALL_SCRIPT], capture_output=True,
-                         text=True, check=True).stdout.split()  # fmt: skip
-    res["warm_cache"] = {"import_s": float(out[0]), "first_monte_carlo_1000_s": float(out[1]),
-                         "second_monte_carlo_1000_s": float(out[2])}  # fmt: skip
+    out = subprocess.run(
+        [sys.executable, "-c", _FIRST_CALL_SCRIPT], capture_output=True, text=True, check=True
+    ).stdout.split()
+    res["warm_cache"] = {
+        "import_s": float(out[0]),
+        "first_monte_carlo_1000_s": float(out[1]),
+        "second_monte_carlo_1000_s": float(out[2]),
+    }
     if sz.cold_cache:
         log("    first call with an empty numba cache (compiles) ...")
         with tempfile.TemporaryDirectory(prefix="softtwin-numba-") as cache:
             env = dict(os.environ, NUMBA_CACHE_DIR=cache)
-            out = subprocess.run([sys.executable, "-c", _FIRST_CALL_SCRIPT], capture_output=True,
-                                 text=True, check=True, env=env).stdout.split()  # fmt: skip
-        res["cold_cache"] = {"import_s": float(out[0]), "first_monte_carlo_1000_s": float(out[1]),
-                             "second_monte_carlo_1000_s": float(out[2])}  # fmt: skip
+            out = subprocess.run(
+                [sys.executable, "-c", _FIRST_CALL_SCRIPT],
+                capture_output=True,
+                text=True,
+                check=True,
+                env=env,
+            ).stdout.split()
+        res["cold_cache"] = {
+            "import_s": float(out[0]),
+            "first_monte_carlo_1000_s": float(out[1]),
+            "second_monte_carlo_1000_s": float(out[2]),
+        }
     else:
         res["cold_cache"] = None
     script = _softtwin_script()
@@ -545,8 +611,12 @@ def workload_startup(sz: Sizes) -> dict:
             t0 = time.perf_counter()
             proc = subprocess.run(cmd, capture_output=True, text=True)
             elapsed = time.perf_counter() - t0
-        res["reproduce"] = {"available": proc.returncode == 0, "args": list(sz.reproduce_args),
-                            "seconds": elapsed, "returncode": proc.returncode}  # fmt: skip
+        res["reproduce"] = {
+            "available": proc.returncode == 0,
+            "args": list(sz.reproduce_args),
+            "seconds": elapsed,
+            "returncode": proc.returncode,
+        }
         if proc.returncode:
             res["reproduce"]["stderr_tail"] = proc.stderr.strip().splitlines()[-3:]
     return res
@@ -558,7 +628,7 @@ def workload_grasp(sz: Sizes) -> dict:
     """Grasp prediction (issue 6): ``grasp_success`` of a 60 mm, 50 g cylinder on the paper
     preset with ``grasp_samples`` sampled grippers, at the fastest and the slowest search speed
     (the slow close lasts longer), after a warm-up call that compiles the contact kernel."""
-    from softtwin.contact import grasp_success
+    from softtwin.grasp import grasp_success
 
     obj = {"kind": "cylinder", "radius": 0.03, "mass": 0.05, "mu": 0.5}
     t0 = time.perf_counter()
@@ -566,10 +636,17 @@ def workload_grasp(sz: Sizes) -> dict:
     warm = time.perf_counter() - t0
     out = {"samples": sz.grasp_samples, "object": obj, "first_call_s": warm, "speeds": []}
     for v in (2 * PI, PI / 3):
-        secs, res = best_time(lambda v=v: grasp_success("paper", obj, v, samples=sz.grasp_samples,
-                                                        seed=0), sz.repeat)  # fmt: skip
-        out["speeds"].append({"speed": v, "seconds": secs, "success_rate": res.success_rate,
-                              "samples_per_s": sz.grasp_samples / secs})  # fmt: skip
+        secs, res = best_time(
+            lambda v=v: grasp_success("paper", obj, v, samples=sz.grasp_samples, seed=0), sz.repeat
+        )
+        out["speeds"].append(
+            {
+                "speed": v,
+                "seconds": secs,
+                "success_rate": res.success_rate,
+                "samples_per_s": sz.grasp_samples / secs,
+            }
+        )
     return out
 
 
@@ -592,39 +669,79 @@ def table_rows(results: dict) -> list[dict]:
             x = ratio if ratio is not None else value
             op = ">=" if higher else "<="
             met = bool(x >= target) if higher else bool(x <= target)
-        rows.append({"workload": wid, "what": what, "measured": value, "unit": unit,
-                     "baseline": baseline, "ratio": ratio, "target": target, "target_op": op,
-                     "met": met})  # fmt: skip
+        rows.append(
+            {
+                "workload": wid,
+                "what": what,
+                "measured": value,
+                "unit": unit,
+                "baseline": baseline,
+                "ratio": ratio,
+                "target": target,
+                "target_op": op,
+                "met": met,
+            }
+        )
 
     w = results.get("1")
     if w:
         fr, ivp = w["baseline_forced_response"], w["baseline_solve_ivp"]
-        row(1, f"MC linear, {w['samples']} x {w['fingers']} fingers x {w['steps']} steps",
-            w["finger_steps_per_s"], "finger-steps/s", fr["finger_steps_per_s"],
-            w["ratio_vs_forced_response"], TARGETS["mc_linear_vs_forced_response"])
-        row(1, f"  vs solve_ivp loop ({ivp['samples']} samples)", w["finger_steps_per_s"],
-            "finger-steps/s", ivp["finger_steps_per_s"], w["ratio_vs_solve_ivp"])
+        row(
+            1,
+            f"MC linear, {w['samples']} x {w['fingers']} fingers x {w['steps']} steps",
+            w["finger_steps_per_s"],
+            "finger-steps/s",
+            fr["finger_steps_per_s"],
+            w["ratio_vs_forced_response"],
+            TARGETS["mc_linear_vs_forced_response"],
+        )
+        row(
+            1,
+            f"  vs solve_ivp loop ({ivp['samples']} samples)",
+            w["finger_steps_per_s"],
+            "finger-steps/s",
+            ivp["finger_steps_per_s"],
+            w["ratio_vs_solve_ivp"],
+        )
     w = results.get("2")
     if w:
-        row(2, f"MC every effect on, {w['samples']} x {w['fingers']} x {w['steps']}",
-            w["finger_steps_per_s"], "finger-steps/s",
-            results["1"]["baseline_forced_response"]["finger_steps_per_s"] if "1" in results
-            else None, w["ratio_vs_forced_response"],
-            TARGETS["mc_all_effects_vs_forced_response"])  # fmt: skip
+        row(
+            2,
+            f"MC every effect on, {w['samples']} x {w['fingers']} x {w['steps']}",
+            w["finger_steps_per_s"],
+            "finger-steps/s",
+            results["1"]["baseline_forced_response"]["finger_steps_per_s"]
+            if "1" in results
+            else None,
+            w["ratio_vs_forced_response"],
+            TARGETS["mc_all_effects_vs_forced_response"],
+        )
     w = results.get("3")
     if w:
         if w["available"]:
-            row(3, f"vector env, {w['num_envs']} copies, random actions", w["env_steps_per_s"],
-                "env-steps/s", w["baseline_cartpole_vector_env_steps_per_s"],
-                w["ratio_vs_cartpole"], TARGETS["vector_env_vs_cartpole"])  # fmt: skip
+            row(
+                3,
+                f"vector env, {w['num_envs']} copies, random actions",
+                w["env_steps_per_s"],
+                "env-steps/s",
+                w["baseline_cartpole_vector_env_steps_per_s"],
+                w["ratio_vs_cartpole"],
+                TARGETS["vector_env_vs_cartpole"],
+            )
         else:
             row(3, f"vector env: not available ({w['reason'][:60]})", None, "")
     w = results.get("4")
     if w:
         if w["available"]:
-            row(4, "single env via gymnasium.make", w["env_steps_per_s"], "env-steps/s",
-                w["baseline_cartpole_env_steps_per_s"], w["ratio_vs_cartpole"],
-                TARGETS["single_env_vs_cartpole"])  # fmt: skip
+            row(
+                4,
+                "single env via gymnasium.make",
+                w["env_steps_per_s"],
+                "env-steps/s",
+                w["baseline_cartpole_env_steps_per_s"],
+                w["ratio_vs_cartpole"],
+                TARGETS["single_env_vs_cartpole"],
+            )
         else:
             row(4, f"single env: not available ({w['reason'][:60]})", None, "")
     w = results.get("5")
@@ -636,14 +753,24 @@ def table_rows(results: dict) -> list[dict]:
             row(5, f"MC {r['samples']} samples, {r['fingers']} fingers", r["seconds"], "s")
         row(5, "  slope of log time vs log fingers", w["loglog_slope_time_vs_fingers"], "")
         m = w["memory"]
-        row(5, f"peak memory, MC {m['samples']} samples (summaries)", m["peak_rss_mb"], "MB",
-            target=TARGETS["memory_peak_mb"], higher=False)  # fmt: skip
+        row(
+            5,
+            f"peak memory, MC {m['samples']} samples (summaries)",
+            m["peak_rss_mb"],
+            "MB",
+            target=TARGETS["memory_peak_mb"],
+            higher=False,
+        )
     w = results.get("6")
     if w:
         row(6, "import softtwin", w["import_s"], "s", target=TARGETS["import_s"], higher=False)
         if w.get("cold_cache"):
-            row(6, "first MC call, cold numba cache (compiles)",
-                w["cold_cache"]["first_monte_carlo_1000_s"], "s")  # fmt: skip
+            row(
+                6,
+                "first MC call, cold numba cache (compiles)",
+                w["cold_cache"]["first_monte_carlo_1000_s"],
+                "s",
+            )
         row(6, "first MC call, warm cache", w["warm_cache"]["first_monte_carlo_1000_s"], "s")
         rep = w["reproduce"]
         if rep.get("available"):
@@ -656,8 +783,14 @@ def table_rows(results: dict) -> list[dict]:
         for r in w["speeds"]:
             label = "2pi" if abs(r["speed"] - 2 * PI) < 1e-9 else "pi/3"
             target = TARGETS["grasp_500_s"] if w["samples"] == 500 else None
-            row(7, f"grasp prediction, {w['samples']} samples at {label}", r["seconds"], "s",
-                target=target, higher=False)  # fmt: skip
+            row(
+                7,
+                f"grasp prediction, {w['samples']} samples at {label}",
+                r["seconds"],
+                "s",
+                target=target,
+                higher=False,
+            )
     return rows
 
 
@@ -672,8 +805,10 @@ def markdown(rows: list[dict]) -> str:
         ratio = "" if r["ratio"] is None else _fmt(r["ratio"]) + "x"
         base = "" if r["baseline"] is None else _fmt(r["baseline"])
         val = "n/a" if r["measured"] is None else _fmt(r["measured"])
-        lines.append(f"| {r['workload']} | {r['what']} | {val} | {r['unit']} | {base} | {ratio} "
-                     f"| {tgt} | {met} |")  # fmt: skip
+        lines.append(
+            f"| {r['workload']} | {r['what']} | {val} | {r['unit']} | {base} | {ratio} "
+            f"| {tgt} | {met} |"
+        )
     return "\n".join(lines)
 
 
@@ -695,8 +830,9 @@ class _Parser(argparse.ArgumentParser):
 
 
 def parse_args(argv=None) -> argparse.Namespace:
-    p = _Parser(description=__doc__.split("\n\n")[0],
-                formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
+    p = _Parser(
+        description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     p.add_argument("--quick", action="store_true", help="small sizes (a smoke run)")
     p.add_argument("--json", action="store_true", help="print the results as JSON on stdout")
     p.add_argument("--output", type=Path, help="also write the results (JSON) to this file")
@@ -731,8 +867,11 @@ def main(argv=None) -> int:
         log(f"[{wid}] {name} ...")
         t0 = time.perf_counter()
         if wid == "2":
-            fr = results["1"]["baseline_forced_response"]["finger_steps_per_s"] if "1" in results \
-                else forced_response_rate_only(sz)  # fmt: skip
+            fr = (
+                results["1"]["baseline_forced_response"]["finger_steps_per_s"]
+                if "1" in results
+                else forced_response_rate_only(sz)
+            )
             results[wid] = fn(sz, fr)
         else:
             results[wid] = fn(sz)
@@ -758,10 +897,12 @@ def main(argv=None) -> int:
         print(json.dumps(_jsonable(doc), indent=2))
     else:
         m = doc["machine"]
-        print(f"softtwin benchmarks ({doc['mode']}), {m['cpu']}, {m['usable_cpus']} CPUs, "
-              f"{m['softtwin_threads']} engine threads, load average "
-              f"{', '.join(f'{x:.1f}' for x in m['load_average_at_start'] or [])} at start; "
-              f"{doc['elapsed_s']:.0f} s in all\n")  # fmt: skip
+        print(
+            f"softtwin benchmarks ({doc['mode']}), {m['cpu']}, {m['usable_cpus']} CPUs, "
+            f"{m['softtwin_threads']} engine threads, load average "
+            f"{', '.join(f'{x:.1f}' for x in m['load_average_at_start'] or [])} at start; "
+            f"{doc['elapsed_s']:.0f} s in all\n"
+        )
         print(markdown(rows))
     return 0
 

@@ -25,9 +25,8 @@ import gymnasium as gym
 
 import softtwin  # noqa: F401  (registers the environments)
 from softtwin.agents import train_speed_selection
-from softtwin.cli_envs import PolicyRunner, policy_sidecar
-from softtwin.envs.common import OpenLoopGrasp, evaluate_policy
 from softtwin.io import write_json_atomic
+from softtwin.policies import OpenLoopGrasp, PolicyRunner, evaluate_policy, policy_sidecar
 
 ENV_ID = "softtwin/GripperControl-v0"
 
@@ -54,40 +53,57 @@ def parse_args() -> Args:
     """Command-line flags from the fields of :class:`Args`."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     for f in dataclasses.fields(Args):
-        parser.add_argument("--" + f.name.replace("_", "-"), type=type(f.default), default=f.default)
+        parser.add_argument(
+            "--" + f.name.replace("_", "-"), type=type(f.default), default=f.default
+        )
     return Args(**vars(parser.parse_args()))
 
 
 def main(args: Args) -> dict:
     policy_path = Path(args.policy)
     if not policy_path.exists():
-        raise SystemExit(f"{policy_path}: no such policy; train one first with "
-                         "examples/ppo_gripper_control.py")  # fmt: skip
-    q = train_speed_selection("paper", episodes=args.q_episodes, seed=args.seed,
-                              samples=args.q_samples)  # fmt: skip
+        raise SystemExit(
+            f"{policy_path}: no such policy; train one first with examples/ppo_gripper_control.py"
+        )
+    q = train_speed_selection(
+        "paper", episodes=args.q_episodes, seed=args.seed, samples=args.q_samples
+    )
     speed = q.best_speed
-    print(f"Q-learning ({args.q_episodes} episodes, seed {args.seed}): best constant speed "
-          f"{speed:.4f} rad/s ({speed / math.pi:.3f}pi)")  # fmt: skip
+    print(
+        f"Q-learning ({args.q_episodes} episodes, seed {args.seed}): best constant speed "
+        f"{speed:.4f} rad/s ({speed / math.pi:.3f}pi)"
+    )
 
     sidecar = policy_sidecar(policy_path)
     env = gym.make(ENV_ID, **sidecar.get("env_kwargs", {}))
-    ppo = PolicyRunner(policy_path, env.observation_space, env.action_space, sidecar.get("obs_norm"),
-                       sidecar.get("action_mode", "continuous"))
+    ppo = PolicyRunner(
+        policy_path,
+        env.observation_space,
+        env.action_space,
+        sidecar.get("obs_norm"),
+        sidecar.get("action_mode", "continuous"),
+    )
     grasp = OpenLoopGrasp(env.unwrapped.settings, speed)
     seeds = range(args.eval_seed, args.eval_seed + args.eval_episodes)
     results = {"args": dataclasses.asdict(args), "q_best_speed": speed, "protocols": {}}
     for protocol, fresh in (("fresh", True), ("aging", False)):
         rows = {
             "ppo": evaluate_policy(env, ppo, seeds, new_gripper_each=fresh).summary(),
-            "q-learning speed": evaluate_policy(env, grasp, seeds, new_gripper_each=fresh).summary(),
+            "q-learning speed": evaluate_policy(
+                env, grasp, seeds, new_gripper_each=fresh
+            ).summary(),
         }
         results["protocols"][protocol] = rows
         print(f"\n{protocol} gripper, {args.eval_episodes} held-out episodes:")
-        print(f"  {'policy':18s} {'return':>9s} {'+-sem':>7s} {'e_final (rad)':>14s} "
-              f"{'max spread (deg)':>17s}")  # fmt: skip
+        print(
+            f"  {'policy':18s} {'return':>9s} {'+-sem':>7s} {'e_final (rad)':>14s} "
+            f"{'max spread (deg)':>17s}"
+        )
         for name, r in rows.items():
-            print(f"  {name:18s} {r['mean_return']:9.4f} {r['sem_return']:7.4f} "
-                  f"{r['final_tracking_error_rad']:14.4f} {r['max_spread_deg']:17.2f}")  # fmt: skip
+            print(
+                f"  {name:18s} {r['mean_return']:9.4f} {r['sem_return']:7.4f} "
+                f"{r['final_tracking_error_rad']:14.4f} {r['max_spread_deg']:17.2f}"
+            )
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     write_json_atomic(out, results)

@@ -103,19 +103,30 @@ def main(args: Args) -> dict:
                     self.episodes += 1
                     if self.episodes % 5 == 0:
                         sps = self.num_timesteps / (time.perf_counter() - self.t0)
-                        print(f"step {self.num_timesteps:6d}  SPS {sps:6.1f}  episode "
-                              f"{self.episodes:4d} return {info['episode']['r']:8.4f}  "
-                              f"eps {self.model.exploration_rate:.2f}", flush=True)  # fmt: skip
+                        print(
+                            f"step {self.num_timesteps:6d}  SPS {sps:6.1f}  episode "
+                            f"{self.episodes:4d} return {info['episode']['r']:8.4f}  "
+                            f"eps {self.model.exploration_rate:.2f}",
+                            flush=True,
+                        )
             return True
 
     model = DQN(
-        "MlpPolicy", env, learning_rate=args.learning_rate, buffer_size=args.buffer_size,
-        learning_starts=args.learning_starts, batch_size=args.batch_size, gamma=args.gamma,
+        "MlpPolicy",
+        env,
+        learning_rate=args.learning_rate,
+        buffer_size=args.buffer_size,
+        learning_starts=args.learning_starts,
+        batch_size=args.batch_size,
+        gamma=args.gamma,
         target_update_interval=args.target_update_interval,
         exploration_fraction=args.exploration_fraction,
         exploration_final_eps=args.exploration_final_eps,
-        policy_kwargs={"net_arch": list(args.net_arch)}, seed=args.seed, device="cpu", verbose=0,
-    )  # fmt: skip
+        policy_kwargs={"net_arch": list(args.net_arch)},
+        seed=args.seed,
+        device="cpu",
+        verbose=0,
+    )
     t0 = time.perf_counter()
     model.learn(args.total_timesteps, callback=Log())
     seconds = time.perf_counter() - t0
@@ -126,8 +137,10 @@ def main(args: Args) -> dict:
     with torch.no_grad():
         q0 = model.q_net(model.q_net.obs_to_tensor(obs0)[0]).numpy()[0]
     greedy = int(np.argmax(q0))
-    print(f"\nDQN after {args.total_timesteps} steps ({seconds:.1f} s, "
-          f"{args.total_timesteps / seconds:.1f} steps/s), Q at the start state:")  # fmt: skip
+    print(
+        f"\nDQN after {args.total_timesteps} steps ({seconds:.1f} s, "
+        f"{args.total_timesteps / seconds:.1f} steps/s), Q at the start state:"
+    )
     for k, (v, q) in enumerate(zip(speeds, q0)):
         mark = "  <- greedy" if k == greedy else ""
         print(f"  speed {v / math.pi:5.3f}pi rad/s  Q {q:9.4f}{mark}")

@@ -116,29 +116,56 @@ def main(args: Args) -> list[Path]:
     start = time.perf_counter()
 
     def trial(profile, dt):
-        return synthesize(cfg, profile, dt, seed=next(draw_seeds), noise_seed=next(noise_seeds),
-                          sensor=args.sensor)  # fmt: skip
+        return synthesize(
+            cfg,
+            profile,
+            dt,
+            seed=next(draw_seeds),
+            noise_seed=next(noise_seeds),
+            sensor=args.sensor,
+        )
 
     for name, v in zip(("slow", "fast"), args.speeds):
         profile = step_profile(v, args.travel, args.step_dt, hold=args.hold, rest=args.hold)
         table = trials_table([trial(profile, args.step_dt) for _ in range(args.repeats)])
         path = args.out / f"synthetic_steps_{name}.csv"
-        write_csv(path, table, [f"{args.repeats} grasp-release trials at {v:.6g} rad/s, logged "
-                                f"every {args.step_dt} s"])  # fmt: skip
+        write_csv(
+            path,
+            table,
+            [
+                f"{args.repeats} grasp-release trials at {v:.6g} rad/s, logged "
+                f"every {args.step_dt} s"
+            ],
+        )
         written.append(path)
-    profile = step_profile(args.large_speed, args.large_travel, args.step_dt, hold=args.hold,
-                           rest=args.hold)  # fmt: skip
+    profile = step_profile(
+        args.large_speed, args.large_travel, args.step_dt, hold=args.hold, rest=args.hold
+    )
     path = args.out / "synthetic_large.csv"
-    write_csv(path, trial(profile, args.step_dt),
-              [f"large-amplitude trial at {args.large_speed:.6g} rad/s"])
+    write_csv(
+        path,
+        trial(profile, args.step_dt),
+        [f"large-amplitude trial at {args.large_speed:.6g} rad/s"],
+    )
     written.append(path)
-    profile = cyclic_profile(2 * math.pi, args.travel, args.cyclic_dt, cycles=args.cycles,
-                             hold=args.cyclic_hold, rest=args.cyclic_rest,
-                             pauses={args.rest_before: args.long_rest})  # fmt: skip
+    profile = cyclic_profile(
+        2 * math.pi,
+        args.travel,
+        args.cyclic_dt,
+        cycles=args.cycles,
+        hold=args.cyclic_hold,
+        rest=args.cyclic_rest,
+        pauses={args.rest_before: args.long_rest},
+    )
     path = args.out / "synthetic_cyclic.csv"
-    write_csv(path, trial(profile, args.cyclic_dt),
-              [f"{args.cycles}-cycle run at 2pi rad/s with a {args.long_rest:g} s rest before "
-               f"cycle {args.rest_before}, logged every {args.cyclic_dt} s"])  # fmt: skip
+    write_csv(
+        path,
+        trial(profile, args.cyclic_dt),
+        [
+            f"{args.cycles}-cycle run at 2pi rad/s with a {args.long_rest:g} s rest before "
+            f"cycle {args.rest_before}, logged every {args.cyclic_dt} s"
+        ],
+    )
     written.append(path)
     elapsed = time.perf_counter() - start
     print(f"wrote {len(written)} SYNTHETIC files to {args.out} in {elapsed:.2f} s")

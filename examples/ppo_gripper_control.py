@@ -30,7 +30,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import math
 import time
 from dataclasses import dataclass, field
@@ -40,9 +39,9 @@ import gymnasium as gym
 import numpy as np
 
 import softtwin  # noqa: F401  (registers the environments)
-from softtwin.envs.common import OpenLoopGrasp, evaluate_policy
 from softtwin.envs.wrappers import ACTION_MODES, FullSpeedActions, full_speed_action
 from softtwin.io import write_json_atomic
+from softtwin.policies import OpenLoopGrasp, evaluate_policy
 
 ENV_ID = "softtwin/GripperControl-v0"
 
@@ -96,8 +95,12 @@ def parse_args() -> Args:
         flag = "--" + f.name.replace("_", "-")
         default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
         if isinstance(default, bool):
-            parser.add_argument(flag, type=lambda s: s.lower() in ("1", "true", "yes"),
-                                default=default, metavar="BOOL")  # fmt: skip
+            parser.add_argument(
+                flag,
+                type=lambda s: s.lower() in ("1", "true", "yes"),
+                default=default,
+                metavar="BOOL",
+            )
         elif isinstance(default, list):
             parser.add_argument(flag, type=int, nargs="+", default=default)
         else:
@@ -172,16 +175,27 @@ def main(args: Args) -> dict:
             buf = [e["r"] for e in self.model.ep_info_buffer][-20:]
             sps = self.num_timesteps / (time.perf_counter() - self.t0)
             ret = f"{np.mean(buf):8.4f}" if buf else "     n/a"
-            print(f"step {self.num_timesteps:7d}  SPS {sps:6.0f}  mean return (20 ep) {ret}",
-                  flush=True)  # fmt: skip
+            print(
+                f"step {self.num_timesteps:7d}  SPS {sps:6.0f}  mean return (20 ep) {ret}",
+                flush=True,
+            )
 
     model = PPO(
-        "MlpPolicy", venv, n_steps=args.n_steps, batch_size=args.batch_size,
-        n_epochs=args.n_epochs, learning_rate=args.learning_rate, gamma=args.gamma,
-        gae_lambda=args.gae_lambda, use_sde=args.use_sde and args.action_mode == "continuous",
+        "MlpPolicy",
+        venv,
+        n_steps=args.n_steps,
+        batch_size=args.batch_size,
+        n_epochs=args.n_epochs,
+        learning_rate=args.learning_rate,
+        gamma=args.gamma,
+        gae_lambda=args.gae_lambda,
+        use_sde=args.use_sde and args.action_mode == "continuous",
         sde_sample_freq=4,
-        policy_kwargs={"net_arch": list(args.net_arch)}, seed=args.seed, device="cpu", verbose=0,
-    )  # fmt: skip
+        policy_kwargs={"net_arch": list(args.net_arch)},
+        seed=args.seed,
+        device="cpu",
+        verbose=0,
+    )
     t0 = time.perf_counter()
     model.learn(args.total_timesteps, callback=Log())
     train_s = time.perf_counter() - t0
@@ -191,10 +205,14 @@ def main(args: Args) -> dict:
         "env_id": ENV_ID,
         "env_kwargs": env_kwargs,
         "action_mode": args.action_mode,
-        "obs_norm": {"mean": rms.mean.tolist(), "var": rms.var.tolist(),
-                     "epsilon": venv.epsilon, "clip": venv.clip_obs},
+        "obs_norm": {
+            "mean": rms.mean.tolist(),
+            "var": rms.var.tolist(),
+            "epsilon": venv.epsilon,
+            "clip": venv.clip_obs,
+        },
         "args": dataclasses.asdict(args),
-    }  # fmt: skip
+    }
     write_json_atomic(out / "model.softtwin.json", sidecar)
 
     # ---------------------------------------------------------------- evaluation
@@ -202,35 +220,53 @@ def main(args: Args) -> dict:
     seeds = range(args.eval_seed, args.eval_seed + args.eval_episodes)
     ppo = make_policy_fn(model, venv, args.action_mode)
     speeds = [k * math.pi / 3 for k in range(1, 7)]  # the paper's six speeds
-    results = {"train_seconds": train_s, "train_sps": args.total_timesteps / train_s,
-               "protocols": {}}  # fmt: skip
+    results = {
+        "train_seconds": train_s,
+        "train_sps": args.total_timesteps / train_s,
+        "protocols": {},
+    }
     for protocol, fresh in (("fresh", True), ("aging", False)):
         stats = {"ppo": evaluate_policy(env, ppo, seeds, new_gripper_each=fresh)}
         for v in speeds:
             grasp = OpenLoopGrasp(env.unwrapped.settings, v)
-            stats[f"constant {v / math.pi:.3f}pi"] = evaluate_policy(env, grasp, seeds,
-                                                                     new_gripper_each=fresh)
+            stats[f"constant {v / math.pi:.3f}pi"] = evaluate_policy(
+                env, grasp, seeds, new_gripper_each=fresh
+            )
         rows = {name: st.summary() for name, st in stats.items()}
         best = max((k for k in rows if k != "ppo"), key=lambda k: rows[k]["mean_return"])
         # same episodes for both: the paired difference of returns and its standard error
         diff = stats["ppo"].episode_return - stats[best].episode_return
         sem = float(diff.std(ddof=1) / math.sqrt(diff.size)) if diff.size > 1 else float("nan")
         results["protocols"][protocol] = {
-            "rows": rows, "best_constant": best,
-            "ppo_minus_best_return": float(diff.mean()), "ppo_minus_best_sem": sem,
+            "rows": rows,
+            "best_constant": best,
+            "ppo_minus_best_return": float(diff.mean()),
+            "ppo_minus_best_sem": sem,
             "ppo_beats_best_constant": rows["ppo"]["mean_return"] > rows[best]["mean_return"],
-        }  # fmt: skip
-        print(f"\n{protocol} gripper, {args.eval_episodes} held-out episodes "
-              f"(seeds {args.eval_seed}..{args.eval_seed + args.eval_episodes - 1}):")  # fmt: skip
-        print(f"  {'policy':18s} {'return':>9s} {'+-sem':>7s} {'e_final (rad)':>14s} "
-              f"{'max spread (deg)':>17s}")  # fmt: skip
+        }
+        print(
+            f"\n{protocol} gripper, {args.eval_episodes} held-out episodes "
+            f"(seeds {args.eval_seed}..{args.eval_seed + args.eval_episodes - 1}):"
+        )
+        print(
+            f"  {'policy':18s} {'return':>9s} {'+-sem':>7s} {'e_final (rad)':>14s} "
+            f"{'max spread (deg)':>17s}"
+        )
         for name, r in rows.items():
             mark = "  <- best constant" if name == best else ""
-            print(f"  {name:18s} {r['mean_return']:9.4f} {r['sem_return']:7.4f} "
-                  f"{r['final_tracking_error_rad']:14.4f} {r['max_spread_deg']:17.2f}{mark}")  # fmt: skip
-        verdict = "beats" if results["protocols"][protocol]["ppo_beats_best_constant"] else "does NOT beat"
-        print(f"  PPO {verdict} the best constant speed ({best}) in mean return: paired "
-              f"difference {diff.mean():+.4f} +- {sem:.4f} (sem)")  # fmt: skip
+            print(
+                f"  {name:18s} {r['mean_return']:9.4f} {r['sem_return']:7.4f} "
+                f"{r['final_tracking_error_rad']:14.4f} {r['max_spread_deg']:17.2f}{mark}"
+            )
+        verdict = (
+            "beats"
+            if results["protocols"][protocol]["ppo_beats_best_constant"]
+            else "does NOT beat"
+        )
+        print(
+            f"  PPO {verdict} the best constant speed ({best}) in mean return: paired "
+            f"difference {diff.mean():+.4f} +- {sem:.4f} (sem)"
+        )
     write_json_atomic(out / "results.json", {"args": dataclasses.asdict(args), **results})
     env.close()
     venv.close()

@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-import tomllib
 from importlib import resources
 
 import pytest
+import tomllib
 
 import softtwin as st
 
@@ -34,8 +34,12 @@ def dump_toml(data: dict) -> str:
             return "[" + ", ".join(value(x) for x in v) + "]"
         return repr(v)
 
-    lines = [f"{k} = {value(v)}" for k, v in data.items() if not isinstance(v, (dict, list)) or
-             (isinstance(v, list) and not (v and isinstance(v[0], dict)))]  # fmt: skip
+    lines = [
+        f"{k} = {value(v)}"
+        for k, v in data.items()
+        if not isinstance(v, (dict, list))
+        or (isinstance(v, list) and not (v and isinstance(v[0], dict)))
+    ]
     for k, v in data.items():
         if isinstance(v, dict):
             lines.append(f"\n[{k}]")

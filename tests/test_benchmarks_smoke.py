@@ -16,6 +16,8 @@ from pathlib import Path
 
 import pytest
 
+pytestmark = pytest.mark.slow
+
 ROOT = Path(__file__).resolve().parents[1]
 RUN = ROOT / "benchmarks" / "run.py"
 
@@ -25,8 +27,11 @@ def quick(tmp_path_factory):
     out = tmp_path_factory.mktemp("bench") / "results.json"
     proc = subprocess.run(
         [sys.executable, str(RUN), "--quick", "--json", "--output", str(out)],
-        capture_output=True, text=True, timeout=900, cwd=out.parent,
-    )  # fmt: skip
+        capture_output=True,
+        text=True,
+        timeout=900,
+        cwd=out.parent,
+    )
     assert proc.returncode == 0, proc.stderr[-3000:]
     return json.loads(proc.stdout), json.loads(out.read_text()), out.parent
 
@@ -74,8 +79,10 @@ def test_monte_carlo_figures_and_baselines(quick):
 
 def test_environment_and_scaling_workloads(quick):
     doc = quick[0]
-    for wid, base in (("3", "baseline_cartpole_vector_env_steps_per_s"),
-                      ("4", "baseline_cartpole_env_steps_per_s")):  # fmt: skip
+    for wid, base in (
+        ("3", "baseline_cartpole_vector_env_steps_per_s"),
+        ("4", "baseline_cartpole_env_steps_per_s"),
+    ):
         w = doc["workloads"][wid]
         if w["available"]:
             assert positive(w["env_steps_per_s"]) and positive(w[base])
@@ -91,8 +98,10 @@ def test_environment_and_scaling_workloads(quick):
     assert w6["numba_imported_by_import"] is False  # nothing is compiled at import
     assert w6["reproduce"]["available"], w6["reproduce"]
     w7 = doc["workloads"]["7"]
-    assert [round(r["speed"], 6) for r in w7["speeds"]] == [round(2 * math.pi, 6),
-                                                            round(math.pi / 3, 6)]  # fmt: skip
+    assert [round(r["speed"], 6) for r in w7["speeds"]] == [
+        round(2 * math.pi, 6),
+        round(math.pi / 3, 6),
+    ]
     assert all(positive(r["seconds"]) and r["success_rate"] == 1.0 for r in w7["speeds"])
 
 
@@ -109,12 +118,16 @@ def test_table_rows_match_the_figures(quick):
 
 @pytest.mark.parametrize(
     "args, message",
-    [(["--only", "9"], "--only '9'"), (["--threads", "0", "--only", "6"], "--threads 0"),
-     (["--output", "/nonexistent-folder/x.json"], "does not exist")],
-)  # fmt: skip
+    [
+        (["--only", "9"], "--only '9'"),
+        (["--threads", "0", "--only", "6"], "--threads 0"),
+        (["--output", "/nonexistent-folder/x.json"], "does not exist"),
+    ],
+)
 def test_bad_arguments_give_one_line_and_exit_2(args, message):
-    proc = subprocess.run([sys.executable, str(RUN), *args], capture_output=True, text=True,
-                          timeout=120)  # fmt: skip
+    proc = subprocess.run(
+        [sys.executable, str(RUN), *args], capture_output=True, text=True, timeout=120
+    )
     assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and message in lines[0]

@@ -34,7 +34,10 @@ BAD_CONFIGS = [
     (lambda d: d["fingers"][1].update(wn=0.0), "fingers.1.wn"),
     (lambda d: d["fingers"][0].update(zeta_load=0.0), "fingers.0.zeta_load"),
     (lambda d: d["fingers"][0].update(zeta_unload=-0.1), "fingers.0.zeta_unload"),
-    (lambda d: d["uncertainty"].update(speeds=[2.0, 1.0, 3.0, 4.0, 5.0, 6.0]), "strictly increasing"),
+    (
+        lambda d: d["uncertainty"].update(speeds=[2.0, 1.0, 3.0, 4.0, 5.0, 6.0]),
+        "strictly increasing",
+    ),
     (lambda d: d["uncertainty"].update(sigma_wn=[0.1, 0.1]), "same length"),
     (lambda d: d["fingers"][0].update(pump=1), "fingers.0.pump = 1 names no pump"),
     (lambda d: d.update(colour="red"), "colour: unknown key"),
@@ -110,9 +113,17 @@ def test_with_updates_validates(paper):
 
 @pytest.mark.parametrize(
     "text,value",
-    [("2pi", 2 * math.pi), ("5pi/3", 5 * math.pi / 3), ("pi/12", math.pi / 12), ("3.5", 3.5),
-     ("pi", math.pi), ("0.5*pi", 0.5 * math.pi), ("1e-1", 0.1), (" 4pi / 3 ", 4 * math.pi / 3)],
-)  # fmt: skip
+    [
+        ("2pi", 2 * math.pi),
+        ("5pi/3", 5 * math.pi / 3),
+        ("pi/12", math.pi / 12),
+        ("3.5", 3.5),
+        ("pi", math.pi),
+        ("0.5*pi", 0.5 * math.pi),
+        ("1e-1", 0.1),
+        (" 4pi / 3 ", 4 * math.pi / 3),
+    ],
+)
 def test_parse_speed(text, value):
     assert st.parse_speed(text) == pytest.approx(value)
 

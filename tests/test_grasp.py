@@ -9,7 +9,7 @@ import pytest
 from scipy.stats import binomtest
 
 import softtwin as st
-from softtwin.contact import grasp as gr
+from softtwin import grasp as gr
 from softtwin.contact.objects import make_task
 
 FAST = dict(close_settle=2.0, hold_time=1.0)  # shorter phases keep the Monte Carlo tests quick
@@ -145,7 +145,7 @@ def test_the_same_seed_predicts_the_same_grasps(paper):
 
 
 def test_one_recorded_grasp_and_the_sweep(paper, tmp_path):
-    from softtwin.plots import save_figure
+    from softtwin.plotting.runs import save_figure
 
     obj = dict(kind="cylinder", radius=0.03, mass=0.05)
     run = gr.grasp_run(paper, obj, 2 * math.pi, task=FAST)
@@ -156,8 +156,9 @@ def test_one_recorded_grasp_and_the_sweep(paper, tmp_path):
     assert run.object[3, k_close] == 0.0 and run.object[3, -1] == pytest.approx(0.05)
     save_figure(run.plot(), tmp_path / "grasp.png")
     save_figure(run.plot_traces(), tmp_path / "traces.png")
-    sweep = gr.success_vs_speed(paper, obj, speeds=[math.pi / 3, 2 * math.pi], samples=10, seed=0,
-                                task=FAST)  # fmt: skip
+    sweep = gr.success_vs_speed(
+        paper, obj, speeds=[math.pi / 3, 2 * math.pi], samples=10, seed=0, task=FAST
+    )
     assert sweep.success_rate.shape == (2,) and np.all(sweep.ci_low <= sweep.success_rate)
     save_figure(sweep.plot(), tmp_path / "sweep.png")
     for name in ("grasp.png", "traces.png", "sweep.png"):
@@ -167,8 +168,14 @@ def test_one_recorded_grasp_and_the_sweep(paper, tmp_path):
 
 def test_three_fingers_and_boxes_run(paper):
     three = st.load_config("three-finger")
-    res = gr.grasp_success(three, dict(kind="cylinder", radius=0.03, mass=0.05), 2 * math.pi,
-                           samples=6, seed=0, task=FAST)  # fmt: skip
+    res = gr.grasp_success(
+        three,
+        dict(kind="cylinder", radius=0.03, mass=0.05),
+        2 * math.pi,
+        samples=6,
+        seed=0,
+        task=FAST,
+    )
     assert res.force_max.shape == (6, 3)
     box = dict(kind="box", width=0.055, depth=0.04, mass=0.05, mu=0.6)
     res = gr.grasp_success(paper, box, 2 * math.pi, samples=6, seed=0, task=FAST)

@@ -60,8 +60,12 @@ def test_simulated_and_final_value_errors_agree(paper):
 
 
 def test_spread_falls_as_speed_rises(paper):
-    med = {v: np.median(st.monte_carlo(paper, target=1.0, speed=v, samples=SAMPLES, seed=11)
-                        .max_spread) for v in (np.pi / 12, np.pi / 3, 2 * np.pi)}  # fmt: skip
+    med = {
+        v: np.median(
+            st.monte_carlo(paper, target=1.0, speed=v, samples=SAMPLES, seed=11).max_spread
+        )
+        for v in (np.pi / 12, np.pi / 3, 2 * np.pi)
+    }
     assert med[2 * np.pi] < med[np.pi / 3] < med[np.pi / 12]
 
 
@@ -125,7 +129,9 @@ def test_spread_table_interpolation(paper):
 
 def test_draws_stay_positive(paper):
     """Huge spreads: the sampled zeta and wn are floored, never zero or negative."""
-    cfg = paper.with_updates({"uncertainty.sigma_wn": [3.0] * 6, "uncertainty.sigma_zeta": [2.0] * 6})
+    cfg = paper.with_updates(
+        {"uncertainty.sigma_wn": [3.0] * 6, "uncertainty.sigma_zeta": [2.0] * 6}
+    )
     mc = st.monte_carlo(cfg, target=0.5, speed=np.pi, samples=500, seed=0, duration=15.0)
     assert np.all(mc.wn > 0) and np.all(mc.zeta_load > 0) and np.all(mc.zeta_unload > 0)
     assert np.all(np.isfinite(mc.steady_state_error))

@@ -17,6 +17,8 @@ from pathlib import Path
 
 import pytest
 
+pytestmark = pytest.mark.slow
+
 pytest.importorskip("stable_baselines3")
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "ppo_gripper_control.py"
@@ -26,8 +28,13 @@ EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "ppo_gripper_contro
 def results(tmp_path_factory):
     out = tmp_path_factory.mktemp("ppo_budget")
     env = {**os.environ, "MPLBACKEND": "Agg", "PYTHONWARNINGS": "ignore::DeprecationWarning"}
-    proc = subprocess.run([sys.executable, str(EXAMPLE), "--seed", "0", "--out", str(out)],
-                          capture_output=True, text=True, timeout=1800, env=env)  # fmt: skip
+    proc = subprocess.run(
+        [sys.executable, str(EXAMPLE), "--seed", "0", "--out", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=1800,
+        env=env,
+    )
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-4000:]
     return json.loads((out / "results.json").read_text())
 

@@ -16,8 +16,15 @@ from softtwin.cli import main
 from softtwin.reproduce import LOW_SPEED, OUTPUT_FILES, format_headline, reproduce
 
 PNG = b"\x89PNG\r\n\x1a\n"
-SMALL = {"samples": 40, "seed": 3, "episodes": 2, "fan_samples": 12, "grasps": 6, "q_samples": 16,
-         "grasp_samples": 12}
+SMALL = {
+    "samples": 40,
+    "seed": 3,
+    "episodes": 2,
+    "fan_samples": 12,
+    "grasps": 6,
+    "q_samples": 16,
+    "grasp_samples": 12,
+}
 
 
 @pytest.fixture(scope="module")
@@ -95,7 +102,7 @@ def test_softening_is_one_ageing_gripper(small_run):
 
 
 def test_grasp_success_is_the_library_sweep(small_run):
-    from softtwin.contact import grasp_run, success_vs_speed
+    from softtwin.grasp import grasp_run, success_vs_speed
     from softtwin.reproduce import GRASP_OBJECT
 
     _, summary = small_run
@@ -185,15 +192,37 @@ def test_installed_script_end_to_end(tmp_path):
     out = tmp_path / "figs"
     env = {**os.environ, "COLUMNS": "200"}
     done = subprocess.run(
-        [_script(), "reproduce", "--out", str(out), "--samples", "30", "--episodes", "1",
-         "--grasps", "3", "--grasp-samples", "4", "--seed", "1", "--quiet"],
-        capture_output=True, text=True, env=env, timeout=600,
-    )  # fmt: skip
+        [
+            _script(),
+            "reproduce",
+            "--out",
+            str(out),
+            "--samples",
+            "30",
+            "--episodes",
+            "1",
+            "--grasps",
+            "3",
+            "--grasp-samples",
+            "4",
+            "--seed",
+            "1",
+            "--quiet",
+        ],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=600,
+    )
     assert done.returncode == 0, done.stderr
     assert done.stderr == ""  # --quiet and not a tty: no progress
     assert "learned speed" in done.stdout and "about 0.05 rad" in done.stdout
     assert sorted(p.name for p in out.iterdir()) == sorted(OUTPUT_FILES)
-    bad = subprocess.run([_script(), "reproduce", "--out", str(out / "summary.json")],
-                         capture_output=True, text=True, timeout=600)  # fmt: skip
+    bad = subprocess.run(
+        [_script(), "reproduce", "--out", str(out / "summary.json")],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert bad.returncode == 2
     assert bad.stderr.count("\n") == 1 and "existing file" in bad.stderr

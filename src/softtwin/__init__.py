@@ -13,7 +13,7 @@ import importlib
 import importlib.util
 from typing import TYPE_CHECKING
 
-from .envs import register_envs
+from softtwin.envs import register_envs
 
 __version__ = "0.1.0"
 
@@ -47,8 +47,8 @@ _LAZY = {
     "GripperConfig": "config",
     "list_presets": "config",
     "load_config": "config",
-    "parse_speed": "commands",
-    "set_num_threads": "engine.rollout",
+    "parse_speed": "checks",
+    "set_num_threads": "engine.threads",
     "Gripper": "sim",
     "MonteCarloResult": "sim",
     "RunResult": "sim",
@@ -56,18 +56,26 @@ _LAZY = {
     "simulate": "sim",
     "transfer_function": "sim",
     "identify": "sysid",
-    "grasp_success": "contact",
-    "Cylinder": "contact",
-    "Box": "contact",
+    "grasp_success": "grasp",
+    "Cylinder": "contact.objects",
+    "Box": "contact.objects",
 }
 
 if TYPE_CHECKING:  # for type checkers and IDEs; at run time the names load lazily
-    from .commands import parse_speed
-    from .config import ConfigError, GripperConfig, list_presets, load_config
-    from .engine.rollout import set_num_threads
-    from .sim import Gripper, MonteCarloResult, RunResult, monte_carlo, simulate, transfer_function
-    from .sysid import identify
-    from .contact import Box, Cylinder, grasp_success
+    from softtwin.checks import parse_speed
+    from softtwin.config import ConfigError, GripperConfig, list_presets, load_config
+    from softtwin.contact.objects import Box, Cylinder
+    from softtwin.engine.threads import set_num_threads
+    from softtwin.grasp import grasp_success
+    from softtwin.sim import (
+        Gripper,
+        MonteCarloResult,
+        RunResult,
+        monte_carlo,
+        simulate,
+        transfer_function,
+    )
+    from softtwin.sysid import identify
 
 
 def __getattr__(name: str):

@@ -12,11 +12,11 @@ the numerical core. Unknown keys are errors, never ignored.
 from __future__ import annotations
 
 import math
-import tomllib
 from importlib import resources
 from pathlib import Path
 from typing import Any, Literal
 
+import tomllib
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 __all__ = [
@@ -47,7 +47,9 @@ class PumpConfig(_Model):
     B: float = Field(gt=0, description="pressure gain, kPa per rad of motor travel")
     max_speed: float = Field(gt=0, description="largest motor speed magnitude, rad/s")
     max_pressure: float = Field(gt=0, description="largest pressure the pump holds, kPa")
-    stroke: float = Field(gt=0, description="motor travel available, rad (travel kept in [0, stroke])")
+    stroke: float = Field(
+        gt=0, description="motor travel available, rad (travel kept in [0, stroke])"
+    )
     tau_leak: float = Field(
         default=0.0, ge=0, description="leak time constant, s; 0 disables the leak (default)"
     )
@@ -68,7 +70,9 @@ class FingerConfig(_Model):
     M_eq: float | None = Field(default=None, gt=0, description="equivalent mass (inertia), kg m^2")
     zeta_load: float = Field(gt=0, description="damping ratio while the pump inflates")
     zeta_unload: float = Field(gt=0, description="damping ratio while the pump deflates")
-    G: float = Field(gt=0, description="static pressure-to-angle gain of the nominal finger, rad/kPa")
+    G: float = Field(
+        gt=0, description="static pressure-to-angle gain of the nominal finger, rad/kPa"
+    )
     theta_max: float = Field(gt=0, le=2 * math.pi, description="upper hard stop, rad")
     k2: float = Field(default=0.0, description="quadratic stiffening coefficient, 1/rad")
     k3: float = Field(default=0.0, ge=0, description="cubic stiffening coefficient, 1/rad^2")
@@ -195,12 +199,15 @@ class ContactConfig(_Model):
     damping: float = _si(1.0, "Hunt-Crossley damping factor alpha, s/m", ge=0)
     slip_velocity: float = _si(1e-5, "regularisation velocity eps of Coulomb friction, m/s", gt=0)
     inertia: float = _si(
-        0.01, "finger inertia about its base, kg m^2: sets the torque J wn^2 per rad of the "
-        "finger equation (0.01: about E I / L of a 0.5 MPa, 20 x 16 mm, 0.1 m finger)", gt=0
-    )  # fmt: skip
+        0.01,
+        "finger inertia about its base, kg m^2: sets the torque J wn^2 per rad of the "
+        "finger equation (0.01: about E I / L of a 0.5 MPa, 20 x 16 mm, 0.1 m finger)",
+        gt=0,
+    )
     spacing: float = _si(0.09, "distance between the two default bases, m", gt=0)
-    splay: float = _si(0.0, "outward tilt of the default fingers, rad", ge=-math.pi / 2,
-                       le=math.pi / 2)  # fmt: skip
+    splay: float = _si(
+        0.0, "outward tilt of the default fingers, rad", ge=-math.pi / 2, le=math.pi / 2
+    )
     layout: list[FingerPlacement] | None = Field(
         default=None, description="one placement per finger (default: two opposed bases)"
     )
@@ -241,7 +248,8 @@ class GripperConfig(_Model):
         layout = self.contact.layout
         if layout is not None and len(layout) != len(self.fingers):
             raise ValueError(
-                f"contact.layout has {len(layout)} entries; give one per finger ({len(self.fingers)})"
+                f"contact.layout has {len(layout)} entries; "
+                f"give one per finger ({len(self.fingers)})"
             )
         return self
 

@@ -23,14 +23,14 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 
-from .config import ConfigError, GripperConfig, load_config
-from .io import write_json_atomic
-from .sim import Gripper, monte_carlo, simulate
+from softtwin.config import ConfigError, GripperConfig, load_config
+from softtwin.io import write_json_atomic
+from softtwin.sim import Gripper, monte_carlo, simulate
 
 __all__ = [
     "LOW_SPEED",
@@ -148,7 +148,7 @@ def reproduce(
     grasps = _whole(grasps, "grasps", 1)
     q_samples = _whole(q_samples, "q_samples", 2)
     grasp_samples = _whole(grasp_samples, "grasp_samples", 0)
-    from .envs.speed_selection import SpeedSelectionEnv
+    from softtwin.envs.speed_selection import SpeedSelectionEnv
 
     # validates the speeds against the config, and gives the default list
     search_speeds = SpeedSelectionEnv(cfg, speeds=speeds, samples=q_samples).speeds
@@ -170,8 +170,8 @@ def reproduce(
 
     timing: dict[str, float] = {}
     figures = {}
-    from . import figures as figs
-    from .plots import save_figure
+    from softtwin.plotting import paper as figs
+    from softtwin.plotting.runs import save_figure
 
     # 1. hysteresis (Fig. 3): nominal finger, inflate then deflate at the high speed (and the
     #    loop at the slowest search speed too)
@@ -179,8 +179,9 @@ def reproduce(
     hyst = simulate(cfg, speed=v_high, release=True)
     hyst_slow = simulate(cfg, speed=float(search_speeds.min()), release=True)
     f0 = cfg.fingers[0]
-    figures["hysteresis.png"] = figs.plot_hysteresis(hyst, 0, f0.zeta_load, f0.zeta_unload,
-                                                     loops=(hyst_slow,))  # fmt: skip
+    figures["hysteresis.png"] = figs.plot_hysteresis(
+        hyst, 0, f0.zeta_load, f0.zeta_unload, loops=(hyst_slow,)
+    )
     hyst_summary = _hysteresis_numbers(hyst, 0, f0.zeta_load, f0.zeta_unload)
     hyst_summary["slow"] = _hysteresis_numbers(hyst_slow, 0, f0.zeta_load, f0.zeta_unload)
     timing["hysteresis"] = time.perf_counter() - t0
@@ -228,14 +229,20 @@ def reproduce(
 
     # 4. Q-learning of the speed
     t0 = time.perf_counter()
-    from .agents.qlearning import train_speed_selection
+    from softtwin.agents.qlearning import train_speed_selection
 
-    q = train_speed_selection(cfg, episodes, seed, speeds=search_speeds, samples=q_samples,
-                              progress=lambda k, n: tick())  # fmt: skip
+    q = train_speed_selection(
+        cfg, episodes, seed, speeds=search_speeds, samples=q_samples, progress=lambda k, n: tick()
+    )
     figures["q_learning.png"] = figs.plot_q_learning(q)
     q_summary = q.to_dict()
-    q_summary.update({"seed": seed, "samples_per_step": q_samples,
-                      "best_speed_label": figs.speed_label(q.best_speed)})  # fmt: skip
+    q_summary.update(
+        {
+            "seed": seed,
+            "samples_per_step": q_samples,
+            "best_speed_label": figs.speed_label(q.best_speed),
+        }
+    )
     timing["q_learning"] = time.perf_counter() - t0
 
     # 5. coordination (Fig. 5): one seeded trial at each speed, and the spread distributions
@@ -269,8 +276,9 @@ def reproduce(
         if (k + 1) % 20 == 0:
             tick()
     tick(max(0, grasp_units - grasps // 20))
-    figures["softening.png"] = figs.plot_softening(np.arange(1, grasps + 1), angle, ess, soft,
-                                                   v_soft, cfg.name)  # fmt: skip
+    figures["softening.png"] = figs.plot_softening(
+        np.arange(1, grasps + 1), angle, ess, soft, v_soft, cfg.name
+    )
     soft_summary = {
         "speed": v_soft,
         "grasps": grasps,
@@ -290,17 +298,20 @@ def reproduce(
     grasp_summary = None
     if grasp_samples:
         t0 = time.perf_counter()
-        from .contact.figures import plot_grasp, plot_success_vs_speed
-        from .contact.grasp import grasp_run, success_vs_speed
+        from softtwin.grasp import grasp_run, success_vs_speed
+        from softtwin.plotting.grasp import plot_grasp, plot_success_vs_speed
 
-        gsweep = success_vs_speed(cfg, GRASP_OBJECT, search_speeds, grasp_samples, seed,
-                                  progress=lambda k, n: tick())  # fmt: skip
+        gsweep = success_vs_speed(
+            cfg, GRASP_OBJECT, search_speeds, grasp_samples, seed, progress=lambda k, n: tick()
+        )
         figures["grasp_success.png"] = plot_success_vs_speed(gsweep)
         grun = grasp_run(cfg, GRASP_OBJECT, v_soft)
         figures["grasp.png"] = plot_grasp(grun)
         tick()
-        grasp_summary = {**gsweep.to_dict(), "drawn": {"speed": v_soft, "outcome": grun.outcome,
-                                                       "gripper": "nominal"}}  # fmt: skip
+        grasp_summary = {
+            **gsweep.to_dict(),
+            "drawn": {"speed": v_soft, "outcome": grun.outcome, "gripper": "nominal"},
+        }
         timing["grasp"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
@@ -335,14 +346,16 @@ def reproduce(
 
 def _check_grasp(cfg: GripperConfig) -> None:
     """Refuse, before any work, a config whose fingers cannot take :data:`GRASP_OBJECT`."""
-    from .contact.objects import make_object
-    from .contact.params import contact_arrays
+    from softtwin.contact.objects import make_object
+    from softtwin.contact.params import contact_arrays
 
     try:
         contact_arrays(cfg, make_object(GRASP_OBJECT))
     except ConfigError as err:
-        raise ConfigError(f"grasp_samples: the grasp experiment cannot run on {cfg.name}: {err} "
-                          f"(grasp_samples = 0 skips it)") from None  # fmt: skip
+        raise ConfigError(
+            f"grasp_samples: the grasp experiment cannot run on {cfg.name}: {err} "
+            f"(grasp_samples = 0 skips it)"
+        ) from None
 
 
 def steady_state_angle(run) -> np.ndarray:
@@ -391,7 +404,7 @@ def _coordination_numbers(run, spread_deg, nominal) -> dict:
 
 def headline_rows(summary: dict) -> list[dict]:
     """The compact table of headline numbers beside the paper's."""
-    from .figures import speed_label
+    from softtwin.plotting.paper import speed_label
 
     sw = summary["speed_uncertainty"]
     speeds = sw["speeds"]
@@ -405,38 +418,62 @@ def headline_rows(summary: dict) -> list[dict]:
         return " / ".join(fmt.format(v) for v in values)
 
     rows = [
-        {"quantity": f"sigma(e_ss) at {speed_label(speeds[k_lo])} rad/s, per finger (rad)",
-         "paper": PAPER["sigma_low"], "softtwin": fingers(sig[k_lo])},
-        {"quantity": f"sigma(e_ss) at {speed_label(speeds[k_hi])} rad/s, per finger (rad)",
-         "paper": PAPER["sigma_high"], "softtwin": fingers(sig[k_hi])},
-        {"quantity": f"learned speed ({q['episodes']} episodes, seed {summary['seed']})",
-         "paper": PAPER["learned_speed"], "softtwin": f"{speed_label(q['best_speed'])} rad/s"},
-        {"quantity": f"max finger difference at {speed_label(hi['speed'])} rad/s (deg)",
-         "paper": PAPER["diff_high"],
-         "softtwin": f"trial {hi['trial_max_diff_deg']:.1f} (nominal "
-                     f"{hi['nominal_max_diff_deg']:.1f}); MC median "
-                     f"{hi['mc_max_diff_deg']['median']:.1f}, "
-                     f"p90 {hi['mc_max_diff_deg']['p90']:.1f}"},
-        {"quantity": f"max finger difference at {speed_label(lo['speed'])} rad/s (deg)",
-         "paper": PAPER["diff_low"],
-         "softtwin": f"trial {lo['trial_max_diff_deg']:.1f} (nominal "
-                     f"{lo['nominal_max_diff_deg']:.2f}); MC p90 "
-                     f"{lo['mc_max_diff_deg']['p90']:.1f}, "
-                     f"{100 * lo['mc_max_diff_deg']['fraction_above_10']:.0f}% above 10"},
-        {"quantity": f"e_ss drift over {so['grasps']} grasps at {speed_label(so['speed'])} "
-                     "rad/s, per finger (rad)",
-         "paper": PAPER["softening"], "softtwin": fingers(so["ess_drift"], "{:+.3f}")},
-    ]  # fmt: skip
+        {
+            "quantity": f"sigma(e_ss) at {speed_label(speeds[k_lo])} rad/s, per finger (rad)",
+            "paper": PAPER["sigma_low"],
+            "softtwin": fingers(sig[k_lo]),
+        },
+        {
+            "quantity": f"sigma(e_ss) at {speed_label(speeds[k_hi])} rad/s, per finger (rad)",
+            "paper": PAPER["sigma_high"],
+            "softtwin": fingers(sig[k_hi]),
+        },
+        {
+            "quantity": f"learned speed ({q['episodes']} episodes, seed {summary['seed']})",
+            "paper": PAPER["learned_speed"],
+            "softtwin": f"{speed_label(q['best_speed'])} rad/s",
+        },
+        {
+            "quantity": f"max finger difference at {speed_label(hi['speed'])} rad/s (deg)",
+            "paper": PAPER["diff_high"],
+            "softtwin": f"trial {hi['trial_max_diff_deg']:.1f} (nominal "
+            f"{hi['nominal_max_diff_deg']:.1f}); MC median "
+            f"{hi['mc_max_diff_deg']['median']:.1f}, "
+            f"p90 {hi['mc_max_diff_deg']['p90']:.1f}",
+        },
+        {
+            "quantity": f"max finger difference at {speed_label(lo['speed'])} rad/s (deg)",
+            "paper": PAPER["diff_low"],
+            "softtwin": f"trial {lo['trial_max_diff_deg']:.1f} (nominal "
+            f"{lo['nominal_max_diff_deg']:.2f}); MC p90 "
+            f"{lo['mc_max_diff_deg']['p90']:.1f}, "
+            f"{100 * lo['mc_max_diff_deg']['fraction_above_10']:.0f}% above 10",
+        },
+        {
+            "quantity": f"e_ss drift over {so['grasps']} grasps at {speed_label(so['speed'])} "
+            "rad/s, per finger (rad)",
+            "paper": PAPER["softening"],
+            "softtwin": fingers(so["ess_drift"], "{:+.3f}"),
+        },
+    ]
     g = summary.get("grasp")
     if g:
         obj = g["object"]
         ends = (int(np.argmin(g["speeds"])), int(np.argmax(g["speeds"])))
-        rates = "; ".join(f"{speed_label(g['speeds'][k])}: {g['success_rate'][k]:.2f} "
-                          f"({g['ci_low'][k]:.2f}..{g['ci_high'][k]:.2f})" for k in ends)  # fmt: skip
-        rows.append({"quantity": f"grasp success, {1000 * obj['mass']:.0f} g cylinder of "
-                                 f"{2000 * obj['radius']:.0f} mm, mu {obj['mu']} "
-                                 f"({g['samples']} grippers per speed, 95% interval)",
-                     "paper": PAPER["grasp"], "softtwin": rates})  # fmt: skip
+        rates = "; ".join(
+            f"{speed_label(g['speeds'][k])}: {g['success_rate'][k]:.2f} "
+            f"({g['ci_low'][k]:.2f}..{g['ci_high'][k]:.2f})"
+            for k in ends
+        )
+        rows.append(
+            {
+                "quantity": f"grasp success, {1000 * obj['mass']:.0f} g cylinder of "
+                f"{2000 * obj['radius']:.0f} mm, mu {obj['mu']} "
+                f"({g['samples']} grippers per speed, 95% interval)",
+                "paper": PAPER["grasp"],
+                "softtwin": rates,
+            }
+        )
     return rows
 
 

@@ -6,18 +6,18 @@ Monte Carlo arrays are (samples, fingers).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 import numpy as np
 
-from .commands import check_speed, plan_grasp, profile_inputs
-from .config import ConfigError, GripperConfig, load_config
-from .engine.rollout import GripperState, advance
-from .model.params import GripperArrays
-from .model.softening import softening_factor
-from .model.transfer import final_angle_linear, transfer_coefficients
-from .model.uncertainty import sampled_parameters, standard_draws
+from softtwin.config import ConfigError, GripperConfig, load_config
+from softtwin.engine.rollout import GripperState, advance
+from softtwin.model.command import check_speed, plan_grasp, profile_inputs
+from softtwin.model.params import GripperArrays
+from softtwin.model.softening import softening_factor
+from softtwin.model.transfer import final_angle_linear, transfer_coefficients
+from softtwin.model.uncertainty import sampled_parameters, standard_draws
 
 __all__ = [
     "Gripper",
@@ -114,9 +114,14 @@ class Gripper:
             if speed is None:
                 raise ConfigError("speed: required (rad/s) unless motor_speed is given")
             plan = plan_grasp(
-                a, cfg.default_target if target is None else target, speed, dt, duration,
-                release, self.softening,
-            )  # fmt: skip
+                a,
+                cfg.default_target if target is None else target,
+                speed,
+                dt,
+                duration,
+                release,
+                self.softening,
+            )
             w, goal, tgt, spd = plan.w_cmd, plan.goal, plan.target, plan.speed
         xi = _draws(seed, 0, 1, a.n_fingers)
         state = self._state(1)
@@ -172,9 +177,14 @@ class Gripper:
         dt = _check_dt(cfg.dt if dt is None else dt)
         speed = check_speed(a, float(speed))
         plan = plan_grasp(
-            a, cfg.default_target if target is None else target, speed, dt, duration,
-            False, self.softening,
-        )  # fmt: skip
+            a,
+            cfg.default_target if target is None else target,
+            speed,
+            dt,
+            duration,
+            False,
+            self.softening,
+        )
         n_f = a.n_fingers
         final = np.empty((samples, n_f))
         spread = np.zeros(samples)
@@ -185,9 +195,17 @@ class Gripper:
             xi = _draws(seed, lo, hi, n_f)
             state = self._state(hi - lo)
             th, _, _, _ = advance(
-                a, xi, state, plan.w_cmd[None], plan.goal[None], dt, cfg.substeps,
-                record=trajectories, max_spread=spread[lo:hi], backend=backend,
-            )  # fmt: skip
+                a,
+                xi,
+                state,
+                plan.w_cmd[None],
+                plan.goal[None],
+                dt,
+                cfg.substeps,
+                record=trajectories,
+                max_spread=spread[lo:hi],
+                backend=backend,
+            )
             np.maximum(spread[lo:hi], state.spread, out=spread[lo:hi])
             final[lo:hi] = state.theta
             xi_all[lo:hi] = xi
@@ -247,7 +265,7 @@ class RunResult:
 
     def plot(self, ax=None):
         """Angles (deg) and motor command against time; returns the figure."""
-        from .plots import plot_run
+        from softtwin.plotting.runs import plot_run
 
         return plot_run(self, ax=ax)
 
@@ -343,7 +361,9 @@ def _gripper(cfg) -> Gripper:
     return cfg if isinstance(cfg, Gripper) else Gripper(cfg)
 
 
-def simulate(cfg, target=None, speed=None, duration=None, dt=None, seed=None, **kwargs) -> RunResult:
+def simulate(
+    cfg, target=None, speed=None, duration=None, dt=None, seed=None, **kwargs
+) -> RunResult:
     """Run one trial; ``cfg`` is a preset name, a path, a config or a :class:`Gripper`.
 
     A config gives a fresh gripper each call; pass a :class:`Gripper` to let softening
@@ -352,8 +372,9 @@ def simulate(cfg, target=None, speed=None, duration=None, dt=None, seed=None, **
     return _gripper(cfg).simulate(target, speed, duration, dt, seed, **kwargs)
 
 
-def monte_carlo(cfg, target=None, speed=None, samples=1000, seed=None, duration=None, dt=None,
-                **kwargs) -> MonteCarloResult:  # fmt: skip
+def monte_carlo(
+    cfg, target=None, speed=None, samples=1000, seed=None, duration=None, dt=None, **kwargs
+) -> MonteCarloResult:
     """Monte Carlo batch of a grasp command; see :meth:`Gripper.monte_carlo`."""
     return _gripper(cfg).monte_carlo(target, speed, samples, seed, duration, dt, **kwargs)
 

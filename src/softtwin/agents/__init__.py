@@ -1,6 +1,6 @@
 """Learning agents that run on the twin's environments."""
 
-from .qlearning import (
+from softtwin.agents.qlearning import (
     EpsilonSchedule,
     QLearningAgent,
     QLearningResult,

@@ -46,14 +46,14 @@ environment is seeded through ``reset(seed=...)``.
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 
-from ..config import ConfigError
-from ..io import atomic_write
+from softtwin.config import ConfigError
+from softtwin.io import atomic_write
 
 __all__ = [
     "EpsilonSchedule",
@@ -119,8 +119,15 @@ class QLearningAgent:
     0.5
     """
 
-    def __init__(self, nvec, n_actions: int, alpha: float = 0.1, gamma: float = 0.95,
-                 q_init: float = 0.0, rng: np.random.Generator | None = None):  # fmt: skip
+    def __init__(
+        self,
+        nvec,
+        n_actions: int,
+        alpha: float = 0.1,
+        gamma: float = 0.95,
+        q_init: float = 0.0,
+        rng: np.random.Generator | None = None,
+    ):
         nvec = np.asarray(nvec, dtype=np.int64).reshape(-1)
         if nvec.size < 1 or np.any(nvec < 1):
             raise ConfigError(f"nvec = {nvec.tolist()}: every component needs >= 1 value")
@@ -148,8 +155,11 @@ class QLearningAgent:
 
     def state_index(self, obs) -> int:
         """Row of the table of an observation (row-major over ``nvec``)."""
-        return int(np.ravel_multi_index(tuple(np.asarray(obs, dtype=np.int64).reshape(-1)),
-                                        tuple(self.nvec)))  # fmt: skip
+        return int(
+            np.ravel_multi_index(
+                tuple(np.asarray(obs, dtype=np.int64).reshape(-1)), tuple(self.nvec)
+            )
+        )
 
     def fill(self, value: float) -> None:
         """Set every entry to ``value`` (the visit counts are kept)."""
@@ -214,7 +224,7 @@ class QLearningAgent:
         if path.suffix.lower() == ".npz":
             return atomic_write(path, lambda fh: np.savez(fh, **arrays))
         if path.suffix.lower() == ".json":
-            from ..io import write_json_atomic
+            from softtwin.io import write_json_atomic
 
             return write_json_atomic(path, {k: v.tolist() for k, v in arrays.items()})
         raise ConfigError(f"{path}: a Q-table is saved as .npz or .json")
@@ -227,15 +237,23 @@ class QLearningAgent:
             q = np.asarray(data["q_table"], dtype=float)
             visits = np.asarray(data["visits"], dtype=np.int64)
             nvec = np.asarray(data["nvec"], dtype=np.int64).reshape(-1)
-            agent = cls(nvec, q.shape[1] if q.ndim == 2 else 0, float(data["alpha"]),
-                        float(data["gamma"]), float(data["q_init"]), rng)  # fmt: skip
+            agent = cls(
+                nvec,
+                q.shape[1] if q.ndim == 2 else 0,
+                float(data["alpha"]),
+                float(data["gamma"]),
+                float(data["q_init"]),
+                rng,
+            )
         except KeyError as err:
             raise ConfigError(f"{path}: not a softtwin Q-table (missing {err})") from None
         except (TypeError, ValueError) as err:
             raise ConfigError(f"{path}: not a softtwin Q-table ({err})") from None
         if q.shape != agent.q.shape or visits.shape != q.shape or not np.all(np.isfinite(q)):
-            raise ConfigError(f"{path}: Q-table shape {q.shape} does not match nvec "
-                              f"{nvec.tolist()}, or it holds non-finite values")  # fmt: skip
+            raise ConfigError(
+                f"{path}: Q-table shape {q.shape} does not match nvec "
+                f"{nvec.tolist()}, or it holds non-finite values"
+            )
         agent.q[:] = q
         agent.visits[:] = visits
         speeds = data.get("speeds")
@@ -383,8 +401,9 @@ def train_q_learning(
         raise ConfigError(f"q_init = {q_init!r}: allowed 'auto' or a number")
     epsilon = EpsilonSchedule() if epsilon is None else epsilon
     n_actions = int(env.action_space.n)
-    agent = QLearningAgent(env.observation_space.nvec, n_actions, alpha, gamma,
-                           0.0 if auto else float(q_init), rng)  # fmt: skip
+    agent = QLearningAgent(
+        env.observation_space.nvec, n_actions, alpha, gamma, 0.0 if auto else float(q_init), rng
+    )
     speeds = getattr(env.unwrapped, "speeds", None)
     speeds = np.arange(n_actions, dtype=float) if speeds is None else np.asarray(speeds, float)
     limit = 10000 if max_steps is None else int(max_steps)
@@ -462,14 +481,27 @@ def train_speed_selection(
     """
     import gymnasium as gym
 
-    env = gym.make("softtwin/SpeedSelection-v0", config=config, speeds=speeds, samples=samples,
-                   sigma_edges=sigma_edges, combine=combine)  # fmt: skip
+    env = gym.make(
+        "softtwin/SpeedSelection-v0",
+        config=config,
+        speeds=speeds,
+        samples=samples,
+        sigma_edges=sigma_edges,
+        combine=combine,
+    )
     try:
         env_stream, agent_stream = np.random.SeedSequence(seed).spawn(2)
         env_seed = int(env_stream.generate_state(1, np.uint64)[0])
         return train_q_learning(
-            env, episodes, alpha=alpha, gamma=gamma, epsilon=epsilon, q_init=q_init,
-            rng=np.random.default_rng(agent_stream), env_seed=env_seed, progress=progress,
-        )  # fmt: skip
+            env,
+            episodes,
+            alpha=alpha,
+            gamma=gamma,
+            epsilon=epsilon,
+            q_init=q_init,
+            rng=np.random.default_rng(agent_stream),
+            env_seed=env_seed,
+            progress=progress,
+        )
     finally:
         env.close()

@@ -33,9 +33,14 @@ import math
 import numpy as np
 from numba import njit
 
-from .forces import SHAPE_CIRCLE, hunt_crossley, hunt_crossley_np, regularised_friction
-from .forces import regularised_friction_np
-from .geometry import (
+from softtwin.contact.forces import (
+    SHAPE_CIRCLE,
+    hunt_crossley,
+    hunt_crossley_np,
+    regularised_friction,
+    regularised_friction_np,
+)
+from softtwin.contact.geometry import (
     box_contact_point,
     box_contact_point_np,
     circle_contact_point,
@@ -69,26 +74,31 @@ FORCE_FLOOR = 1.0
 
 
 @njit(cache=True)
-def surface_gap(bx, by, dx, dy, nx, ny, length, w, theta, shape, ox, oy, radius, cos_a, sin_a,
-                hx, hy):  # fmt: skip
+def surface_gap(
+    bx, by, dx, dy, nx, ny, length, w, theta, shape, ox, oy, radius, cos_a, sin_a, hx, hy
+):
     """Distance between a finger's surface and the object's (m; negative when they overlap)."""
     if shape == SHAPE_CIRCLE:
-        gap, _s, _ux, _uy = circle_contact_point(bx, by, dx, dy, nx, ny, length, theta, ox, oy,
-                                                 radius)  # fmt: skip
+        gap, _s, _ux, _uy = circle_contact_point(
+            bx, by, dx, dy, nx, ny, length, theta, ox, oy, radius
+        )
     else:
-        gap, _s, _ux, _uy = box_contact_point(bx, by, dx, dy, nx, ny, length, theta, ox, oy,
-                                              cos_a, sin_a, hx, hy)  # fmt: skip
+        gap, _s, _ux, _uy = box_contact_point(
+            bx, by, dx, dy, nx, ny, length, theta, ox, oy, cos_a, sin_a, hx, hy
+        )
     return gap - w
 
 
-def surface_gap_np(bx, by, dx, dy, nx, ny, length, w, theta, shape, ox, oy, radius, cos_a, sin_a,
-                   hx, hy):  # fmt: skip
+def surface_gap_np(
+    bx, by, dx, dy, nx, ny, length, w, theta, shape, ox, oy, radius, cos_a, sin_a, hx, hy
+):
     """:func:`surface_gap` over arrays."""
     if shape == SHAPE_CIRCLE:
         gap = circle_contact_point_np(bx, by, dx, dy, nx, ny, length, theta, ox, oy, radius)[0]
     else:
-        gap = box_contact_point_np(bx, by, dx, dy, nx, ny, length, theta, ox, oy, cos_a, sin_a,
-                                   hx, hy)[0]  # fmt: skip
+        gap = box_contact_point_np(
+            bx, by, dx, dy, nx, ny, length, theta, ox, oy, cos_a, sin_a, hx, hy
+        )[0]
     return gap - w
 
 
@@ -233,8 +243,35 @@ def _friction(fn, mu, eps, u, a1, a2, c1, c2, x, g, h, want, n):
 
 
 @njit(cache=True, inline="always")
-def _objective(x, x_pred, mdiag, n_f, u, vbz, fn, ux, uy, jt, qa, qb, vx0, vy0, palm_fn, qpa,
-               qpb, sup_n, mu, support_mu, eps, fixed, a1, a2, g, h, want):  # fmt: skip
+def _objective(
+    x,
+    x_pred,
+    mdiag,
+    n_f,
+    u,
+    vbz,
+    fn,
+    ux,
+    uy,
+    jt,
+    qa,
+    qb,
+    vx0,
+    vy0,
+    palm_fn,
+    qpa,
+    qpb,
+    sup_n,
+    mu,
+    support_mu,
+    eps,
+    fixed,
+    a1,
+    a2,
+    g,
+    h,
+    want,
+):
     """Objective of the implicit step at ``x``; its gradient ``g`` and Hessian ``h`` if ``want``.
 
     Unknowns x = (omega_0 .. omega_{F-1}, vx, vy, vz). Its minimum is the implicit momentum
@@ -310,9 +347,41 @@ def _objective(x, x_pred, mdiag, n_f, u, vbz, fn, ux, uy, jt, qa, qb, vx0, vy0, 
 
 
 @njit(cache=True)
-def contact_solve(u, vbz, inv_j, omega0, omega_star, fn, ux, uy, jn, jt, d, vx0, vy0, z, vz0,
-                  n_sup, px, py, palm_fn, palm_d, palm_rate, mass, inv_mass, k, lam, mu, eps,
-                  gravity, support_mu, scratch, sq, omega_new, work):  # fmt: skip
+def contact_solve(
+    u,
+    vbz,
+    inv_j,
+    omega0,
+    omega_star,
+    fn,
+    ux,
+    uy,
+    jn,
+    jt,
+    d,
+    vx0,
+    vy0,
+    z,
+    vz0,
+    n_sup,
+    px,
+    py,
+    palm_fn,
+    palm_d,
+    palm_rate,
+    mass,
+    inv_mass,
+    k,
+    lam,
+    mu,
+    eps,
+    gravity,
+    support_mu,
+    scratch,
+    sq,
+    omega_new,
+    work,
+):
     """Bending speeds and object velocity after a micro-step of ``u`` s, solved together.
 
     Inputs per finger (F,): ``inv_j`` 1/(kg m^2), the bending speed at the start ``omega0`` and
@@ -352,8 +421,9 @@ def contact_solve(u, vbz, inv_j, omega0, omega_star, fn, ux, uy, jn, jt, d, vx0,
     for i in range(n_f):
         mdiag[i] = 1.0 / inv_j[i]
         x_pred[i] = omega_star[i]
-        kn, cn = normal_linearisation(fn[i], d[i], jn[i] * omega_star[i]
-                                      - (ux[i] * vx0 + uy[i] * vy0), k, lam)  # fmt: skip
+        kn, cn = normal_linearisation(
+            fn[i], d[i], jn[i] * omega_star[i] - (ux[i] * vx0 + uy[i] * vy0), k, lam
+        )
         qa[i] = u * u * kn
         qb[i] = u * cn
     qpa = qpb = 0.0
@@ -386,9 +456,35 @@ def contact_solve(u, vbz, inv_j, omega0, omega_star, fn, ux, uy, jn, jt, d, vx0,
         if constrained:
             x[iz] = 0.0
         for _it in range(MAX_NEWTON):
-            phi = _objective(x, x_pred, mdiag, n_f, u, vbz, fn, ux, uy, jt, qa, qb, vx0, vy0,
-                             palm_fn, qpa, qpb, sup_n, mu, support_mu, eps, fixed, a1, a2, g, h,
-                             True)  # fmt: skip
+            phi = _objective(
+                x,
+                x_pred,
+                mdiag,
+                n_f,
+                u,
+                vbz,
+                fn,
+                ux,
+                uy,
+                jt,
+                qa,
+                qb,
+                vx0,
+                vy0,
+                palm_fn,
+                qpa,
+                qpb,
+                sup_n,
+                mu,
+                support_mu,
+                eps,
+                fixed,
+                a1,
+                a2,
+                g,
+                h,
+                True,
+            )
             if constrained:
                 g[iz] = 0.0
                 for q in range(n):
@@ -419,9 +515,35 @@ def contact_solve(u, vbz, inv_j, omega0, omega_star, fn, ux, uy, jn, jt, d, vx0,
             for _ls in range(40 if big >= 0.1 * eps else 0):
                 for r in range(n):
                     sq[1, 0, r] = x[r] + a * step[r]
-                trial = _objective(sq[1, 0], x_pred, mdiag, n_f, u, vbz, fn, ux, uy, jt, qa, qb,
-                                   vx0, vy0, palm_fn, qpa, qpb, sup_n, mu, support_mu, eps,
-                                   fixed, a1, a2, g, h, False)  # fmt: skip
+                trial = _objective(
+                    sq[1, 0],
+                    x_pred,
+                    mdiag,
+                    n_f,
+                    u,
+                    vbz,
+                    fn,
+                    ux,
+                    uy,
+                    jt,
+                    qa,
+                    qb,
+                    vx0,
+                    vy0,
+                    palm_fn,
+                    qpa,
+                    qpb,
+                    sup_n,
+                    mu,
+                    support_mu,
+                    eps,
+                    fixed,
+                    a1,
+                    a2,
+                    g,
+                    h,
+                    False,
+                )
                 if trial <= phi + 1e-4 * a * slope:
                     break
                 a *= 0.5
@@ -432,8 +554,35 @@ def contact_solve(u, vbz, inv_j, omega0, omega_star, fn, ux, uy, jn, jt, d, vx0,
         new_sup = 0.0
         if constrained:
             # the support's force balances the free z-residual at the constrained solution
-            _objective(x, x_pred, mdiag, n_f, u, vbz, fn, ux, uy, jt, qa, qb, vx0, vy0, palm_fn,
-                       qpa, qpb, sup_n, mu, support_mu, eps, fixed, a1, a2, g, h, True)  # fmt: skip
+            _objective(
+                x,
+                x_pred,
+                mdiag,
+                n_f,
+                u,
+                vbz,
+                fn,
+                ux,
+                uy,
+                jt,
+                qa,
+                qb,
+                vx0,
+                vy0,
+                palm_fn,
+                qpa,
+                qpb,
+                sup_n,
+                mu,
+                support_mu,
+                eps,
+                fixed,
+                a1,
+                a2,
+                g,
+                h,
+                True,
+            )
             new_sup = g[iz] / u
             if new_sup >= 0.0:
                 break
@@ -474,8 +623,31 @@ def _friction_np(fn, mu, eps, u, a1, a2, c1, c2, x, want):
     return psi, g, h
 
 
-def _objective_np(x, x_pred, mdiag, n_f, u, vbz, fn, ux, uy, jt, qa, qb, vx0, vy0, palm_fn, qpa,
-                  qpb, sup_n, mu, support_mu, eps, fixed, want):  # fmt: skip
+def _objective_np(
+    x,
+    x_pred,
+    mdiag,
+    n_f,
+    u,
+    vbz,
+    fn,
+    ux,
+    uy,
+    jt,
+    qa,
+    qb,
+    vx0,
+    vy0,
+    palm_fn,
+    qpa,
+    qpb,
+    sup_n,
+    mu,
+    support_mu,
+    eps,
+    fixed,
+    want,
+):
     """:func:`_objective` over samples; returns (phi (S,), g (S, n), h (S, n, n))."""
     n_s, n = x.shape
     ix, iy, iz = n_f, n_f + 1, n_f + 2
@@ -527,28 +699,63 @@ def _objective_np(x, x_pred, mdiag, n_f, u, vbz, fn, ux, uy, jt, qa, qb, vx0, vy
             a1[:, ix] = uy[:, i]
             a1[:, iy] = -ux[:, i]
             a2[:, iz] = -1.0
-        add(_friction_np(np.where(on, fn[:, i], 0.0), mu, eps, u, a1, a2, zero, vbz + zero, x,
-                         want))  # fmt: skip
+        add(
+            _friction_np(np.where(on, fn[:, i], 0.0), mu, eps, u, a1, a2, zero, vbz + zero, x, want)
+        )
     if fixed:
         return phi, g, h
     a1 = np.zeros((n_s, n))
     a2 = np.zeros((n_s, n))
     a1[:, ix] = -1.0
     a2[:, iz] = -1.0
-    add(_friction_np(np.where(palm_fn > 0.0, palm_fn, 0.0), mu, eps, u, a1, a2, zero, vbz + zero,
-                     x, want))  # fmt: skip
+    add(
+        _friction_np(
+            np.where(palm_fn > 0.0, palm_fn, 0.0), mu, eps, u, a1, a2, zero, vbz + zero, x, want
+        )
+    )
     a1 = np.zeros((n_s, n))
     a2 = np.zeros((n_s, n))
     a1[:, ix] = -1.0
     a2[:, iy] = -1.0
-    add(_friction_np(np.where(sup_n > 0.0, sup_n, 0.0), support_mu, eps, u, a1, a2, zero, zero, x,
-                     want))  # fmt: skip
+    add(
+        _friction_np(
+            np.where(sup_n > 0.0, sup_n, 0.0), support_mu, eps, u, a1, a2, zero, zero, x, want
+        )
+    )
     return phi, g, h
 
 
-def contact_solve_np(u, vbz, inv_j, omega0, omega_star, fn, ux, uy, jn, jt, d, vx0, vy0, z, vz0,
-                     n_sup, px, py, palm_fn, palm_d, palm_rate, mass, inv_mass, k, lam, mu, eps,
-                     gravity, support_mu):  # fmt: skip
+def contact_solve_np(
+    u,
+    vbz,
+    inv_j,
+    omega0,
+    omega_star,
+    fn,
+    ux,
+    uy,
+    jn,
+    jt,
+    d,
+    vx0,
+    vy0,
+    z,
+    vz0,
+    n_sup,
+    px,
+    py,
+    palm_fn,
+    palm_d,
+    palm_rate,
+    mass,
+    inv_mass,
+    k,
+    lam,
+    mu,
+    eps,
+    gravity,
+    support_mu,
+):
     """:func:`contact_solve` over samples: finger arrays (S, F), object arrays (S,).
 
     The same Newton iteration, line search and support logic, per sample with masks. Returns
@@ -563,8 +770,9 @@ def contact_solve_np(u, vbz, inv_j, omega0, omega_star, fn, ux, uy, jn, jt, d, v
     x_pred = np.empty((n_s, n))
     mdiag[:, :n_f] = 1.0 / inv_j
     x_pred[:, :n_f] = omega_star
-    kn, cn = normal_linearisation_np(fn, d, jn * omega_star - (ux * vx0[:, None]
-                                     + uy * vy0[:, None]), k, lam)  # fmt: skip
+    kn, cn = normal_linearisation_np(
+        fn, d, jn * omega_star - (ux * vx0[:, None] + uy * vy0[:, None]), k, lam
+    )
     qa, qb = u * u * kn, u * cn
     qpa = qpb = np.zeros(n_s)
     if fixed:
@@ -585,8 +793,29 @@ def contact_solve_np(u, vbz, inv_j, omega0, omega_star, fn, ux, uy, jn, jt, d, v
     else:
         x[:, ix], x[:, iy], x[:, iz] = vx0, vy0, vz0
     tol = 1e-6 * eps
-    args = (x_pred, mdiag, n_f, u, vbz, fn, ux, uy, jt, qa, qb, vx0, vy0, palm_fn, qpa, qpb,
-            sup_n, mu, support_mu, eps, fixed)  # fmt: skip
+    args = (
+        x_pred,
+        mdiag,
+        n_f,
+        u,
+        vbz,
+        fn,
+        ux,
+        uy,
+        jt,
+        qa,
+        qb,
+        vx0,
+        vy0,
+        palm_fn,
+        qpa,
+        qpb,
+        sup_n,
+        mu,
+        support_mu,
+        eps,
+        fixed,
+    )
     constrained = np.zeros(n_s, bool) if fixed else (z <= 0.0) & (n_sup > 0.0)
     new_sup = np.zeros(n_s)
     pending = np.ones(n_s, bool)
@@ -678,9 +907,12 @@ def _slide_speed(s0, c, eps):
 
 def _slide_speed_np(s0, c, eps):
     """:func:`_slide_speed` over arrays."""
-    return np.array([_slide_speed(a, b, eps) for a, b in
-                     zip(np.ravel(s0), np.ravel(np.broadcast_to(c, np.shape(s0))))]).reshape(
-        np.shape(s0))  # fmt: skip
+    return np.array(
+        [
+            _slide_speed(a, b, eps)
+            for a, b in zip(np.ravel(s0), np.ravel(np.broadcast_to(c, np.shape(s0))))
+        ]
+    ).reshape(np.shape(s0))
 
 
 @njit(cache=True)

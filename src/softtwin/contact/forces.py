@@ -30,7 +30,7 @@ import math
 import numpy as np
 from numba import njit
 
-from .geometry import (
+from softtwin.contact.geometry import (
     arc_jacobian,
     arc_jacobian_np,
     box_contact_point,
@@ -115,8 +115,31 @@ def regularised_friction_np(fn, mu, s1, s2, eps):
 
 
 @njit(cache=True)
-def finger_contact(bx, by, dx, dy, nx, ny, sigma, length, w, theta, omega,
-                   shape, ox, oy, ovx, ovy, radius, cos_a, sin_a, hx, hy, k, lam):  # fmt: skip
+def finger_contact(
+    bx,
+    by,
+    dx,
+    dy,
+    nx,
+    ny,
+    sigma,
+    length,
+    w,
+    theta,
+    omega,
+    shape,
+    ox,
+    oy,
+    ovx,
+    ovy,
+    radius,
+    cos_a,
+    sin_a,
+    hx,
+    hy,
+    k,
+    lam,
+):
     """Normal contact of one finger (bent by ``theta``, bending at ``omega`` rad/s) with the
     object at (ox, oy) m moving at (ovx, ovy) m/s.
 
@@ -134,11 +157,11 @@ def finger_contact(bx, by, dx, dy, nx, ny, sigma, length, w, theta, omega,
     - ``d``: the penetration, m (negative: the gap).
     """
     if shape == SHAPE_CIRCLE:
-        gap, s, ux, uy = circle_contact_point(bx, by, dx, dy, nx, ny, length, theta, ox, oy,
-                                              radius)  # fmt: skip
+        gap, s, ux, uy = circle_contact_point(bx, by, dx, dy, nx, ny, length, theta, ox, oy, radius)
     else:
-        gap, s, ux, uy = box_contact_point(bx, by, dx, dy, nx, ny, length, theta, ox, oy,
-                                           cos_a, sin_a, hx, hy)  # fmt: skip
+        gap, s, ux, uy = box_contact_point(
+            bx, by, dx, dy, nx, ny, length, theta, ox, oy, cos_a, sin_a, hx, hy
+        )
     d = w - gap
     if d <= 0.0:
         return 0.0, ux, uy, 0.0, 0.0, d
@@ -151,15 +174,40 @@ def finger_contact(bx, by, dx, dy, nx, ny, sigma, length, w, theta, omega,
     return hunt_crossley(d, d_rate, k, lam), ux, uy, jn, jt, d
 
 
-def finger_contact_np(bx, by, dx, dy, nx, ny, sigma, length, w, theta, omega,
-                      shape, ox, oy, ovx, ovy, radius, cos_a, sin_a, hx, hy, k, lam):  # fmt: skip
+def finger_contact_np(
+    bx,
+    by,
+    dx,
+    dy,
+    nx,
+    ny,
+    sigma,
+    length,
+    w,
+    theta,
+    omega,
+    shape,
+    ox,
+    oy,
+    ovx,
+    ovy,
+    radius,
+    cos_a,
+    sin_a,
+    hx,
+    hy,
+    k,
+    lam,
+):
     """:func:`finger_contact` over arrays (samples)."""
     if shape == SHAPE_CIRCLE:
-        gap, s, ux, uy = circle_contact_point_np(bx, by, dx, dy, nx, ny, length, theta, ox, oy,
-                                                 radius)  # fmt: skip
+        gap, s, ux, uy = circle_contact_point_np(
+            bx, by, dx, dy, nx, ny, length, theta, ox, oy, radius
+        )
     else:
-        gap, s, ux, uy = box_contact_point_np(bx, by, dx, dy, nx, ny, length, theta, ox, oy,
-                                              cos_a, sin_a, hx, hy)  # fmt: skip
+        gap, s, ux, uy = box_contact_point_np(
+            bx, by, dx, dy, nx, ny, length, theta, ox, oy, cos_a, sin_a, hx, hy
+        )
     d = w - gap
     touching = d > 0.0
     jx, jy = arc_jacobian_np(dx, dy, nx, ny, length, theta, s)

@@ -197,8 +197,27 @@ def circle_contact_point(bx, by, dx, dy, nx, ny, length, theta, cx, cy, radius):
 
 
 @njit(cache=True)
-def _box_candidate(bx, by, dx, dy, nx, ny, length, theta, s, cx, cy, cos_a, sin_a, hx, hy,
-                   best, best_s, best_gx, best_gy):  # fmt: skip
+def _box_candidate(
+    bx,
+    by,
+    dx,
+    dy,
+    nx,
+    ny,
+    length,
+    theta,
+    s,
+    cx,
+    cy,
+    cos_a,
+    sin_a,
+    hx,
+    hy,
+    best,
+    best_s,
+    best_gx,
+    best_gy,
+):
     px, py = arc_point(bx, by, dx, dy, nx, ny, length, theta, s)
     sd, gx, gy = box_sdf(px, py, cx, cy, cos_a, sin_a, hx, hy)
     if sd < best:
@@ -223,11 +242,47 @@ def box_contact_point(bx, by, dx, dy, nx, ny, length, theta, cx, cy, cos_a, sin_
     best_gx = 0.0
     best_gy = 0.0
     best, best_s, best_gx, best_gy = _box_candidate(
-        bx, by, dx, dy, nx, ny, length, theta, 0.0, cx, cy, cos_a, sin_a, hx, hy,
-        best, best_s, best_gx, best_gy)  # fmt: skip
+        bx,
+        by,
+        dx,
+        dy,
+        nx,
+        ny,
+        length,
+        theta,
+        0.0,
+        cx,
+        cy,
+        cos_a,
+        sin_a,
+        hx,
+        hy,
+        best,
+        best_s,
+        best_gx,
+        best_gy,
+    )
     best, best_s, best_gx, best_gy = _box_candidate(
-        bx, by, dx, dy, nx, ny, length, theta, length, cx, cy, cos_a, sin_a, hx, hy,
-        best, best_s, best_gx, best_gy)  # fmt: skip
+        bx,
+        by,
+        dx,
+        dy,
+        nx,
+        ny,
+        length,
+        theta,
+        length,
+        cx,
+        cy,
+        cos_a,
+        sin_a,
+        hx,
+        hy,
+        best,
+        best_s,
+        best_gx,
+        best_gy,
+    )
     for k in range(4):
         ex = hx if k == 0 or k == 3 else -hx
         ey = hy if k < 2 else -hy
@@ -236,8 +291,26 @@ def box_contact_point(bx, by, dx, dy, nx, ny, length, theta, cx, cy, cos_a, sin_
         ky = cy + sin_a * ex + cos_a * ey
         s = closest_on_arc(bx, by, dx, dy, nx, ny, length, theta, kx, ky)
         best, best_s, best_gx, best_gy = _box_candidate(
-            bx, by, dx, dy, nx, ny, length, theta, s, cx, cy, cos_a, sin_a, hx, hy,
-            best, best_s, best_gx, best_gy)  # fmt: skip
+            bx,
+            by,
+            dx,
+            dy,
+            nx,
+            ny,
+            length,
+            theta,
+            s,
+            cx,
+            cy,
+            cos_a,
+            sin_a,
+            hx,
+            hy,
+            best,
+            best_s,
+            best_gx,
+            best_gy,
+        )
         # side k: outward normal (+x, +y, -x, -y of the box frame)
         lx = 1.0 if k == 0 else (-1.0 if k == 2 else 0.0)
         ly = 1.0 if k == 1 else (-1.0 if k == 3 else 0.0)
@@ -250,8 +323,26 @@ def box_contact_point(bx, by, dx, dy, nx, ny, length, theta, cx, cy, cos_a, sin_
                 phi += 2.0 * math.pi
             if phi <= theta:
                 best, best_s, best_gx, best_gy = _box_candidate(
-                    bx, by, dx, dy, nx, ny, length, theta, phi * length / theta, cx, cy,
-                    cos_a, sin_a, hx, hy, best, best_s, best_gx, best_gy)  # fmt: skip
+                    bx,
+                    by,
+                    dx,
+                    dy,
+                    nx,
+                    ny,
+                    length,
+                    theta,
+                    phi * length / theta,
+                    cx,
+                    cy,
+                    cos_a,
+                    sin_a,
+                    hx,
+                    hy,
+                    best,
+                    best_s,
+                    best_gx,
+                    best_gy,
+                )
     return best, best_s, -best_gx, -best_gy
 
 
@@ -261,8 +352,9 @@ def _g1_np(phi):
     small = np.abs(phi) < _SERIES
     p2 = phi * phi
     safe = np.where(small, 1.0, phi)
-    return np.where(small, 1.0 - p2 / 6.0 * (1.0 - p2 / 20.0 * (1.0 - p2 / 42.0)),
-                    np.sin(safe) / safe)  # fmt: skip
+    return np.where(
+        small, 1.0 - p2 / 6.0 * (1.0 - p2 / 20.0 * (1.0 - p2 / 42.0)), np.sin(safe) / safe
+    )
 
 
 def _g2_np(phi):

@@ -18,7 +18,7 @@ from typing import Annotated, Any, Literal, Union
 
 from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError
 
-from ..config import ConfigError
+from softtwin.config import ConfigError
 
 __all__ = [
     "Cylinder",
@@ -40,12 +40,15 @@ class _Model(BaseModel):
 class _Object(_Model):
     mass: float = Field(gt=0, allow_inf_nan=False, description="mass, kg")
     mu: float = Field(
-        default=0.5, ge=0, allow_inf_nan=False,
+        default=0.5,
+        ge=0,
+        allow_inf_nan=False,
         description="friction coefficient between finger and object surfaces",
-    )  # fmt: skip
+    )
     position: tuple[float, float] | None = Field(
-        default=None, description="centre (x, y) in the grasp plane at the start, m "
-        "(default: between the fingers, half a finger length out from their bases)"
+        default=None,
+        description="centre (x, y) in the grasp plane at the start, m "
+        "(default: between the fingers, half a finger length out from their bases)",
     )
     modulus: float = Field(default=2e9, gt=0, description="Young's modulus of the object, Pa")
     poisson: float = Field(default=0.35, ge=0, le=0.5, description="Poisson ratio of the object")
@@ -74,7 +77,9 @@ class Box(_Object):
     width: float = Field(gt=0, allow_inf_nan=False, description="size along its own x axis, m")
     depth: float = Field(gt=0, allow_inf_nan=False, description="size along its own y axis, m")
     angle: float = Field(
-        default=0.0, ge=-math.pi, le=math.pi,
+        default=0.0,
+        ge=-math.pi,
+        le=math.pi,
         description="turn of its x axis from the plane's x axis, rad",
     )
 
@@ -93,7 +98,7 @@ class GraspTask(_Model):
     1. Close: a grasp command at the given motor speed to ``target`` (the config's
        ``default_target`` when None); the object stands on the support. Lasts until the motor
        stops plus ``close_settle`` (default: five time constants of the slowest nominal
-       finger, half of :func:`softtwin.commands.settle_time` without spread).
+       finger, half of :func:`softtwin.model.command.settle_time` without spread).
     2. Lift: the gripper rises by ``lift_height`` with a trapezoidal speed profile (acceleration
        ``lift_accel`` up to ``lift_speed``, then deceleration).
     3. Hold: the gripper stays up for ``hold_time``.

@@ -12,10 +12,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..config import ConfigError, GripperConfig
-from .forces import SHAPE_BOX, SHAPE_CIRCLE, hertz_stiffness
-from .geometry import box_contact_point_np, circle_contact_point_np
-from .objects import Box, Cylinder
+from softtwin.config import ConfigError, GripperConfig
+from softtwin.contact.forces import SHAPE_BOX, SHAPE_CIRCLE, hertz_stiffness
+from softtwin.contact.geometry import box_contact_point_np, circle_contact_point_np
+from softtwin.contact.objects import Box, Cylinder
 
 __all__ = [
     "ContactArrays",
@@ -30,9 +30,23 @@ __all__ = [
 LAYOUT_COLUMNS = ("bx", "by", "dx", "dy", "nx", "ny", "sigma", "length", "radius")
 #: Entries of :attr:`ContactArrays.obj`, in order.
 OBJECT_FIELDS = (
-    "shape", "radius", "cos_a", "sin_a", "hx", "hy", "inv_mass", "mass", "k", "lam", "mu", "eps",
-    "gravity", "support_mu", "palm", "palm_y",
-)  # fmt: skip
+    "shape",
+    "radius",
+    "cos_a",
+    "sin_a",
+    "hx",
+    "hy",
+    "inv_mass",
+    "mass",
+    "k",
+    "lam",
+    "mu",
+    "eps",
+    "gravity",
+    "support_mu",
+    "palm",
+    "palm_y",
+)
 
 
 @dataclass(frozen=True)
@@ -104,8 +118,22 @@ def _gaps(layout: np.ndarray, obj: Cylinder | Box, x: float, y: float, theta: fl
             g, *_ = circle_contact_point_np(bx, by, dx, dy, nx, ny, length, theta, x, y, obj.radius)
         else:
             ca, sa = math.cos(obj.angle), math.sin(obj.angle)
-            g, *_ = box_contact_point_np(bx, by, dx, dy, nx, ny, length, theta, x, y, ca, sa,
-                                         0.5 * obj.width, 0.5 * obj.depth)  # fmt: skip
+            g, *_ = box_contact_point_np(
+                bx,
+                by,
+                dx,
+                dy,
+                nx,
+                ny,
+                length,
+                theta,
+                x,
+                y,
+                ca,
+                sa,
+                0.5 * obj.width,
+                0.5 * obj.depth,
+            )
         gaps.append(float(g) - w)
     return np.array(gaps)
 
@@ -116,12 +144,15 @@ def _check_clear(cfg: GripperConfig, layout: np.ndarray, obj: Cylinder | Box, x:
         if isinstance(obj, Cylinder):
             low = y - obj.radius
         else:
-            low = y - (abs(math.sin(obj.angle)) * 0.5 * obj.width
-                       + abs(math.cos(obj.angle)) * 0.5 * obj.depth)  # fmt: skip
+            low = y - (
+                abs(math.sin(obj.angle)) * 0.5 * obj.width
+                + abs(math.cos(obj.angle)) * 0.5 * obj.depth
+            )
         if low < palm_y:
             raise ConfigError(
                 f"object.position = ({x:.4g}, {y:.4g}) m: the object reaches "
-                f"{1e3 * (palm_y - low):.3g} mm into the palm (contact.palm_y = {palm_y:.4g} m) at the start; allowed: "
+                f"{1e3 * (palm_y - low):.3g} mm into the palm (contact.palm_y = {palm_y:.4g} m) "
+                "at the start; allowed: "
                 f"y >= {palm_y + (y - low):.4g} m"
             )
     gaps = _gaps(layout, obj, x, y)
@@ -150,8 +181,9 @@ def _check_clear(cfg: GripperConfig, layout: np.ndarray, obj: Cylinder | Box, x:
     )
 
 
-def contact_arrays(cfg: GripperConfig, obj: Cylinder | Box, gravity: float = 9.81,
-                   support_mu: float = 0.0) -> ContactArrays:  # fmt: skip
+def contact_arrays(
+    cfg: GripperConfig, obj: Cylinder | Box, gravity: float = 9.81, support_mu: float = 0.0
+) -> ContactArrays:
     """Flat arrays of the contact between the config's fingers and ``obj``.
 
     Raises
@@ -178,14 +210,34 @@ def contact_arrays(cfg: GripperConfig, obj: Cylinder | Box, gravity: float = 9.8
     inv_mass = 0.0 if obj.fixed else 1.0 / obj.mass
     palm = c.palm_y is not None
     palm_y = float(c.palm_y) if palm else 0.0
-    vec = np.array([shape, radius, ca, sa, hx, hy, inv_mass, obj.mass, k, lam, obj.mu,
-                    c.slip_velocity, gravity, support_mu, float(palm), palm_y],
-                   dtype=np.float64)  # fmt: skip
+    vec = np.array(
+        [
+            shape,
+            radius,
+            ca,
+            sa,
+            hx,
+            hy,
+            inv_mass,
+            obj.mass,
+            k,
+            lam,
+            obj.mu,
+            c.slip_velocity,
+            gravity,
+            support_mu,
+            float(palm),
+            palm_y,
+        ],
+        dtype=np.float64,
+    )
     vec.setflags(write=False)
     inv_j = np.ascontiguousarray(1.0 / inertia)
     inv_j.setflags(write=False)
     # largest normal force: the pump's full pressure on a finger blocked at a fifth of its length
-    torque = max(float(j * f.resolved_wn**2 * f.G * cfg.pumps[f.pump].max_pressure)
-                 for j, f in zip(inertia, cfg.fingers))  # fmt: skip
+    torque = max(
+        float(j * f.resolved_wn**2 * f.G * cfg.pumps[f.pump].max_pressure)
+        for j, f in zip(inertia, cfg.fingers)
+    )
     force_scale = torque / (0.2 * c.length)
     return ContactArrays(layout, inv_j, vec, (float(x), float(y)), force_scale)

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .params import ContactArrays
+from softtwin.contact.params import ContactArrays
 
 __all__ = ["ContactState", "N_CAP"]
 
@@ -50,8 +50,13 @@ class ContactState:
         obj = np.zeros((n_samples, 8))
         obj[:, 0], obj[:, 1] = arrays.start
         obj[:, 7] = arrays.field("mass") * arrays.field("gravity")
-        return cls(arrays, obj, np.zeros((n_samples, n_f)), np.zeros((n_samples, n_f)),
-                   np.zeros((n_samples, n_f, 2)))  # fmt: skip
+        return cls(
+            arrays,
+            obj,
+            np.zeros((n_samples, n_f)),
+            np.zeros((n_samples, n_f)),
+            np.zeros((n_samples, n_f, 2)),
+        )
 
     def reset_where(self, mask: np.ndarray) -> None:
         """Put the samples selected by ``mask`` (S,) back to the start, in place."""

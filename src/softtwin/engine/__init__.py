@@ -1,5 +1,6 @@
 """Integration of the twin: the numba kernel, its numpy reference and the driver around them."""
 
-from .rollout import GripperState, advance, set_num_threads
+from softtwin.engine.rollout import GripperState, advance
+from softtwin.engine.threads import set_num_threads
 
 __all__ = ["GripperState", "advance", "set_num_threads"]

@@ -70,7 +70,7 @@ import math
 import numpy as np
 from numba import njit
 
-from ..contact.dynamics import (
+from softtwin.contact.dynamics import (
     NEAR_ABS,
     contact_solve,
     contact_substeps,
@@ -78,8 +78,8 @@ from ..contact.dynamics import (
     palm_contact,
     surface_gap,
 )
-from ..contact.forces import finger_contact
-from ..model.params import WN_FLOOR_FRACTION, ZETA_FLOOR_FRACTION
+from softtwin.contact.forces import finger_contact
+from softtwin.model.params import WN_FLOOR_FRACTION, ZETA_FLOOR_FRACTION
 
 __all__ = [
     "rollout_kernel",
@@ -294,19 +294,90 @@ def _any_set(flags, n):
 
 
 @njit(cache=True)
-def _stage(th, om, pf, a0, c_damp, k_stiff, k2, k3, lay_i, inv_j, shape, ox, oy, ovx, ovy,
-           radius, ca, sa, hx, hy, kc, lam):  # fmt: skip
+def _stage(
+    th,
+    om,
+    pf,
+    a0,
+    c_damp,
+    k_stiff,
+    k2,
+    k3,
+    lay_i,
+    inv_j,
+    shape,
+    ox,
+    oy,
+    ovx,
+    ovy,
+    radius,
+    ca,
+    sa,
+    hx,
+    hy,
+    kc,
+    lam,
+):
     """One RK4 stage of the finger equation with the normal contact torque: (Q, Fx, Fy, acc)."""
     fn, ux, uy, jn, _jt, _d = finger_contact(
-        lay_i[0], lay_i[1], lay_i[2], lay_i[3], lay_i[4], lay_i[5], lay_i[6], lay_i[7],
-        lay_i[8], th, om, shape, ox, oy, ovx, ovy, radius, ca, sa, hx, hy, kc, lam)  # fmt: skip
+        lay_i[0],
+        lay_i[1],
+        lay_i[2],
+        lay_i[3],
+        lay_i[4],
+        lay_i[5],
+        lay_i[6],
+        lay_i[7],
+        lay_i[8],
+        th,
+        om,
+        shape,
+        ox,
+        oy,
+        ovx,
+        ovy,
+        radius,
+        ca,
+        sa,
+        hx,
+        hy,
+        kc,
+        lam,
+    )
     q = -fn * jn
     return q, fn * ux, fn * uy, _acc(th, om, pf, a0, c_damp, k_stiff, k2, k3) + q * inv_j
 
 
 @njit(cache=True)
-def _rk4_contact(th, om, u, p0, w, b, inv_tau, pmax, a0, c_damp, k_stiff, k2, k3,
-                 lay_i, inv_j, shape, ox, oy, ovx, ovy, radius, ca, sa, hx, hy, kc, lam):  # fmt: skip
+def _rk4_contact(
+    th,
+    om,
+    u,
+    p0,
+    w,
+    b,
+    inv_tau,
+    pmax,
+    a0,
+    c_damp,
+    k_stiff,
+    k2,
+    k3,
+    lay_i,
+    inv_j,
+    shape,
+    ox,
+    oy,
+    ovx,
+    ovy,
+    radius,
+    ca,
+    sa,
+    hx,
+    hy,
+    kc,
+    lam,
+):
     """:func:`_rk4` with the normal contact torque Q / J at every stage, the object held still.
 
     Returns (theta, omega, impulse_x, impulse_y, work): the impulse (N s) of the finger's normal
@@ -318,18 +389,106 @@ def _rk4_contact(th, om, u, p0, w, b, inv_tau, pmax, a0, c_damp, k_stiff, k2, k3
     pm = _pressure(p0, w, b, inv_tau, pmax, 0.5 * u)
     p1 = _pressure(p0, w, b, inv_tau, pmax, u)
     hu = 0.5 * u
-    q1, f1x, f1y, k1o = _stage(th, om, p0, a0, c_damp, k_stiff, k2, k3, lay_i, inv_j, shape, ox,
-                               oy, ovx, ovy, radius, ca, sa, hx, hy, kc, lam)  # fmt: skip
+    q1, f1x, f1y, k1o = _stage(
+        th,
+        om,
+        p0,
+        a0,
+        c_damp,
+        k_stiff,
+        k2,
+        k3,
+        lay_i,
+        inv_j,
+        shape,
+        ox,
+        oy,
+        ovx,
+        ovy,
+        radius,
+        ca,
+        sa,
+        hx,
+        hy,
+        kc,
+        lam,
+    )
     k1t = om
     k2t = om + hu * k1o
-    q2, f2x, f2y, k2o = _stage(th + hu * k1t, k2t, pm, a0, c_damp, k_stiff, k2, k3, lay_i, inv_j,
-                               shape, ox, oy, ovx, ovy, radius, ca, sa, hx, hy, kc, lam)  # fmt: skip
+    q2, f2x, f2y, k2o = _stage(
+        th + hu * k1t,
+        k2t,
+        pm,
+        a0,
+        c_damp,
+        k_stiff,
+        k2,
+        k3,
+        lay_i,
+        inv_j,
+        shape,
+        ox,
+        oy,
+        ovx,
+        ovy,
+        radius,
+        ca,
+        sa,
+        hx,
+        hy,
+        kc,
+        lam,
+    )
     k3t = om + hu * k2o
-    q3, f3x, f3y, k3o = _stage(th + hu * k2t, k3t, pm, a0, c_damp, k_stiff, k2, k3, lay_i, inv_j,
-                               shape, ox, oy, ovx, ovy, radius, ca, sa, hx, hy, kc, lam)  # fmt: skip
+    q3, f3x, f3y, k3o = _stage(
+        th + hu * k2t,
+        k3t,
+        pm,
+        a0,
+        c_damp,
+        k_stiff,
+        k2,
+        k3,
+        lay_i,
+        inv_j,
+        shape,
+        ox,
+        oy,
+        ovx,
+        ovy,
+        radius,
+        ca,
+        sa,
+        hx,
+        hy,
+        kc,
+        lam,
+    )
     k4t = om + u * k3o
-    q4, f4x, f4y, k4o = _stage(th + u * k3t, k4t, p1, a0, c_damp, k_stiff, k2, k3, lay_i, inv_j,
-                               shape, ox, oy, ovx, ovy, radius, ca, sa, hx, hy, kc, lam)  # fmt: skip
+    q4, f4x, f4y, k4o = _stage(
+        th + u * k3t,
+        k4t,
+        p1,
+        a0,
+        c_damp,
+        k_stiff,
+        k2,
+        k3,
+        lay_i,
+        inv_j,
+        shape,
+        ox,
+        oy,
+        ovx,
+        ovy,
+        radius,
+        ca,
+        sa,
+        hx,
+        hy,
+        kc,
+        lam,
+    )
     g = u / 6.0
     th_new = th + g * (k1t + 2.0 * k2t + 2.0 * k3t + k4t)
     om_new = om + g * (k1o + 2.0 * k2o + 2.0 * k3o + k4o)
@@ -351,23 +510,77 @@ def _contact_near(theta_s, omega_s, obj_s, lay, obj_par, h):
         reach = max(reach, lay[i, 7] + lay[i, 8])
     margin = 2.0 * h * (speed + w_fast * reach) + NEAR_ABS
     if obj_par[14] > 0.0:
-        _f, d, _r = palm_contact(obj_s[1], obj_s[3], shape, obj_par[1], obj_par[2], obj_par[3],
-                                 obj_par[4], obj_par[5], obj_par[15], 1.0, 0.0)  # fmt: skip
+        _f, d, _r = palm_contact(
+            obj_s[1],
+            obj_s[3],
+            shape,
+            obj_par[1],
+            obj_par[2],
+            obj_par[3],
+            obj_par[4],
+            obj_par[5],
+            obj_par[15],
+            1.0,
+            0.0,
+        )
         if -d < margin:
             return True
     for i in range(lay.shape[0]):
-        gap = surface_gap(lay[i, 0], lay[i, 1], lay[i, 2], lay[i, 3], lay[i, 4], lay[i, 5],
-                          lay[i, 7], lay[i, 8], theta_s[i], shape, obj_s[0], obj_s[1],
-                          obj_par[1], obj_par[2], obj_par[3], obj_par[4], obj_par[5])  # fmt: skip
+        gap = surface_gap(
+            lay[i, 0],
+            lay[i, 1],
+            lay[i, 2],
+            lay[i, 3],
+            lay[i, 4],
+            lay[i, 5],
+            lay[i, 7],
+            lay[i, 8],
+            theta_s[i],
+            shape,
+            obj_s[0],
+            obj_s[1],
+            obj_par[1],
+            obj_par[2],
+            obj_par[3],
+            obj_par[4],
+            obj_par[5],
+        )
         if gap < margin:
             return True
     return False
 
 
 @njit(cache=True)
-def _contact_substep(h, n_cap, vbz, w_s, tau, p_s, fa0, fcd, fks, pump_of, theta_max,
-                     k2, k3, B, max_pressure, inv_tau_leak, theta_s, omega_s, lay, inv_j,
-                     obj_par, obj_s, cforce_s, cmax_s, cwork_s, scratch, svec, sm):  # fmt: skip
+def _contact_substep(
+    h,
+    n_cap,
+    vbz,
+    w_s,
+    tau,
+    p_s,
+    fa0,
+    fcd,
+    fks,
+    pump_of,
+    theta_max,
+    k2,
+    k3,
+    B,
+    max_pressure,
+    inv_tau_leak,
+    theta_s,
+    omega_s,
+    lay,
+    inv_j,
+    obj_par,
+    obj_s,
+    cforce_s,
+    cmax_s,
+    cwork_s,
+    scratch,
+    svec,
+    sm,
+):
     """Advance one sample's fingers and object over a substep ``h`` in contact micro-steps.
 
     ``w_s`` (P,) motor speeds, ``tau`` (P,) how long each motor runs in the substep, ``p_s``
@@ -379,8 +592,14 @@ def _contact_substep(h, n_cap, vbz, w_s, tau, p_s, fa0, fcd, fks, pump_of, theta
     n_f = theta_s.shape[0]
     shape = int(obj_par[0])
     radius, ca, sa, hx, hy = obj_par[1], obj_par[2], obj_par[3], obj_par[4], obj_par[5]
-    inv_m, mass, kc, lam, mu, eps = (obj_par[6], obj_par[7], obj_par[8], obj_par[9],
-                                     obj_par[10], obj_par[11])  # fmt: skip
+    inv_m, mass, kc, lam, mu, eps = (
+        obj_par[6],
+        obj_par[7],
+        obj_par[8],
+        obj_par[9],
+        obj_par[10],
+        obj_par[11],
+    )
     grav, mu_s, palm, palm_y = obj_par[12], obj_par[13], obj_par[14], obj_par[15]
     fn = scratch[0, :n_f]
     ux = scratch[1, :n_f]
@@ -407,9 +626,30 @@ def _contact_substep(h, n_cap, vbz, w_s, tau, p_s, fa0, fcd, fks, pump_of, theta
         ox, oy, ovx, ovy = obj_s[0], obj_s[1], obj_s[2], obj_s[3]
         for i in range(n_f):
             fn[i], ux[i], uy[i], jn[i], jt[i], dd[i] = finger_contact(
-                lay[i, 0], lay[i, 1], lay[i, 2], lay[i, 3], lay[i, 4], lay[i, 5], lay[i, 6],
-                lay[i, 7], lay[i, 8], theta_s[i], omega_s[i], shape, ox, oy, ovx, ovy,
-                radius, ca, sa, hx, hy, kc, lam)  # fmt: skip
+                lay[i, 0],
+                lay[i, 1],
+                lay[i, 2],
+                lay[i, 3],
+                lay[i, 4],
+                lay[i, 5],
+                lay[i, 6],
+                lay[i, 7],
+                lay[i, 8],
+                theta_s[i],
+                omega_s[i],
+                shape,
+                ox,
+                oy,
+                ovx,
+                ovy,
+                radius,
+                ca,
+                sa,
+                hx,
+                hy,
+                kc,
+                lam,
+            )
             cforce_s[i] = fn[i]
             om0[i] = omega_s[i]
             if fn[i] > cmax_s[i]:
@@ -430,16 +670,66 @@ def _contact_substep(h, n_cap, vbz, w_s, tau, p_s, fa0, fcd, fks, pump_of, theta
                 p_st = _pressure(p_run, 0.0, B[j], inv_tau_leak[j], max_pressure[j], t0 - tau[j])
             t_run = min(max(tau[j] - t0, 0.0), u)
             th, om, ix, iy, w1 = _rk4_contact(
-                theta_s[i], omega_s[i], t_run, p_st, w, B[j], inv_tau_leak[j], max_pressure[j],
-                fa0[i], fcd[i], fks[i], k2[i], k3[i], lay[i], inv_j[i], shape, ox, oy, ovx, ovy,
-                radius, ca, sa, hx, hy, kc, lam)  # fmt: skip
+                theta_s[i],
+                omega_s[i],
+                t_run,
+                p_st,
+                w,
+                B[j],
+                inv_tau_leak[j],
+                max_pressure[j],
+                fa0[i],
+                fcd[i],
+                fks[i],
+                k2[i],
+                k3[i],
+                lay[i],
+                inv_j[i],
+                shape,
+                ox,
+                oy,
+                ovx,
+                ovy,
+                radius,
+                ca,
+                sa,
+                hx,
+                hy,
+                kc,
+                lam,
+            )
             px += ix
             py += iy
             p_mid = _pressure(p_st, w, B[j], inv_tau_leak[j], max_pressure[j], t_run)
             th, om, ix, iy, w2 = _rk4_contact(
-                th, om, u - t_run, p_mid, 0.0, B[j], inv_tau_leak[j], max_pressure[j],
-                fa0[i], fcd[i], fks[i], k2[i], k3[i], lay[i], inv_j[i], shape, ox, oy, ovx, ovy,
-                radius, ca, sa, hx, hy, kc, lam)  # fmt: skip
+                th,
+                om,
+                u - t_run,
+                p_mid,
+                0.0,
+                B[j],
+                inv_tau_leak[j],
+                max_pressure[j],
+                fa0[i],
+                fcd[i],
+                fks[i],
+                k2[i],
+                k3[i],
+                lay[i],
+                inv_j[i],
+                shape,
+                ox,
+                oy,
+                ovx,
+                ovy,
+                radius,
+                ca,
+                sa,
+                hx,
+                hy,
+                kc,
+                lam,
+            )
             px += ix
             py += iy
             for wseg in (w1, w2):
@@ -450,9 +740,40 @@ def _contact_substep(h, n_cap, vbz, w_s, tau, p_s, fa0, fcd, fks, pump_of, theta
             theta_s[i] = th
             om_star[i] = om
         vx_new, vy_new, vz_new, n_sup = contact_solve(
-            u, vbz, inv_j, om0, om_star, fn, ux, uy, jn, jt, dd, ovx, ovy, obj_s[4], obj_s[5],
-            obj_s[7], px, py, fp, dp, rp, mass, inv_m, kc, lam, mu, eps, grav, mu_s, svec, sm,
-            om_new, wk)  # fmt: skip
+            u,
+            vbz,
+            inv_j,
+            om0,
+            om_star,
+            fn,
+            ux,
+            uy,
+            jn,
+            jt,
+            dd,
+            ovx,
+            ovy,
+            obj_s[4],
+            obj_s[5],
+            obj_s[7],
+            px,
+            py,
+            fp,
+            dp,
+            rp,
+            mass,
+            inv_m,
+            kc,
+            lam,
+            mu,
+            eps,
+            grav,
+            mu_s,
+            svec,
+            sm,
+            om_new,
+            wk,
+        )
         for i in range(n_f):
             if wk[i] < 0.0:
                 cwork_s[i, 0] -= wk[i]
@@ -485,15 +806,57 @@ def _contact_substep(h, n_cap, vbz, w_s, tau, p_s, fa0, fcd, fks, pump_of, theta
 
 @njit(cache=True)
 def _run_blocks(
-    blk_lo, blk_hi, fs, ps_, idx, dirty, pdirty,
-    pump_of, fpar, ppar, table, spar,
+    blk_lo,
+    blk_hi,
+    fs,
+    ps_,
+    idx,
+    dirty,
+    pdirty,
+    pump_of,
+    fpar,
+    ppar,
+    table,
+    spar,
     xi,
-    theta, omega, phi, pressure, direction, v_last, cycles, n_eff, armed,
-    w_cmd, goal, dt, substeps,
-    record, theta_out, p_out, w_out, max_spread, soft_key, soft,
-    lay, inv_j, obj_par, n_cap, obj, cforce, cmax, cwork, base_vz, obj_out, force_out,
-    cth, com, cnear, c_scr, c_vec, c_mat,
-):  # fmt: skip
+    theta,
+    omega,
+    phi,
+    pressure,
+    direction,
+    v_last,
+    cycles,
+    n_eff,
+    armed,
+    w_cmd,
+    goal,
+    dt,
+    substeps,
+    record,
+    theta_out,
+    p_out,
+    w_out,
+    max_spread,
+    soft_key,
+    soft,
+    lay,
+    inv_j,
+    obj_par,
+    n_cap,
+    obj,
+    cforce,
+    cmax,
+    cwork,
+    base_vz,
+    obj_out,
+    force_out,
+    cth,
+    com,
+    cnear,
+    c_scr,
+    c_vec,
+    c_mat,
+):
     """Advance the samples of blocks blk_lo .. blk_hi-1 through all steps; see rollout_kernel.
 
     ``fs`` (rows, F, BLOCK), ``ps_`` (rows, P, BLOCK), ``idx`` (BLOCK,) int and ``dirty``
@@ -504,8 +867,15 @@ def _run_blocks(
     without them.
     """
     wn_nom, zeta_load, zeta_unload, gain, theta_max, k2, k3, spread_scale = (
-        fpar[0], fpar[1], fpar[2], fpar[3], fpar[4], fpar[5], fpar[6], fpar[7]
-    )  # fmt: skip
+        fpar[0],
+        fpar[1],
+        fpar[2],
+        fpar[3],
+        fpar[4],
+        fpar[5],
+        fpar[6],
+        fpar[7],
+    )
     B, max_pressure, stroke, inv_tau_leak = ppar[0], ppar[1], ppar[2], ppar[3]
     tab_v, tab_sz, tab_sw = table[0], table[1], table[2]
     d_inf, n_c, inv_tau_rec, cycle_threshold = spar[0], spar[1], spar[2], spar[3]
@@ -523,17 +893,43 @@ def _run_blocks(
 
     TH, OM, NE, AR, CD, KS = fs[_TH], fs[_OM], fs[_NE], fs[_AR], fs[_CD], fs[_KS]
     XZ, XW, STB, MOK, DN, THN, OMN = (
-        fs[_XZ], fs[_XW], fs[_STB], fs[_MOK], fs[_DN], fs[_THN], fs[_OMN]
-    )  # fmt: skip
+        fs[_XZ],
+        fs[_XW],
+        fs[_STB],
+        fs[_MOK],
+        fs[_DN],
+        fs[_THN],
+        fs[_OMN],
+    )
     M0, M1, M2, M3, M4, M5, M6, M7 = (
-        fs[_M], fs[_M + 1], fs[_M + 2], fs[_M + 3], fs[_M + 4], fs[_M + 5], fs[_M + 6],
+        fs[_M],
+        fs[_M + 1],
+        fs[_M + 2],
+        fs[_M + 3],
+        fs[_M + 4],
+        fs[_M + 5],
+        fs[_M + 6],
         fs[_M + 7],
-    )  # fmt: skip
+    )
     MAPS = fs[_M:]
     PH, PR, P0, DI, VL, TA, WE, PM, P1, OKP, UNI, PS, SZ, SW, WC, GC = (
-        ps_[_PH], ps_[_PR], ps_[_P0], ps_[_DI], ps_[_VL], ps_[_TA], ps_[_WE], ps_[_PM],
-        ps_[_P1], ps_[_OKP], ps_[_UNI], ps_[_PS], ps_[_SZ], ps_[_SW], ps_[_WC], ps_[_GC],
-    )  # fmt: skip
+        ps_[_PH],
+        ps_[_PR],
+        ps_[_P0],
+        ps_[_DI],
+        ps_[_VL],
+        ps_[_TA],
+        ps_[_WE],
+        ps_[_PM],
+        ps_[_P1],
+        ps_[_OKP],
+        ps_[_UNI],
+        ps_[_PS],
+        ps_[_SZ],
+        ps_[_SW],
+        ps_[_WC],
+        ps_[_GC],
+    )
     n_s = theta.shape[0]
     spread_out = np.zeros(n_p, dtype=np.bool_)  # shared pump values copied to every column
     slope_z = np.zeros(max(tab_v.shape[0] - 1, 1))
@@ -573,8 +969,12 @@ def _run_blocks(
         if shared:
             for j in range(n_p):
                 for b in range(1, nb):
-                    if (PH[j, b] != PH[j, 0] or PR[j, b] != PR[j, 0] or DI[j, b] != DI[j, 0]
-                            or VL[j, b] != VL[j, 0]):  # fmt: skip
+                    if (
+                        PH[j, b] != PH[j, 0]
+                        or PR[j, b] != PR[j, 0]
+                        or DI[j, b] != DI[j, 0]
+                        or VL[j, b] != VL[j, 0]
+                    ):
                         shared = False
         n_pump = 1 if shared else nb
         ps = 0 if shared else 1
@@ -624,19 +1024,61 @@ def _run_blocks(
                     bj, itj, pmj, stj = B[j], inv_tau_leak[j], max_pressure[j], stroke[j]
                     if itj == 0.0:  # no leak: no exp, the loop vectorises
                         for b in range(n_pump):
-                            (TA[j, b], WE[j, b], VL[j, b], DI[j, b], ch, PM[j, b], P1[j, b],
-                             OKP[j, b], UNI[j, b], pr, PH[j, b]) = _pump(
-                                WC[j, b], GC[j, b], PH[j, b], PR[j, b], VL[j, b],
-                                DI[j, b], stj, bj, 0.0, pmj, h)  # fmt: skip
+                            (
+                                TA[j, b],
+                                WE[j, b],
+                                VL[j, b],
+                                DI[j, b],
+                                ch,
+                                PM[j, b],
+                                P1[j, b],
+                                OKP[j, b],
+                                UNI[j, b],
+                                pr,
+                                PH[j, b],
+                            ) = _pump(
+                                WC[j, b],
+                                GC[j, b],
+                                PH[j, b],
+                                PR[j, b],
+                                VL[j, b],
+                                DI[j, b],
+                                stj,
+                                bj,
+                                0.0,
+                                pmj,
+                                h,
+                            )
                             P0[j, b] = PR[j, b]
                             PR[j, b] = pr
                             pdirty[b] = ch if ch > pdirty[b] else pdirty[b]
                     else:
                         for b in range(n_pump):
-                            (TA[j, b], WE[j, b], VL[j, b], DI[j, b], ch, PM[j, b], P1[j, b],
-                             OKP[j, b], UNI[j, b], pr, PH[j, b]) = _pump(
-                                WC[j, b], GC[j, b], PH[j, b], PR[j, b], VL[j, b],
-                                DI[j, b], stj, bj, itj, pmj, h)  # fmt: skip
+                            (
+                                TA[j, b],
+                                WE[j, b],
+                                VL[j, b],
+                                DI[j, b],
+                                ch,
+                                PM[j, b],
+                                P1[j, b],
+                                OKP[j, b],
+                                UNI[j, b],
+                                pr,
+                                PH[j, b],
+                            ) = _pump(
+                                WC[j, b],
+                                GC[j, b],
+                                PH[j, b],
+                                PR[j, b],
+                                VL[j, b],
+                                DI[j, b],
+                                stj,
+                                bj,
+                                itj,
+                                pmj,
+                                h,
+                            )
                             P0[j, b] = PR[j, b]
                             PR[j, b] = pr
                             pdirty[b] = ch if ch > pdirty[b] else pdirty[b]
@@ -653,14 +1095,25 @@ def _run_blocks(
                 if need:
                     for j in range(n_p):
                         if shared:
-                            _sigma_rows(VL[j], SZ[j], SW[j], 1, tab_v, tab_sz, tab_sw, slope_z,
-                                        slope_w, idx)  # fmt: skip
+                            _sigma_rows(
+                                VL[j], SZ[j], SW[j], 1, tab_v, tab_sz, tab_sw, slope_z, slope_w, idx
+                            )
                             sz0, sw0, di0 = SZ[j, 0], SW[j, 0], DI[j, 0]
                             for b in range(1, nb):
                                 SZ[j, b], SW[j, b], DI[j, b] = sz0, sw0, di0
                         else:
-                            _sigma_rows(VL[j], SZ[j], SW[j], nb, tab_v, tab_sz, tab_sw, slope_z,
-                                        slope_w, idx)  # fmt: skip
+                            _sigma_rows(
+                                VL[j],
+                                SZ[j],
+                                SW[j],
+                                nb,
+                                tab_v,
+                                tab_sz,
+                                tab_sw,
+                                slope_z,
+                                slope_w,
+                                idx,
+                            )
                     for i in range(n_f):
                         for b in range(nb):
                             s = s0 + b
@@ -670,8 +1123,16 @@ def _run_blocks(
                         j = pump_of[i]
                         zl, zu, c, wn0 = zeta_load[i], zeta_unload[i], spread_scale[i], wn_nom[i]
                         for b in range(nb):
-                            cd, ks = _params(zl if DI[j, b] > 0.0 else zu, SZ[j, b], SW[j, b], c,
-                                             XZ[i, b], XW[i, b], wn0, soft[s0 + b, i])  # fmt: skip
+                            cd, ks = _params(
+                                zl if DI[j, b] > 0.0 else zu,
+                                SZ[j, b],
+                                SW[j, b],
+                                c,
+                                XZ[i, b],
+                                XW[i, b],
+                                wn0,
+                                soft[s0 + b, i],
+                            )
                             d = dirty[b] == 1.0
                             CD[i, b] = cd if d else CD[i, b]
                             KS[i, b] = ks if d else KS[i, b]
@@ -701,10 +1162,18 @@ def _run_blocks(
                                 p0 = 1.0 if q == 2 else 0.0
                                 w = 1.0 if q == 3 else 0.0
                                 th_q, om_q = _rk4p(
-                                    1.0 if q == 0 else 0.0, 1.0 if q == 1 else 0.0, h, p0,
+                                    1.0 if q == 0 else 0.0,
+                                    1.0 if q == 1 else 0.0,
+                                    h,
+                                    p0,
                                     _pressure_free(p0, w, bj, itj, 0.5 * h),
-                                    _pressure_free(p0, w, bj, itj, h), a0, cd, ks, 0.0,
-                                    0.0)  # fmt: skip
+                                    _pressure_free(p0, w, bj, itj, h),
+                                    a0,
+                                    cd,
+                                    ks,
+                                    0.0,
+                                    0.0,
+                                )
                                 MAPS[q, i, b] = th_q
                                 MAPS[4 + q, i, b] = om_q
                             MOK[i, b] = 1.0
@@ -718,8 +1187,9 @@ def _run_blocks(
                         for i in range(n_f):
                             c_scr[16, i] = TH[i, b]
                             c_scr[17, i] = OM[i, b]
-                        near = _contact_near(c_scr[16, :n_f], c_scr[17, :n_f], obj[s], lay,
-                                             obj_par, h)  # fmt: skip
+                        near = _contact_near(
+                            c_scr[16, :n_f], c_scr[17, :n_f], obj[s], lay, obj_par, h
+                        )
                         cnear[b] = 1.0 if near else 0.0
                         if near:
                             n_near += 1
@@ -732,11 +1202,35 @@ def _run_blocks(
                                 c_scr[14, j] = TA[j, b * ps]
                                 c_scr[15, j] = P0[j, b * ps]
                             _contact_substep(
-                                h, n_cap, vbz, c_scr[13, :n_p], c_scr[14, :n_p], c_scr[15, :n_p],
-                                c_scr[10, :n_f], c_scr[11, :n_f], c_scr[12, :n_f], pump_of,
-                                theta_max, k2, k3, B, max_pressure, inv_tau_leak,
-                                c_scr[16, :n_f], c_scr[17, :n_f], lay, inv_j, obj_par, obj[s],
-                                cforce[s], cmax[s], cwork[s], c_scr, c_vec, c_mat)  # fmt: skip
+                                h,
+                                n_cap,
+                                vbz,
+                                c_scr[13, :n_p],
+                                c_scr[14, :n_p],
+                                c_scr[15, :n_p],
+                                c_scr[10, :n_f],
+                                c_scr[11, :n_f],
+                                c_scr[12, :n_f],
+                                pump_of,
+                                theta_max,
+                                k2,
+                                k3,
+                                B,
+                                max_pressure,
+                                inv_tau_leak,
+                                c_scr[16, :n_f],
+                                c_scr[17, :n_f],
+                                lay,
+                                inv_j,
+                                obj_par,
+                                obj[s],
+                                cforce[s],
+                                cmax[s],
+                                cwork[s],
+                                c_scr,
+                                c_vec,
+                                c_mat,
+                            )
                             for i in range(n_f):
                                 cth[i, b] = c_scr[16, i]
                                 com[i, b] = c_scr[17, i]
@@ -745,8 +1239,21 @@ def _run_blocks(
                             for i in range(n_f):
                                 cforce[s, i] = 0.0
                             (o[0], o[1], o[2], o[3], o[4], o[5], o[6], o[7]) = free_object_step(
-                                o[0], o[1], o[2], o[3], o[4], o[5], o[6], h, vbz, obj_par[7],
-                                obj_par[6], obj_par[12], obj_par[13], obj_par[11])  # fmt: skip
+                                o[0],
+                                o[1],
+                                o[2],
+                                o[3],
+                                o[4],
+                                o[5],
+                                o[6],
+                                h,
+                                vbz,
+                                obj_par[7],
+                                obj_par[6],
+                                obj_par[12],
+                                obj_par[13],
+                                obj_par[11],
+                            )
                 # ---- fingers: integrate into THN, OMN, then stops and cycles
                 for i in range(n_f):
                     j = pump_of[i]
@@ -759,14 +1266,35 @@ def _run_blocks(
                         p0, we = P0[j, 0], WE[j, 0]
                         for b in range(nb):
                             THN[i, b], OMN[i, b] = _apply_map(
-                                M0[i, b], M1[i, b], M2[i, b], M3[i, b], M4[i, b], M5[i, b],
-                                M6[i, b], M7[i, b], TH[i, b], OM[i, b], p0, we)  # fmt: skip
+                                M0[i, b],
+                                M1[i, b],
+                                M2[i, b],
+                                M3[i, b],
+                                M4[i, b],
+                                M5[i, b],
+                                M6[i, b],
+                                M7[i, b],
+                                TH[i, b],
+                                OM[i, b],
+                                p0,
+                                we,
+                            )
                     elif n_map == nb:
                         for b in range(nb):
                             THN[i, b], OMN[i, b] = _apply_map(
-                                M0[i, b], M1[i, b], M2[i, b], M3[i, b], M4[i, b], M5[i, b],
-                                M6[i, b], M7[i, b], TH[i, b], OM[i, b], P0[j, b],
-                                WE[j, b])  # fmt: skip
+                                M0[i, b],
+                                M1[i, b],
+                                M2[i, b],
+                                M3[i, b],
+                                M4[i, b],
+                                M5[i, b],
+                                M6[i, b],
+                                M7[i, b],
+                                TH[i, b],
+                                OM[i, b],
+                                P0[j, b],
+                                WE[j, b],
+                            )
                     else:
                         if shared and not spread_out[j]:  # the loops below read every column
                             for row in (TA, WE, P0, PM, P1, OKP, UNI):
@@ -777,20 +1305,48 @@ def _run_blocks(
                         if k2i == 0.0 and k3i == 0.0:
                             for b in range(nb):
                                 THN[i, b], OMN[i, b] = _rk4p_linear(
-                                    TH[i, b], OM[i, b], h, P0[j, b], PM[j, b], P1[j, b], a0,
-                                    CD[i, b], KS[i, b])  # fmt: skip
+                                    TH[i, b],
+                                    OM[i, b],
+                                    h,
+                                    P0[j, b],
+                                    PM[j, b],
+                                    P1[j, b],
+                                    a0,
+                                    CD[i, b],
+                                    KS[i, b],
+                                )
                         else:
                             for b in range(nb):
                                 THN[i, b], OMN[i, b] = _rk4p(
-                                    TH[i, b], OM[i, b], h, P0[j, b], PM[j, b], P1[j, b], a0,
-                                    CD[i, b], KS[i, b], k2i, k3i)  # fmt: skip
+                                    TH[i, b],
+                                    OM[i, b],
+                                    h,
+                                    P0[j, b],
+                                    PM[j, b],
+                                    P1[j, b],
+                                    a0,
+                                    CD[i, b],
+                                    KS[i, b],
+                                    k2i,
+                                    k3i,
+                                )
                         if n_map > 0:
                             for b in range(nb):
                                 if OKP[j, b] == 1.0 and MOK[i, b] == 1.0:
                                     THN[i, b], OMN[i, b] = _apply_map(
-                                        M0[i, b], M1[i, b], M2[i, b], M3[i, b], M4[i, b],
-                                        M5[i, b], M6[i, b], M7[i, b], TH[i, b], OM[i, b],
-                                        P0[j, b], WE[j, b])  # fmt: skip
+                                        M0[i, b],
+                                        M1[i, b],
+                                        M2[i, b],
+                                        M3[i, b],
+                                        M4[i, b],
+                                        M5[i, b],
+                                        M6[i, b],
+                                        M7[i, b],
+                                        TH[i, b],
+                                        OM[i, b],
+                                        P0[j, b],
+                                        WE[j, b],
+                                    )
                     if not all_uniform:
                         # samples whose motor stops inside the substep: RK4 on [0, tau], [tau, h]
                         bj, itj, pmj = B[j], inv_tau_leak[j], max_pressure[j]
@@ -800,9 +1356,22 @@ def _run_blocks(
                                 continue
                             t, p_start, we = TA[j, bq], P0[j, bq], WE[j, bq]
                             th, om = TH[i, b], OM[i, b]
-                            for piece in range(2):  # [0, tau] at speed w, then [tau, h] standing
-                                th, om = _rk4(th, om, t, p_start, we, bj, itj, pmj, a0, CD[i, b],
-                                              KS[i, b], k2i, k3i)  # fmt: skip
+                            for _ in range(2):  # [0, tau] at speed w, then [tau, h] standing
+                                th, om = _rk4(
+                                    th,
+                                    om,
+                                    t,
+                                    p_start,
+                                    we,
+                                    bj,
+                                    itj,
+                                    pmj,
+                                    a0,
+                                    CD[i, b],
+                                    KS[i, b],
+                                    k2i,
+                                    k3i,
+                                )
                                 p_start = _pressure(p_start, we, bj, itj, pmj, t)
                                 t, we = h - t, 0.0
                             THN[i, b], OMN[i, b] = th, om
@@ -813,8 +1382,9 @@ def _run_blocks(
                     tmax = theta_max[i]
                     n_done = 0
                     for b in range(nb):
-                        th, om, ar, done = _finish(THN[i, b], OMN[i, b], AR[i, b], tmax, thr,
-                                                   thr_lo)  # fmt: skip
+                        th, om, ar, done = _finish(
+                            THN[i, b], OMN[i, b], AR[i, b], tmax, thr, thr_lo
+                        )
                         TH[i, b], OM[i, b], AR[i, b], DN[i, b] = th, om, ar, done
                         n_done += 1 if done > 0.0 else 0
                     if n_done > 0:
@@ -855,18 +1425,44 @@ def _run_blocks(
 def _block_scratch(n_f, n_p):
     """The scratch :func:`_run_blocks` reuses from block to block: finger rows (rows, F, BLOCK +
     pad), pump rows (rows, P, BLOCK + pad), the table indices and two dirty flags (BLOCK,)."""
-    return (np.empty((_N_FROWS, n_f, BLOCK + _PAD)), np.empty((_N_PROWS, n_p, BLOCK + _PAD)),
-            np.empty(BLOCK, dtype=np.uint64), np.empty(BLOCK), np.empty(BLOCK))  # fmt: skip
+    return (
+        np.empty((_N_FROWS, n_f, BLOCK + _PAD)),
+        np.empty((_N_PROWS, n_p, BLOCK + _PAD)),
+        np.empty(BLOCK, dtype=np.uint64),
+        np.empty(BLOCK),
+        np.empty(BLOCK),
+    )
 
 
 @njit(cache=True, nogil=True)
 def rollout_kernel(
-    pump_of, fpar, ppar, table, spar,
+    pump_of,
+    fpar,
+    ppar,
+    table,
+    spar,
     xi,
-    theta, omega, phi, pressure, direction, v_last, cycles, n_eff, armed,
-    w_cmd, goal, dt, substeps,
-    record, theta_out, p_out, w_out, max_spread, soft_key, soft,
-):  # fmt: skip
+    theta,
+    omega,
+    phi,
+    pressure,
+    direction,
+    v_last,
+    cycles,
+    n_eff,
+    armed,
+    w_cmd,
+    goal,
+    dt,
+    substeps,
+    record,
+    theta_out,
+    p_out,
+    w_out,
+    max_spread,
+    soft_key,
+    soft,
+):
     """Advance every sample by ``w_cmd.shape[2]`` output steps, in place.
 
     Parameters, packed (fewer arguments make a call cheaper): ``pump_of`` (F,) int64;
@@ -882,8 +1478,9 @@ def rollout_kernel(
     goal (rad) per step. With ``record``, ``theta_out`` (S, F, T) and ``p_out`` (S, P, T) get the
     state at the start of each step and ``w_out`` (S, P, T) the mean motor speed over it;
     otherwise they may be empty. ``max_spread`` (S,) is raised to the largest finger spread
-    (max minus min angle) seen at the start of each step; empty, the spread is not tracked. ``soft`` (S, F) holds the softening
-    factor computed at the effective cycle count ``soft_key`` (S, F); an entry whose key differs
+    (max minus min angle) seen at the start of each step; empty, the spread is not tracked.
+    ``soft`` (S, F) holds the softening factor computed at the effective cycle count
+    ``soft_key`` (S, F); an entry whose key differs
     from ``n_eff`` (NaN, for instance) is recomputed, and both are left describing the state.
 
     The GIL is released: the driver runs disjoint slices of samples on several threads.
@@ -893,25 +1490,90 @@ def rollout_kernel(
     # no object: lay is None and the contact arguments are never read; existing scratch stands in
     e1, e2, e3 = pdirty, fs[0], fs
     _run_blocks(
-        0, n_blocks, fs, ps_, idx, dirty, pdirty,
-        pump_of, fpar, ppar, table, spar,
+        0,
+        n_blocks,
+        fs,
+        ps_,
+        idx,
+        dirty,
+        pdirty,
+        pump_of,
+        fpar,
+        ppar,
+        table,
+        spar,
         xi,
-        theta, omega, phi, pressure, direction, v_last, cycles, n_eff, armed,
-        w_cmd, goal, dt, substeps,
-        record, theta_out, p_out, w_out, max_spread, soft_key, soft,
-        None, e1, e1, 1, e2, e2, e2, e3, e2, e3, e3, e2, e2, e1, e2, e2, e3,
-    )  # fmt: skip
+        theta,
+        omega,
+        phi,
+        pressure,
+        direction,
+        v_last,
+        cycles,
+        n_eff,
+        armed,
+        w_cmd,
+        goal,
+        dt,
+        substeps,
+        record,
+        theta_out,
+        p_out,
+        w_out,
+        max_spread,
+        soft_key,
+        soft,
+        None,
+        e1,
+        e1,
+        1,
+        e2,
+        e2,
+        e2,
+        e3,
+        e2,
+        e3,
+        e3,
+        e2,
+        e2,
+        e1,
+        e2,
+        e2,
+        e3,
+    )
 
 
 @njit(cache=True, nogil=True)
 def rollout_blocks(
-    blk_lo, blk_hi,
-    pump_of, fpar, ppar, table, spar,
+    blk_lo,
+    blk_hi,
+    pump_of,
+    fpar,
+    ppar,
+    table,
+    spar,
     xi,
-    theta, omega, phi, pressure, direction, v_last, cycles, n_eff, armed,
-    w_cmd, goal, dt, substeps,
-    record, theta_out, p_out, w_out, max_spread, soft_key, soft,
-):  # fmt: skip
+    theta,
+    omega,
+    phi,
+    pressure,
+    direction,
+    v_last,
+    cycles,
+    n_eff,
+    armed,
+    w_cmd,
+    goal,
+    dt,
+    substeps,
+    record,
+    theta_out,
+    p_out,
+    w_out,
+    max_spread,
+    soft_key,
+    soft,
+):
     """:func:`rollout_kernel` for the samples of blocks ``blk_lo`` .. ``blk_hi - 1`` only
     (samples ``blk_lo * BLOCK`` up to ``min(blk_hi * BLOCK, S)``), the others untouched.
 
@@ -929,26 +1591,75 @@ def rollout_blocks(
     shared = w_cmd.shape[0] == 1
     rec = theta_out.shape[0] > 0
     rollout_kernel(
-        pump_of, fpar, ppar, table, spar,
+        pump_of,
+        fpar,
+        ppar,
+        table,
+        spar,
         xi[lo:hi],
-        theta[lo:hi], omega[lo:hi], phi[lo:hi], pressure[lo:hi], direction[lo:hi],
-        v_last[lo:hi], cycles[lo:hi], n_eff[lo:hi], armed[lo:hi],
-        w_cmd if shared else w_cmd[lo:hi], goal if shared else goal[lo:hi], dt, substeps,
-        record, theta_out[lo:hi] if rec else theta_out, p_out[lo:hi] if rec else p_out,
-        w_out[lo:hi] if rec else w_out, max_spread[lo:hi] if max_spread.shape[0] else max_spread,
-        soft_key[lo:hi], soft[lo:hi],
-    )  # fmt: skip
+        theta[lo:hi],
+        omega[lo:hi],
+        phi[lo:hi],
+        pressure[lo:hi],
+        direction[lo:hi],
+        v_last[lo:hi],
+        cycles[lo:hi],
+        n_eff[lo:hi],
+        armed[lo:hi],
+        w_cmd if shared else w_cmd[lo:hi],
+        goal if shared else goal[lo:hi],
+        dt,
+        substeps,
+        record,
+        theta_out[lo:hi] if rec else theta_out,
+        p_out[lo:hi] if rec else p_out,
+        w_out[lo:hi] if rec else w_out,
+        max_spread[lo:hi] if max_spread.shape[0] else max_spread,
+        soft_key[lo:hi],
+        soft[lo:hi],
+    )
 
 
 @njit(cache=True, nogil=True)
 def rollout_kernel_contact(
-    pump_of, fpar, ppar, table, spar,
+    pump_of,
+    fpar,
+    ppar,
+    table,
+    spar,
     xi,
-    theta, omega, phi, pressure, direction, v_last, cycles, n_eff, armed,
-    w_cmd, goal, dt, substeps,
-    record, theta_out, p_out, w_out, max_spread, soft_key, soft,
-    lay, inv_j, obj_par, n_cap, obj, cforce, cmax, cwork, base_vz, obj_out, force_out,
-):  # fmt: skip
+    theta,
+    omega,
+    phi,
+    pressure,
+    direction,
+    v_last,
+    cycles,
+    n_eff,
+    armed,
+    w_cmd,
+    goal,
+    dt,
+    substeps,
+    record,
+    theta_out,
+    p_out,
+    w_out,
+    max_spread,
+    soft_key,
+    soft,
+    lay,
+    inv_j,
+    obj_par,
+    n_cap,
+    obj,
+    cforce,
+    cmax,
+    cwork,
+    base_vz,
+    obj_out,
+    force_out,
+):
     """:func:`rollout_kernel` with an object to grasp (:mod:`softtwin.contact`).
 
     Extra arguments: ``lay`` (F, 9) the finger layout, ``inv_j`` (F,) 1/(kg m^2), ``obj_par``
@@ -963,13 +1674,54 @@ def rollout_kernel_contact(
     n_f, n_p = theta.shape[1], phi.shape[1]
     fs, ps_, idx, dirty, pdirty = _block_scratch(n_f, n_p)
     _run_blocks(
-        0, n_blocks, fs, ps_, idx, dirty, pdirty,
-        pump_of, fpar, ppar, table, spar,
+        0,
+        n_blocks,
+        fs,
+        ps_,
+        idx,
+        dirty,
+        pdirty,
+        pump_of,
+        fpar,
+        ppar,
+        table,
+        spar,
         xi,
-        theta, omega, phi, pressure, direction, v_last, cycles, n_eff, armed,
-        w_cmd, goal, dt, substeps,
-        record, theta_out, p_out, w_out, max_spread, soft_key, soft,
-        lay, inv_j, obj_par, n_cap, obj, cforce, cmax, cwork, base_vz, obj_out, force_out,
-        np.empty((n_f, BLOCK)), np.empty((n_f, BLOCK)), np.empty(BLOCK),
-        np.empty((18, max(n_f, n_p))), np.empty((9, n_f + 3)), np.empty((2, n_f + 3, n_f + 3)),
-    )  # fmt: skip
+        theta,
+        omega,
+        phi,
+        pressure,
+        direction,
+        v_last,
+        cycles,
+        n_eff,
+        armed,
+        w_cmd,
+        goal,
+        dt,
+        substeps,
+        record,
+        theta_out,
+        p_out,
+        w_out,
+        max_spread,
+        soft_key,
+        soft,
+        lay,
+        inv_j,
+        obj_par,
+        n_cap,
+        obj,
+        cforce,
+        cmax,
+        cwork,
+        base_vz,
+        obj_out,
+        force_out,
+        np.empty((n_f, BLOCK)),
+        np.empty((n_f, BLOCK)),
+        np.empty(BLOCK),
+        np.empty((18, max(n_f, n_p))),
+        np.empty((9, n_f + 3)),
+        np.empty((2, n_f + 3, n_f + 3)),
+    )

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..contact.dynamics import (
+from softtwin.contact.dynamics import (
     NEAR_ABS,
     contact_solve_np,
     contact_substeps_np,
@@ -18,10 +18,10 @@ from ..contact.dynamics import (
     palm_contact_np,
     surface_gap_np,
 )
-from ..contact.forces import finger_contact_np
-from ..model.params import WN_FLOOR_FRACTION, ZETA_FLOOR_FRACTION
-from ..model.softening import softening_factor
-from ..model.uncertainty import sigma_at
+from softtwin.contact.forces import finger_contact_np
+from softtwin.model.params import WN_FLOOR_FRACTION, ZETA_FLOOR_FRACTION
+from softtwin.model.softening import softening_factor
+from softtwin.model.uncertainty import sigma_at
 
 __all__ = ["rollout_reference"]
 
@@ -61,8 +61,9 @@ def _coefficients(z_nom, xi_z, xi_w, sz, sw, c, wn_nom, gain, soft):
     return wn_nom**2 * gain, 2 * zeta * wn, soft * wn * wn
 
 
-def _rk4_contact(th, om, u, p0, w, b, inv_tau, pmax, a0, c_damp, k_stiff, k2, k3, lay_i, inv_j,
-                 obj):  # fmt: skip
+def _rk4_contact(
+    th, om, u, p0, w, b, inv_tau, pmax, a0, c_damp, k_stiff, k2, k3, lay_i, inv_j, obj
+):
     """:func:`_rk4` with the normal contact torque at every stage, the object held still.
 
     ``obj`` is (shape, ox, oy, ovx, ovy, radius, cos_a, sin_a, hx, hy, k, lam). Returns
@@ -102,20 +103,57 @@ def _contact_near(theta, omega, obj, lay, obj_par, h):
     margin = 2.0 * h * (speed + np.max(np.abs(omega), axis=1) * reach) + NEAR_ABS
     near = np.zeros(theta.shape[0], bool)
     if obj_par[14] > 0.0:
-        _f, d, _r = palm_contact_np(obj[:, 1], obj[:, 3], shape, *obj_par[1:6], obj_par[15], 1.0,
-                                    0.0)  # fmt: skip
+        _f, d, _r = palm_contact_np(
+            obj[:, 1], obj[:, 3], shape, *obj_par[1:6], obj_par[15], 1.0, 0.0
+        )
         near |= -d < margin
     for i in range(lay.shape[0]):
         r = lay[i]
-        gap = surface_gap_np(r[0], r[1], r[2], r[3], r[4], r[5], r[7], r[8], theta[:, i], shape,
-                             obj[:, 0], obj[:, 1], *obj_par[1:6])  # fmt: skip
+        gap = surface_gap_np(
+            r[0],
+            r[1],
+            r[2],
+            r[3],
+            r[4],
+            r[5],
+            r[7],
+            r[8],
+            theta[:, i],
+            shape,
+            obj[:, 0],
+            obj[:, 1],
+            *obj_par[1:6],
+        )
         near |= gap < margin
     return near
 
 
-def _contact_substep(rows, n_sub, h, vbz, w_eff, tau, coef, pump_of, theta_max, k2, k3, B,
-                     max_pressure, inv_tau_leak, theta, omega, pressure, lay, inv_j, obj_par, obj,
-                     cforce, cmax, cwork):  # fmt: skip
+def _contact_substep(
+    rows,
+    n_sub,
+    h,
+    vbz,
+    w_eff,
+    tau,
+    coef,
+    pump_of,
+    theta_max,
+    k2,
+    k3,
+    B,
+    max_pressure,
+    inv_tau_leak,
+    theta,
+    omega,
+    pressure,
+    lay,
+    inv_j,
+    obj_par,
+    obj,
+    cforce,
+    cmax,
+    cwork,
+):
     """The samples ``rows`` (all with ``n_sub`` micro-steps) through one substep in contact."""
     n_f = theta.shape[1]
     shape = int(obj_par[0])
@@ -130,8 +168,26 @@ def _contact_substep(rows, n_sub, h, vbz, w_eff, tau, coef, pump_of, theta_max, 
         ox, oy, ovx, ovy = o[:, 0], o[:, 1], o[:, 2], o[:, 3]
         th0 = theta[rows]
         om0 = omega[rows]
-        res = [finger_contact_np(*lay[i], th0[:, i], om0[:, i], shape, ox, oy, ovx, ovy, radius,
-                                 ca, sa, hx, hy, kc, lam) for i in range(n_f)]  # fmt: skip
+        res = [
+            finger_contact_np(
+                *lay[i],
+                th0[:, i],
+                om0[:, i],
+                shape,
+                ox,
+                oy,
+                ovx,
+                ovy,
+                radius,
+                ca,
+                sa,
+                hx,
+                hy,
+                kc,
+                lam,
+            )
+            for i in range(n_f)
+        ]
         fn, ux, uy, jn, jt, dd = (np.stack([r[q] for r in res], axis=1) for q in range(6))
         cforce[rows] = fn
         cmax[rows] = np.maximum(cmax[rows], fn)
@@ -152,22 +208,76 @@ def _contact_substep(rows, n_sub, h, vbz, w_eff, tau, coef, pump_of, theta_max, 
             run_p = _pressure(p0, w, *args, np.minimum(t0, tj))
             p_st = np.where(t0 <= tj, run_p, _pressure(run_p, 0.0, *args, np.maximum(t0 - tj, 0.0)))
             t_run = np.clip(tj - t0, 0.0, u)
-            th, om, ix, iy, w1 = _rk4_contact(th0[:, i], om0[:, i], t_run, p_st, w, *args, a0[:, i],
-                                              fcd[:, i], fks[:, i], k2[i], k3[i], lay[i], inv_j[i],
-                                              body)  # fmt: skip
+            th, om, ix, iy, w1 = _rk4_contact(
+                th0[:, i],
+                om0[:, i],
+                t_run,
+                p_st,
+                w,
+                *args,
+                a0[:, i],
+                fcd[:, i],
+                fks[:, i],
+                k2[i],
+                k3[i],
+                lay[i],
+                inv_j[i],
+                body,
+            )
             px, py = px + ix, py + iy
             p_mid = _pressure(p_st, w, *args, t_run)
-            th, om, ix, iy, w2 = _rk4_contact(th, om, u - t_run, p_mid, 0.0, *args, a0[:, i],
-                                              fcd[:, i], fks[:, i], k2[i], k3[i], lay[i], inv_j[i],
-                                              body)  # fmt: skip
+            th, om, ix, iy, w2 = _rk4_contact(
+                th,
+                om,
+                u - t_run,
+                p_mid,
+                0.0,
+                *args,
+                a0[:, i],
+                fcd[:, i],
+                fks[:, i],
+                k2[i],
+                k3[i],
+                lay[i],
+                inv_j[i],
+                body,
+            )
             px, py = px + ix, py + iy
             for wseg in (w1, w2):
                 cwork[rows, i, 0] -= np.minimum(wseg, 0.0)
                 cwork[rows, i, 1] += np.maximum(wseg, 0.0)
             th_star[:, i], om_star[:, i] = th, om
         om_new, wk, vx, vy, vz, n_sup = contact_solve_np(
-            u, vb, inv_j, om0, om_star, fn, ux, uy, jn, jt, dd, ovx, ovy, o[:, 4], o[:, 5],
-            o[:, 7], px, py, fp, dp, rp, mass, inv_m, kc, lam, mu, eps, grav, mu_s)  # fmt: skip
+            u,
+            vb,
+            inv_j,
+            om0,
+            om_star,
+            fn,
+            ux,
+            uy,
+            jn,
+            jt,
+            dd,
+            ovx,
+            ovy,
+            o[:, 4],
+            o[:, 5],
+            o[:, 7],
+            px,
+            py,
+            fp,
+            dp,
+            rp,
+            mass,
+            inv_m,
+            kc,
+            lam,
+            mu,
+            eps,
+            grav,
+            mu_s,
+        )
         cwork[rows, :, 0] -= np.minimum(wk, 0.0)
         cwork[rows, :, 1] += np.maximum(wk, 0.0)
         th = th_star + u * (om_new - om_star)
@@ -189,14 +299,45 @@ def _contact_substep(rows, n_sub, h, vbz, w_eff, tau, coef, pump_of, theta_max, 
 
 
 def rollout_reference(
-    pump_of, fpar, ppar, table, spar,
+    pump_of,
+    fpar,
+    ppar,
+    table,
+    spar,
     xi,
-    theta, omega, phi, pressure, direction, v_last, cycles, n_eff, armed,
-    w_cmd, goal, dt, substeps,
-    record, theta_out, p_out, w_out, max_spread, soft_key, soft,
-    contact=False, lay=None, inv_j=None, obj_par=None, n_cap=1, obj=None, cforce=None,
-    cmax=None, cwork=None, base_vz=None, obj_out=None, force_out=None,
-):  # fmt: skip
+    theta,
+    omega,
+    phi,
+    pressure,
+    direction,
+    v_last,
+    cycles,
+    n_eff,
+    armed,
+    w_cmd,
+    goal,
+    dt,
+    substeps,
+    record,
+    theta_out,
+    p_out,
+    w_out,
+    max_spread,
+    soft_key,
+    soft,
+    contact=False,
+    lay=None,
+    inv_j=None,
+    obj_par=None,
+    n_cap=1,
+    obj=None,
+    cforce=None,
+    cmax=None,
+    cwork=None,
+    base_vz=None,
+    obj_out=None,
+    force_out=None,
+):
     """Numpy twin of the compiled kernel; mutates the state and output arrays the same way.
 
     With ``contact`` True the arguments after it are those of
@@ -207,8 +348,15 @@ def rollout_reference(
     them.
     """
     wn_nom, zeta_load, zeta_unload, gain, theta_max, k2, k3, spread_scale = (
-        fpar[0], fpar[1], fpar[2], fpar[3], fpar[4], fpar[5], fpar[6], fpar[7]
-    )  # fmt: skip
+        fpar[0],
+        fpar[1],
+        fpar[2],
+        fpar[3],
+        fpar[4],
+        fpar[5],
+        fpar[6],
+        fpar[7],
+    )
     B, max_pressure, stroke, inv_tau_leak = ppar[0], ppar[1], ppar[2], ppar[3]
     tab_v, tab_sz, tab_sw = table[0], table[1], table[2]
     d_inf, n_c, inv_tau_rec, cycle_threshold = spar[0], spar[1], spar[2], spar[3]
@@ -246,31 +394,75 @@ def rollout_reference(
             for i in range(n_f):
                 j = pump_of[i]
                 z_nom = np.where(direction[:, j] > 0, zeta_load[i], zeta_unload[i])
-                coef.append(_coefficients(z_nom, xi[:, i, 0], xi[:, i, 1], sz[:, j], sw[:, j],
-                                          spread_scale[i], wn_nom[i], gain[i], soft[:, i]))
+                coef.append(
+                    _coefficients(
+                        z_nom,
+                        xi[:, i, 0],
+                        xi[:, i, 1],
+                        sz[:, j],
+                        sw[:, j],
+                        spread_scale[i],
+                        wn_nom[i],
+                        gain[i],
+                        soft[:, i],
+                    )
+                )
             near = np.zeros(theta.shape[0], bool)
             if contact:  # samples near the object: fingers and object advance together first
                 near = _contact_near(theta, omega, obj, lay, obj_par, h)
                 rows = np.flatnonzero(near)
                 if rows.size:
                     n_sub = contact_substeps_np(
-                        cforce[rows].max(axis=1), n_f, obj_par[8], obj_par[9], obj_par[6],
-                        inv_j.max(), lay[:, 7].max(), h, n_cap)  # fmt: skip
-                    full = [np.stack([np.broadcast_to(c[q], near.shape) for c in coef], axis=1)
-                            for q in range(3)]  # fmt: skip
+                        cforce[rows].max(axis=1),
+                        n_f,
+                        obj_par[8],
+                        obj_par[9],
+                        obj_par[6],
+                        inv_j.max(),
+                        lay[:, 7].max(),
+                        h,
+                        n_cap,
+                    )
+                    full = [
+                        np.stack([np.broadcast_to(c[q], near.shape) for c in coef], axis=1)
+                        for q in range(3)
+                    ]
                     for n in np.unique(n_sub):
-                        _contact_substep(rows[n_sub == n], int(n), h, vbz, w_eff, tau, full,
-                                         pump_of, theta_max, k2, k3, B, max_pressure,
-                                         inv_tau_leak, theta, omega, pressure, lay, inv_j,
-                                         obj_par, obj, cforce, cmax, cwork)  # fmt: skip
+                        _contact_substep(
+                            rows[n_sub == n],
+                            int(n),
+                            h,
+                            vbz,
+                            w_eff,
+                            tau,
+                            full,
+                            pump_of,
+                            theta_max,
+                            k2,
+                            k3,
+                            B,
+                            max_pressure,
+                            inv_tau_leak,
+                            theta,
+                            omega,
+                            pressure,
+                            lay,
+                            inv_j,
+                            obj_par,
+                            obj,
+                            cforce,
+                            cmax,
+                            cwork,
+                        )
             for i in range(n_f):
                 j = pump_of[i]
                 a0, c_damp, k_stiff = coef[i]
                 args = (B[j], inv_tau_leak[j], max_pressure[j], a0, c_damp, k_stiff, k2[i], k3[i])
                 p0 = pressure[:, j]
                 th, om = _rk4(theta[:, i], omega[:, i], tau[:, j], p0, w_eff[:, j], *args)
-                p_mid = _pressure(p0, w_eff[:, j], B[j], inv_tau_leak[j], max_pressure[j],
-                                  tau[:, j])  # fmt: skip
+                p_mid = _pressure(
+                    p0, w_eff[:, j], B[j], inv_tau_leak[j], max_pressure[j], tau[:, j]
+                )
                 th, om = _rk4(th, om, h - tau[:, j], p_mid, 0.0, *args)
                 if contact:  # samples near the object have moved in contact already
                     th = np.where(near, theta[:, i], th)
@@ -286,21 +478,33 @@ def rollout_reference(
                 n_eff[:, i] += done
                 if inv_tau_rec > 0.0:
                     rest = (tau[:, j] == 0.0) & (th < thr_lo) & (n_eff[:, i] > 0)
-                    n_eff[:, i] = np.where(rest, n_eff[:, i] * np.exp(-h * inv_tau_rec), n_eff[:, i])
+                    n_eff[:, i] = np.where(
+                        rest, n_eff[:, i] * np.exp(-h * inv_tau_rec), n_eff[:, i]
+                    )
                 soft[:, i] = softening_factor(n_eff[:, i], d_inf, n_c)
             if contact:
                 free = ~near
                 cforce[free] = 0.0
                 o = obj[free]
-                res = free_object_step_np(*(o[:, q] for q in range(7)), h, vbz[free], obj_par[7],
-                                          obj_par[6], obj_par[12], obj_par[13], obj_par[11])
+                res = free_object_step_np(
+                    *(o[:, q] for q in range(7)),
+                    h,
+                    vbz[free],
+                    obj_par[7],
+                    obj_par[6],
+                    obj_par[12],
+                    obj_par[13],
+                    obj_par[11],
+                )
                 obj[free] = np.stack(res, axis=1)
             for j in range(n_p):
                 p0 = pressure[:, j]
-                p_mid = _pressure(p0, w_eff[:, j], B[j], inv_tau_leak[j], max_pressure[j],
-                                  tau[:, j])  # fmt: skip
-                pressure[:, j] = _pressure(p_mid, 0.0, B[j], inv_tau_leak[j], max_pressure[j],
-                                           h - tau[:, j])  # fmt: skip
+                p_mid = _pressure(
+                    p0, w_eff[:, j], B[j], inv_tau_leak[j], max_pressure[j], tau[:, j]
+                )
+                pressure[:, j] = _pressure(
+                    p_mid, 0.0, B[j], inv_tau_leak[j], max_pressure[j], h - tau[:, j]
+                )
                 phi[:, j] = phi[:, j] + w_eff[:, j] * tau[:, j]
         if record:
             w_out[:, :, k] = (phi - phi_start) / dt

@@ -6,36 +6,22 @@ calls either the compiled kernel or its numpy reference.
 
 from __future__ import annotations
 
-import os
-import threading
 import weakref
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..model.params import GripperArrays
+from softtwin.engine.threads import BLOCK, run_blocks
+from softtwin.model.params import GripperArrays
 
 __all__ = [
     "GripperState",
     "advance",
-    "set_num_threads",
-    "get_num_threads",
     "BACKENDS",
-    "PARALLEL_MIN_WORK",
     "kernel_arguments",
-    "split_bounds",
-    "run_split",
-    "parallel_region_begin",
-    "parallel_region_end",
 ]
 
 BACKENDS = ("numba", "numpy")
-
-#: A call is split over threads only when it has at least this many sample-steps and two blocks
-#: of samples per thread; smaller ones run on the calling thread, where handing work to other
-#: threads would cost more than it saves.
-PARALLEL_MIN_WORK = 2048
 
 
 @dataclass
@@ -104,8 +90,13 @@ def _softening_cache(state: GripperState, law: tuple):
     """The state's softening cache, (re)made when missing, resized or for another softening."""
     soft, key = state.soft, state.soft_key
     shape = state.theta.shape
-    if (soft is None or key is None or soft.shape != shape or key.shape != shape
-            or state.extra.get("_soft_law") != law):  # fmt: skip
+    if (
+        soft is None
+        or key is None
+        or soft.shape != shape
+        or key.shape != shape
+        or state.extra.get("_soft_law") != law
+    ):
         state.soft_key = key = np.full(shape, np.nan)
         state.soft = soft = np.ones(shape)
         state.extra["_soft_law"] = law
@@ -124,17 +115,33 @@ def _params(a: GripperArrays) -> tuple:
         return entry[1]
     params = (
         np.array(a.pump_of, dtype=np.int64),  # a writable copy: one compiled signature
-        np.ascontiguousarray(np.stack([a.wn_nom, a.zeta_load, a.zeta_unload, a.gain, a.theta_max,
-                                       a.k2, a.k3, a.spread_scale]), dtype=np.float64),
-        np.ascontiguousarray(np.stack([a.B, a.max_pressure, a.stroke, a.inv_tau_leak]),
-                             dtype=np.float64),
-        np.ascontiguousarray(np.stack([a.table_speed, a.table_sigma_zeta, a.table_sigma_wn]),
-                             dtype=np.float64),
+        np.ascontiguousarray(
+            np.stack(
+                [
+                    a.wn_nom,
+                    a.zeta_load,
+                    a.zeta_unload,
+                    a.gain,
+                    a.theta_max,
+                    a.k2,
+                    a.k3,
+                    a.spread_scale,
+                ]
+            ),
+            dtype=np.float64,
+        ),
+        np.ascontiguousarray(
+            np.stack([a.B, a.max_pressure, a.stroke, a.inv_tau_leak]), dtype=np.float64
+        ),
+        np.ascontiguousarray(
+            np.stack([a.table_speed, a.table_sigma_zeta, a.table_sigma_wn]), dtype=np.float64
+        ),
         np.array([a.d_inf, a.n_c, a.inv_tau_rec, a.cycle_threshold], dtype=np.float64),
-    )  # fmt: skip
+    )
     law = (float(a.d_inf), float(a.n_c))
     try:
-        ref = weakref.ref(a, lambda _, key=id(a): _PARAMS.pop(key, None))
+        key = id(a)
+        ref = weakref.ref(a, lambda _, key=key: _PARAMS.pop(key, None))
     except TypeError:  # not weak-referenceable: no caching
         return params, law
     _PARAMS[id(a)] = (ref, (params, law))
@@ -158,15 +165,22 @@ def _blocks_kernel():
     global _blocks
     if _blocks is None:
         _compiled()  # checks the block size
-        from .kernel import rollout_blocks
+        from softtwin.engine.kernel import rollout_blocks
 
         _blocks = rollout_blocks
     return _blocks
 
 
-def kernel_arguments(arrays: GripperArrays, xi: np.ndarray, state: GripperState,
-                     w_cmd: np.ndarray, goal: np.ndarray, dt: float, substeps: int,
-                     max_spread: np.ndarray) -> tuple:  # fmt: skip
+def kernel_arguments(
+    arrays: GripperArrays,
+    xi: np.ndarray,
+    state: GripperState,
+    w_cmd: np.ndarray,
+    goal: np.ndarray,
+    dt: float,
+    substeps: int,
+    max_spread: np.ndarray,
+) -> tuple:
     """The arguments of :func:`softtwin.engine.kernel.rollout_blocks` after the block range,
     for advancing ``state`` without recording (what :func:`advance` passes), for compiled
     callers that advance their rows themselves (the vector environment's step).
@@ -178,79 +192,57 @@ def kernel_arguments(arrays: GripperArrays, xi: np.ndarray, state: GripperState,
     """
     params, law = _params(arrays)
     soft_key, soft = _softening_cache(state, law)
-    return _pack(params, xi, state, w_cmd, goal, float(dt), int(substeps), False,
-                 (_EMPTY3, _EMPTY3, _EMPTY3), max_spread, soft_key, soft)  # fmt: skip
+    return _pack(
+        params,
+        xi,
+        state,
+        w_cmd,
+        goal,
+        float(dt),
+        int(substeps),
+        False,
+        (_EMPTY3, _EMPTY3, _EMPTY3),
+        max_spread,
+        soft_key,
+        soft,
+    )
 
 
 def _pack(params, xi, st, w_cmd, goal, dt, substeps, record, outs, max_spread, soft_key, soft):
     """The arguments of the kernel and of its numpy reference, in their order."""
-    return (*params, xi, st.theta, st.omega, st.phi, st.pressure, st.direction, st.v_last,
-            st.cycles, st.n_eff, st.armed, w_cmd, goal, dt, substeps, record, *outs, max_spread,
-            soft_key, soft)  # fmt: skip
-
-
-def split_bounds(n_s: int, n_t: int = 1) -> list[int] | None:
-    """Block boundaries of the slices a call of ``n_s`` samples and ``n_t`` steps is split into
-    (one slice per thread; see :func:`advance`), or None to run it on the calling thread."""
-    bounds = _split(n_s, n_t)
-    if bounds is None:
-        return None
-    return [-(-b // _BLOCK) for b in bounds]
-
-
-def run_split(block_bounds: list[int], job) -> list:
-    """Run ``job(blk_lo, blk_hi)`` for consecutive pairs of ``block_bounds`` (from
-    :func:`split_bounds`), the first on the calling thread and the others on the engine's
-    thread pool; return their results in order. ``job`` must release the GIL to gain anything
-    (a compiled ``nogil`` function) and must not depend on the order the slices run in."""
-    pairs = list(zip(block_bounds[:-1], block_bounds[1:]))
-    pool = _pool()
-    jobs = [pool.submit(job, lo, hi) for lo, hi in pairs[1:]]
-    try:
-        first = job(*pairs[0])
-    finally:
-        rest = [j.result() for j in jobs]  # every slice has ended before this returns
-    return [first, *rest]
-
-
-# Compiled parallel regions (numba ``parallel=True``, used by the vector environment's step):
-# their threads hand work over in microseconds where the thread pool takes tens, but numba's
-# OpenMP layer cannot be used in a child forked after it started, and its workqueue layer not
-# by two threads at once. So a region runs only in the process that ran the first one, one at a
-# time; a caller that is refused uses run_split instead (same results).
-_region_lock = threading.Lock()
-_region_pid: int | None = None
-
-
-def parallel_region_begin() -> bool:
-    """Whether the caller may run a compiled parallel region now; if True, it must call
-    :func:`parallel_region_end` afterwards. False with one thread, in a forked child of the
-    process that ran the first region, or while another thread runs one."""
-    global _region_pid
-    if _threads < 2:
-        return False
-    pid = os.getpid()
-    if _region_pid is not None and _region_pid != pid:
-        return False
-    if not _region_lock.acquire(blocking=False):
-        return False
-    _region_pid = pid
-    return True
-
-
-def parallel_region_end() -> None:
-    """End the region begun by a successful :func:`parallel_region_begin`."""
-    _region_lock.release()
+    return (
+        *params,
+        xi,
+        st.theta,
+        st.omega,
+        st.phi,
+        st.pressure,
+        st.direction,
+        st.v_last,
+        st.cycles,
+        st.n_eff,
+        st.armed,
+        w_cmd,
+        goal,
+        dt,
+        substeps,
+        record,
+        *outs,
+        max_spread,
+        soft_key,
+        soft,
+    )
 
 
 def _compiled():
     """The compiled kernel, imported on first use (importing numba takes a while)."""
     global _kernel
     if _kernel is None:
-        from .kernel import BLOCK, rollout_kernel
+        from softtwin.engine import kernel
 
-        if BLOCK != _BLOCK:  # pragma: no cover - a maintenance slip, not a user error
-            raise RuntimeError(f"kernel.BLOCK = {BLOCK} but rollout._BLOCK = {_BLOCK}")
+        if kernel.BLOCK != BLOCK:  # pragma: no cover - a maintenance slip, not a user error
+            raise RuntimeError(f"kernel.BLOCK = {kernel.BLOCK} but threads.BLOCK = {BLOCK}")
+        rollout_kernel = kernel.rollout_kernel
         _kernel = rollout_kernel
     return _kernel
 
@@ -301,25 +293,66 @@ def advance(
     dt, substeps, record = float(dt), int(substeps), bool(record)
     st = state
     if contact is not None or lift is not None:
-        _advance_contact(arrays, params, xi, st, w_cmd, goal, dt, substeps, record,
-                         (th_out, p_out, w_out, max_spread, soft_key, soft), contact, lift,
-                         backend)  # fmt: skip
+        _advance_contact(
+            arrays,
+            params,
+            xi,
+            st,
+            w_cmd,
+            goal,
+            dt,
+            substeps,
+            record,
+            (th_out, p_out, w_out, max_spread, soft_key, soft),
+            contact,
+            lift,
+            backend,
+        )
     elif backend == "numba":
-        args = _pack(params, xi, st, w_cmd, goal, dt, substeps, record, (th_out, p_out, w_out),
-                     max_spread, soft_key, soft)  # fmt: skip
-        bounds = split_bounds(n_s, n_t)
-        if bounds is None:
-            _compiled()(*args)
-        else:
-            # disjoint block ranges on several threads (the kernel releases the GIL); a sample's
-            # result does not depend on the range it falls in
-            blocks = _blocks_kernel()
-            run_split(bounds, lambda lo, hi: blocks(lo, hi, *args))
-    elif backend == "numpy":
-        from .reference import rollout_reference
+        args = _pack(
+            params,
+            xi,
+            st,
+            w_cmd,
+            goal,
+            dt,
+            substeps,
+            record,
+            (th_out, p_out, w_out),
+            max_spread,
+            soft_key,
+            soft,
+        )
+        n_blocks = -(-n_s // BLOCK)
 
-        rollout_reference(*_pack(params, xi, st, w_cmd, goal, dt, substeps, record,
-                                 (th_out, p_out, w_out), max_spread, soft_key, soft))  # fmt: skip
+        def job(lo: int, hi: int) -> None:
+            # disjoint block ranges may run on several threads (the kernel releases the GIL); a
+            # sample's result does not depend on the range it falls in
+            if lo == 0 and hi == n_blocks:
+                _compiled()(*args)
+            else:
+                _blocks_kernel()(lo, hi, *args)
+
+        run_blocks(n_s, n_t, job)
+    elif backend == "numpy":
+        from softtwin.engine.reference import rollout_reference
+
+        rollout_reference(
+            *_pack(
+                params,
+                xi,
+                st,
+                w_cmd,
+                goal,
+                dt,
+                substeps,
+                record,
+                (th_out, p_out, w_out),
+                max_spread,
+                soft_key,
+                soft,
+            )
+        )
     else:
         raise ValueError(f"backend={backend!r}: allowed: {', '.join(BACKENDS)}")
     if record:
@@ -350,102 +383,65 @@ def _contact_args(arrays: GripperArrays, contact, lift, n_s: int, n_t: int, reco
     return params, (contact.obj, contact.force, contact.force_max, contact.work), lift, outs
 
 
-def _advance_contact(arrays, params, xi, st, w_cmd, goal, dt, substeps, record, outputs, contact,
-                     lift, backend):  # fmt: skip
+def _advance_contact(
+    arrays, params, xi, st, w_cmd, goal, dt, substeps, record, outputs, contact, lift, backend
+):
     """:func:`advance` with an object: the contact kernel (or its reference), split over
     threads the same way."""
     n_s, n_t = st.theta.shape[0], w_cmd.shape[2]
     c_par, c_state, c_lift, c_outs = _contact_args(arrays, contact, lift, n_s, n_t, record)
-    per_sample = (xi, st.theta, st.omega, st.phi, st.pressure, st.direction, st.v_last,
-                  st.cycles, st.n_eff, st.armed)  # fmt: skip
+    per_sample = (
+        xi,
+        st.theta,
+        st.omega,
+        st.phi,
+        st.pressure,
+        st.direction,
+        st.v_last,
+        st.cycles,
+        st.n_eff,
+        st.armed,
+    )
     if backend == "numpy":
-        from .reference import rollout_reference
+        from softtwin.engine.reference import rollout_reference
 
-        rollout_reference(*params, *per_sample, w_cmd, goal, dt, substeps, record, *outputs,
-                          True, *c_par, *c_state, c_lift, *c_outs)  # fmt: skip
+        rollout_reference(
+            *params,
+            *per_sample,
+            w_cmd,
+            goal,
+            dt,
+            substeps,
+            record,
+            *outputs,
+            True,
+            *c_par,
+            *c_state,
+            c_lift,
+            *c_outs,
+        )
         return
     if backend != "numba":
         raise ValueError(f"backend={backend!r}: allowed: {', '.join(BACKENDS)}")
-    from .kernel import rollout_kernel_contact as kernel
+    from softtwin.engine.kernel import rollout_kernel_contact as kernel
 
     shared = w_cmd.shape[0] == 1
 
     def piece(lo, hi):
         cut = slice(lo, hi)
-        return (*params, *(x[cut] for x in per_sample), w_cmd if shared else w_cmd[cut],
-                goal if shared else goal[cut], dt, substeps, record,
-                *(o[cut] if o.shape[0] else o for o in outputs), *c_par,
-                *(x[cut] for x in c_state), c_lift if c_lift.shape[0] == 1 else c_lift[cut],
-                *(o[cut] if o.shape[0] else o for o in c_outs))  # fmt: skip
+        return (
+            *params,
+            *(x[cut] for x in per_sample),
+            w_cmd if shared else w_cmd[cut],
+            goal if shared else goal[cut],
+            dt,
+            substeps,
+            record,
+            *(o[cut] if o.shape[0] else o for o in outputs),
+            *c_par,
+            *(x[cut] for x in c_state),
+            c_lift if c_lift.shape[0] == 1 else c_lift[cut],
+            *(o[cut] if o.shape[0] else o for o in c_outs),
+        )
 
-    bounds = split_bounds(n_s, n_t)
-    if bounds is None:
-        kernel(*piece(0, n_s))
-        return
-    run_split(bounds, lambda lo, hi: kernel(*piece(lo * _BLOCK, min(hi * _BLOCK, n_s))))
-
-
-def _default_threads() -> int:
-    env = os.environ.get("NUMBA_NUM_THREADS")
-    if env is not None and env.strip().isdigit() and int(env) >= 1:
-        return int(env)
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except AttributeError:  # pragma: no cover - not on Linux
-        return max(1, os.cpu_count() or 1)
-
-
-_threads = _default_threads()
-_pool_lock = threading.Lock()
-_pool_obj: ThreadPoolExecutor | None = None
-_pool_key = (0, 0)  # (process id, workers): a forked child or a new thread count makes a new pool
-
-
-#: Samples per block of the kernel (kernel.BLOCK; repeated here so that deciding how to split a
-#: call does not import numba).
-_BLOCK = 128
-
-
-def _split(n_s: int, n_t: int) -> list[int] | None:
-    """Sample boundaries of the slices a call is split into (whole blocks, one per thread), or
-    None to run it in one piece on the calling thread."""
-    if _threads < 2 or n_s * n_t < PARALLEL_MIN_WORK:
-        return None
-    n_blocks = -(-n_s // _BLOCK)  # a partial last block counts: 500 samples are 4 blocks of 128
-    n_slices = min(_threads, n_blocks // 2)
-    if n_slices < 2:
-        return None
-    return [min(n_s, (q * n_blocks // n_slices) * _BLOCK) for q in range(n_slices)] + [n_s]
-
-
-def _pool() -> ThreadPoolExecutor:
-    global _pool_obj, _pool_key
-    key = (os.getpid(), _threads - 1)
-    with _pool_lock:
-        if _pool_obj is None or _pool_key != key:
-            if _pool_obj is not None and _pool_key[0] == key[0]:
-                _pool_obj.shutdown(wait=False)
-            _pool_obj = ThreadPoolExecutor(max_workers=key[1], thread_name_prefix="softtwin")
-            _pool_key = key
-        return _pool_obj
-
-
-def set_num_threads(n: int) -> None:
-    """Number of threads a large batch is split over (and numba's thread-pool size).
-
-    The default is the number of CPUs this process may run on, or ``NUMBA_NUM_THREADS`` when
-    that is set. Results do not depend on it.
-    """
-    global _threads
-    import numba
-
-    limit = numba.config.NUMBA_NUM_THREADS
-    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or not 1 <= n <= limit:
-        raise ValueError(f"threads = {n!r}: allowed a whole number 1..{limit}")
-    numba.set_num_threads(int(n))
-    _threads = int(n)
-
-
-def get_num_threads() -> int:
-    """Number of threads a large batch is split over (see :func:`set_num_threads`)."""
-    return _threads
+    run_blocks(n_s, n_t, lambda lo, hi: kernel(*piece(lo * BLOCK, min(hi * BLOCK, n_s))))

@@ -32,6 +32,6 @@ def register_envs() -> None:
     if "softtwin/Grasp-v0" not in registry:
         gym.register(
             id="softtwin/Grasp-v0",
-            entry_point="softtwin.envs.grasp_env:GraspEnv",
+            entry_point="softtwin.envs.grasp:GraspEnv",
             max_episode_steps=400,
         )

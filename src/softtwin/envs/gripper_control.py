@@ -2,15 +2,17 @@
 
 from __future__ import annotations
 
-from typing import Any, Mapping, Sequence
+from collections.abc import Mapping, Sequence
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from ..config import GripperConfig
-from .common import GripperBatch, check_actions, make_settings, reset_options
-from .render import has_display
+from softtwin.config import GripperConfig
+from softtwin.envs.batch import GripperBatch
+from softtwin.envs.settings import check_actions, make_settings, reset_options
+from softtwin.plotting.drawing import has_display
 
 __all__ = ["GripperControlEnv", "RENDER_MODES", "RENDER_FPS"]
 
@@ -49,12 +51,12 @@ class GripperControlEnv(gym.Env):
     ``Box(low, high, (3 F + P,), float32)`` with F fingers and P pumps, in physical units, clipped
     to these bounds (after the optional sensor noise):
 
-    | Index           | Observation                          | Unit  | Low           | High          |
-    |-----------------|--------------------------------------|-------|---------------|---------------|
-    | 0 .. F-1        | bending angle theta_i of finger i    | rad   | 0             | theta_max_i   |
-    | F .. 2F-1       | angular velocity omega_i of finger i | rad/s | -omega_limit  | omega_limit   |
-    | 2F .. 2F+P-1    | pressure p_j of pump j               | kPa   | 0             | max_pressure_j|
-    | 2F+P .. 3F+P-1  | target angle of finger i             | rad   | 0             | theta_max_i   |
+    | Index          | Observation                          | Unit  | Low          | High         |
+    |----------------|--------------------------------------|-------|--------------|--------------|
+    | 0 .. F-1       | bending angle theta_i of finger i    | rad   | 0            | theta_max_i  |
+    | F .. 2F-1      | angular velocity omega_i of finger i | rad/s | -omega_limit | omega_limit  |
+    | 2F .. 2F+P-1   | pressure p_j of pump j               | kPa   | 0            | max_pressure |
+    | 2F+P .. 3F+P-1 | target angle of finger i             | rad   | 0            | theta_max_i  |
 
     For the paper preset (F = 2, P = 1): ``[theta_0, theta_1, omega_0, omega_1, p_0, target_0,
     target_1]``. Sensor noise, when on, is added to angles, velocities and pressures (never to
@@ -88,8 +90,9 @@ class GripperControlEnv(gym.Env):
     Softening carries over: the cycles the fingers completed in earlier episodes of this
     environment keep them softer (a reset releases the fingers, which completes the cycle of a
     finger bent above the threshold; the kernel counts it at the first step of the new episode,
-    so ``info["cycles"]`` of a reset does not include it yet). ``reset(options={"new_gripper": True})`` starts with a
-    fresh gripper; ``options={"target": x}`` (one angle or one per finger, rad) sets the targets
+    so ``info["cycles"]`` of a reset does not include it yet).
+    ``reset(options={"new_gripper": True})`` starts with a fresh gripper; ``options={"target": x}``
+    (one angle or one per finger, rad) sets the targets
     instead of drawing them.
 
     ## Episode End
@@ -155,9 +158,17 @@ class GripperControlEnv(gym.Env):
         render_mode: str | None = None,
     ):
         self.settings = make_settings(
-            config, control_period, substeps, target_range, target_per, domain_randomization,
-            sensor_noise, reward_weights, omega_limit, action_deadband,
-        )  # fmt: skip
+            config,
+            control_period,
+            substeps,
+            target_range,
+            target_per,
+            domain_randomization,
+            sensor_noise,
+            reward_weights,
+            omega_limit,
+            action_deadband,
+        )
         self.render_mode = check_render_mode(render_mode, self.metadata["render_modes"])
         s = self.settings
         self.action_space = spaces.Box(-1.0, 1.0, (s.n_pumps,), dtype=np.float32)
@@ -215,9 +226,11 @@ class GripperControlEnv(gym.Env):
             self._drawing = new_drawing(self.settings, window=self.render_mode == "human")
         b = self._batch
         frame = self._drawing.draw(
-            b.state.theta[0], b.target[0], b.state.pressure[0],
+            b.state.theta[0],
+            b.target[0],
+            b.state.pressure[0],
             float(b.elapsed[0] * self.settings.control_period),
-        )  # fmt: skip
+        )
         return frame if self.render_mode == "rgb_array" else None
 
     def close(self):
@@ -250,13 +263,21 @@ def check_render_mode(render_mode, allowed) -> str | None:
     if render_mode is None or render_mode in allowed:
         return render_mode
     why = " (no display found)" if render_mode == "human" else ""
-    raise ValueError(f"render_mode = {render_mode!r}{why}: allowed None, {', '.join(map(repr, allowed))}")
+    raise ValueError(
+        f"render_mode = {render_mode!r}{why}: allowed None, {', '.join(map(repr, allowed))}"
+    )
 
 
 def new_drawing(settings, window: bool = False):
-    """A :class:`~softtwin.envs.render.GripperDrawing` of the gripper in ``settings``."""
-    from .render import GripperDrawing
+    """A :class:`~softtwin.plotting.drawing.GripperDrawing` of the gripper in ``settings``."""
+    from softtwin.plotting.drawing import GripperDrawing
 
     a = settings.arrays
-    return GripperDrawing(a.n_fingers, a.pump_of, a.theta_max, a.max_pressure, window=window,
-                          title=settings.config.name)  # fmt: skip
+    return GripperDrawing(
+        a.n_fingers,
+        a.pump_of,
+        a.theta_max,
+        a.max_pressure,
+        window=window,
+        title=settings.config.name,
+    )

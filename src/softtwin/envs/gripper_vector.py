@@ -3,7 +3,8 @@
 
 from __future__ import annotations
 
-from typing import Any, Mapping, Sequence
+from collections.abc import Mapping, Sequence
+from typing import Any
 
 import numpy as np
 from gymnasium import spaces
@@ -11,19 +12,11 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from ..config import ConfigError, GripperConfig
-from .common import (
-    REWARD_TERMS,
-    GripperBatch,
-    RowGenerators,
-    _vector_observe,
-    _vector_rewards,
-    check_actions,
-    make_settings,
-    reset_options,
-    vector_step_arrays,
-)
-from .gripper_control import RENDER_FPS, check_render_mode, new_drawing
+from softtwin.config import ConfigError, GripperConfig
+from softtwin.envs.batch import GripperBatch, RowGenerators
+from softtwin.envs.gripper_control import RENDER_FPS, check_render_mode, new_drawing
+from softtwin.envs.kernels import _vector_observe, _vector_rewards, vector_step_arrays
+from softtwin.envs.settings import REWARD_TERMS, check_actions, make_settings, reset_options
 
 __all__ = ["GripperControlVectorEnv"]
 
@@ -39,7 +32,7 @@ class GripperControlVectorEnv(VectorEnv):
     starting state and arguments are those of the single environment (see its docstring). A
     step is one compiled call for all N grippers (the motor commands, one control period of the
     twin's kernel, rewards and observations; :meth:`GripperBatch.vector_step
-    <softtwin.envs.common.GripperBatch.vector_step>`), split into block ranges over the
+    <softtwin.envs.batch.GripperBatch.vector_step>`), split into block ranges over the
     engine's threads for large N, so a step costs one call, not N.
 
     Differences from a list of single environments:
@@ -105,9 +98,17 @@ class GripperControlVectorEnv(VectorEnv):
         self.num_envs = _whole(num_envs, "num_envs")
         self.max_episode_steps = _whole(max_episode_steps, "max_episode_steps")
         self.settings = make_settings(
-            config, control_period, substeps, target_range, target_per, domain_randomization,
-            sensor_noise, reward_weights, omega_limit, action_deadband,
-        )  # fmt: skip
+            config,
+            control_period,
+            substeps,
+            target_range,
+            target_per,
+            domain_randomization,
+            sensor_noise,
+            reward_weights,
+            omega_limit,
+            action_deadband,
+        )
         self.render_mode = check_render_mode(render_mode, self.metadata["render_modes"])
         s = self.settings
         n = self.num_envs
@@ -130,8 +131,12 @@ class GripperControlVectorEnv(VectorEnv):
         self._drawings: list = []
 
     # ------------------------------------------------------------------ API
-    def reset(self, *, seed: int | Sequence[int | None] | None = None,
-              options: dict[str, Any] | None = None):  # fmt: skip
+    def reset(
+        self,
+        *,
+        seed: int | Sequence[int | None] | None = None,
+        options: dict[str, Any] | None = None,
+    ):
         n = self.num_envs
         if seed is None:
             seeds: list[int | None] | None = None
@@ -141,7 +146,9 @@ class GripperControlVectorEnv(VectorEnv):
         else:
             seeds = list(seed)
             if len(seeds) != n:
-                raise ValueError(f"seed: give one int or {n} seeds (one per sub-env); got {len(seeds)}")
+                raise ValueError(
+                    f"seed: give one int or {n} seeds (one per sub-env); got {len(seeds)}"
+                )
         if seeds is not None:
             self._rngs = RowGenerators([seeding.np_random(s)[0] for s in seeds])
         targets, new_gripper = reset_options(options, self.settings, n)
@@ -166,8 +173,19 @@ class GripperControlVectorEnv(VectorEnv):
         a = s.arrays
         if self._n_autoreset == 0:
             noise, pos = b.noise_for(self._rows_rngs)
-            n_done = b.vector_step(acts, noise, pos, self.max_episode_steps, resetting, obs,
-                                   values, flags, motor, cycles, self._done)  # fmt: skip
+            n_done = b.vector_step(
+                acts,
+                noise,
+                pos,
+                self.max_episode_steps,
+                resetting,
+                obs,
+                values,
+                flags,
+                motor,
+                cycles,
+                self._done,
+            )
         else:
             # the rows done at the last step are reset now: their action is ignored (0), their
             # step is discarded (softening restored) and they report their first observation
@@ -175,21 +193,55 @@ class GripperControlVectorEnv(VectorEnv):
             b.apply_actions(acts, resetting)
             saved = b.softening_state(rows)
             b.advance_period()
-            _vector_rewards(st.theta, st.omega, st.pressure, b.target, b.action, a.max_pressure,
-                            s.omega_limit, b._weights, s.control_period, b.elapsed, resetting,
-                            values, flags)  # fmt: skip
+            _vector_rewards(
+                st.theta,
+                st.omega,
+                st.pressure,
+                b.target,
+                b.action,
+                a.max_pressure,
+                s.omega_limit,
+                b._weights,
+                s.control_period,
+                b.elapsed,
+                resetting,
+                values,
+                flags,
+            )
             b.restore_softening(rows, saved)
             b.reset(rows, self._rngs)
             noise, pos = b.noise_for(self._rows_rngs)
             n_done = _vector_observe(
-                st.theta, st.omega, st.pressure, b.target, noise, pos, s.noise_std, s.obs_low,
-                s.obs_high, b.w_cmd, st.cycles, b.elapsed, self.max_episode_steps,
-                s.control_period, resetting, obs, values, flags, motor, cycles, self._done,
-            )  # fmt: skip
+                st.theta,
+                st.omega,
+                st.pressure,
+                b.target,
+                noise,
+                pos,
+                s.noise_std,
+                s.obs_low,
+                s.obs_high,
+                b.w_cmd,
+                st.cycles,
+                b.elapsed,
+                self.max_episode_steps,
+                s.control_period,
+                resetting,
+                obs,
+                values,
+                flags,
+                motor,
+                cycles,
+                self._done,
+            )
         self._autoreset, self._done = self._done, self._autoreset
         self._n_autoreset = n_done
-        info = dict(zip(_STEP_INFO_KEYS, (*values[:5], values[6], values[7], flags[2], flags[3],
-                                          motor, values[8], cycles)))  # fmt: skip
+        info = dict(
+            zip(
+                _STEP_INFO_KEYS,
+                (*values[:5], values[6], values[7], flags[2], flags[3], motor, values[8], cycles),
+            )
+        )
         info.update(self._masks)
         return obs, values[5], flags[0], flags[1], info
 
@@ -238,8 +290,14 @@ class GripperControlVectorEnv(VectorEnv):
 
 #: Keys of the info of a step, in order (each also with its "_key" mask).
 _STEP_INFO_KEYS = tuple(f"reward_{t}" for t in REWARD_TERMS) + (
-    "tracking_error", "spread", "over_pressure", "unstable", "motor_speed", "time", "cycles",
-)  # fmt: skip
+    "tracking_error",
+    "spread",
+    "over_pressure",
+    "unstable",
+    "motor_speed",
+    "time",
+    "cycles",
+)
 
 
 def _whole(value, name: str) -> int:

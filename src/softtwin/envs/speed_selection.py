@@ -8,9 +8,9 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from ..commands import check_speed, check_target
-from ..config import ConfigError, GripperConfig
-from ..sim import Gripper
+from softtwin.config import ConfigError, GripperConfig
+from softtwin.model.command import check_speed, check_target
+from softtwin.sim import Gripper
 
 __all__ = ["SpeedSelectionEnv", "DEFAULT_SIGMA_EDGES", "COMBINE", "sigma_levels"]
 
@@ -25,8 +25,9 @@ COMBINE = {"mean": np.mean, "max": np.max}
 
 def sigma_levels(sigma, edges) -> np.ndarray:
     """Uncertainty level of each finger: the number of ``edges`` at or below its sigma."""
-    return np.searchsorted(np.asarray(edges, dtype=float), np.asarray(sigma, dtype=float),
-                           side="right").astype(np.int64)  # fmt: skip
+    return np.searchsorted(
+        np.asarray(edges, dtype=float), np.asarray(sigma, dtype=float), side="right"
+    ).astype(np.int64)
 
 
 class SpeedSelectionEnv(gym.Env):
@@ -106,8 +107,10 @@ class SpeedSelectionEnv(gym.Env):
             vmax = float(arrays.max_speed.min())
             speeds = [float(v) for v in arrays.table_speed if v <= vmax * (1 + 1e-12)]
             if not speeds:
-                raise ConfigError("speeds: no speed of the uncertainty table is within max_speed; "
-                                  "give speeds explicitly")  # fmt: skip
+                raise ConfigError(
+                    "speeds: no speed of the uncertainty table is within max_speed; "
+                    "give speeds explicitly"
+                )
         speeds = np.atleast_1d(np.asarray(speeds, dtype=float))
         if speeds.ndim != 1 or speeds.size < 1:
             raise ConfigError("speeds: give a non-empty list of speeds, rad/s")

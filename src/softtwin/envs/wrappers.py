@@ -28,8 +28,9 @@ def full_speed_action(choice) -> np.ndarray:
     """
     c = np.asarray(choice)
     if c.dtype.kind not in "iu" or np.any((c < 0) | (c > 2)):
-        raise ValueError(f"action = {c.tolist()!r}: allowed one of 0 (stop), 1 (forward), "
-                         "2 (back) per motor")  # fmt: skip
+        raise ValueError(
+            f"action = {c.tolist()!r}: allowed one of 0 (stop), 1 (forward), 2 (back) per motor"
+        )
     return FULL_SPEED_LEVELS[c.astype(np.int64)]
 
 
@@ -41,7 +42,9 @@ class FullSpeedActions(gym.ActionWrapper):
         super().__init__(env)
         space = env.action_space
         if not isinstance(space, gym.spaces.Box) or len(space.shape) != 1:
-            raise ValueError(f"env: FullSpeedActions wraps a Box action space of one axis; got {space}")
+            raise ValueError(
+                f"env: FullSpeedActions wraps a Box action space of one axis; got {space}"
+            )
         self.action_space = gym.spaces.MultiDiscrete([3] * space.shape[0])
 
     def action(self, action):

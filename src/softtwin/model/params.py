@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..config import GripperConfig
+from softtwin.config import GripperConfig
 
 __all__ = ["GripperArrays", "ZETA_FLOOR_FRACTION", "WN_FLOOR_FRACTION"]
 

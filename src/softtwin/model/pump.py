@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .params import GripperArrays
+from softtwin.model.params import GripperArrays
 
 __all__ = ["travel_for_target"]
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .params import GripperArrays
+from softtwin.model.params import GripperArrays
 
 __all__ = ["transfer_coefficients", "final_angle_linear"]
 

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .params import WN_FLOOR_FRACTION, ZETA_FLOOR_FRACTION, GripperArrays
+from softtwin.model.params import WN_FLOOR_FRACTION, ZETA_FLOOR_FRACTION, GripperArrays
 
 __all__ = ["BLOCK", "sigma_at", "standard_draws", "sampled_parameters", "STREAM_PARAMETERS"]
 

@@ -3,7 +3,7 @@
 Needs the optional extra ``softtwin[sweep]`` (Dask distributed, pandas, pyarrow).
 """
 
-from .runner import run_sweep
-from .spec import JOBS, Point, SweepSpec, load_spec, spec_from_dict
+from softtwin.sweep.runner import run_sweep
+from softtwin.sweep.spec import JOBS, Point, SweepSpec, load_spec, spec_from_dict
 
 __all__ = ["JOBS", "Point", "SweepSpec", "load_spec", "run_sweep", "spec_from_dict"]

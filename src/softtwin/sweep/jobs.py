@@ -11,10 +11,10 @@ from typing import Any
 
 import numpy as np
 
-from ..config import GripperConfig
-from .spec import COMMAND_FIELDS
+from softtwin.config import GripperConfig
+from softtwin.sweep.spec import COMMAND_FIELDS, grasp_inputs
 
-__all__ = ["run_point", "run_task", "grasp_inputs", "OBJECT_FIELDS"]
+__all__ = ["run_point", "run_task"]
 
 
 def _split(values: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
@@ -24,11 +24,16 @@ def _split(values: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
 
 
 def _montecarlo(cfg: GripperConfig, cmd: dict, seed: int) -> dict[str, float]:
-    from ..sim import monte_carlo
+    from softtwin.sim import monte_carlo
 
-    mc = monte_carlo(cfg, target=cmd.get("target"), speed=cmd["speed"],
-                     samples=cmd.get("samples", 1000), seed=seed,
-                     duration=cmd.get("duration"))  # fmt: skip
+    mc = monte_carlo(
+        cfg,
+        target=cmd.get("target"),
+        speed=cmd["speed"],
+        samples=cmd.get("samples", 1000),
+        seed=seed,
+        duration=cmd.get("duration"),
+    )
     row: dict[str, float] = {}
     for i, (s, m) in enumerate(zip(mc.sigma_ess, mc.mean_ess)):
         row[f"sigma_ess_{i}"] = float(s)
@@ -38,40 +43,31 @@ def _montecarlo(cfg: GripperConfig, cmd: dict, seed: int) -> dict[str, float]:
     return row
 
 
-OBJECT_FIELDS = ("mass", "radius", "width", "depth", "mu")
-
-
-def grasp_inputs(cfg: GripperConfig, cmd: dict):
-    """The validated object and task of a grasp point (raises ConfigError naming the field)."""
-    from ..contact.objects import make_object, make_task
-    from ..contact.params import contact_arrays
-
-    fields = {k: cmd[k] for k in OBJECT_FIELDS if k in cmd}
-    obj = make_object({"kind": cmd.get("object", "cylinder"), **fields})
-    task = make_task({"target": cmd["target"]} if "target" in cmd else None)
-    contact_arrays(cfg, obj)  # the object must fit between this config's fingers
-    return obj, task
-
-
 def _grasp(cfg: GripperConfig, cmd: dict, seed: int) -> dict[str, float]:
-    from ..contact.grasp import grasp_success
+    from softtwin.grasp import grasp_success
 
     obj, task = grasp_inputs(cfg, cmd)
-    res = grasp_success(cfg, obj, cmd["speed"], samples=cmd.get("samples", 500), seed=seed,
-                        task=task)  # fmt: skip
-    row = {"success_rate": float(res.success_rate), "ci_low": float(res.ci[0]),
-           "ci_high": float(res.ci[1]), "samples": int(res.samples),
-           "force_max_median": float(np.median(res.force_max.max(axis=1)))}  # fmt: skip
+    res = grasp_success(
+        cfg, obj, cmd["speed"], samples=cmd.get("samples", 500), seed=seed, task=task
+    )
+    row = {
+        "success_rate": float(res.success_rate),
+        "ci_low": float(res.ci[0]),
+        "ci_high": float(res.ci[1]),
+        "samples": int(res.samples),
+        "force_max_median": float(np.median(res.force_max.max(axis=1))),
+    }
     for mode, count in res.failures.items():
         row[f"failed_{mode}"] = int(count)
     return row
 
 
 def _train_q(cfg: GripperConfig, cmd: dict, seed: int) -> dict[str, float]:
-    from ..agents.qlearning import train_speed_selection
+    from softtwin.agents.qlearning import train_speed_selection
 
-    res = train_speed_selection(cfg, episodes=cmd.get("episodes", 10), seed=seed,
-                                samples=cmd.get("samples", 128))  # fmt: skip
+    res = train_speed_selection(
+        cfg, episodes=cmd.get("episodes", 10), seed=seed, samples=cmd.get("samples", 128)
+    )
     return {"best_speed": float(res.best_speed)}
 
 
@@ -97,7 +93,7 @@ def run_point(payload: dict, index: int, point_id: str, seed: int, values: dict)
 def run_task(payload: dict, points: list[tuple], threads: int | None = None) -> list[dict]:
     """Run a batch of points (index, point_id, seed, values) in order; one row each."""
     if threads is not None:
-        from ..engine.rollout import set_num_threads
+        from softtwin.engine.threads import set_num_threads
 
         set_num_threads(threads)
     rows = [run_point(payload, *p) for p in points]

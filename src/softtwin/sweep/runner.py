@@ -7,13 +7,13 @@ has its tasks rescheduled by Dask on the remaining workers.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from contextlib import ExitStack
-from typing import Callable
 
-from ..config import ConfigError
-from .jobs import run_task
-from .spec import SweepSpec
-from .store import ResultStore
+from softtwin.config import ConfigError
+from softtwin.sweep.jobs import run_task
+from softtwin.sweep.spec import SweepSpec
+from softtwin.sweep.store import ResultStore
 
 __all__ = ["run_sweep", "SweepProgress"]
 
@@ -63,7 +63,9 @@ def run_sweep(
     report(0)
     if workers is not None and workers < 0:
         raise ConfigError(f"--workers {workers}: allowed >= 0")
-    local = scheduler is None and (workers == 0 or (workers is None and total <= IN_PROCESS_MAX_POINTS))
+    local = scheduler is None and (
+        workers == 0 or (workers is None and total <= IN_PROCESS_MAX_POINTS)
+    )
     if tasks and local:
         for batch in tasks:
             report(len(batch))
@@ -88,13 +90,20 @@ def _run_dask(payload, tasks, workers, scheduler, finished, report) -> None:
             except OSError as err:
                 raise ConfigError(f"--scheduler {scheduler}: cannot connect ({err})") from None
         else:
-            cluster = stack.enter_context(LocalCluster(
-                n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-                dashboard_address=None, silence_logs=40,
-            ))  # fmt: skip
+            cluster = stack.enter_context(
+                LocalCluster(
+                    n_workers=workers,
+                    threads_per_worker=1,
+                    processes=True,
+                    host="127.0.0.1",
+                    dashboard_address=None,
+                    silence_logs=40,
+                )
+            )
             client = stack.enter_context(Client(cluster))
-        futures = [client.submit(run_task, payload, batch, 1, pure=False, retries=3)
-                   for batch in tasks]  # fmt: skip
+        futures = [
+            client.submit(run_task, payload, batch, 1, pure=False, retries=3) for batch in tasks
+        ]
         running = len(futures)
         report(running)
         for fut in as_completed(futures):

@@ -29,18 +29,26 @@ from __future__ import annotations
 import hashlib
 import itertools
 import json
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+import tomllib
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
-from ..commands import parse_speed
-from ..config import ConfigError, GripperConfig, load_config
+from softtwin.checks import parse_speed
+from softtwin.config import ConfigError, GripperConfig, load_config
 
-__all__ = ["SweepSpec", "Point", "load_spec", "JOBS", "COMMAND_FIELDS"]
+__all__ = [
+    "SweepSpec",
+    "Point",
+    "load_spec",
+    "JOBS",
+    "COMMAND_FIELDS",
+    "OBJECT_FIELDS",
+    "grasp_inputs",
+]
 
 JOBS = ("montecarlo", "grasp", "train-q")
 
@@ -162,8 +170,10 @@ def spec_from_dict(data: dict, source: str = "sweep spec", root: Path | None = N
     if root is not None and (root / base_ref).exists():
         base_ref = str(root / base_ref)
     base = load_config(base_ref)
-    command = {k: _check_field(base, raw.job, k, v, f"{source}: command.{k}")
-               for k, v in raw.command.items()}  # fmt: skip
+    command = {
+        k: _check_field(base, raw.job, k, v, f"{source}: command.{k}")
+        for k, v in raw.command.items()
+    }
     grid: dict[str, list[Any]] = {}
     for key, values in raw.grid.items():
         if len(values) == 0:
@@ -194,19 +204,35 @@ def spec_from_dict(data: dict, source: str = "sweep spec", root: Path | None = N
     return SweepSpec(base, raw.job, command, varied, tuple(points), raw.points_per_task)
 
 
-def _check_grasp_points(base: GripperConfig, command: dict, values_list: list[dict],
-                        source: str) -> None:  # fmt: skip
+OBJECT_FIELDS = ("mass", "radius", "width", "depth", "mu")
+
+
+def grasp_inputs(cfg: GripperConfig, cmd: dict):
+    """The validated object and task of a grasp point (raises ConfigError naming the field)."""
+    from softtwin.contact.objects import make_object, make_task
+    from softtwin.contact.params import contact_arrays
+
+    fields = {k: cmd[k] for k in OBJECT_FIELDS if k in cmd}
+    obj = make_object({"kind": cmd.get("object", "cylinder"), **fields})
+    task = make_task({"target": cmd["target"]} if "target" in cmd else None)
+    contact_arrays(cfg, obj)  # the object must fit between this config's fingers
+    return obj, task
+
+
+def _check_grasp_points(
+    base: GripperConfig, command: dict, values_list: list[dict], source: str
+) -> None:
     """Every grasp point's object must be valid and fit its config's fingers: checked here, so
     a bad object stops the sweep before any work (one check per distinct object and layout)."""
-    from .jobs import grasp_inputs
-
     seen = set()
     for values in values_list:
         cmd = {**command, **{k: v for k, v in values.items() if k in COMMAND_FIELDS}}
         updates = {k: v for k, v in values.items() if k not in COMMAND_FIELDS}
         geometry = {k: v for k, v in updates.items() if k.startswith("contact.")}
-        key = json.dumps([cmd.get(k) for k in ("object", "mass", "radius", "width", "depth", "mu",
-                                               "target")] + sorted(geometry.items()))  # fmt: skip
+        key = json.dumps(
+            [cmd.get(k) for k in ("object", "mass", "radius", "width", "depth", "mu", "target")]
+            + sorted(geometry.items())
+        )
         if key in seen:
             continue
         seen.add(key)
@@ -230,8 +256,10 @@ def _random_draws(section: dict, base: GripperConfig, job: str, source: str) -> 
         raise ConfigError(f"{source}: random: name at least one field with [low, high]")
     ranges = {}
     for key, bounds in section.items():
-        ok = isinstance(bounds, list) and len(bounds) == 2 and all(
-            isinstance(b, (int, float)) and not isinstance(b, bool) for b in bounds
+        ok = (
+            isinstance(bounds, list)
+            and len(bounds) == 2
+            and all(isinstance(b, (int, float)) and not isinstance(b, bool) for b in bounds)
         )
         if not ok or bounds[1] < bounds[0]:
             raise ConfigError(f"{source}: random.{key} = {bounds!r}: give [low, high], low <= high")

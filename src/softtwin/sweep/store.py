@@ -12,8 +12,8 @@ import hashlib
 import shutil
 from pathlib import Path
 
-from ..config import ConfigError
-from ..io import atomic_write
+from softtwin.config import ConfigError
+from softtwin.io import atomic_write
 
 __all__ = ["ResultStore"]
 
@@ -71,8 +71,9 @@ class ResultStore:
         """Write the full table sorted by point index and drop the parts; returns it."""
         df = self.read()
         df = df.set_index("point_id").loc[order].reset_index()
-        cols = ["point", "point_id", "seed"] + [c for c in df.columns
-                                                if c not in ("point", "point_id", "seed")]  # fmt: skip
+        cols = ["point", "point_id", "seed"] + [
+            c for c in df.columns if c not in ("point", "point_id", "seed")
+        ]
         df = df[cols].sort_values("point").reset_index(drop=True)
         atomic_write(self.out, lambda fh: df.to_parquet(fh, index=False))
         if self.parts.exists():

@@ -14,10 +14,10 @@
 - :mod:`.synthetic`: synthetic logs from the twin (examples and tests; not measurements).
 """
 
-from .data import DataError, DataWarning, Dataset, Trial, load_data, read_csv
-from .identify import IdentificationResult, ParameterEstimate, TrialFit, identify
-from .metrics import StepInfo, step_info
-from .toml_writer import dumps_config, write_config
+from softtwin.sysid.data import DataError, Dataset, DataWarning, Trial, load_data, read_csv
+from softtwin.sysid.identify import IdentificationResult, ParameterEstimate, TrialFit, identify
+from softtwin.sysid.metrics import StepInfo, step_info
+from softtwin.sysid.toml_writer import dumps_config, write_config
 
 __all__ = [
     "DataError",

@@ -199,23 +199,30 @@ def _header(header: list[str], line: int, src: str, notes: list[str]) -> dict[st
     columns: dict[str, int] = {}
     for k, name in enumerate(names):
         if not name:
-            raise DataError(f"{src}: line {line}: header cell {k + 1} is empty; every column "
-                            f"needs a name")  # fmt: skip
+            raise DataError(
+                f"{src}: line {line}: header cell {k + 1} is empty; every column needs a name"
+            )
         if name in columns:
             raise DataError(f"{src}: column {name!r}, line {line}: appears twice in the header")
         columns[name] = k
     allowed = "t, motor_speed and/or pressure, theta_0, theta_1, ... (optional trial, pump)"
     if "t" not in columns:
         if len(names) == 1 or not any(_THETA.match(n) or n in _KNOWN for n in names):
-            raise DataError(f"{src}: column 't' is missing (line {line} is not a header of known "
-                            f"columns: {allowed}); is this a CSV log?")  # fmt: skip
+            raise DataError(
+                f"{src}: column 't' is missing (line {line} is not a header of known "
+                f"columns: {allowed}); is this a CSV log?"
+            )
         raise DataError(f"{src}: column 't' is missing (header line {line}); required: {allowed}")
     if not any(_THETA.match(n) for n in names):
-        raise DataError(f"{src}: column 'theta_0' is missing: no theta_<i> column in header line "
-                        f"{line}; required: {allowed}")  # fmt: skip
+        raise DataError(
+            f"{src}: column 'theta_0' is missing: no theta_<i> column in header line "
+            f"{line}; required: {allowed}"
+        )
     if "motor_speed" not in columns and "pressure" not in columns:
-        raise DataError(f"{src}: column 'motor_speed' is missing: neither motor_speed nor pressure "
-                        f"in header line {line}; at least one is required")  # fmt: skip
+        raise DataError(
+            f"{src}: column 'motor_speed' is missing: neither motor_speed nor pressure "
+            f"in header line {line}; at least one is required"
+        )
     used = {}
     for name, k in columns.items():
         if name in _KNOWN or _THETA.match(name):
@@ -232,24 +239,32 @@ def _cells(body, header, columns: dict[str, int], src: str) -> dict[str, np.ndar
     for r, (line, row) in enumerate(body):
         if len(row) < n_cols:
             missing = header[len(row)].strip()
-            raise DataError(f"{src}: column {missing!r}, line {line}: row has {len(row)} cells, "
-                            f"the header has {n_cols}")  # fmt: skip
+            raise DataError(
+                f"{src}: column {missing!r}, line {line}: row has {len(row)} cells, "
+                f"the header has {n_cols}"
+            )
         if len(row) > n_cols:
-            raise DataError(f"{src}: column {n_cols + 1} (no name), line {line}: row has "
-                            f"{len(row)} cells, the header has {n_cols}")  # fmt: skip
+            raise DataError(
+                f"{src}: column {n_cols + 1} (no name), line {line}: row has "
+                f"{len(row)} cells, the header has {n_cols}"
+            )
         for name, k in order:
             cell = row[k].strip()
             if not cell:
-                raise DataError(f"{src}: column {name!r}, line {line}: empty cell; every cell "
-                                f"must be a number")  # fmt: skip
+                raise DataError(
+                    f"{src}: column {name!r}, line {line}: empty cell; every cell must be a number"
+                )
             try:
                 v = float(cell)
             except ValueError:
-                raise DataError(f"{src}: column {name!r}, line {line}: {cell!r} is not a "
-                                f"number") from None  # fmt: skip
+                raise DataError(
+                    f"{src}: column {name!r}, line {line}: {cell!r} is not a number"
+                ) from None
             if not math.isfinite(v):
-                raise DataError(f"{src}: column {name!r}, line {line}: {cell!r} is not a finite "
-                                f"number (NaN or infinite)")  # fmt: skip
+                raise DataError(
+                    f"{src}: column {name!r}, line {line}: {cell!r} is not a finite "
+                    f"number (NaN or infinite)"
+                )
             out[name][r] = v
     for name in ("trial", "pump"):
         if name in out:
@@ -258,8 +273,10 @@ def _cells(body, header, columns: dict[str, int], src: str) -> dict[str, np.ndar
             if bad.size:
                 r = int(bad[0])
                 cell = body[r][1][columns[name]].strip()
-                raise DataError(f"{src}: column {name!r}, line {body[r][0]}: {cell!r} is not a "
-                                f"whole number >= 0")  # fmt: skip
+                raise DataError(
+                    f"{src}: column {name!r}, line {body[r][0]}: {cell!r} is not a "
+                    f"whole number >= 0"
+                )
     return out
 
 
@@ -278,9 +295,11 @@ def _split_trials(values, body, columns, src: str, synthetic: bool) -> list[Tria
         for lo, _ in bounds:
             tid = int(ids[lo])
             if tid in seen:
-                raise DataError(f"{src}: column 'trial', line {lines[lo]}: trial {tid} appears "
-                                f"again (it started at line {seen[tid]}); the rows of a trial "
-                                f"must be contiguous")  # fmt: skip
+                raise DataError(
+                    f"{src}: column 'trial', line {lines[lo]}: trial {tid} appears "
+                    f"again (it started at line {seen[tid]}); the rows of a trial "
+                    f"must be contiguous"
+                )
             seen[tid] = int(lines[lo])
     thetas = sorted(
         ((int(_THETA.match(name).group(1)), name) for name in columns if _THETA.match(name)),
@@ -291,23 +310,29 @@ def _split_trials(values, body, columns, src: str, synthetic: bool) -> list[Tria
         where = f"trial {tid}, " if tid is not None else ""
         t = values["t"][lo:hi]
         if hi - lo < MIN_ROWS:
-            raise DataError(f"{src}: column 't', line {lines[lo]}: {where}trial has {hi - lo} "
-                            f"rows; at least {MIN_ROWS} are needed to fit")  # fmt: skip
+            raise DataError(
+                f"{src}: column 't', line {lines[lo]}: {where}trial has {hi - lo} "
+                f"rows; at least {MIN_ROWS} are needed to fit"
+            )
         step = np.diff(t)
         bad = np.flatnonzero(step <= 0)
         if bad.size:
             k = lo + int(bad[0]) + 1
-            raise DataError(f"{src}: column 't', line {lines[k]}: {where}time {values['t'][k]:g} s "
-                            f"does not increase (previous {values['t'][k - 1]:g} s); t must be "
-                            f"strictly increasing within a trial")  # fmt: skip
+            raise DataError(
+                f"{src}: column 't', line {lines[k]}: {where}time {values['t'][k]:g} s "
+                f"does not increase (previous {values['t'][k - 1]:g} s); t must be "
+                f"strictly increasing within a trial"
+            )
         pump = 0
         if "pump" in values:
             p = values["pump"][lo:hi]
             change = np.flatnonzero(p != p[0])
             if change.size:
                 k = lo + int(change[0])
-                raise DataError(f"{src}: column 'pump', line {lines[k]}: {where}pump changes "
-                                f"within a trial (from {p[0]:g} to {values['pump'][k]:g})")  # fmt: skip
+                raise DataError(
+                    f"{src}: column 'pump', line {lines[k]}: {where}pump changes "
+                    f"within a trial (from {p[0]:g} to {values['pump'][k]:g})"
+                )
             pump = int(p[0])
         trials.append(
             Trial(
@@ -326,10 +351,12 @@ def _split_trials(values, body, columns, src: str, synthetic: bool) -> list[Tria
     first = trials[0]
     for tr in trials[1:]:
         if tr.n_rows != first.n_rows:
-            raise DataError(f"{src}: column 'trial', line {tr.first_line}: trial {tr.trial_id} has "
-                            f"{tr.n_rows} rows but trial {first.trial_id} has {first.n_rows}; the "
-                            f"trials of one file must have the same length (put trials of other "
-                            f"lengths in a file of their own)")  # fmt: skip
+            raise DataError(
+                f"{src}: column 'trial', line {tr.first_line}: trial {tr.trial_id} has "
+                f"{tr.n_rows} rows but trial {first.trial_id} has {first.n_rows}; the "
+                f"trials of one file must have the same length (put trials of other "
+                f"lengths in a file of their own)"
+            )
     return trials
 
 

@@ -27,18 +27,17 @@ Each trial starts at rest: finger straight (theta = 0), pump empty (p = 0, trave
 from __future__ import annotations
 
 import math
-from contextlib import contextmanager
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
-from typing import Callable, Iterator
 
 import numpy as np
 
-from ..commands import profile_inputs
-from ..config import GripperConfig
-from ..engine.rollout import GripperState, advance
-from ..model.params import GripperArrays
-from .data import DataError, Trial
-from .metrics import StepInfo, damping_from_overshoot, step_info
+from softtwin.config import GripperConfig
+from softtwin.engine.rollout import GripperState, advance
+from softtwin.model.command import profile_inputs
+from softtwin.model.params import GripperArrays
+from softtwin.sysid.data import DataError, Trial
+from softtwin.sysid.metrics import StepInfo, damping_from_overshoot, step_info
 
 __all__ = [
     "FINGER_PARAMS",
@@ -59,7 +58,6 @@ __all__ = [
     "noise_level",
     "segment_metrics",
     "fit_percent",
-    "single_thread",
 ]
 
 FINGER_PARAMS = ("wn", "zeta_load", "zeta_unload", "gain_ratio", "delay", "k2", "k3")
@@ -81,31 +79,6 @@ UNITS = {
     "k2": "1/rad",
     "k3": "1/rad^2",
 }
-
-
-@contextmanager
-def single_thread() -> Iterator[None]:
-    """Run the kernel, and BLAS when ``threadpoolctl`` is installed, on one thread.
-
-    Fits call the kernel with one sample and do small dense linear algebra, where thread pools
-    only cost time (on a busy machine a lot of it).
-    """
-    import numba
-
-    before = numba.get_num_threads()
-    numba.set_num_threads(1)
-    try:
-        import scipy.optimize  # noqa: F401  (loads scipy's BLAS before limiting it)
-
-        try:
-            from threadpoolctl import threadpool_limits
-        except ImportError:  # optional: only speed depends on it
-            yield
-        else:
-            with threadpool_limits(limits=1):
-                yield
-    finally:
-        numba.set_num_threads(before)
 
 
 @dataclass
@@ -179,8 +152,9 @@ def _segments(w: np.ndarray) -> tuple[int, int]:
     return ups, downs
 
 
-def prepare_trial(trial: Trial, cfg: GripperConfig, B: float, *,
-                  deadband: float = 0.0) -> TrialInput:  # fmt: skip
+def prepare_trial(
+    trial: Trial, cfg: GripperConfig, B: float, *, deadband: float = 0.0
+) -> TrialInput:
     """Turn a logged trial into the engine's input.
 
     With ``motor_speed`` logged it is the input, with speeds of magnitude ``deadband`` or less
@@ -211,8 +185,10 @@ def prepare_trial(trial: Trial, cfg: GripperConfig, B: float, *,
     ups, downs = _segments(ws)
     if ups == 0:
         col = "motor_speed" if source == "motor_speed" else "pressure"
-        raise DataError(f"{trial.where(col)}: {trial.label} has no inflation (the motor never "
-                        f"runs forward); a trial needs motion to be fitted")  # fmt: skip
+        raise DataError(
+            f"{trial.where(col)}: {trial.label} has no inflation (the motor never "
+            f"runs forward); a trial needs motion to be fitted"
+        )
     pos, neg = ws[ws > 0], -ws[ws < 0]
     return TrialInput(
         trial=trial,
@@ -258,8 +234,9 @@ def _speed_from_pressure(t, p, B, tau_leak) -> tuple[np.ndarray, float]:
     return w, band / B
 
 
-def pump_arrays(cfg: GripperConfig, pump: int, inputs: list[TrialInput], B: float,
-                finger: int | None = None) -> GripperArrays:  # fmt: skip
+def pump_arrays(
+    cfg: GripperConfig, pump: int, inputs: list[TrialInput], B: float, finger: int | None = None
+) -> GripperArrays:
     """Engine arrays of one pump and one template finger, limits widened to cover the data.
 
     The stroke, the largest pressure and the largest speed are limits, not dynamics: they are
@@ -313,8 +290,9 @@ def candidate_arrays(base: GripperArrays, cand: dict[str, np.ndarray]) -> Grippe
     )
 
 
-def simulate_candidates(inp: TrialInput, base: GripperArrays, cand: dict[str, np.ndarray],
-                        n_eff0: float = 0.0):  # fmt: skip
+def simulate_candidates(
+    inp: TrialInput, base: GripperArrays, cand: dict[str, np.ndarray], n_eff0: float = 0.0
+):
     """Nominal engine run of every candidate finger: angles (candidates, n_steps + 1), rad, at
     :attr:`TrialInput.grid`, and the final state."""
     arrays = candidate_arrays(base, cand)
@@ -441,16 +419,25 @@ def block_least_squares(
             for cols, off, d in parts:
                 J[off : off + d.shape[0], cols] = d
             return J
-        rows = np.concatenate([np.repeat(np.arange(off, off + d.shape[0]), len(cols))
-                               for cols, off, d in parts])  # fmt: skip
+        rows = np.concatenate(
+            [np.repeat(np.arange(off, off + d.shape[0]), len(cols)) for cols, off, d in parts]
+        )
         cidx = np.concatenate([np.tile(cols, d.shape[0]) for cols, _, d in parts])
         vals = np.concatenate([d.ravel() for _, _, d in parts])
         return csr_matrix((vals, (rows, cidx)), shape=(m, p))
 
     res = least_squares(
-        fun, x0, jac=jac, bounds=(lb, ub), loss=loss, f_scale=f_scale, x_scale=x_scale,
-        method="trf", tr_solver="exact" if dense else "lsmr", max_nfev=max_nfev,
-    )  # fmt: skip
+        fun,
+        x0,
+        jac=jac,
+        bounds=(lb, ub),
+        loss=loss,
+        f_scale=f_scale,
+        x_scale=x_scale,
+        method="trf",
+        tr_solver="exact" if dense else "lsmr",
+        max_nfev=max_nfev,
+    )
     r = fun(res.x)
     dof = max(m - p, 1)
     s2 = float(np.sum(r**2)) / dof
@@ -467,11 +454,22 @@ def block_least_squares(
         se[np.abs(V[:, k]) > 0.1] = np.inf
     q = float(student_t.ppf(0.975, dof))
     return LsqResult(
-        names=list(names), x=res.x.copy(), se=se, low=res.x - q * se, high=res.x + q * se,
-        cov=cov, rms=math.sqrt(float(np.mean(r**2))), n_obs=m, success=bool(res.success),
-        message=str(res.message), nfev=int(res.nfev), residuals=r, normal=normal, s2=s2,
+        names=list(names),
+        x=res.x.copy(),
+        se=se,
+        low=res.x - q * se,
+        high=res.x + q * se,
+        cov=cov,
+        rms=math.sqrt(float(np.mean(r**2))),
+        n_obs=m,
+        success=bool(res.success),
+        message=str(res.message),
+        nfev=int(res.nfev),
+        residuals=r,
+        normal=normal,
+        s2=s2,
         quantile=q,
-    )  # fmt: skip
+    )
 
 
 def batched_least_squares(
@@ -489,8 +487,17 @@ def batched_least_squares(
 ) -> LsqResult:
     """:func:`block_least_squares` with one block holding every parameter."""
     cols = np.arange(np.asarray(x0).size)
-    return block_least_squares([(cols, model, y)], x0, lb, ub, names, x_scale=x_scale,
-                               f_scale=f_scale, loss=loss, max_nfev=max_nfev)  # fmt: skip
+    return block_least_squares(
+        [(cols, model, y)],
+        x0,
+        lb,
+        ub,
+        names,
+        x_scale=x_scale,
+        f_scale=f_scale,
+        loss=loss,
+        max_nfev=max_nfev,
+    )
 
 
 def noise_level(y: np.ndarray) -> float:
@@ -543,9 +550,15 @@ def fit_pump_gain(inputs: list[TrialInput], base: GripperArrays) -> LsqResult | 
         w, goal = profile_inputs(arrays, inp.w[None, :])
         state = GripperState.initial(1, arrays)
         _, p_out, _, _ = advance(
-            arrays, np.zeros((1, 1, 2)), state, w[None], goal[None], inp.dt, inp.substeps,
+            arrays,
+            np.zeros((1, 1, 2)),
+            state,
+            w[None],
+            goal[None],
+            inp.dt,
+            inp.substeps,
             record=True,
-        )  # fmt: skip
+        )
         q = np.concatenate([p_out[0, 0], state.pressure[0]])
         qs.append(np.interp(inp.t, inp.grid, q))
         ps.append(np.asarray(tr.pressure, dtype=float))
@@ -560,9 +573,20 @@ def fit_pump_gain(inputs: list[TrialInput], base: GripperArrays) -> LsqResult | 
     dof = max(p.size - 1, 1)
     se = math.sqrt(float(r @ r) / dof / qq)
     k = float(student_t.ppf(0.975, dof))
-    return LsqResult(["B"], np.array([b]), np.array([se]), np.array([b - k * se]),
-                     np.array([b + k * se]), np.array([[se**2]]), math.sqrt(float(np.mean(r**2))),
-                     p.size, True, "linear", 1, r)  # fmt: skip
+    return LsqResult(
+        ["B"],
+        np.array([b]),
+        np.array([se]),
+        np.array([b - k * se]),
+        np.array([b + k * se]),
+        np.array([[se**2]]),
+        math.sqrt(float(np.mean(r**2))),
+        p.size,
+        True,
+        "linear",
+        1,
+        r,
+    )
 
 
 def _template(base: GripperArrays) -> dict[str, np.ndarray]:
@@ -657,16 +681,22 @@ class _FingerModel:
         else:
             gain = vals["gain_ratio"] * self.g_prior
         return {
-            "wn": vals["wn"], "zeta_load": vals["zeta_load"], "zeta_unload": vals["zeta_unload"],
-            "gain": gain, "k2": vals["k2"], "k3": vals["k3"], "delay": vals["delay"],
-        }  # fmt: skip
+            "wn": vals["wn"],
+            "zeta_load": vals["zeta_load"],
+            "zeta_unload": vals["zeta_unload"],
+            "gain": gain,
+            "k2": vals["k2"],
+            "k3": vals["k3"],
+            "delay": vals["delay"],
+        }
 
     def __call__(self, X: np.ndarray) -> np.ndarray:
         return predict(self.inp, self.base, self.candidates(X))
 
 
-def initial_guess(inputs, bases, finger, start: dict[str, float], g_prior: float, bounds,
-                  iterations: int = 3) -> dict[str, float]:  # fmt: skip
+def initial_guess(
+    inputs, bases, finger, start: dict[str, float], g_prior: float, bounds, iterations: int = 3
+) -> dict[str, float]:
     """Initial values from step metrics, on the trial with the fastest inflation.
 
     The metrics of the measured trace and of the model's trace at the current guess are
@@ -728,8 +758,14 @@ def fit_finger(
     from scipy.stats import t as student_t
 
     bounds = {n: _bounds(n, prior, theta_max) for n in FINGER_PARAMS + ("input_ratio",)}
-    guess = initial_guess(inputs, bases, finger, prior, g_prior,
-                          {n: bounds[n] for n in ("wn", "zeta_load", "zeta_unload", "gain_ratio")})  # fmt: skip
+    guess = initial_guess(
+        inputs,
+        bases,
+        finger,
+        prior,
+        g_prior,
+        {n: bounds[n] for n in ("wn", "zeta_load", "zeta_unload", "gain_ratio")},
+    )
     a0_prior = prior["wn"] ** 2 * g_prior
     shared_names = ["input_ratio"] + [n for n in ("delay", "k2", "k3") if n in shared]
     start = dict(guess, input_ratio=guess["wn"] ** 2 * guess["gain_ratio"] * g_prior / a0_prior)
@@ -748,23 +784,36 @@ def fit_finger(
         free = shared_names + own
         fixed = {k: v for k, v in start.items() if k not in free and k in FINGER_PARAMS}
         model = _FingerModel(inp, base, free, fixed, g_prior, a0_prior)
-        blocks.append((np.array(list(range(len(shared_names))) + idx), model,
-                       np.asarray(inp.trial.theta_of(finger), dtype=float)))  # fmt: skip
+        blocks.append(
+            (
+                np.array(list(range(len(shared_names))) + idx),
+                model,
+                np.asarray(inp.trial.theta_of(finger), dtype=float),
+            )
+        )
     base_names = [n.split(":")[-1] for n in names]
     lb = np.array([bounds[n][0] for n in base_names])
     ub = np.array([bounds[n][1] for n in base_names])
     scale = np.array([bounds[n][2] for n in base_names])
     noise = float(np.median([noise_level(inp.trial.theta_of(finger)) for inp in inputs]))
-    lsq = block_least_squares(blocks, np.array(x0), lb, ub, names, x_scale=scale,
-                              f_scale=max(3.0 * noise, 1e-4))  # fmt: skip
+    lsq = block_least_squares(
+        blocks, np.array(x0), lb, ub, names, x_scale=scale, f_scale=max(3.0 * noise, 1e-4)
+    )
     trials = []
     for inp, idx, (cols, model, y) in zip(inputs, own_idx, blocks):
         cc = lsq.conditional_cov(idx)
         own = [names[k].split(":")[-1] for k in idx]
         fit = fit_percent(y, model(lsq.x[cols][None, :])[0])
         se = {n: float(np.sqrt(max(cc[a, a], 0.0))) for a, n in enumerate(own)}
-        trials.append(TrialParams(inp.trial.label, inp.speed_load,
-                                  {n: float(lsq.x[k]) for n, k in zip(own, idx)}, se, fit))
+        trials.append(
+            TrialParams(
+                inp.trial.label,
+                inp.speed_load,
+                {n: float(lsq.x[k]) for n, k in zip(own, idx)},
+                se,
+                fit,
+            )
+        )
     values = {k: float(v) for k, v in prior.items() if k in FINGER_PARAMS}
     intervals: dict[str, tuple[float, float]] = {}
     ses: dict[str, float] = {}
@@ -794,12 +843,18 @@ def fit_finger(
     rel = math.sqrt((lsq.stderr("input_ratio") / ratio) ** 2 + 4 * var_mean["wn"] / wn**2)
     values["gain_ratio"] = g / g_prior
     ses["gain_ratio"] = rel * values["gain_ratio"]
-    intervals["gain_ratio"] = (values["gain_ratio"] * (1 - lsq.quantile * rel),
-                               values["gain_ratio"] * (1 + lsq.quantile * rel))  # fmt: skip
+    intervals["gain_ratio"] = (
+        values["gain_ratio"] * (1 - lsq.quantile * rel),
+        values["gain_ratio"] * (1 + lsq.quantile * rel),
+    )
     for name in shared_names[1:]:
         values[name] = lsq.value(name)
         intervals[name] = lsq.interval(name)
         ses[name] = lsq.stderr(name)
-    free = (["wn", "zeta_load"] + (["zeta_unload"] if any_defl else []) + ["gain_ratio"]
-            + shared_names[1:])  # fmt: skip
+    free = (
+        ["wn", "zeta_load"]
+        + (["zeta_unload"] if any_defl else [])
+        + ["gain_ratio"]
+        + shared_names[1:]
+    )
     return FingerFit(finger, values, intervals, ses, free, lsq, trials, noise, g_prior, a0)

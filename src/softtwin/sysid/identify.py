@@ -26,29 +26,29 @@ data answer "no softening"; N_c and tau_rec then keep the prior).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 
-from ..config import ConfigError, GripperConfig, load_config
-from ..sim import simulate
-from .data import DataError, Dataset, load_data
-from .fit import (
+from softtwin.config import ConfigError, GripperConfig, load_config
+from softtwin.engine.threads import serial
+from softtwin.sim import simulate
+from softtwin.sysid.data import DataError, Dataset, load_data
+from softtwin.sysid.fit import (
     FingerFit,
     TrialInput,
+    delayed,
     fit_finger,
     fit_percent,
     fit_pump_gain,
-    delayed,
     prepare_trial,
     pump_arrays,
     segment_metrics,
-    single_thread,
 )
-from .softening_fit import CYCLIC_MIN_CYCLES, SofteningFit, fit_softening
-from .spread import SPEED_TOLERANCE, SpreadTable, TrialEstimate, spread_table
+from softtwin.sysid.softening_fit import CYCLIC_MIN_CYCLES, SofteningFit, fit_softening
+from softtwin.sysid.spread import SPEED_TOLERANCE, SpreadTable, TrialEstimate, spread_table
 
 __all__ = [
     "LARGE_AMPLITUDE",
@@ -86,8 +86,10 @@ class ParameterEstimate:
     note: str = ""
 
     def to_dict(self) -> dict:
-        return {k: _finite(getattr(self, k)) for k in
-                ("path", "value", "low", "high", "unit", "status", "prior", "note")}  # fmt: skip
+        return {
+            k: _finite(getattr(self, k))
+            for k in ("path", "value", "low", "high", "unit", "status", "prior", "note")
+        }
 
 
 @dataclass
@@ -109,13 +111,16 @@ class TrialFit:
 
     def to_dict(self) -> dict:
         return {
-            "label": self.label, "role": self.role, "pump": self.pump,
-            "fingers": list(self.fingers), "speed": _finite(self.speed),
+            "label": self.label,
+            "role": self.role,
+            "pump": self.pump,
+            "fingers": list(self.fingers),
+            "speed": _finite(self.speed),
             "fit_percent": {str(k): _finite(v) for k, v in self.fit_percent.items()},
             "fit_percent_own": {str(k): _finite(v) for k, v in self.fit_percent_own.items()},
             "rmse": {str(k): _finite(v) for k, v in self.rmse.items()},
             "metrics": {str(k): v for k, v in self.metrics.items()},
-        }  # fmt: skip
+        }
 
 
 @dataclass
@@ -148,8 +153,9 @@ class IdentificationResult:
 
     def fit_summary(self, role: str = "train") -> dict[str, float]:
         """Mean, min of the fit percentages of the trials of one role."""
-        fits = {"train": self.trial_fits, "holdout": self.holdout_fits,
-                "cyclic": self.cyclic_fits}[role]  # fmt: skip
+        fits = {"train": self.trial_fits, "holdout": self.holdout_fits, "cyclic": self.cyclic_fits}[
+            role
+        ]
         vals = [v for tf in fits for v in tf.fit_percent.values() if np.isfinite(v)]
         if not vals:
             return {}
@@ -157,37 +163,46 @@ class IdentificationResult:
 
     def to_dict(self) -> dict:
         """JSON-ready summary (no traces); non-finite numbers become None."""
-        return _jsonable({
-            "source": self.source,
-            "synthetic": self.synthetic,
-            "prior": self.prior.name,
-            "parameters": [p.to_dict() for p in self.parameters],
-            "fit": {role: self.fit_summary(role) for role in ("train", "holdout", "cyclic")},
-            "trials": [tf.to_dict()
-                       for tf in self.trial_fits + self.holdout_fits + self.cyclic_fits],
-            "trial_estimates": [
-                {"label": e.label, "finger": e.finger, "speed": e.speed,
-                 "values": e.values, "se": {k: _finite(v) for k, v in e.se.items()}}
-                for e in self.trial_estimates
-            ],  # fmt: skip
-            "spread": None if self.spread is None else self.spread.to_dict(),
-            "softening": None if self.softening is None else self.softening.to_dict(),
-            "notes": self.notes,
-            "warnings": self.warnings,
-            "config": self.config.model_dump(),
-        })
+        return _jsonable(
+            {
+                "source": self.source,
+                "synthetic": self.synthetic,
+                "prior": self.prior.name,
+                "parameters": [p.to_dict() for p in self.parameters],
+                "fit": {role: self.fit_summary(role) for role in ("train", "holdout", "cyclic")},
+                "trials": [
+                    tf.to_dict() for tf in self.trial_fits + self.holdout_fits + self.cyclic_fits
+                ],
+                "trial_estimates": [
+                    {
+                        "label": e.label,
+                        "finger": e.finger,
+                        "speed": e.speed,
+                        "values": e.values,
+                        "se": {k: _finite(v) for k, v in e.se.items()},
+                    }
+                    for e in self.trial_estimates
+                ],
+                "spread": None if self.spread is None else self.spread.to_dict(),
+                "softening": None if self.softening is None else self.softening.to_dict(),
+                "notes": self.notes,
+                "warnings": self.warnings,
+                "config": self.config.model_dump(),
+            }
+        )
 
     def write_config(self, path: str | Path) -> Path:
         """Write the config as TOML (atomically), with each fitted value's interval as a comment."""
-        from .report import config_comments, config_header
-        from .toml_writer import write_config
+        from softtwin.sysid.report import config_comments, config_header
+        from softtwin.sysid.toml_writer import write_config
 
-        return write_config(path, self.config, comments=config_comments(self),
-                            header=config_header(self))  # fmt: skip
+        return write_config(
+            path, self.config, comments=config_comments(self), header=config_header(self)
+        )
 
     def write_report(self, folder: str | Path) -> list[Path]:
         """Write report.md, report.json and PNG plots into ``folder`` (created if missing)."""
-        from .report import write_report
+        from softtwin.sysid.report import write_report
 
         return write_report(self, folder)
 
@@ -218,23 +233,31 @@ def _finite(v):
 def _check_structure(ds: Dataset, cfg: GripperConfig) -> None:
     for tr in ds.trials:
         if tr.pump >= cfg.n_pumps:
-            raise DataError(f"{tr.where('pump')}: pump {tr.pump} is not in the prior config "
-                            f"{cfg.name!r}; allowed: 0..{cfg.n_pumps - 1}")  # fmt: skip
+            raise DataError(
+                f"{tr.where('pump')}: pump {tr.pump} is not in the prior config "
+                f"{cfg.name!r}; allowed: 0..{cfg.n_pumps - 1}"
+            )
         for f in tr.fingers:
             if f >= cfg.n_fingers:
-                raise DataError(f"{tr.where(f'theta_{f}')}: finger {f} is not in the prior config "
-                                f"{cfg.name!r} ({cfg.n_fingers} fingers, theta_0.."
-                                f"theta_{cfg.n_fingers - 1}); give a prior with the gripper's "
-                                f"structure (--preset or --config)")  # fmt: skip
+                raise DataError(
+                    f"{tr.where(f'theta_{f}')}: finger {f} is not in the prior config "
+                    f"{cfg.name!r} ({cfg.n_fingers} fingers, theta_0.."
+                    f"theta_{cfg.n_fingers - 1}); give a prior with the gripper's "
+                    f"structure (--preset or --config)"
+                )
             if cfg.fingers[f].pump != tr.pump:
-                raise DataError(f"{tr.where(f'theta_{f}')}: finger {f} is on pump "
-                                f"{cfg.fingers[f].pump} in the prior config, but this trial logs "
-                                f"pump {tr.pump} (column 'pump', default 0)")  # fmt: skip
+                raise DataError(
+                    f"{tr.where(f'theta_{f}')}: finger {f} is on pump "
+                    f"{cfg.fingers[f].pump} in the prior config, but this trial logs "
+                    f"pump {tr.pump} (column 'pump', default 0)"
+                )
 
 
 def _check_holdout(holdout) -> float:
-    if isinstance(holdout, bool) or not isinstance(holdout, (int, float)) or not (
-        0.0 <= float(holdout) < 1.0
+    if (
+        isinstance(holdout, bool)
+        or not isinstance(holdout, (int, float))
+        or not (0.0 <= float(holdout) < 1.0)
     ):
         raise ConfigError(f"holdout = {holdout!r}: allowed a fraction 0 <= holdout < 1")
     return float(holdout)
@@ -285,7 +308,7 @@ def identify(
         raise ConfigError(f"deadband = {deadband!r}: allowed >= 0 rad/s")
     ds = data if isinstance(data, Dataset) else load_data(data)
     _check_structure(ds, cfg)
-    with single_thread():
+    with serial():
         return _identify(ds, cfg, holdout, seed, nonlinear, deadband, progress)
 
 
@@ -302,9 +325,18 @@ def _identify(ds, cfg, holdout, seed, nonlinear, deadband, progress) -> Identifi
         prior_b = cfg.pumps[j].B
         if not mine:
             B_used[j] = prior_b
-            params.append(ParameterEstimate(f"pumps.{j}.B", prior_b, None, None, "kPa/rad",
-                                            "undetermined", prior_b,
-                                            "no trial logs this pump; prior kept"))  # fmt: skip
+            params.append(
+                ParameterEstimate(
+                    f"pumps.{j}.B",
+                    prior_b,
+                    None,
+                    None,
+                    "kPa/rad",
+                    "undetermined",
+                    prior_b,
+                    "no trial logs this pump; prior kept",
+                )
+            )
             continue
         for k in mine:
             if trials[k].motor_speed is not None:
@@ -314,37 +346,63 @@ def _identify(ds, cfg, holdout, seed, nonlinear, deadband, progress) -> Identifi
         bfit = fit_pump_gain(both, pump_arrays(cfg, j, motor, prior_b)) if both else None
         if bfit is not None and _determined(bfit.x[0], bfit.se[0]):
             B_used[j] = float(bfit.x[0])
-            params.append(ParameterEstimate(f"pumps.{j}.B", B_used[j], float(bfit.low[0]),
-                                            float(bfit.high[0]), "kPa/rad", "fitted", prior_b,
-                                            f"from {len(both)} trial(s) logging motor speed and "
-                                            f"pressure"))  # fmt: skip
+            params.append(
+                ParameterEstimate(
+                    f"pumps.{j}.B",
+                    B_used[j],
+                    float(bfit.low[0]),
+                    float(bfit.high[0]),
+                    "kPa/rad",
+                    "fitted",
+                    prior_b,
+                    f"from {len(both)} trial(s) logging motor speed and pressure",
+                )
+            )
             updates[f"pumps.{j}.B"] = B_used[j]
         else:
             B_used[j] = prior_b
-            why = ("no trial logs both motor speed and pressure" if not both
-                   else "the pressure does not follow the motor travel")  # fmt: skip
-            params.append(ParameterEstimate(f"pumps.{j}.B", prior_b, None, None, "kPa/rad",
-                                            "undetermined", prior_b, f"{why}; prior kept"))  # fmt: skip
+            why = (
+                "no trial logs both motor speed and pressure"
+                if not both
+                else "the pressure does not follow the motor travel"
+            )
+            params.append(
+                ParameterEstimate(
+                    f"pumps.{j}.B",
+                    prior_b,
+                    None,
+                    None,
+                    "kPa/rad",
+                    "undetermined",
+                    prior_b,
+                    f"{why}; prior kept",
+                )
+            )
         for k in mine:
             if inputs[k] is None:
                 inputs[k] = prepare_trial(trials[k], cfg, B_used[j])
-                notes.append(f"{trials[k].label}: motor speed reconstructed from the pressure as "
-                             f"dp/dt / B with B = {B_used[j]:.5g} kPa/rad (deadband "
-                             f"{inputs[k].deadband:.3g} rad/s)")  # fmt: skip
+                notes.append(
+                    f"{trials[k].label}: motor speed reconstructed from the pressure as "
+                    f"dp/dt / B with B = {B_used[j]:.5g} kPa/rad (deadband "
+                    f"{inputs[k].deadband:.3g} rad/s)"
+                )
     inputs_ok: list[TrialInput] = [inp for inp in inputs if inp is not None]
     # ---- roles
     cyclic = [inp for inp in inputs_ok if inp.n_inflations >= CYCLIC_MIN_CYCLES]
     steps = [inp for inp in inputs_ok if inp.n_inflations < CYCLIC_MIN_CYCLES]
     if not steps:
-        raise DataError(f"{ds.source}: no step trial (a trial with fewer than "
-                        f"{CYCLIC_MIN_CYCLES} inflations) to fit the fingers on; only cyclic runs "
-                        f"were found")  # fmt: skip
+        raise DataError(
+            f"{ds.source}: no step trial (a trial with fewer than "
+            f"{CYCLIC_MIN_CYCLES} inflations) to fit the fingers on; only cyclic runs "
+            f"were found"
+        )
     n_hold = int(round(holdout * len(steps)))
     if holdout > 0 and n_hold == 0:
         n_hold = 1
     if n_hold >= len(steps):
-        raise ConfigError(f"holdout = {holdout}: leaves no step trial to fit "
-                          f"({len(steps)} step trial(s))")  # fmt: skip
+        raise ConfigError(
+            f"holdout = {holdout}: leaves no step trial to fit ({len(steps)} step trial(s))"
+        )
     rng = np.random.default_rng(np.random.SeedSequence(seed))
     held = set(rng.choice(len(steps), size=n_hold, replace=False).tolist()) if n_hold else set()
     train = [inp for k, inp in enumerate(steps) if k not in held]
@@ -371,45 +429,93 @@ def _identify(ds, cfg, holdout, seed, nonlinear, deadband, progress) -> Identifi
     estimates: list[TrialEstimate] = []
     final: dict[int, dict] = {}
     for f, fc in enumerate(cfg.fingers):
-        prior_vals = {"wn": fc.resolved_wn, "zeta_load": fc.zeta_load,
-                      "zeta_unload": fc.zeta_unload, "G": fc.G, "k2": fc.k2, "k3": fc.k3}  # fmt: skip
+        prior_vals = {
+            "wn": fc.resolved_wn,
+            "zeta_load": fc.zeta_load,
+            "zeta_unload": fc.zeta_unload,
+            "G": fc.G,
+            "k2": fc.k2,
+            "k3": fc.k3,
+        }
         if f not in logged:
-            why = ("logged only in held-out trials" if any(f in i.trial.fingers for i in test)
-                   else "not logged in any step trial")  # fmt: skip
-            for name, unit in (("wn", "rad/s"), ("zeta_load", ""), ("zeta_unload", ""),
-                               ("G", "rad/kPa"), ("k2", "1/rad"), ("k3", "1/rad^2")):  # fmt: skip
-                params.append(ParameterEstimate(f"fingers.{f}.{name}", prior_vals[name], None,
-                                                None, unit, "undetermined", prior_vals[name],
-                                                f"finger {why}; prior kept"))  # fmt: skip
+            why = (
+                "logged only in held-out trials"
+                if any(f in i.trial.fingers for i in test)
+                else "not logged in any step trial"
+            )
+            for name, unit in (
+                ("wn", "rad/s"),
+                ("zeta_load", ""),
+                ("zeta_unload", ""),
+                ("G", "rad/kPa"),
+                ("k2", "1/rad"),
+                ("k3", "1/rad^2"),
+            ):
+                params.append(
+                    ParameterEstimate(
+                        f"fingers.{f}.{name}",
+                        prior_vals[name],
+                        None,
+                        None,
+                        unit,
+                        "undetermined",
+                        prior_vals[name],
+                        f"finger {why}; prior kept",
+                    )
+                )
             continue
         mine = [inp for inp in train if f in inp.trial.fingers]
         has_defl = any(inp.has_deflation for inp in mine)
         peak = max(float(np.max(inp.trial.theta_of(f))) for inp in mine)
         use_nl = (peak >= LARGE_AMPLITUDE) if nonlinear is None else bool(nonlinear)
         shared = ["delay"] + (["k2", "k3"] if use_nl else [])
-        start = {"wn": fc.resolved_wn, "zeta_load": fc.zeta_load, "zeta_unload": fc.zeta_unload,
-                 "gain_ratio": 1.0, "delay": 0.0, "k2": fc.k2, "k3": fc.k3}  # fmt: skip
+        start = {
+            "wn": fc.resolved_wn,
+            "zeta_load": fc.zeta_load,
+            "zeta_unload": fc.zeta_unload,
+            "gain_ratio": 1.0,
+            "delay": 0.0,
+            "k2": fc.k2,
+            "k3": fc.k3,
+        }
         ff = fit_finger(mine, [bases[f]] * len(mine), f, start, shared, fc.G, fc.theta_max)
         finger_fits[f] = ff
         tick()
         by_label = {inp.trial.label: inp for inp in mine}
         for tp in ff.trials:
             inp = by_label[tp.label]
-            single = (not inp.has_deflation or
-                      abs(inp.speed_unload - inp.speed_load) <= SPEED_TOLERANCE * inp.speed_load)  # fmt: skip
+            single = (
+                not inp.has_deflation
+                or abs(inp.speed_unload - inp.speed_load) <= SPEED_TOLERANCE * inp.speed_load
+            )
             if single:
                 estimates.append(TrialEstimate(tp.label, f, tp.speed, tp.values, tp.se))
         with_pressure = any(inp.trial.pressure is not None for inp in mine)
-        final[f] = _finger_parameters(f, fc, ff, len(mine), has_defl, use_nl, peak, with_pressure,
-                                      B_used[fc.pump], cfg.pumps[fc.pump].B,
-                                      _b_rel_se(params, fc.pump), params, updates)  # fmt: skip
+        final[f] = _finger_parameters(
+            f,
+            fc,
+            ff,
+            len(mine),
+            has_defl,
+            use_nl,
+            peak,
+            with_pressure,
+            B_used[fc.pump],
+            cfg.pumps[fc.pump].B,
+            _b_rel_se(params, fc.pump),
+            params,
+            updates,
+        )
     # ---- spread table
     table = spread_table(estimates, seed=seed)
     _spread_parameters(cfg, table, params, updates, notes, estimates)
     # ---- softening
     soft = None
-    law = (cfg.softening.d_inf, cfg.softening.N_c,
-           0.0 if cfg.softening.tau_rec == 0 else 1.0 / cfg.softening.tau_rec)  # fmt: skip
+    law = (
+        cfg.softening.d_inf,
+        cfg.softening.N_c,
+        0.0 if cfg.softening.tau_rec == 0 else 1.0 / cfg.softening.tau_rec,
+    )
     if cyclic:
         soft = fit_softening(cyclic, [bases[inp.trial.fingers[0]] for inp in cyclic], final, law)
         tick()
@@ -433,11 +539,21 @@ def _identify(ds, cfg, holdout, seed, nonlinear, deadband, progress) -> Identifi
     if ds.synthetic:
         notes.insert(0, "the data are labelled SYNTHETIC (generated by a simulation, not measured)")
     return IdentificationResult(
-        config=fitted, prior=cfg, parameters=params, trial_fits=fits_train,
-        holdout_fits=fits_hold, cyclic_fits=fits_cyc, trial_estimates=estimates, spread=table,
-        softening=soft, notes=notes, warnings=list(ds.warnings), source=ds.source,
-        synthetic=ds.synthetic, finger_fits=finger_fits,
-    )  # fmt: skip
+        config=fitted,
+        prior=cfg,
+        parameters=params,
+        trial_fits=fits_train,
+        holdout_fits=fits_hold,
+        cyclic_fits=fits_cyc,
+        trial_estimates=estimates,
+        spread=table,
+        softening=soft,
+        notes=notes,
+        warnings=list(ds.warnings),
+        source=ds.source,
+        synthetic=ds.synthetic,
+        finger_fits=finger_fits,
+    )
 
 
 def _determined(value: float, se: float, floor: float = 0.0) -> bool:
@@ -453,29 +569,62 @@ def _b_rel_se(params, pump) -> float:
     return 0.0
 
 
-def _finger_parameters(f, fc, ff: FingerFit, n_trials, has_defl, use_nl, peak, with_pressure,
-                       b_used, b_prior, b_rel_se, params, updates) -> dict:  # fmt: skip
+def _finger_parameters(
+    f,
+    fc,
+    ff: FingerFit,
+    n_trials,
+    has_defl,
+    use_nl,
+    peak,
+    with_pressure,
+    b_used,
+    b_prior,
+    b_rel_se,
+    params,
+    updates,
+) -> dict:
     """Turn a finger fit into parameter estimates and config updates; returns the values the
     config holds (plus the delay)."""
     out = {"delay": ff.values["delay"]}
     base = f"fingers.{f}"
 
     def add(name, unit, value, low, high, status, prior, note=""):
-        params.append(ParameterEstimate(f"{base}.{name}", float(value), low, high, unit,
-                                        status, prior, note))  # fmt: skip
+        params.append(
+            ParameterEstimate(f"{base}.{name}", float(value), low, high, unit, status, prior, note)
+        )
 
-    for name, prior in (("wn", fc.resolved_wn), ("zeta_load", fc.zeta_load),
-                        ("zeta_unload", fc.zeta_unload)):  # fmt: skip
+    for name, prior in (
+        ("wn", fc.resolved_wn),
+        ("zeta_load", fc.zeta_load),
+        ("zeta_unload", fc.zeta_unload),
+    ):
         unit = "rad/s" if name == "wn" else ""
         if name not in ff.free:
-            add(name, unit, prior, None, None, "undetermined", prior,
-                "no deflation in the training trials: zeta_unload is not informed; prior kept")
+            add(
+                name,
+                unit,
+                prior,
+                None,
+                None,
+                "undetermined",
+                prior,
+                "no deflation in the training trials: zeta_unload is not informed; prior kept",
+            )
             out[name] = prior
             continue
         v, se = ff.values[name], ff.se[name]
         if not _determined(v, se):
-            add(name, unit, prior, None, None, "undetermined", prior,
-                f"fit gave {v:.4g} with a 95% interval wider than the value; prior kept")
+            add(
+                name,
+                unit,
+                prior,
+                None,
+                None,
+                "undetermined",
+                prior,
+                f"fit gave {v:.4g} with a 95% interval wider than the value; prior kept",
+            )
             out[name] = prior
             continue
         lo, hi = ff.intervals[name]
@@ -496,19 +645,51 @@ def _finger_parameters(f, fc, ff: FingerFit, n_trials, has_defl, use_nl, peak, w
         lo, hi = g * (1 - k * rel), g * (1 + k * rel)
         gb = g * b_used
         if with_pressure:
-            add("G", "rad/kPa", g, lo, hi, "fitted", fc.G,
-                "from angle against pressure (G = wn_nom^2 G / wn^2 of the fit)")
+            add(
+                "G",
+                "rad/kPa",
+                g,
+                lo,
+                hi,
+                "fitted",
+                fc.G,
+                "from angle against pressure (G = wn_nom^2 G / wn^2 of the fit)",
+            )
         else:
-            add("G", "rad/kPa", g, lo, hi, "fitted", fc.G,
+            add(
+                "G",
+                "rad/kPa",
+                g,
+                lo,
+                hi,
+                "fitted",
+                fc.G,
                 f"only G*B is identifiable from motor speed alone; G = (G*B) / B with the "
-                f"prior B = {b_prior:.5g} kPa/rad")
-        add("GB", "rad/rad", gb, gb * (1 - k * rel), gb * (1 + k * rel), "derived", fc.G * b_prior,
-            "static gain from motor travel to angle, G*B")
+                f"prior B = {b_prior:.5g} kPa/rad",
+            )
+        add(
+            "GB",
+            "rad/rad",
+            gb,
+            gb * (1 - k * rel),
+            gb * (1 + k * rel),
+            "derived",
+            fc.G * b_prior,
+            "static gain from motor travel to angle, G*B",
+        )
         updates[f"{base}.G"] = g
         out["G"] = g
     else:
-        add("G", "rad/kPa", fc.G, None, None, "undetermined", fc.G,
-            "static gain not determined; prior kept")
+        add(
+            "G",
+            "rad/kPa",
+            fc.G,
+            None,
+            None,
+            "undetermined",
+            fc.G,
+            "static gain not determined; prior kept",
+        )
         out["G"] = fc.G
     # stiffening
     for name, unit, prior in (("k2", "1/rad", fc.k2), ("k3", "1/rad^2", fc.k3)):
@@ -516,51 +697,104 @@ def _finger_parameters(f, fc, ff: FingerFit, n_trials, has_defl, use_nl, peak, w
             v = ff.values[name]
             lo, hi = ff.intervals[name]
             if np.isfinite(lo) and np.isfinite(hi):
-                add(name, unit, v, lo, hi, "fitted", prior,
-                    f"largest angle in the training trials {peak:.3g} rad")
+                add(
+                    name,
+                    unit,
+                    v,
+                    lo,
+                    hi,
+                    "fitted",
+                    prior,
+                    f"largest angle in the training trials {peak:.3g} rad",
+                )
                 updates[f"{base}.{name}"] = v
                 out[name] = v
                 continue
             note = "not determined by the data (singular Jacobian); prior kept"
         else:
-            note = (f"no large-amplitude trial (largest angle {peak:.3g} rad < "
-                    f"{LARGE_AMPLITUDE} rad); prior kept")  # fmt: skip
+            note = (
+                f"no large-amplitude trial (largest angle {peak:.3g} rad < "
+                f"{LARGE_AMPLITUDE} rad); prior kept"
+            )
         add(name, unit, prior, None, None, "undetermined", prior, note)
         out[name] = prior
     lo, hi = ff.intervals["delay"]
-    add("delay", "s", ff.values["delay"], max(lo, 0.0), hi, "nuisance", None,
+    add(
+        "delay",
+        "s",
+        ff.values["delay"],
+        max(lo, 0.0),
+        hi,
+        "nuisance",
+        None,
         f"angle sensor delay over {n_trials} trial(s); not part of the config (the twin has no "
-        f"sensor model)")
+        f"sensor model)",
+    )
     return out
 
 
 def _spread_parameters(cfg, table, params, updates, notes, estimates) -> None:
     unc = cfg.uncertainty
     if table is None:
-        why = ("no trial fits" if not estimates else
-               "no speed with at least 3 repeated trials")  # fmt: skip
+        why = "no trial fits" if not estimates else "no speed with at least 3 repeated trials"
         for k, v in enumerate(unc.speeds):
             for name, vals in (("sigma_zeta", unc.sigma_zeta), ("sigma_wn", unc.sigma_wn)):
-                params.append(ParameterEstimate(f"uncertainty.{name}.{k}", vals[k], None, None,
-                                                "rad/s" if name == "sigma_wn" else "",
-                                                "undetermined", vals[k],
-                                                f"{why}; prior table kept (at {v:.4g} rad/s)"))  # fmt: skip
+                params.append(
+                    ParameterEstimate(
+                        f"uncertainty.{name}.{k}",
+                        vals[k],
+                        None,
+                        None,
+                        "rad/s" if name == "sigma_wn" else "",
+                        "undetermined",
+                        vals[k],
+                        f"{why}; prior table kept (at {v:.4g} rad/s)",
+                    )
+                )
         for f, fc in enumerate(cfg.fingers):
-            params.append(ParameterEstimate(f"fingers.{f}.spread_scale", fc.spread_scale, None,
-                                            None, "", "undetermined", fc.spread_scale,
-                                            f"{why}; prior kept"))  # fmt: skip
+            params.append(
+                ParameterEstimate(
+                    f"fingers.{f}.spread_scale",
+                    fc.spread_scale,
+                    None,
+                    None,
+                    "",
+                    "undetermined",
+                    fc.spread_scale,
+                    f"{why}; prior kept",
+                )
+            )
         return
     notes.extend(table.notes)
     for k, v in enumerate(table.speeds):
-        params.append(ParameterEstimate(f"uncertainty.speeds.{k}", float(v), None, None, "rad/s",
-                                        "derived", None,
-                                        f"mean speed of {table.n_trials[k]} repeated trials"))  # fmt: skip
-        for name, vals, ci in (("sigma_zeta", table.sigma_zeta, table.sigma_zeta_ci),
-                               ("sigma_wn", table.sigma_wn, table.sigma_wn_ci)):  # fmt: skip
-            params.append(ParameterEstimate(f"uncertainty.{name}.{k}", float(vals[k]),
-                                            _finite(float(ci[k, 0])), _finite(float(ci[k, 1])),
-                                            "rad/s" if name == "sigma_wn" else "", "fitted", None,
-                                            f"{table.n_trials[k]} trials at {v:.4g} rad/s"))  # fmt: skip
+        params.append(
+            ParameterEstimate(
+                f"uncertainty.speeds.{k}",
+                float(v),
+                None,
+                None,
+                "rad/s",
+                "derived",
+                None,
+                f"mean speed of {table.n_trials[k]} repeated trials",
+            )
+        )
+        for name, vals, ci in (
+            ("sigma_zeta", table.sigma_zeta, table.sigma_zeta_ci),
+            ("sigma_wn", table.sigma_wn, table.sigma_wn_ci),
+        ):
+            params.append(
+                ParameterEstimate(
+                    f"uncertainty.{name}.{k}",
+                    float(vals[k]),
+                    _finite(float(ci[k, 0])),
+                    _finite(float(ci[k, 1])),
+                    "rad/s" if name == "sigma_wn" else "",
+                    "fitted",
+                    None,
+                    f"{table.n_trials[k]} trials at {v:.4g} rad/s",
+                )
+            )
     updates["uncertainty.speeds"] = [float(v) for v in table.speeds]
     updates["uncertainty.sigma_zeta"] = [float(v) for v in table.sigma_zeta]
     updates["uncertainty.sigma_wn"] = [float(v) for v in table.sigma_wn]
@@ -568,86 +802,185 @@ def _spread_parameters(cfg, table, params, updates, notes, estimates) -> None:
         if f in table.spread_scale:
             c = table.spread_scale[f]
             lo, hi = table.spread_scale_ci[f]
-            params.append(ParameterEstimate(f"fingers.{f}.spread_scale", c, _finite(lo),
-                                            _finite(hi), "", "fitted", fc.spread_scale,
-                                            "relative to the mean over the fingers in the spread "
-                                            "data"))  # fmt: skip
+            params.append(
+                ParameterEstimate(
+                    f"fingers.{f}.spread_scale",
+                    c,
+                    _finite(lo),
+                    _finite(hi),
+                    "",
+                    "fitted",
+                    fc.spread_scale,
+                    "relative to the mean over the fingers in the spread data",
+                )
+            )
             updates[f"fingers.{f}.spread_scale"] = c
         else:
-            params.append(ParameterEstimate(f"fingers.{f}.spread_scale", fc.spread_scale, None,
-                                            None, "", "undetermined", fc.spread_scale,
-                                            "no repeated trials of this finger; prior kept"))  # fmt: skip
+            params.append(
+                ParameterEstimate(
+                    f"fingers.{f}.spread_scale",
+                    fc.spread_scale,
+                    None,
+                    None,
+                    "",
+                    "undetermined",
+                    fc.spread_scale,
+                    "no repeated trials of this finger; prior kept",
+                )
+            )
 
 
 def _softening_parameters(cfg, soft: SofteningFit | None, params, updates, notes, had_cyclic):
     sc = cfg.softening
     if soft is None:
-        why = "no cyclic run (a trial with >= 5 inflations)" if not had_cyclic else \
-            "no fitted finger in the cyclic runs"
+        why = (
+            "no cyclic run (a trial with >= 5 inflations)"
+            if not had_cyclic
+            else "no fitted finger in the cyclic runs"
+        )
         for name, unit in (("d_inf", ""), ("N_c", "cycles"), ("tau_rec", "s")):
             v = getattr(sc, name)
-            params.append(ParameterEstimate(f"softening.{name}", v, None, None, unit,
-                                            "undetermined", v, f"{why}; prior kept"))  # fmt: skip
+            params.append(
+                ParameterEstimate(
+                    f"softening.{name}",
+                    v,
+                    None,
+                    None,
+                    unit,
+                    "undetermined",
+                    v,
+                    f"{why}; prior kept",
+                )
+            )
         return
     lsq = soft.lsq
     notes.extend(soft.notes)
     loss, loss_se = soft.loss()
     k = lsq.quantile
-    params.append(ParameterEstimate("softening.loss", loss, max(loss - k * loss_se, 0.0),
-                                    loss + k * loss_se, "", "derived", None,
-                                    f"stiffness lost over the {soft.n_cycles} cycles of the run, "
-                                    f"1 - s(N)"))  # fmt: skip
+    params.append(
+        ParameterEstimate(
+            "softening.loss",
+            loss,
+            max(loss - k * loss_se, 0.0),
+            loss + k * loss_se,
+            "",
+            "derived",
+            None,
+            f"stiffness lost over the {soft.n_cycles} cycles of the run, 1 - s(N)",
+        )
+    )
     if loss + k * loss_se < NO_SOFTENING:
-        params.append(ParameterEstimate("softening.d_inf", 0.0, None, None, "", "fitted",
-                                        sc.d_inf, f"no softening over {soft.n_cycles} cycles "
-                                        f"(loss < {loss + k * loss_se:.2g}); set to 0"))  # fmt: skip
+        params.append(
+            ParameterEstimate(
+                "softening.d_inf",
+                0.0,
+                None,
+                None,
+                "",
+                "fitted",
+                sc.d_inf,
+                f"no softening over {soft.n_cycles} cycles "
+                f"(loss < {loss + k * loss_se:.2g}); set to 0",
+            )
+        )
         updates["softening.d_inf"] = 0.0
         for name, unit in (("N_c", "cycles"), ("tau_rec", "s")):
             v = getattr(sc, name)
-            params.append(ParameterEstimate(f"softening.{name}", v, None, None, unit,
-                                            "undetermined", v, "no softening in the data, so "
-                                            "nothing to inform it; prior kept"))  # fmt: skip
+            params.append(
+                ParameterEstimate(
+                    f"softening.{name}",
+                    v,
+                    None,
+                    None,
+                    unit,
+                    "undetermined",
+                    v,
+                    "no softening in the data, so nothing to inform it; prior kept",
+                )
+            )
         return
     for name, unit, floor in (("d_inf", "", 0.0), ("N_c", "cycles", 0.0)):
         v, se = lsq.value(name), lsq.stderr(name)
         lo, hi = lsq.interval(name)
         prior = getattr(sc, name)
         if _determined(v, se, floor):
-            params.append(ParameterEstimate(f"softening.{name}", v, max(lo, 0.0), hi, unit,
-                                            "fitted", prior, "engine fit of the cyclic run(s)"))  # fmt: skip
+            params.append(
+                ParameterEstimate(
+                    f"softening.{name}",
+                    v,
+                    max(lo, 0.0),
+                    hi,
+                    unit,
+                    "fitted",
+                    prior,
+                    "engine fit of the cyclic run(s)",
+                )
+            )
             updates[f"softening.{name}"] = v
         else:
-            params.append(ParameterEstimate(f"softening.{name}", prior, None, None, unit,
-                                            "undetermined", prior,
-                                            f"fit gave {v:.4g} with a 95% interval wider than the "
-                                            f"value; prior kept"))  # fmt: skip
+            params.append(
+                ParameterEstimate(
+                    f"softening.{name}",
+                    prior,
+                    None,
+                    None,
+                    unit,
+                    "undetermined",
+                    prior,
+                    f"fit gave {v:.4g} with a 95% interval wider than the value; prior kept",
+                )
+            )
     prior = sc.tau_rec
     if soft.recovery_fitted:
         rate, (lo, hi) = lsq.value("recovery_rate"), lsq.interval("recovery_rate")
         if lo > 0 and np.isfinite(hi):
             tau = 1.0 / rate
-            params.append(ParameterEstimate("softening.tau_rec", tau, 1.0 / hi, 1.0 / lo, "s",
-                                            "fitted", prior,
-                                            f"longest rest {soft.longest_rest:.4g} s"))  # fmt: skip
+            params.append(
+                ParameterEstimate(
+                    "softening.tau_rec",
+                    tau,
+                    1.0 / hi,
+                    1.0 / lo,
+                    "s",
+                    "fitted",
+                    prior,
+                    f"longest rest {soft.longest_rest:.4g} s",
+                )
+            )
             updates["softening.tau_rec"] = tau
             return
         if np.isfinite(hi) and hi * soft.longest_rest < 0.2:
             # at most 20% of the softening could have recovered over the longest rest: none seen
             tau_lo = 1.0 / hi if hi > 0 else None
             bound = "" if tau_lo is None else f" (tau_rec > {tau_lo:.4g} s)"
-            params.append(ParameterEstimate("softening.tau_rec", 0.0, tau_lo, None, "s", "fitted",
-                                            prior, f"no recovery over a rest of "
-                                            f"{soft.longest_rest:.4g} s{bound}; set to 0, "
-                                            f"recovery off"))  # fmt: skip
+            params.append(
+                ParameterEstimate(
+                    "softening.tau_rec",
+                    0.0,
+                    tau_lo,
+                    None,
+                    "s",
+                    "fitted",
+                    prior,
+                    f"no recovery over a rest of "
+                    f"{soft.longest_rest:.4g} s{bound}; set to 0, "
+                    f"recovery off",
+                )
+            )
             updates["softening.tau_rec"] = 0.0
             return
-        note = (f"recovery not determined over a rest of {soft.longest_rest:.4g} s (rate "
-                f"{rate:.3g} 1/s, interval includes 0); prior kept")  # fmt: skip
+        note = (
+            f"recovery not determined over a rest of {soft.longest_rest:.4g} s (rate "
+            f"{rate:.3g} 1/s, interval includes 0); prior kept"
+        )
     else:
-        note = (f"no rest of at least 20 s in the cyclic run (longest {soft.longest_rest:.3g} s); "
-                f"prior kept")  # fmt: skip
-    params.append(ParameterEstimate("softening.tau_rec", prior, None, None, "s", "undetermined",
-                                    prior, note))  # fmt: skip
+        note = (
+            f"no rest of at least 20 s in the cyclic run (longest {soft.longest_rest:.3g} s); "
+            f"prior kept"
+        )
+    params.append(
+        ParameterEstimate("softening.tau_rec", prior, None, None, "s", "undetermined", prior, note)
+    )
 
 
 def _limits(cfg, inputs, B_used, updates, notes) -> None:
@@ -658,16 +991,23 @@ def _limits(cfg, inputs, B_used, updates, notes) -> None:
             continue
         travel = max(inp.max_travel for inp in mine)
         speed = max(float(np.abs(inp.w).max()) for inp in mine)
-        pressure = max([travel * B_used[j]] + [float(np.max(inp.trial.pressure))
-                                               for inp in mine if inp.trial.pressure is not None])  # fmt: skip
-        for name, need, unit in (("stroke", travel, "rad"), ("max_pressure", pressure, "kPa"),
-                                 ("max_speed", speed, "rad/s")):  # fmt: skip
+        pressure = max(
+            [travel * B_used[j]]
+            + [float(np.max(inp.trial.pressure)) for inp in mine if inp.trial.pressure is not None]
+        )
+        for name, need, unit in (
+            ("stroke", travel, "rad"),
+            ("max_pressure", pressure, "kPa"),
+            ("max_speed", speed, "rad/s"),
+        ):
             have = getattr(pc, name)
             if need > have:
                 new = float(f"{need * 1.05:.4g}")
                 updates[f"pumps.{j}.{name}"] = new
-                notes.append(f"pumps.{j}.{name} raised from {have:.5g} to {new:.5g} {unit}: the "
-                             f"logged trials reach {need:.5g} {unit}")  # fmt: skip
+                notes.append(
+                    f"pumps.{j}.{name} raised from {have:.5g} to {new:.5g} {unit}: the "
+                    f"logged trials reach {need:.5g} {unit}"
+                )
 
 
 def _evaluate(cfg: GripperConfig, inp: TrialInput, delays: dict[int, float], role: str) -> TrialFit:
@@ -685,7 +1025,21 @@ def _evaluate(cfg: GripperConfig, inp: TrialInput, delays: dict[int, float], rol
     if role != "cyclic":
         for a, f in enumerate(fingers):
             m, s = segment_metrics(inp, meas[a]), segment_metrics(inp, sim[a])
-            metrics[f] = {key: {"measured": m[key].to_dict(), "simulated": s[key].to_dict()}
-                          for key in m if key in s}  # fmt: skip
-    return TrialFit(inp.trial.label, role, inp.pump, fingers, inp.speed_load, inp.t, meas, sim,
-                    fit, rmse, metrics)  # fmt: skip
+            metrics[f] = {
+                key: {"measured": m[key].to_dict(), "simulated": s[key].to_dict()}
+                for key in m
+                if key in s
+            }
+    return TrialFit(
+        inp.trial.label,
+        role,
+        inp.pump,
+        fingers,
+        inp.speed_load,
+        inp.t,
+        meas,
+        sim,
+        fit,
+        rmse,
+        metrics,
+    )

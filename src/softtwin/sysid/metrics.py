@@ -41,8 +41,10 @@ class StepInfo:
 
     def to_dict(self) -> dict:
         """JSON-ready dict (NaN becomes None)."""
-        return {k: (None if isinstance(v, float) and not math.isfinite(v) else v)
-                for k, v in asdict(self).items()}  # fmt: skip
+        return {
+            k: (None if isinstance(v, float) and not math.isfinite(v) else v)
+            for k, v in asdict(self).items()
+        }
 
 
 def step_info(
@@ -80,8 +82,9 @@ def step_info(
     t = np.asarray(t, dtype=float)
     y = np.asarray(y, dtype=float)
     if t.ndim != 1 or t.shape != y.shape or t.size < 2:
-        raise ValueError(f"t and y must be 1-D arrays of the same length >= 2; got {t.shape}, "
-                         f"{y.shape}")  # fmt: skip
+        raise ValueError(
+            f"t and y must be 1-D arrays of the same length >= 2; got {t.shape}, {y.shape}"
+        )
     y0 = float(y[0]) if initial_value is None else float(initial_value)
     if final_value is None:
         n_tail = max(1, int(round(final_fraction * y.size)))

@@ -25,13 +25,19 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from ..commands import profile_inputs
-from ..engine.rollout import GripperState, advance
-from ..model.params import GripperArrays
-from ..model.softening import softening_factor
-from ..model.stiffness import restoring_curve
-from ..model.transfer import final_angle_linear
-from .fit import LsqResult, TrialInput, batched_least_squares, candidate_arrays, delayed
+from softtwin.engine.rollout import GripperState, advance
+from softtwin.model.command import profile_inputs
+from softtwin.model.params import GripperArrays
+from softtwin.model.softening import softening_factor
+from softtwin.model.stiffness import restoring_curve
+from softtwin.model.transfer import final_angle_linear
+from softtwin.sysid.fit import (
+    LsqResult,
+    TrialInput,
+    batched_least_squares,
+    candidate_arrays,
+    delayed,
+)
 
 __all__ = ["CYCLIC_MIN_CYCLES", "REST_MIN", "SofteningFit", "fit_softening", "longest_rest"]
 
@@ -52,8 +58,9 @@ class SofteningFit:
     cycles: list[dict]
     recovery_fitted: bool
     longest_rest: float  # s
-    predictions: list[tuple[TrialInput, tuple[int, ...], np.ndarray]] = field(repr=False,
-                                                                               default_factory=list)
+    predictions: list[tuple[TrialInput, tuple[int, ...], np.ndarray]] = field(
+        repr=False, default_factory=list
+    )
     notes: list[str] = field(default_factory=list)
 
     @property
@@ -143,8 +150,9 @@ def _holds(inp: TrialInput) -> list[tuple[int, int]]:
     return out
 
 
-def _arrays(base: GripperArrays, fingers, finger_values, law, wn_run=None,
-            dzeta=None) -> GripperArrays:  # fmt: skip
+def _arrays(
+    base: GripperArrays, fingers, finger_values, law, wn_run=None, dzeta=None
+) -> GripperArrays:
     """Engine arrays of ``fingers`` under the softening ``law`` (d_inf, N_c, 1/tau_rec).
 
     ``wn_run`` and ``dzeta`` (one per finger) are the run's own draw, as in a sampled trial of
@@ -180,9 +188,15 @@ def _run(inp: TrialInput, arrays: GripperArrays, stops=()):
     for a, b in zip(edges[:-1], edges[1:]):
         if b > a:
             th, p, _, _ = advance(
-                arrays, xi, state, w[None, :, a:b], goal[None, :, a:b], inp.dt, inp.substeps,
+                arrays,
+                xi,
+                state,
+                w[None, :, a:b],
+                goal[None, :, a:b],
+                inp.dt,
+                inp.substeps,
                 record=True,
-            )  # fmt: skip
+            )
             th_parts.append(th[0])
             p_parts.append(p[0, 0])
         marks.append((state.cycles[0].copy(), state.n_eff[0].copy()))
@@ -236,10 +250,19 @@ def fit_softening(
                     rows.append((int(count[a]), finger_list.index(f), s_hat))
                 # standard error from the sensor noise of the averaged angle (slope of f near 1)
                 se = s_hat * noise / math.sqrt(window.size) / th
-                cycles.append({"trial": inp.trial.label, "finger": f, "cycle": int(count[a]),
-                               "t": float(inp.t[lo]), "theta_hold": th, "pressure_hold": p_hold,
-                               "stiffness": s_hat, "stiffness_se": se,
-                               "settled": bool(settled)})  # fmt: skip
+                cycles.append(
+                    {
+                        "trial": inp.trial.label,
+                        "finger": f,
+                        "cycle": int(count[a]),
+                        "t": float(inp.t[lo]),
+                        "theta_hold": th,
+                        "pressure_hold": p_hold,
+                        "stiffness": s_hat,
+                        "stiffness_se": se,
+                        "settled": bool(settled),
+                    }
+                )
     static = _static_fit(rows, len(finger_list), finger_list) if len(rows) >= 5 else None
     # 2. engine fit
     rest = max(longest_rest(inp) for inp, _, _ in runs)
@@ -255,8 +278,10 @@ def fit_softening(
     wn0 = [finger_values[f]["wn"] for f in finger_list]
     if static is not None:  # a run's stiffness K_i = (wn_run / wn_nom)^2 at N = 0
         wn0 = [w * float(np.sqrt(static.value(f"K_{f}"))) for w, f in zip(wn0, finger_list)]
-    z_lo = [-min(finger_values[f]["zeta_load"], finger_values[f]["zeta_unload"]) * 0.9
-            for f in finger_list]  # fmt: skip
+    z_lo = [
+        -min(finger_values[f]["zeta_load"], finger_values[f]["zeta_unload"]) * 0.9
+        for f in finger_list
+    ]
     x0 = [min(max(d0, 0.01), 0.9), min(max(nc0, 0.5), 1e3)] + ([1.0 / rest] if recovery else [])
     x0 += wn0 + [0.0] * n_f
     lb = np.array([0.0, 0.1] + ([0.0] if recovery else []) + [w / 3 for w in wn0] + z_lo)
@@ -279,21 +304,29 @@ def fit_softening(
         for r, row in enumerate(X):
             parts = []
             for inp, base, fingers in runs:
-                arrays = _arrays(base, fingers, finger_values, law_of(row), wn_of(row, fingers),
-                                 dz_of(row, fingers))
+                arrays = _arrays(
+                    base,
+                    fingers,
+                    finger_values,
+                    law_of(row),
+                    wn_of(row, fingers),
+                    dz_of(row, fingers),
+                )
                 theta, _, _ = _run(inp, arrays)
                 parts.append(delayed(inp, theta, [delays[f] for f in fingers]).ravel())
             out[r] = np.concatenate(parts)
         return out
 
     noise = float(np.median([_noise(inp.trial.theta_of(f)) for inp, _, fs in runs for f in fs]))
-    lsq = batched_least_squares(model, y, np.array(x0), lb, ub, names, x_scale=scale,
-                                f_scale=max(3 * noise, 1e-4))  # fmt: skip
+    lsq = batched_least_squares(
+        model, y, np.array(x0), lb, ub, names, x_scale=scale, f_scale=max(3 * noise, 1e-4)
+    )
     law = law_of(lsq.x)
     preds = []
     for inp, base, fingers in runs:
-        arrays = _arrays(base, fingers, finger_values, law, wn_of(lsq.x, fingers),
-                         dz_of(lsq.x, fingers))
+        arrays = _arrays(
+            base, fingers, finger_values, law, wn_of(lsq.x, fingers), dz_of(lsq.x, fingers)
+        )
         holds = _holds(inp)
         stops = sorted({min(int(round(inp.t[lo] / inp.dt)), inp.n_steps) for lo, _ in holds})
         theta, _, marks = _run(inp, arrays, stops)
@@ -312,14 +345,16 @@ def fit_softening(
     notes = []
     unsettled = sum(1 for c in cycles if not c["settled"])
     if cycles and unsettled > len(cycles) // 2:
-        notes.append(f"{unsettled} of {len(cycles)} holds of the cyclic run had not settled: the "
-                     f"per-cycle stiffness from the holds is approximate (the law itself comes "
-                     f"from the engine fit of the whole run)")  # fmt: skip
+        notes.append(
+            f"{unsettled} of {len(cycles)} holds of the cyclic run had not settled: the "
+            f"per-cycle stiffness from the holds is approximate (the law itself comes "
+            f"from the engine fit of the whole run)"
+        )
     return SofteningFit(lsq, static, cycles, recovery, rest, preds, notes)
 
 
 def _noise(y: np.ndarray) -> float:
-    from .fit import noise_level
+    from softtwin.sysid.fit import noise_level
 
     return noise_level(y)
 
@@ -330,8 +365,14 @@ def _static_fit(rows, n_f: int, finger_list) -> LsqResult | None:
     s_hat = np.array([r[2] for r in rows])
     if np.ptp(counts) < 3:
         return None
-    k0 = np.array([np.mean(s_hat[(pos == a) & (counts == counts[pos == a].min())])
-                   if np.any(pos == a) else 1.0 for a in range(n_f)])  # fmt: skip
+    k0 = np.array(
+        [
+            np.mean(s_hat[(pos == a) & (counts == counts[pos == a].min())])
+            if np.any(pos == a)
+            else 1.0
+            for a in range(n_f)
+        ]
+    )
     rel = s_hat / k0[pos]
     d0 = float(np.clip(1.0 - rel.min(), 0.01, 0.9))
     nc0 = float(max(np.ptp(counts) / 3.0, 0.5))
@@ -347,5 +388,6 @@ def _static_fit(rows, n_f: int, finger_list) -> LsqResult | None:
     ub = np.concatenate([np.full(n_f, 5.0), [0.95, 1e4]])
     scale = np.concatenate([np.ones(n_f), [0.1, nc0]])
     noise = float(np.std(np.diff(s_hat))) / np.sqrt(2) if s_hat.size > 2 else 0.01
-    return batched_least_squares(model, s_hat, x0, lb, ub, names, x_scale=scale,
-                                 f_scale=max(3 * noise, 1e-4))  # fmt: skip
+    return batched_least_squares(
+        model, s_hat, x0, lb, ub, names, x_scale=scale, f_scale=max(3 * noise, 1e-4)
+    )

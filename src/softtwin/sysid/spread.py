@@ -110,8 +110,9 @@ def _spreads(by_key, fingers, groups, picks):
             for name in ("zeta_load", "zeta_unload"):
                 have = [e for e in ests if name in e.values]
                 if len(have) >= MIN_TRIALS:
-                    sd, _ = _corrected_sd([e.values[name] for e in have],
-                                          [e.se[name] for e in have])
+                    sd, _ = _corrected_sd(
+                        [e.values[name] for e in have], [e.se[name] for e in have]
+                    )
                     zvars.append(sd**2)
             if zvars:
                 Z[a, b] = float(np.sqrt(np.mean(zvars)))
@@ -122,6 +123,7 @@ def _spreads(by_key, fingers, groups, picks):
 
 def _rank_one(Z: np.ndarray, W: np.ndarray):
     """c (F,), sz (K,), sw (K,) with Z ~ c sz, W ~ c sw on the entries present; mean(c) = 1."""
+
     def rms(M):
         v = M[np.isfinite(M)]
         r = float(np.sqrt(np.mean(v**2))) if v.size else 0.0
@@ -170,15 +172,18 @@ def spread_table(
         if len(labels) >= MIN_TRIALS:
             groups.append((v, labels))
         else:
-            notes.append(f"{len(labels)} trial(s) at {v:.4g} rad/s: fewer than {MIN_TRIALS} "
-                         f"repeats, not used for the spread table")  # fmt: skip
+            notes.append(
+                f"{len(labels)} trial(s) at {v:.4g} rad/s: fewer than {MIN_TRIALS} "
+                f"repeats, not used for the spread table"
+            )
     if not groups:
         return None
     picks = [labels for _, labels in groups]
     Z, W = _spreads(by_key, fingers, groups, picks)
     keep_f = [a for a in range(len(fingers)) if np.isfinite(Z[a]).any() or np.isfinite(W[a]).any()]
-    keep_v = [b for b in range(len(groups))
-              if np.isfinite(Z[:, b]).any() or np.isfinite(W[:, b]).any()]
+    keep_v = [
+        b for b in range(len(groups)) if np.isfinite(Z[:, b]).any() or np.isfinite(W[:, b]).any()
+    ]
     if not keep_f or not keep_v:
         return None
     fingers = [fingers[a] for a in keep_f]
@@ -199,19 +204,29 @@ def spread_table(
         if len(samples) < 20:
             return np.stack([np.full_like(fallback, np.nan), np.full_like(fallback, np.nan)], -1)
         arr = np.asarray(samples)
-        return np.stack([np.nanpercentile(arr, 2.5, axis=0),
-                         np.nanpercentile(arr, 97.5, axis=0)], -1)
+        return np.stack(
+            [np.nanpercentile(arr, 2.5, axis=0), np.nanpercentile(arr, 97.5, axis=0)], -1
+        )
 
     c_ci = ci(boot_c, c)
     z_ci, w_ci = _chi2_ci(sz, by_key, fingers, picks), _chi2_ci(sw, by_key, fingers, picks)
     raw = []
     for a, f in enumerate(fingers):
         for b, (v, labels) in enumerate(groups):
-            raw.append({"finger": f, "speed": v, "n_trials": len(labels),
-                        "spread_zeta": _none(Z[a, b]), "spread_wn": _none(W[a, b])})  # fmt: skip
+            raw.append(
+                {
+                    "finger": f,
+                    "speed": v,
+                    "n_trials": len(labels),
+                    "spread_zeta": _none(Z[a, b]),
+                    "spread_wn": _none(W[a, b]),
+                }
+            )
     if len(fingers) == 1:
-        notes.append(f"one finger ({fingers[0]}) in the spread data: its spread scale is 1 by "
-                     f"definition (the table is its spread)")  # fmt: skip
+        notes.append(
+            f"one finger ({fingers[0]}) in the spread data: its spread scale is 1 by "
+            f"definition (the table is its spread)"
+        )
     return SpreadTable(
         speeds=np.array([v for v, _ in groups]),
         n_trials=np.array([len(labels) for _, labels in groups]),

@@ -14,9 +14,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ..config import GripperConfig, load_config
-from ..io import atomic_write
-from ..sim import simulate
+from softtwin.config import GripperConfig, load_config
+from softtwin.io import atomic_write
+from softtwin.sim import simulate
 
 __all__ = [
     "SensorModel",
@@ -55,21 +55,40 @@ class SensorModel:
     """Resolution of the logged motor speed, rad/s; 0 for none."""
 
 
-def step_profile(speed: float, travel: float, dt: float, *, hold: float, rest: float,
-                 lead: float = 0.5, deflate: bool = True) -> np.ndarray:  # fmt: skip
+def step_profile(
+    speed: float,
+    travel: float,
+    dt: float,
+    *,
+    hold: float,
+    rest: float,
+    lead: float = 0.5,
+    deflate: bool = True,
+) -> np.ndarray:
     """Motor speed per logged sample (rad/s): rest ``lead`` s, inflate at ``speed`` for about
     ``travel`` rad (a whole number of samples), hold ``hold`` s, deflate at ``-speed`` back
     to zero travel, rest ``rest`` s. Without ``deflate`` the hold lasts to the end."""
     n_ramp = max(1, int(round(travel / (speed * dt))))
-    parts = [np.zeros(int(round(lead / dt))), np.full(n_ramp, speed),
-             np.zeros(int(round(hold / dt)))]  # fmt: skip
+    parts = [
+        np.zeros(int(round(lead / dt))),
+        np.full(n_ramp, speed),
+        np.zeros(int(round(hold / dt))),
+    ]
     if deflate:
         parts += [np.full(n_ramp, -speed), np.zeros(int(round(rest / dt)))]
     return np.concatenate(parts)
 
 
-def cyclic_profile(speed: float, travel: float, dt: float, *, cycles: int, hold: float,
-                   rest: float, pauses: dict[int, float] | None = None) -> np.ndarray:  # fmt: skip
+def cyclic_profile(
+    speed: float,
+    travel: float,
+    dt: float,
+    *,
+    cycles: int,
+    hold: float,
+    rest: float,
+    pauses: dict[int, float] | None = None,
+) -> np.ndarray:
     """``cycles`` grasp-release cycles (see :func:`step_profile`); ``pauses`` maps a cycle
     index to an extra rest (s) before that cycle."""
     pauses = pauses or {}
@@ -143,8 +162,13 @@ def trials_table(trials: list[dict[str, np.ndarray]], *, pump: int | None = None
     return table
 
 
-_FORMATS = {"t": "{:.3f}", "motor_speed": "{:.3f}", "pressure": "{:.1f}", "trial": "{:d}",
-            "pump": "{:d}"}  # fmt: skip
+_FORMATS = {
+    "t": "{:.3f}",
+    "motor_speed": "{:.3f}",
+    "pressure": "{:.1f}",
+    "trial": "{:d}",
+    "pump": "{:d}",
+}
 
 
 def write_csv(path: str | Path, table: dict[str, np.ndarray], comments: list[str] = ()) -> Path:

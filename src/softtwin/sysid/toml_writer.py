@@ -11,17 +11,25 @@ from __future__ import annotations
 
 import math
 import re
-import tomllib
 from pathlib import Path
 
-from ..config import GripperConfig
-from ..io import atomic_write
+import tomllib
+
+from softtwin.config import GripperConfig
+from softtwin.io import atomic_write
 
 __all__ = ["dumps", "dumps_config", "write_config"]
 
 _BARE = re.compile(r"^[A-Za-z0-9_-]+$")
-_ESCAPES = {"\\": "\\\\", '"': '\\"', "\b": "\\b", "\t": "\\t", "\n": "\\n", "\f": "\\f",
-            "\r": "\\r"}  # fmt: skip
+_ESCAPES = {
+    "\\": "\\\\",
+    '"': '\\"',
+    "\b": "\\b",
+    "\t": "\\t",
+    "\n": "\\n",
+    "\f": "\\f",
+    "\r": "\\r",
+}
 
 
 def _key(k: str) -> str:
@@ -105,24 +113,37 @@ def dumps(data: dict, comments: dict[str, str] | None = None, header: str = "") 
     return "\n".join(lines) + "\n"
 
 
-def dumps_config(cfg: GripperConfig, comments: dict[str, str] | None = None,
-                 header: str = "") -> str:  # fmt: skip
+def dumps_config(
+    cfg: GripperConfig, comments: dict[str, str] | None = None, header: str = ""
+) -> str:
     """TOML text of a config, in the presets' layout (scalars, pumps, fingers, tables)."""
     data = cfg.model_dump()
-    order = ["name", "description", "default_target", "dt", "substeps", "pumps", "fingers",
-             "uncertainty", "softening"]  # fmt: skip
+    order = [
+        "name",
+        "description",
+        "default_target",
+        "dt",
+        "substeps",
+        "pumps",
+        "fingers",
+        "uncertainty",
+        "softening",
+    ]
     ordered = {k: data[k] for k in order if k in data}
     ordered.update({k: v for k, v in data.items() if k not in ordered})
     return dumps(ordered, comments, header)
 
 
-def write_config(path: str | Path, cfg: GripperConfig, comments: dict[str, str] | None = None,
-                 header: str = "") -> Path:  # fmt: skip
+def write_config(
+    path: str | Path, cfg: GripperConfig, comments: dict[str, str] | None = None, header: str = ""
+) -> Path:
     """Write ``cfg`` as TOML atomically, after checking the text loads back to ``cfg``."""
     path = Path(path)
     text = dumps_config(cfg, comments, header)
     back = GripperConfig.model_validate(tomllib.loads(text))
     if back != cfg:
-        raise ValueError(f"{path}: the TOML text does not load back to the same config "
-                         f"(writer bug); nothing written")  # fmt: skip
+        raise ValueError(
+            f"{path}: the TOML text does not load back to the same config "
+            f"(writer bug); nothing written"
+        )
     return atomic_write(path, lambda fh: fh.write(text), mode="w")

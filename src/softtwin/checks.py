@@ -1,0 +1,214 @@
+"""Validators shared by every input boundary: whole numbers, finite and positive values, speeds,
+output paths.
+
+Each one takes the value and the ``name`` to put in the message, and raises
+:class:`softtwin.config.ConfigError` (a ``ValueError``) naming the field, the value and what is
+allowed. Library code passes its parameter's name (``samples``, ``out``); the command line passes
+the flag the user typed (``--samples``, ``--out``), so the same check serves both.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+import re
+from collections.abc import Sequence
+from pathlib import Path
+
+from softtwin.config import ConfigError
+
+__all__ = [
+    "finite",
+    "non_negative",
+    "output_file",
+    "output_folder",
+    "parse_speed",
+    "positive",
+    "whole_number",
+]
+
+
+def _is_real(value: object) -> bool:
+    return isinstance(value, numbers.Real) and not isinstance(value, bool)
+
+
+def whole_number(value: object, name: str, *, low: int = 0, high: int | None = None) -> int:
+    """Return ``value`` as an int if it is a whole number in ``[low, high]``.
+
+    Parameters
+    ----------
+    value : object
+        The value to check; a bool, a float or a string is refused (no coercion).
+    name : str
+        The field or flag named in the message.
+    low, high : int, optional
+        The smallest and largest allowed values (``high=None``: no upper bound).
+
+    Returns
+    -------
+    int
+
+    Raises
+    ------
+    ConfigError
+        If ``value`` is not a whole number in range.
+
+    Examples
+    --------
+    >>> whole_number(3, "samples", low=1)
+    3
+    """
+    allowed = f"a whole number >= {low}" if high is None else f"a whole number {low}..{high}"
+    is_int = isinstance(value, numbers.Integral) and not isinstance(value, bool)
+    if not is_int or value < low or (high is not None and value > high):
+        raise ConfigError(f"{name} = {value!r}: allowed {allowed}")
+    return int(value)
+
+
+def finite(value: object, name: str, unit: str = "") -> float:
+    """Return ``value`` as a float if it is a finite real number (not a bool or a string).
+
+    Parameters
+    ----------
+    value : object
+        The value to check.
+    name : str
+        The field or flag named in the message.
+    unit : str, optional
+        The unit named in the message (``"rad/s"``).
+
+    Returns
+    -------
+    float
+
+    Raises
+    ------
+    ConfigError
+        If ``value`` is not a finite real number.
+    """
+    if not _is_real(value) or not math.isfinite(float(value)):
+        raise ConfigError(f"{name} = {value!r}: allowed a finite number{_in(unit)}")
+    return float(value)
+
+
+def positive(value: object, name: str, unit: str = "") -> float:
+    """Return ``value`` as a float if it is finite and > 0 (see :func:`finite`).
+
+    Raises
+    ------
+    ConfigError
+        If ``value`` is not a finite number above zero.
+    """
+    if not _is_real(value) or not math.isfinite(float(value)) or float(value) <= 0:
+        raise ConfigError(f"{name} = {value!r}: allowed a finite number > 0{_in(unit)}")
+    return float(value)
+
+
+def non_negative(value: object, name: str, unit: str = "") -> float:
+    """Return ``value`` as a float if it is finite and >= 0 (see :func:`finite`).
+
+    Raises
+    ------
+    ConfigError
+        If ``value`` is not a finite number of at least zero.
+    """
+    if not _is_real(value) or not math.isfinite(float(value)) or float(value) < 0:
+        raise ConfigError(f"{name} = {value!r}: allowed a finite number >= 0{_in(unit)}")
+    return float(value)
+
+
+def _in(unit: str) -> str:
+    return f" {unit}" if unit else ""
+
+
+_SPEED = re.compile(
+    r"^\s*([+-]?\d*\.?\d*(?:[eE][+-]?\d+)?)\s*(\*?\s*pi)?\s*(?:/\s*(\d+\.?\d*))?\s*$"
+)
+
+
+def parse_speed(text: str | float, name: str = "speed") -> float:
+    """Parse a speed or angle such as ``2pi``, ``5pi/3``, ``pi/12``, ``0.5*pi`` or ``3.1``.
+
+    Parameters
+    ----------
+    text : str or float
+        A number, or a number followed by ``pi`` and optionally divided by a number. No
+        ``eval`` is used.
+    name : str, optional
+        The field or flag named in the message.
+
+    Returns
+    -------
+    float
+        The value (rad/s for a speed, rad for an angle). Its range is checked where it is used.
+
+    Raises
+    ------
+    ConfigError
+        If ``text`` has none of these forms, or divides by zero.
+
+    Examples
+    --------
+    >>> round(parse_speed("5pi/3"), 6)
+    5.235988
+    """
+    if _is_real(text):
+        return float(text)
+    m = _SPEED.match(str(text).lower())
+    if not m or (not m.group(1) and not m.group(2)) or m.group(1) in ("+", "-", "."):
+        raise ConfigError(f"{name} {text!r}: not a number; allowed forms: 3.1, 2pi, 5pi/3, pi/12")
+    coef = float(m.group(1)) if m.group(1) else 1.0
+    value = coef * (math.pi if m.group(2) else 1.0)
+    if m.group(3) is not None:
+        den = float(m.group(3))
+        if den == 0:
+            raise ConfigError(f"{name} {text!r}: division by zero")
+        value /= den
+    return value
+
+
+def output_file(path: str | Path, name: str, suffixes: Sequence[str] | None = None) -> Path:
+    """Return ``path`` as a Path if a file may be written there.
+
+    Parameters
+    ----------
+    path : str or Path
+        Where the file will be written.
+    name : str
+        The parameter or flag named in the message (``"out"``, ``"--out"``).
+    suffixes : sequence of str, optional
+        Allowed endings, such as ``(".gif",)``; any ending when None.
+
+    Returns
+    -------
+    Path
+
+    Raises
+    ------
+    ConfigError
+        If the ending is not allowed, the path is a folder, or its folder does not exist.
+    """
+    path = Path(path)
+    if suffixes is not None and path.suffix.lower() not in suffixes:
+        raise ConfigError(f"{name} {path}: must end in {' or '.join(suffixes)}")
+    if path.is_dir():
+        raise ConfigError(f"{name} {path}: is a folder, expected a file path")
+    if not path.parent.is_dir():
+        raise ConfigError(f"{name} {path}: folder {path.parent} does not exist")
+    return path
+
+
+def output_folder(path: str | Path, name: str) -> Path:
+    """Return ``path`` as a Path if it is, or can be made as, a folder for outputs.
+
+    Raises
+    ------
+    ConfigError
+        If ``path`` is a file, or its parent folder does not exist.
+    """
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise ConfigError(f"{name} {path}: is a file, expected a folder")
+    if not path.parent.is_dir():
+        raise ConfigError(f"{name} {path}: parent folder {path.parent} does not exist")
+    return path

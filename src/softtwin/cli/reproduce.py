@@ -1,0 +1,159 @@
+"""CLI commands of the paper's speed search: ``train-q`` and ``reproduce``."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Optional
+
+import numpy as np
+import typer
+
+from softtwin.cli.common import (
+    ConfigOpt,
+    JsonOpt,
+    PresetOpt,
+    QuietOpt,
+    app,
+    progress_bar,
+    resolve_config,
+    show_progress,
+    speed_value,
+    user_errors,
+    write_json,
+)
+from softtwin.config import ConfigError
+
+SpeedsOpt = typer.Option(
+    None,
+    "--speeds",
+    help="comma-separated motor speeds, rad/s (default: the config's table), "
+    "e.g. pi/3,2pi/3,pi,4pi/3,5pi/3,2pi",
+)
+
+
+def _speeds(text: Optional[str]):
+    if text is None:
+        return None
+    parts = [p for p in text.split(",") if p.strip()]
+    if not parts:
+        raise ConfigError(f"--speeds {text!r}: give at least one speed")
+    return [speed_value(p, "--speeds") for p in parts]
+
+
+@app.command("train-q")
+def train_q(
+    preset: str = PresetOpt,
+    config: Optional[Path] = ConfigOpt,
+    episodes: int = typer.Option(10, help="Q-learning episodes (paper: 10)"),
+    seed: int = typer.Option(0, help="seed of the environment and the exploration"),
+    speeds: Optional[str] = SpeedsOpt,
+    samples: int = typer.Option(128, help="Monte Carlo trials per step"),
+    combine: str = typer.Option("mean", help="combine the fingers' sigma: mean or max"),
+    save: Optional[Path] = typer.Option(None, "--save", help="write the Q-table (.npz or .json)"),
+    as_json: bool = JsonOpt,
+    quiet: bool = QuietOpt,
+) -> None:
+    """Learn the motor speed of least uncertainty with Q-learning (paper Sec. III-B)."""
+    from softtwin.agents.qlearning import train_speed_selection
+    from softtwin.plotting.paper import speed_label
+
+    with user_errors():
+        cfg = resolve_config(preset, config)
+        if episodes < 1:
+            raise ConfigError(f"--episodes {episodes}: allowed >= 1")
+        if seed < 0:
+            raise ConfigError(f"--seed {seed}: allowed >= 0")
+        if save is not None:
+            if save.suffix.lower() not in (".npz", ".json"):
+                raise ConfigError(f"--save {save}: must end in .npz or .json")
+            if save.is_dir():
+                raise ConfigError(f"--save {save}: is a folder, expected a file path")
+            if not save.parent.exists():
+                raise ConfigError(f"--save {save}: folder {save.parent} does not exist")
+        with progress_bar("Q-learning episodes", show_progress(quiet)) as update:
+            result = train_speed_selection(
+                cfg,
+                episodes,
+                seed,
+                speeds=_speeds(speeds),
+                samples=samples,
+                combine=combine,
+                progress=update,
+            )
+        if save is not None:
+            result.save(save)
+    if as_json:
+        out = result.to_dict()
+        out.update({"config": cfg.name, "seed": seed, "samples_per_step": samples})
+        if save is not None:
+            out["saved"] = str(save)
+        write_json(out)
+        return
+    typer.echo(
+        f"{cfg.name}: Q-learning, {episodes} episodes ({result.steps} steps), seed {seed}, "
+        f"alpha {result.agent.alpha:g}, gamma {result.agent.gamma:g}, "
+        f"q_init {result.agent.q_init:.4f}"
+    )
+    typer.echo(f"learned speed: {speed_label(result.best_speed)} = {result.best_speed:.4f} rad/s")
+    typer.echo(f"{'speed':>8s} {'rad/s':>8s} {'value':>10s} {'visits':>7s}")
+    values = result.action_values
+    for k, v in enumerate(result.speeds):
+        val = "-" if values[k] != values[k] else f"{values[k]:.4f}"
+        mark = "  <- learned" if k == result.best_action else ""
+        typer.echo(
+            f"{speed_label(v):>8s} {v:8.4f} {val:>10s} {int(result.visits_per_action[k]):7d}{mark}"
+        )
+    typer.echo(
+        f"Q-table ({result.agent.n_states} states x {len(result.speeds)} speeds; "
+        "rows visited at least once):"
+    )
+    for s in np.flatnonzero(result.visits.sum(axis=1) > 0):
+        levels = np.unravel_index(s, tuple(result.agent.nvec))
+        row = " ".join(f"{x:8.4f}" for x in result.q_table[s])
+        typer.echo(f"  levels {tuple(int(x) for x in levels)}: {row}")
+    if save is not None:
+        typer.echo(f"saved: {save}")
+
+
+@app.command()
+def reproduce(
+    out: Path = typer.Option(Path("out"), "--out", help="output folder (created if missing)"),
+    samples: int = typer.Option(2000, help="Monte Carlo trials per speed"),
+    seed: int = typer.Option(0, help="the one seed every draw derives from"),
+    episodes: int = typer.Option(10, help="Q-learning episodes (paper: 10)"),
+    grasps: int = typer.Option(200, help="repeated grasps of the softening experiment"),
+    grasp_samples: int = typer.Option(
+        200, help="sampled grippers per speed of the grasp-success experiment (0 skips it)"
+    ),
+    preset: str = PresetOpt,
+    config: Optional[Path] = ConfigOpt,
+    speeds: Optional[str] = SpeedsOpt,
+    quiet: bool = QuietOpt,
+) -> None:
+    """Reproduce the paper's results: figures, summary.json and a headline table (and the grasp
+    success the paper names as its next step)."""
+    from softtwin.reproduce import format_headline
+    from softtwin.reproduce import reproduce as run_reproduce
+
+    with user_errors():
+        cfg = resolve_config(preset, config)
+        if out.exists() and not out.is_dir():
+            raise ConfigError(f"--out {out}: is an existing file, expected a folder")
+        with progress_bar("reproduce", show_progress(quiet)) as update:
+            summary = run_reproduce(
+                cfg,
+                out,
+                samples=samples,
+                seed=seed,
+                episodes=episodes,
+                grasps=grasps,
+                grasp_samples=grasp_samples,
+                speeds=_speeds(speeds),
+                progress=update,
+            )
+    typer.echo(
+        f"{cfg.name}: seed {seed}, {samples} trials per speed, {episodes} episodes, "
+        f"{summary['timing_s']['total']:.1f} s"
+    )
+    typer.echo(format_headline(summary["headline"]))
+    typer.echo(f"figures and summary.json in {out}/")

@@ -1,0 +1,114 @@
+"""CLI command of system identification: ``identify``."""
+
+from __future__ import annotations
+
+import warnings
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+from softtwin.cli.common import (
+    ConfigOpt,
+    JsonOpt,
+    QuietOpt,
+    app,
+    progress_bar,
+    show_progress,
+    user_errors,
+    write_json,
+)
+from softtwin.config import ConfigError
+
+
+def _check_out(path: Path) -> None:
+    if path.suffix.lower() != ".toml":
+        raise ConfigError(f"--out {path}: the fitted config must end in .toml")
+    if path.is_dir():
+        raise ConfigError(f"--out {path}: is a folder, expected a file path")
+    if not path.parent.exists():
+        raise ConfigError(f"--out {path}: folder {path.parent} does not exist")
+
+
+def _check_report(path: Path) -> None:
+    if path.exists() and not path.is_dir():
+        raise ConfigError(f"--report {path}: exists and is not a folder")
+    if not path.parent.exists():
+        raise ConfigError(f"--report {path}: parent folder {path.parent} does not exist")
+
+
+@app.command()
+def identify(
+    data: Path = typer.Argument(..., help="CSV log, or a folder of CSV logs (see docs/sysid.md)"),
+    out: Path = typer.Option(..., "--out", help="fitted config to write (.toml)"),
+    report: Optional[Path] = typer.Option(
+        None, "--report", help="folder for the report (PNG, md, json)"
+    ),
+    preset: str = typer.Option(
+        "paper", "--preset", help="prior config: structure and fallback values"
+    ),
+    config: Optional[Path] = ConfigOpt,
+    holdout: float = typer.Option(0.0, help="fraction of step trials held out for validation"),
+    seed: int = typer.Option(0, help="seed of the hold-out choice and of the bootstrap"),
+    nonlinear: Optional[bool] = typer.Option(
+        None, "--nonlinear/--linear", help="fit k2, k3 (default: when a trial reaches 1.2 rad)"
+    ),
+    deadband: float = typer.Option(0.0, help="logged |motor speed| <= this (rad/s) is taken as 0"),
+    as_json: bool = JsonOpt,
+    quiet: bool = QuietOpt,
+) -> None:
+    """Identify a gripper config from logged trials (damping, gains, spreads, softening)."""
+    from softtwin.cli.common import resolve_config
+    from softtwin.sysid import identify as run_identify
+
+    with user_errors():
+        _check_out(out)
+        if report is not None:
+            _check_report(report)
+        prior = resolve_config(preset, config)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            with progress_bar("Identifying", show_progress(quiet)) as update:
+                result = run_identify(
+                    data,
+                    prior,
+                    holdout=holdout,
+                    seed=seed,
+                    nonlinear=nonlinear,
+                    deadband=deadband,
+                    progress=update,
+                )
+        for w in caught:
+            typer.echo(f"softtwin: warning: {str(w.message).splitlines()[0]}", err=True)
+        if report is not None:
+            result.write_report(report)
+        result.write_config(out)
+    if as_json:
+        where = {"out": str(out), "report": None if report is None else str(report)}
+        write_json(result.to_dict() | where)
+        return
+    from rich.console import Console
+    from rich.table import Table
+
+    from softtwin.sysid.report import parameter_rows
+
+    console = Console()
+    if result.synthetic:
+        console.print("[bold]data labelled SYNTHETIC (simulated, not measured)[/bold]")
+    table = Table(title=f"{result.config.name}: identified from {result.source}")
+    for col in ("parameter", "value", "95% interval", "unit", "status"):
+        table.add_column(col, justify="right" if col in ("value", "95% interval") else "left")
+    for row in parameter_rows(result):
+        if row[4] != "undetermined" or not row[0].startswith("uncertainty."):
+            table.add_row(*row[:5])
+    console.print(table)
+    for role, title in (("train", "training"), ("holdout", "held-out"), ("cyclic", "cyclic")):
+        s = result.fit_summary(role)
+        if s:
+            console.print(
+                f"{title} fit: mean {s['mean']:.2f}%, worst {s['min']:.2f}% "
+                f"({s['n']} finger traces)"
+            )
+    for note in result.notes:
+        console.print(f"note: {note}")
+    console.print(f"config: {out}" + (f"; report: {report}" if report is not None else ""))

@@ -1,0 +1,425 @@
+"""``softtwin/Grasp-v0``: close the soft fingers on an object, lift it and hold it."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from softtwin.config import ConfigError, GripperConfig, load_config
+from softtwin.contact.objects import Box, Cylinder, GraspTask, make_object, make_task
+from softtwin.contact.params import ContactArrays, _gaps, contact_arrays
+from softtwin.contact.state import ContactState
+from softtwin.engine.rollout import GripperState, advance
+from softtwin.model.params import GripperArrays
+
+__all__ = ["GraspEnv", "GRASP_REWARD_TERMS", "DEFAULT_GRASP_WEIGHTS"]
+
+#: Named reward terms, in the order they are summed and logged (``info["reward_<term>"]``).
+GRASP_REWARD_TERMS = ("lift", "slip", "held", "effort", "crush", "lost", "success")
+#: Default weight of each term (see the class docstring for the formulas).
+DEFAULT_GRASP_WEIGHTS = {
+    "lift": 1.0,
+    "slip": 1.0,
+    "held": 1.0,
+    "effort": 0.01,
+    "crush": 10.0,
+    "lost": 10.0,
+    "success": 10.0,
+}
+
+
+@dataclass(frozen=True)
+class _Settings:
+    config: GripperConfig
+    arrays: GripperArrays
+    contact: ContactArrays
+    obj: Cylinder | Box
+    task: GraspTask
+    control_period: float
+    substeps: int
+    lift_speed: float
+    z_max: float
+    omega_limit: float
+    position_noise: float
+    domain_randomization: bool
+    weights: dict
+    low: np.ndarray
+    high: np.ndarray
+
+
+def _settings(
+    config,
+    obj,
+    task,
+    control_period,
+    lift_speed,
+    position_noise,
+    domain_randomization,
+    reward_weights,
+    omega_limit,
+) -> _Settings:
+    cfg = load_config(config)
+    arrays = GripperArrays.from_config(cfg)
+    obj = make_object(obj if obj is not None else dict(kind="cylinder", radius=0.03, mass=0.05))
+    task = make_task(task)
+    carr = contact_arrays(cfg, obj, task.gravity, task.support_mu)
+    for name, value, upper in (
+        ("control_period", control_period, 10.0),
+        ("lift_speed", task.lift_speed if lift_speed is None else lift_speed, 10.0),
+    ):
+        number = isinstance(value, (int, float)) and math.isfinite(value)
+        if not number or not 0 < value <= upper:
+            raise ConfigError(f"{name} = {value!r}: allowed 0 < {name} <= {upper}")
+    lift_speed = float(task.lift_speed if lift_speed is None else lift_speed)
+    if not isinstance(position_noise, (int, float)) or not 0 <= position_noise < math.inf:
+        raise ConfigError(f"position_noise = {position_noise!r}: allowed a std dev >= 0, m")
+    if not isinstance(domain_randomization, (bool, np.bool_)):
+        raise ConfigError(f"domain_randomization = {domain_randomization!r}: allowed True/False")
+    weights = dict(DEFAULT_GRASP_WEIGHTS)
+    for key, value in (reward_weights or {}).items():
+        if key not in weights:
+            raise ConfigError(
+                f"reward_weights: unknown term {key!r}; allowed: {', '.join(GRASP_REWARD_TERMS)}"
+            )
+        if not isinstance(value, (int, float)) or not 0 <= value < math.inf:
+            raise ConfigError(f"reward_weights[{key!r}] = {value!r}: allowed a weight >= 0")
+        weights[key] = float(value)
+    if omega_limit is None:
+        omega_limit = 4.0 * float(arrays.wn_nom.max()) * float(arrays.theta_max.max())
+    if not isinstance(omega_limit, (int, float)) or not 0 < omega_limit < math.inf:
+        raise ConfigError(f"omega_limit = {omega_limit!r}: allowed > 0 rad/s")
+    h = cfg.dt / cfg.substeps  # the twin's integration step
+    substeps = max(1, int(round(control_period / h)))
+    f, p = arrays.n_fingers, arrays.n_pumps
+    reach = cfg.contact.length
+    z_max = 2.0 * task.lift_height
+    low = np.concatenate(
+        [
+            np.zeros(f),
+            np.full(f, -omega_limit),
+            np.zeros(p),
+            [-reach, -reach],
+            [0.0, 0.0],
+            np.zeros(f),
+        ]
+    )
+    high = np.concatenate(
+        [
+            arrays.theta_max,
+            np.full(f, omega_limit),
+            arrays.max_pressure,
+            [reach, reach],
+            [z_max, z_max],
+            np.full(f, carr.force_scale),
+        ]
+    )
+    return _Settings(
+        cfg,
+        arrays,
+        carr,
+        obj,
+        task,
+        float(control_period),
+        substeps,
+        lift_speed,
+        z_max,
+        float(omega_limit),
+        float(position_noise),
+        bool(domain_randomization),
+        weights,
+        low.astype(np.float32),
+        high.astype(np.float32),
+    )
+
+
+class GraspEnv(gym.Env):
+    """Grasp an object with soft fingers on shared pumps, lift it and hold it.
+
+    ## Description
+
+    The twin's gripper (the fingers of the config's ``[contact]`` layout, on their pumps) stands
+    around an object on a support: a cylinder or a box in the grasp plane, of given mass and
+    friction. Each step the agent sets the pump motors' speeds and the gripper's lift speed for
+    one control period; the kernel of :func:`softtwin.simulate` integrates pumps, fingers and
+    contact (Hunt-Crossley normal forces, regularised Coulomb friction, the object's motion;
+    see docs/contact.md). Friction must carry the object's weight once the gripper rises; fingers
+    that press unevenly push it sideways, too hard crush it. The underactuated case (the paper
+    preset: two fingers of different stiffness on one pump) is the interesting one.
+
+    ## Action Space
+
+    ``Box(-1, 1, (P + 1,), float32)``: ``a_j`` (j < P) runs motor ``j`` at ``a_j * max_speed_j``
+    rad/s (a motor stops at its stroke ends); ``a_P`` moves the gripper up (> 0) or down at
+    ``a_P * lift_speed`` m/s, its height kept in [0, 2 lift_height]. Components outside the box
+    are clipped to it; a NaN raises ``ValueError``.
+
+    ## Observation Space
+
+    ``Box(low, high, (3 F + P + 4,), float32)``, physical units, clipped to the bounds:
+
+    | Index             | Observation                                   | Unit  | Bounds           |
+    |-------------------|-----------------------------------------------|-------|------------------|
+    | 0 .. F-1          | bending angle of finger i                     | rad   | 0, theta_max_i   |
+    | F .. 2F-1         | bending speed of finger i                     | rad/s | +- omega_limit   |
+    | 2F .. 2F+P-1      | pressure of pump j                            | kPa   | 0, max_pressure_j|
+    | 2F+P, 2F+P+1      | object's x, y from its start position         | m     | +- finger length |
+    | 2F+P+2            | object's height above the support             | m     | 0, 2 lift_height |
+    | 2F+P+3            | gripper's height                              | m     | 0, 2 lift_height |
+    | 2F+P+4 .. 3F+P+3  | normal force of finger i on the object        | N     | 0, force scale   |
+
+    ## Rewards
+
+    The sum of seven named terms, each in ``info["reward_<name>"]``, weights from
+    ``reward_weights`` (defaults in brackets), h = ``task.lift_height``:
+
+    | Term    | Value                                                                 | Weight |
+    |---------|-----------------------------------------------------------------------|--------|
+    | lift    | w (change of the object's height) / h                                 | [1]    |
+    | slip    | -w abs(change of gripper height minus object height) / h              | [1]    |
+    | held    | w dt while the object is up (within ``slip_tolerance`` of h), two     | [1]    |
+    |         | fingers pressing on it                                                |        |
+    | effort  | -w dt mean(a^2)                                                       | [0.01] |
+    | crush   | -w once, a normal force above the object's ``crush_force`` (terminates)| [10]  |
+    | lost    | -w once, the object a finger length from its start (terminates)       | [10]   |
+    | success | +w once, held for ``task.hold_time`` (terminates)                     | [10]   |
+
+    ## Starting State
+
+    A fresh gripper (straight fingers, empty pumps, at height 0) and the object at rest on the
+    support at the config's grasp position. Drawn from ``self.np_random`` in this order: the
+    fingers' standard normal parameter draws xi (F, 2) (when ``domain_randomization``; the
+    kernel scales them with the speed of each pump's last motion, paper eqs. 4-5), then the
+    object's offset in the plane (normal, std ``position_noise`` m; redrawn while it would
+    overlap a finger).
+
+    ## Episode End
+
+    - Termination: success (held for ``task.hold_time``), a crushing force, or the object lost
+      out of reach.
+    - Truncation: after ``max_episode_steps`` (400 at registration, 20 s at 0.05 s).
+
+    ## Arguments
+
+    ```python
+    gymnasium.make("softtwin/Grasp-v0", config="paper", object=None, task=None,
+                   control_period=0.05, lift_speed=None, position_noise=0.0,
+                   domain_randomization=True, reward_weights=None, omega_limit=None,
+                   render_mode=None)
+    ```
+
+    ``object``: a :class:`~softtwin.contact.objects.Cylinder`, a
+    :class:`~softtwin.contact.objects.Box` or a dict of their fields (default: a cylinder of
+    radius 0.03 m and 0.05 kg, mu 0.5); ``task``: a :class:`~softtwin.contact.objects.GraspTask`
+    or dict (lift height, slip tolerance, hold time, gravity, support friction);
+    ``lift_speed``: top gripper speed, m/s (default ``task.lift_speed``). Invalid arguments
+    raise ``ValueError`` (``softtwin.ConfigError``) naming the argument.
+
+    ``info`` of a step: the seven ``reward_<term>`` values, ``object_height``,
+    ``gripper_height`` (m), ``forces`` (F,) N, ``held_time`` (s), ``success`` (bool),
+    ``time`` (s since the reset).
+
+    ## Version History
+
+    - v0: first release (softtwin 0.1).
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 20}
+
+    def __init__(
+        self,
+        config: str | GripperConfig = "paper",
+        object=None,
+        task=None,
+        control_period: float = 0.05,
+        lift_speed: float | None = None,
+        position_noise: float = 0.0,
+        domain_randomization: bool = True,
+        reward_weights: Mapping[str, float] | None = None,
+        omega_limit: float | None = None,
+        render_mode: str | None = None,
+    ):
+        self.settings = s = _settings(
+            config,
+            object,
+            task,
+            control_period,
+            lift_speed,
+            position_noise,
+            domain_randomization,
+            reward_weights,
+            omega_limit,
+        )
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode = {render_mode!r}: allowed None, 'rgb_array'")
+        self.render_mode = render_mode
+        p = s.arrays.n_pumps
+        self.action_space = spaces.Box(-1.0, 1.0, (p + 1,), dtype=np.float32)
+        self.observation_space = spaces.Box(s.low, s.high, dtype=np.float32)
+        self._w = np.zeros((1, p, 1))
+        self._goal = np.zeros((1, p, 1))
+        self._lift = np.zeros((1, 1))
+        self._started = False
+
+    # ------------------------------------------------------------------ API
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        if options:
+            raise ValueError(f"options = {options!r}: GraspEnv takes no reset options")
+        s = self.settings
+        f = s.arrays.n_fingers
+        rng = self.np_random
+        self._xi = rng.standard_normal((1, f, 2)) if s.domain_randomization else np.zeros((1, f, 2))
+        x0, y0 = s.contact.start
+        if s.position_noise > 0:
+            for _ in range(100):
+                dx, dy = rng.normal(0.0, s.position_noise, 2)
+                if np.all(_gaps(s.contact.layout, s.obj, x0 + dx, y0 + dy) > 0.0):
+                    x0, y0 = x0 + dx, y0 + dy
+                    break
+        self._gripper = GripperState.initial(1, s.arrays)
+        self._contact = ContactState.initial(1, s.contact)
+        self._contact.obj[0, 0], self._contact.obj[0, 1] = x0, y0
+        self._start = (x0, y0)
+        self._steps = 0
+        self._held = 0.0
+        self._started = True
+        return self._observe(), {"object_start": np.array(self._start)}
+
+    def step(self, action):
+        if not self._started:
+            raise RuntimeError("GraspEnv: call reset() before step()")
+        s = self.settings
+        a = np.asarray(action, dtype=np.float64).reshape(-1)
+        if a.shape != self.action_space.shape:
+            raise ValueError(
+                f"action: expected shape {self.action_space.shape}; got {np.shape(action)}"
+            )
+        if np.isnan(a).any():
+            raise ValueError(
+                f"action[{int(np.flatnonzero(np.isnan(a))[0])}] is NaN: allowed a "
+                f"value in [-1, 1] (larger ones are clipped)"
+            )
+        a = np.clip(a, -1.0, 1.0)
+        arr = s.arrays
+        p = arr.n_pumps
+        self._w[0, :, 0] = a[:p] * arr.max_speed
+        self._goal[0, :, 0] = np.where(self._w[0, :, 0] > 0, arr.stroke, 0.0)
+        c = self._contact
+        zb = c.obj[0, 6]
+        dt = s.control_period
+        vbz = float(np.clip(a[p] * s.lift_speed, -zb / dt, (s.z_max - zb) / dt))
+        self._lift[0, 0] = vbz
+        z_old, gap_old = c.obj[0, 4], zb - c.obj[0, 4]
+        advance(
+            arr,
+            self._xi,
+            self._gripper,
+            self._w,
+            self._goal,
+            dt,
+            s.substeps,
+            contact=c,
+            lift=self._lift,
+        )
+        self._steps += 1
+        z, zb = c.obj[0, 4], c.obj[0, 6]
+        task, w, h = s.task, s.weights, s.task.lift_height
+        pressing = int(np.sum(c.force[0] > 0.0))
+        up = z >= h - task.slip_tolerance and pressing >= 2
+        self._held = self._held + dt if up else 0.0
+        crushed = bool(c.force_max[0].max() > s.obj.crush_force)
+        lost = bool(
+            math.hypot(c.obj[0, 0] - self._start[0], c.obj[0, 1] - self._start[1])
+            > s.config.contact.length
+        )
+        success = self._held >= task.hold_time - 1e-9
+        terms = {
+            "lift": w["lift"] * (z - z_old) / h,
+            "slip": -w["slip"] * abs((zb - z) - gap_old) / h,
+            "held": w["held"] * dt if up else 0.0,
+            "effort": -w["effort"] * dt * float(np.mean(a * a)),
+            "crush": -w["crush"] if crushed else 0.0,
+            "lost": -w["lost"] if lost else 0.0,
+            "success": w["success"] if success else 0.0,
+        }
+        info = {f"reward_{k}": float(v) for k, v in terms.items()}
+        info.update(
+            object_height=float(z),
+            gripper_height=float(zb),
+            forces=c.force[0].copy(),
+            held_time=float(self._held),
+            success=bool(success),
+            time=self._steps * dt,
+        )
+        terminated = bool(crushed or lost or success)
+        return self._observe(), float(sum(terms.values())), terminated, False, info
+
+    def render(self):
+        if self.render_mode is None:
+            gym.logger.warn("GraspEnv.render() without a render_mode; give one to make()")
+            return None
+        from softtwin.plotting.grasp import plot_grasp
+
+        fig = plot_grasp(self._snapshot())
+        fig.set_size_inches(4.0, 4.0)
+        fig.set_dpi(80)
+        canvas = fig.canvas
+        if not hasattr(canvas, "buffer_rgba"):  # pragma: no cover - other canvases
+            from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+            canvas = FigureCanvasAgg(fig)
+        canvas.draw()
+        return np.asarray(canvas.buffer_rgba())[..., :3].copy()
+
+    # --------------------------------------------------------------- helpers
+    def _observe(self) -> np.ndarray:
+        g, c, s = self._gripper, self._contact, self.settings
+        o = c.obj[0]
+        obs = np.concatenate(
+            [
+                g.theta[0],
+                g.omega[0],
+                g.pressure[0],
+                [o[0] - self._start[0], o[1] - self._start[1], o[4], o[6]],
+                c.force[0],
+            ]
+        )
+        obs = np.nan_to_num(obs, nan=0.0)
+        return np.clip(obs.astype(np.float32), s.low, s.high)
+
+    def _snapshot(self):
+        from softtwin.grasp import GraspRun
+
+        g, c, s = self._gripper, self._contact, self.settings
+        o = c.obj[0]
+        return GraspRun(
+            t=np.array([self._steps * s.control_period]),
+            theta=g.theta[0][:, None].copy(),
+            pressure=g.pressure[0][:, None].copy(),
+            object=np.array([[o[0]], [o[1]], [o[4]], [o[6]]]),
+            force=c.force[0][:, None].copy(),
+            outcome=f"held {self._held:.2f} s",
+            t_close=0.0,
+            t_lift=0.0,
+            speed=0.0,
+            layout=s.contact.layout,
+            shape=s.obj,
+            palm_y=s.config.contact.palm_y,
+            config_name=s.config.name,
+        )
+
+    @property
+    def gripper_state(self):
+        """The kernel state of the gripper (a batch of one; read it, do not write it)."""
+        return self._gripper
+
+    @property
+    def contact_state(self):
+        """The object's state and the contact forces (a batch of one; read only)."""
+        return self._contact

@@ -1,0 +1,304 @@
+"""TODO-DOC"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from softtwin.config import ConfigError, GripperConfig, load_config
+from softtwin.model.command import check_target
+from softtwin.model.params import GripperArrays
+
+#: Named reward terms, in the order they are summed and logged.
+REWARD_TERMS = ("tracking", "spread", "effort", "over_pressure", "unstable")
+
+
+#: Default weight of each reward term (see the environment's docstring for the formulas).
+DEFAULT_REWARD_WEIGHTS: dict[str, float] = {
+    "tracking": 1.0,
+    "spread": 1.0,
+    "effort": 0.01,
+    "over_pressure": 100.0,
+    "unstable": 100.0,
+}
+
+
+#: Sensor noise channels and their units.
+NOISE_CHANNELS = {"angle": "rad", "velocity": "rad/s", "pressure": "kPa"}
+
+
+#: Control steps of sensor noise drawn at once per gripper.
+NOISE_BLOCK = 64
+
+
+TARGET_MODES = ("pump", "finger")
+
+
+@dataclass(frozen=True)
+class ControlSettings:
+    """Validated, frozen settings of a control environment (the hot path reads only these).
+
+    Shapes: F fingers, P pumps, D = 3 F + P observation entries.
+    """
+
+    config: GripperConfig
+    arrays: GripperArrays
+    control_period: float  # s per environment step
+    substeps: int  # integrator substeps per control period
+    target_range: tuple[float, float]  # rad
+    target_per: str  # "pump" or "finger"
+    domain_randomization: bool
+    noise_std: np.ndarray  # (2F + P,) std of angle, velocity and pressure noise
+    reward_weights: dict[str, float]
+    omega_limit: float  # rad/s
+    action_deadband: float  # actions with abs(a) below this stop the motor
+    obs_low: np.ndarray  # (D,) float32
+    obs_high: np.ndarray  # (D,) float32
+
+    @property
+    def n_fingers(self) -> int:
+        return self.arrays.n_fingers
+
+    @property
+    def n_pumps(self) -> int:
+        return self.arrays.n_pumps
+
+    @property
+    def obs_size(self) -> int:
+        return 3 * self.n_fingers + self.n_pumps
+
+    @property
+    def has_noise(self) -> bool:
+        return bool(np.any(self.noise_std > 0))
+
+
+def make_settings(
+    config: str | GripperConfig = "paper",
+    control_period: float = 0.05,
+    substeps: int = 2,
+    target_range: Sequence[float] | None = None,
+    target_per: str = "pump",
+    domain_randomization: bool = True,
+    sensor_noise: Mapping[str, float] | None = None,
+    reward_weights: Mapping[str, float] | None = None,
+    omega_limit: float | None = None,
+    action_deadband: float = 0.0,
+) -> ControlSettings:
+    """Check the keyword arguments of a control environment and freeze them.
+
+    Raises
+    ------
+    ConfigError
+        (a ValueError) naming the argument, the value and what is allowed.
+    """
+    cfg = load_config(config)
+    arrays = GripperArrays.from_config(cfg)
+    control_period = _positive_float(control_period, "control_period", "s", upper=10.0)
+    if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)):
+        raise ConfigError(f"substeps = {substeps!r}: allowed a whole number 1..1000")
+    if not 1 <= substeps <= 1000:
+        raise ConfigError(f"substeps = {substeps}: allowed a whole number 1..1000")
+    if target_per not in TARGET_MODES:
+        raise ConfigError(
+            f"target_per = {target_per!r}: allowed {', '.join(map(repr, TARGET_MODES))}"
+        )
+    if not isinstance(domain_randomization, (bool, np.bool_)):
+        raise ConfigError(f"domain_randomization = {domain_randomization!r}: allowed True or False")
+    lo, hi = _target_range(arrays, cfg, target_range)
+    noise = _sensor_noise(arrays, sensor_noise)
+    weights = _reward_weights(reward_weights)
+    if omega_limit is None:
+        omega_limit = 4.0 * float(arrays.wn_nom.max()) * float(arrays.theta_max.max())
+    omega_limit = _positive_float(omega_limit, "omega_limit", "rad/s")
+    try:
+        deadband = float(action_deadband)
+    except (TypeError, ValueError):
+        deadband = float("nan")
+    if not 0.0 <= deadband < 1.0:
+        raise ConfigError(
+            f"action_deadband = {action_deadband!r}: allowed 0 <= action_deadband < 1"
+        )
+    f = arrays.n_fingers
+    tmax = arrays.theta_max
+    low = np.concatenate(
+        [np.zeros(f), np.full(f, -omega_limit), np.zeros(arrays.n_pumps), np.zeros(f)]
+    )
+    high = np.concatenate([tmax, np.full(f, omega_limit), arrays.max_pressure, tmax])
+    return ControlSettings(
+        config=cfg,
+        arrays=arrays,
+        control_period=control_period,
+        substeps=int(substeps),
+        target_range=(lo, hi),
+        target_per=target_per,
+        domain_randomization=bool(domain_randomization),
+        noise_std=noise,
+        reward_weights=weights,
+        omega_limit=omega_limit,
+        action_deadband=deadband,
+        obs_low=low.astype(np.float32),
+        obs_high=high.astype(np.float32),
+    )
+
+
+def _positive_float(value, name: str, unit: str, upper: float | None = None) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ConfigError(f"{name} = {value!r}: not a number ({unit})") from None
+    if not math.isfinite(v) or v <= 0 or (upper is not None and v > upper):
+        allowed = f"0 < {name} <= {upper} {unit}" if upper is not None else f"{name} > 0 {unit}"
+        raise ConfigError(f"{name} = {value!r}: allowed {allowed}")
+    return v
+
+
+def _target_range(arrays: GripperArrays, cfg: GripperConfig, target_range):
+    if target_range is None:
+        target_range = (0.5 * cfg.default_target, 1.5 * cfg.default_target)
+    try:
+        lo, hi = (float(v) for v in target_range)
+    except (TypeError, ValueError):
+        raise ConfigError(
+            f"target_range = {target_range!r}: give two angles (low, high) in rad"
+        ) from None
+    tmax = float(arrays.theta_max.min())
+    if not (math.isfinite(lo) and math.isfinite(hi)) or not 0.0 <= lo <= hi <= tmax:
+        raise ConfigError(
+            f"target_range = ({lo:.6g}, {hi:.6g}) rad: allowed 0 <= low <= high <= theta_max = "
+            f"{tmax:.6g} rad (inside the finger stops)"
+        )
+    try:
+        check_target(arrays, hi)
+    except ConfigError as err:
+        raise ConfigError(
+            f"target_range = ({lo:.6g}, {hi:.6g}) rad: high end unreachable: {err}"
+        ) from None
+    return lo, hi
+
+
+def _nonnegative(value) -> float | None:
+    """``value`` as a finite float >= 0, or None when it is not one."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        return None
+    return v if math.isfinite(v) and v >= 0 else None
+
+
+def _sensor_noise(arrays: GripperArrays, sensor_noise) -> np.ndarray:
+    f, p = arrays.n_fingers, arrays.n_pumps
+    std = {k: 0.0 for k in NOISE_CHANNELS}
+    if sensor_noise is not None:
+        if not isinstance(sensor_noise, Mapping):
+            raise ConfigError(
+                f"sensor_noise = {sensor_noise!r}: give a dict of standard deviations with keys "
+                f"{', '.join(NOISE_CHANNELS)}"
+            )
+        for key, value in sensor_noise.items():
+            if key not in NOISE_CHANNELS:
+                raise ConfigError(
+                    f"sensor_noise: unknown channel {key!r}; allowed: {', '.join(NOISE_CHANNELS)}"
+                )
+            v = _nonnegative(value)
+            if v is None:
+                raise ConfigError(
+                    f"sensor_noise[{key!r}] = {value!r}: allowed a standard deviation >= 0 "
+                    f"({NOISE_CHANNELS[key]})"
+                )
+            std[key] = v
+    return np.concatenate(
+        [np.full(f, std["angle"]), np.full(f, std["velocity"]), np.full(p, std["pressure"])]
+    )
+
+
+def _reward_weights(reward_weights) -> dict[str, float]:
+    weights = dict(DEFAULT_REWARD_WEIGHTS)
+    if reward_weights is None:
+        return weights
+    if not isinstance(reward_weights, Mapping):
+        raise ConfigError(
+            f"reward_weights = {reward_weights!r}: give a dict; terms: {', '.join(REWARD_TERMS)}"
+        )
+    for key, value in reward_weights.items():
+        if key not in REWARD_TERMS:
+            raise ConfigError(
+                f"reward_weights: unknown reward term {key!r}; allowed: {', '.join(REWARD_TERMS)}"
+            )
+        v = _nonnegative(value)
+        if v is None:
+            raise ConfigError(f"reward_weights[{key!r}] = {value!r}: allowed a weight >= 0")
+        weights[key] = v
+    return weights
+
+
+def observation_labels(settings: ControlSettings) -> list[str]:
+    """Name and unit of each observation entry, in order."""
+    f, p = settings.n_fingers, settings.n_pumps
+    return (
+        [f"theta_{i} (rad)" for i in range(f)]
+        + [f"omega_{i} (rad/s)" for i in range(f)]
+        + [f"pressure_{j} (kPa)" for j in range(p)]
+        + [f"target_{i} (rad)" for i in range(f)]
+    )
+
+
+def check_actions(action, shape: tuple[int, ...]) -> np.ndarray:
+    """Actions as a float array of ``shape`` (a flat array of the right size is reshaped).
+
+    Clipping, the deadband and the NaN check happen in :meth:`GripperBatch.step`.
+    """
+    a = action if isinstance(action, np.ndarray) else np.asarray(action, dtype=np.float64)
+    if a.dtype.kind != "f":
+        a = a.astype(np.float64)
+    if a.shape != shape:
+        if a.size != math.prod(shape):
+            raise ValueError(
+                f"action: expected shape {shape[1:] if shape[0] == 1 else shape}; "
+                f"got {np.shape(action)}"
+            )
+        a = a.reshape(shape)
+    return a
+
+
+def reset_options(options, settings: ControlSettings, n: int) -> tuple[np.ndarray | None, bool]:
+    """Parse reset ``options``: ``"target"`` (rad; one angle, one per finger or, for a batch, one
+    row per gripper) and ``"new_gripper"`` (bool). Returns (targets (n, F) or None, new_gripper).
+    """
+    if options is None:
+        return None, False
+    if not isinstance(options, Mapping):
+        raise ValueError(f"options = {options!r}: give a dict (keys 'target', 'new_gripper')")
+    unknown = set(options) - {"target", "new_gripper"}
+    if unknown:
+        raise ValueError(
+            f"options: unknown key(s) {sorted(unknown)}; allowed: 'target', 'new_gripper'"
+        )
+    new_gripper = options.get("new_gripper", False)
+    if not isinstance(new_gripper, (bool, np.bool_)):
+        raise ValueError(f"options['new_gripper'] = {new_gripper!r}: allowed True or False")
+    target = options.get("target")
+    if target is None:
+        return None, bool(new_gripper)
+    f = settings.n_fingers
+    t = np.asarray(target, dtype=np.float64)
+    if t.ndim == 2 and t.shape == (n, f):
+        rows = t
+    elif t.ndim <= 1:
+        rows = np.broadcast_to(_checked_target(settings, t), (n, f))
+    else:
+        raise ValueError(
+            f"options['target']: give one angle, {f} (one per finger) or ({n}, {f}); got shape "
+            f"{t.shape}"
+        )
+    rows = np.array([_checked_target(settings, r) for r in rows]) if t.ndim == 2 else rows.copy()
+    return rows, bool(new_gripper)
+
+
+def _checked_target(settings: ControlSettings, t: np.ndarray) -> np.ndarray:
+    try:
+        return check_target(settings.arrays, t)
+    except ConfigError as err:
+        raise ConfigError(f"options['target']: {err}") from None

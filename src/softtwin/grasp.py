@@ -1,0 +1,457 @@
+"""Grasp prediction: run close, lift and hold through the kernel and classify every sample.
+
+:func:`grasp_success` is the Monte Carlo prediction of a grasp before it is executed: the same
+seeded parameter draws as :func:`softtwin.monte_carlo` (sample k of both has the same fingers),
+one batched kernel call per phase, and a success rate with its Wilson 95% interval and the count
+of each failure mode. :func:`grasp_run` is one recorded grasp (nominal or one sample) for
+plotting; :func:`success_vs_speed` sweeps the motor speed.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from softtwin.config import ConfigError, GripperConfig, load_config
+from softtwin.contact.objects import Box, Cylinder, GraspTask, make_object, make_task
+from softtwin.contact.params import contact_arrays
+from softtwin.contact.state import ContactState
+from softtwin.engine.rollout import GripperState, advance
+from softtwin.model.command import check_speed, plan_grasp, settle_time
+from softtwin.model.params import GripperArrays
+from softtwin.model.uncertainty import standard_draws
+
+__all__ = [
+    "OUTCOMES",
+    "FAILURE_MODES",
+    "wilson_interval",
+    "lift_profile",
+    "GraspResult",
+    "GraspRun",
+    "SuccessSweep",
+    "grasp_success",
+    "grasp_run",
+    "success_vs_speed",
+]
+
+#: Outcome codes of a grasp, in the order they are decided (the first that applies).
+OUTCOMES = ("success", "missed", "crushed", "ejected", "slipped")
+#: The failure modes (every outcome but success).
+FAILURE_MODES = OUTCOMES[1:]
+#: Two-sided 95% standard normal quantile.
+Z95 = 1.959963984540054
+
+ProgressFn = Callable[[int, int], None]
+
+
+def wilson_interval(successes: int, n: int, z: float = Z95) -> tuple[float, float]:
+    """Wilson score interval of a binomial proportion (E. B. Wilson, JASA 22, 1927).
+
+    >>> [round(v, 4) for v in wilson_interval(0, 10)]
+    [0.0, 0.2775]
+    """
+    if n < 1 or not 0 <= successes <= n:
+        raise ValueError(f"successes = {successes}, n = {n}: allowed 0 <= successes <= n, n >= 1")
+    p = successes / n
+    z2 = z * z
+    centre = (p + z2 / (2 * n)) / (1 + z2 / n)
+    half = z * math.sqrt(p * (1 - p) / n + z2 / (4 * n * n)) / (1 + z2 / n)
+    lo = 0.0 if successes == 0 else max(0.0, centre - half)  # exact ends, not rounding noise
+    hi = 1.0 if successes == n else min(1.0, centre + half)
+    return lo, hi
+
+
+def lift_profile(task: GraspTask, dt: float) -> np.ndarray:
+    """Base lift speed per output step (m/s): a trapezoidal (or triangular) speed profile that
+    rises by ``lift_height`` exactly; each step holds the mean speed of the profile over it."""
+    h, v, a = task.lift_height, task.lift_speed, task.lift_accel
+    t_acc = v / a
+    if a * t_acc * t_acc >= h:  # never reaches the top speed
+        t_acc = math.sqrt(h / a)
+        v = a * t_acc
+    t_cruise = (h - a * t_acc * t_acc) / v
+    total = 2 * t_acc + t_cruise
+
+    def z(t):
+        t = np.clip(t, 0.0, total)
+        up = 0.5 * a * np.minimum(t, t_acc) ** 2
+        mid = v * np.clip(t - t_acc, 0.0, t_cruise)
+        tail = np.clip(t - t_acc - t_cruise, 0.0, t_acc)
+        down = v * tail - 0.5 * a * tail**2
+        return up + mid + down
+
+    n = int(math.ceil(total / dt - 1e-9))
+    edges = z(dt * np.arange(n + 1))
+    edges[-1] = h
+    return np.diff(edges) / dt
+
+
+@dataclass
+class _Phases:
+    w_cmd: np.ndarray  # (P, T) rad/s
+    goal: np.ndarray  # (P, T) rad
+    lift: np.ndarray  # (T,) m/s
+    n_close: int  # steps of the close phase
+    n_lift: int  # steps of the lift phase
+    target: np.ndarray  # (F,) rad
+
+
+def _phases(cfg: GripperConfig, arrays: GripperArrays, task: GraspTask, speed: float) -> _Phases:
+    dt = cfg.dt
+    target = cfg.default_target if task.target is None else task.target
+    probe = plan_grasp(arrays, target, speed, dt, duration=dt)
+    if task.close_settle is not None:
+        settle = task.close_settle
+    else:  # five time constants of the slowest nominal finger
+        settle = 0.5 * settle_time(arrays, speed, n_sigma=0.0)
+    n_close = int(round((probe.t_stop + settle) / dt))
+    plan = plan_grasp(arrays, target, speed, dt, duration=n_close * dt)
+    up = lift_profile(task, dt)
+    n_hold = int(round(task.hold_time / dt))
+    n_after = up.size + n_hold
+    w = np.concatenate([plan.w_cmd, np.zeros((arrays.n_pumps, n_after))], axis=1)
+    goal = np.concatenate([plan.goal, np.repeat(plan.goal[:, -1:], n_after, axis=1)], axis=1)
+    lift = np.concatenate([np.zeros(n_close), up, np.zeros(n_hold)])
+    return _Phases(w, goal, lift, n_close, up.size, plan.target)
+
+
+def _classify(
+    task: GraspTask, obj: Cylinder | Box, force_end_close: np.ndarray, state: ContactState
+) -> np.ndarray:
+    """Outcome code per sample (index into :data:`OUTCOMES`)."""
+    touched = state.force_max.max(axis=1) > 0.0
+    crushed = state.force_max.max(axis=1) > obj.crush_force
+    closed_on = (force_end_close > 0.0).sum(axis=1) >= 2
+    risen = state.obj[:, 4] >= task.lift_height - task.slip_tolerance
+    code = np.zeros(state.n_samples, dtype=np.int64)
+    code[~risen] = OUTCOMES.index("slipped")
+    code[~closed_on] = OUTCOMES.index("ejected")
+    code[crushed] = OUTCOMES.index("crushed")
+    code[~touched] = OUTCOMES.index("missed")
+    return code
+
+
+def _setup(cfg, obj, task, speed):
+    cfg = load_config(cfg)
+    obj = make_object(obj)
+    task = make_task(task)
+    arrays = GripperArrays.from_config(cfg)
+    speed = check_speed(arrays, float(speed))
+    if task.target is not None and not math.isfinite(task.target):
+        raise ConfigError(f"task.target = {task.target}: allowed a finite angle, rad")
+    carr = contact_arrays(cfg, obj, task.gravity, task.support_mu)
+    return cfg, obj, task, arrays, speed, carr
+
+
+def _run(cfg, arrays, carr, phases, xi, record, backend):
+    n = xi.shape[0]
+    g_state = GripperState.initial(n, arrays)
+    c_state = ContactState.initial(n, carr)
+    nc = phases.n_close
+    w, goal, lift = phases.w_cmd, phases.goal, phases.lift
+    out1 = advance(
+        arrays,
+        xi,
+        g_state,
+        w[None, :, :nc],
+        goal[None, :, :nc],
+        cfg.dt,
+        cfg.substeps,
+        record=record,
+        backend=backend,
+        contact=c_state,
+        lift=lift[None, :nc],
+    )
+    rec1 = (c_state.obj_out, c_state.force_out)
+    force_close = c_state.force.copy()
+    out2 = advance(
+        arrays,
+        xi,
+        g_state,
+        w[None, :, nc:],
+        goal[None, :, nc:],
+        cfg.dt,
+        cfg.substeps,
+        record=record,
+        backend=backend,
+        contact=c_state,
+        lift=lift[None, nc:],
+    )
+    rec = None
+    if record:
+        rec = {
+            "theta": np.concatenate([out1[0], out2[0], g_state.theta[:, :, None]], axis=2),
+            "pressure": np.concatenate([out1[1], out2[1], g_state.pressure[:, :, None]], axis=2),
+            "object": np.concatenate(
+                [rec1[0], c_state.obj_out, c_state.obj[:, [0, 1, 4, 6], None]], axis=2
+            ),
+            "force": np.concatenate(
+                [rec1[1], c_state.force_out, c_state.force[:, :, None]], axis=2
+            ),
+        }
+    return g_state, c_state, force_close, rec
+
+
+@dataclass
+class GraspResult:
+    """Monte Carlo prediction of one grasp. Arrays are (samples,) or (samples, fingers)."""
+
+    success_rate: float
+    ci: tuple[float, float]  # Wilson 95% interval of the success rate
+    failures: dict[str, int]  # count per failure mode
+    outcome: np.ndarray  # (S,) int, index into OUTCOMES
+    samples: int
+    seed: object
+    speed: float  # rad/s
+    target: np.ndarray  # (F,) rad
+    force_max: np.ndarray  # (S, F) N, largest normal force of each finger
+    lift_z: np.ndarray  # (S,) m, the object's height at the end of the hold
+    final_xy: np.ndarray  # (S, 2) m, the object's position in the plane at the end
+    object: dict = field(default_factory=dict)
+    task: dict = field(default_factory=dict)
+    config_name: str = ""
+
+    @property
+    def successes(self) -> int:
+        return int(np.sum(self.outcome == 0))
+
+    def summary(self) -> dict:
+        """The headline numbers, JSON-ready."""
+        seed = self.seed if isinstance(self.seed, (int, type(None))) else str(self.seed)
+        return {
+            "config": self.config_name,
+            "object": self.object,
+            "speed": self.speed,
+            "target": self.target.tolist(),
+            "samples": self.samples,
+            "seed": seed,
+            "success_rate": self.success_rate,
+            "ci": list(self.ci),
+            "failures": dict(self.failures),
+            "force_max_median": float(np.median(self.force_max.max(axis=1))),
+            "task": self.task,
+        }
+
+
+def grasp_success(
+    cfg: str | GripperConfig,
+    obj: Cylinder | Box | dict,
+    speed: float,
+    samples: int = 500,
+    seed=0,
+    task: GraspTask | dict | None = None,
+    *,
+    chunk_size: int = 4096,
+    progress: ProgressFn | None = None,
+    backend: str = "numba",
+) -> GraspResult:
+    """Predict the success rate of grasping ``obj`` at motor speed ``speed`` (rad/s).
+
+    Parameters
+    ----------
+    cfg
+        Preset name, path or :class:`~softtwin.config.GripperConfig`; its ``contact`` section
+        places the fingers.
+    obj
+        A :class:`Cylinder`, a :class:`Box` or a dict of their fields (``kind`` selects).
+    speed
+        Motor speed of the closing command, rad/s, in (0, max_speed].
+    samples, seed
+        Number of sampled grippers and the seed of their parameter draws (the draws of
+        :func:`softtwin.monte_carlo`: sample k is the same gripper in both).
+    task
+        The phases and tolerances (:class:`GraspTask`); default ``GraspTask()``.
+
+    Returns
+    -------
+    GraspResult
+        Success rate, its Wilson 95% interval and the count of each failure mode: missed (no
+        finger touched the object), crushed (a normal force above ``obj.crush_force``),
+        ejected (fewer than two fingers pressing on it when the close ends: pushed out of
+        reach), slipped (it did not rise to within ``task.slip_tolerance`` of the lift height).
+    """
+    cfg, obj, task, arrays, speed, carr = _setup(cfg, obj, task, speed)
+    if isinstance(samples, bool) or int(samples) != samples or samples < 1:
+        raise ConfigError(f"samples = {samples!r}: allowed a whole number >= 1")
+    if isinstance(chunk_size, bool) or int(chunk_size) != chunk_size or chunk_size < 1:
+        raise ConfigError(f"chunk_size = {chunk_size!r}: allowed a whole number >= 1")
+    samples = int(samples)
+    phases = _phases(cfg, arrays, task, speed)
+    n_f = arrays.n_fingers
+    outcome = np.empty(samples, dtype=np.int64)
+    fmax = np.empty((samples, n_f))
+    lift_z = np.empty(samples)
+    final_xy = np.empty((samples, 2))
+    for lo in range(0, samples, int(chunk_size)):
+        hi = min(samples, lo + int(chunk_size))
+        xi = standard_draws(seed, lo, hi, n_f)
+        _g, c_state, force_close, _ = _run(cfg, arrays, carr, phases, xi, False, backend)
+        outcome[lo:hi] = _classify(task, obj, force_close, c_state)
+        fmax[lo:hi] = c_state.force_max
+        lift_z[lo:hi] = c_state.obj[:, 4]
+        final_xy[lo:hi] = c_state.obj[:, :2]
+        if progress is not None:
+            progress(hi, samples)
+    wins = int(np.sum(outcome == 0))
+    return GraspResult(
+        success_rate=wins / samples,
+        ci=wilson_interval(wins, samples),
+        failures={m: int(np.sum(outcome == OUTCOMES.index(m))) for m in FAILURE_MODES},
+        outcome=outcome,
+        samples=samples,
+        seed=seed,
+        speed=speed,
+        target=phases.target,
+        force_max=fmax,
+        lift_z=lift_z,
+        final_xy=final_xy,
+        object=obj.model_dump(),
+        task=task.model_dump(),
+        config_name=cfg.name,
+    )
+
+
+@dataclass
+class GraspRun:
+    """One recorded grasp. Time last: ``t`` (T,) s, ``theta`` (F, T) rad, ``pressure`` (P, T)
+    kPa, ``object`` (4, T) the object's x, y, z and the base height zb (m), ``force`` (F, T) N."""
+
+    t: np.ndarray
+    theta: np.ndarray
+    pressure: np.ndarray
+    object: np.ndarray
+    force: np.ndarray
+    outcome: str
+    t_close: float  # s, end of the close phase
+    t_lift: float  # s, end of the lift
+    speed: float
+    layout: np.ndarray  # (F, 9), see softtwin.contact.params.LAYOUT_COLUMNS
+    shape: Cylinder | Box
+    palm_y: float | None
+    config_name: str = ""
+
+    def plot(self, ax=None, time: float | None = None):
+        """Fingers and object in the grasp plane at ``time`` (default: the end of the hold)."""
+        from softtwin.plotting.grasp import plot_grasp
+
+        return plot_grasp(self, ax=ax, time=time)
+
+    def plot_traces(self, ax=None):
+        """Finger angles, normal forces and the object's height against time."""
+        from softtwin.plotting.grasp import plot_grasp_traces
+
+        return plot_grasp_traces(self, ax=ax)
+
+
+def grasp_run(
+    cfg: str | GripperConfig,
+    obj: Cylinder | Box | dict,
+    speed: float,
+    seed=None,
+    task: GraspTask | dict | None = None,
+    *,
+    backend: str = "numba",
+) -> GraspRun:
+    """Run and record one grasp: the nominal gripper (``seed=None``) or sample 0 of ``seed``."""
+    cfg, obj, task, arrays, speed, carr = _setup(cfg, obj, task, speed)
+    phases = _phases(cfg, arrays, task, speed)
+    n_f = arrays.n_fingers
+    xi = np.zeros((1, n_f, 2)) if seed is None else standard_draws(seed, 0, 1, n_f)
+    _g, c_state, force_close, rec = _run(cfg, arrays, carr, phases, xi, True, backend)
+    code = int(_classify(task, obj, force_close, c_state)[0])
+    n_t = rec["theta"].shape[2]
+    dt = cfg.dt
+    return GraspRun(
+        t=dt * np.arange(n_t),
+        theta=rec["theta"][0],
+        pressure=rec["pressure"][0],
+        object=rec["object"][0],
+        force=rec["force"][0],
+        outcome=OUTCOMES[code],
+        t_close=phases.n_close * dt,
+        t_lift=(phases.n_close + phases.n_lift) * dt,
+        speed=speed,
+        layout=carr.layout,
+        shape=obj,
+        palm_y=cfg.contact.palm_y,
+        config_name=cfg.name,
+    )
+
+
+@dataclass
+class SuccessSweep:
+    """Success rate against motor speed: arrays (n_speeds,)."""
+
+    speeds: np.ndarray  # rad/s
+    success_rate: np.ndarray
+    ci_low: np.ndarray
+    ci_high: np.ndarray
+    failures: list[dict[str, int]]
+    samples: int
+    seed: object
+    object: dict
+    config_name: str = ""
+
+    def plot(self, ax=None):
+        """Success rate with its 95% intervals against speed; returns the figure."""
+        from softtwin.plotting.grasp import plot_success_vs_speed
+
+        return plot_success_vs_speed(self, ax=ax)
+
+    def to_dict(self) -> dict:
+        return {
+            "config": self.config_name,
+            "object": self.object,
+            "samples": self.samples,
+            "seed": self.seed if isinstance(self.seed, (int, type(None))) else str(self.seed),
+            "speeds": self.speeds.tolist(),
+            "success_rate": self.success_rate.tolist(),
+            "ci_low": self.ci_low.tolist(),
+            "ci_high": self.ci_high.tolist(),
+            "failures": self.failures,
+        }
+
+
+def success_vs_speed(
+    cfg: str | GripperConfig,
+    obj: Cylinder | Box | dict,
+    speeds: Sequence[float] | None = None,
+    samples: int = 500,
+    seed=0,
+    task: GraspTask | dict | None = None,
+    *,
+    progress: ProgressFn | None = None,
+    backend: str = "numba",
+) -> SuccessSweep:
+    """:func:`grasp_success` at each speed (default: the speeds of the config's uncertainty
+    table); the same seed, so every speed grasps with the same sampled grippers."""
+    cfg = load_config(cfg)
+    if speeds is None:
+        speeds = cfg.uncertainty.speeds
+    speeds = np.asarray(speeds, dtype=float)
+    if speeds.ndim != 1 or speeds.size < 1:
+        raise ConfigError(f"speeds: give one or more motor speeds, rad/s; got {speeds.tolist()!r}")
+    rates, lo, hi, fails = [], [], [], []
+    obj = make_object(obj)
+    for n, v in enumerate(speeds):
+        res = grasp_success(cfg, obj, v, samples, seed, task, backend=backend)
+        rates.append(res.success_rate)
+        lo.append(res.ci[0])
+        hi.append(res.ci[1])
+        fails.append(res.failures)
+        if progress is not None:
+            progress(n + 1, speeds.size)
+    return SuccessSweep(
+        speeds,
+        np.array(rates),
+        np.array(lo),
+        np.array(hi),
+        fails,
+        int(samples),
+        seed,
+        obj.model_dump(),
+        cfg.name,
+    )

@@ -1,0 +1,157 @@
+"""Motor commands: grasp commands and speed profiles, turned into the kernel's inputs.
+
+A command becomes two arrays of shape (pumps, steps): the motor speed w (rad/s) held over each
+step, and the travel goal (rad) at which the motor stops. A grasp command at speed v runs every
+pump at +v until its travel gives the target on the pump's nominal finger(s), then stops; a
+release runs at -v back to zero travel. A speed profile runs as given, the stroke ends being the
+only goals.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from softtwin.config import ConfigError
+from softtwin.model.params import GripperArrays
+from softtwin.model.pump import travel_for_target
+from softtwin.model.uncertainty import sigma_at
+
+__all__ = [
+    "check_speed",
+    "check_target",
+    "GraspPlan",
+    "plan_grasp",
+    "profile_inputs",
+    "settle_time",
+]
+
+
+def check_speed(arrays: GripperArrays, speed: float, name: str = "speed") -> float:
+    """Refuse a speed outside (0, max_speed] of every pump."""
+    vmax = float(arrays.max_speed.min())
+    if not np.isfinite(speed) or speed <= 0 or speed > vmax * (1 + 1e-12):
+        raise ConfigError(
+            f"{name} = {speed:.6g} rad/s: allowed 0 < {name} <= max_speed = {vmax:.6g}"
+        )
+    return float(speed)
+
+
+def check_target(arrays: GripperArrays, target) -> np.ndarray:
+    """Refuse a target outside [0, theta_max] or beyond what the pump's stroke and pressure give."""
+    tgt = np.asarray(target, dtype=float)
+    if tgt.ndim > 1 or (tgt.ndim == 1 and tgt.shape[0] != arrays.n_fingers):
+        raise ConfigError(
+            f"target: give one angle or one per finger ({arrays.n_fingers}); got shape {tgt.shape}"
+        )
+    tgt = np.broadcast_to(tgt, (arrays.n_fingers,)).copy()
+    for i, (t, tmax) in enumerate(zip(tgt, arrays.theta_max)):
+        if not np.isfinite(t) or t < 0 or t > tmax:
+            raise ConfigError(
+                f"target = {t:.6g} rad (finger {i}): allowed [0, theta_max = {tmax:.6g}]"
+            )
+    travel = travel_for_target(arrays, tgt)
+    for j, (phi, stroke, b, pmax) in enumerate(
+        zip(travel, arrays.stroke, arrays.B, arrays.max_pressure)
+    ):
+        reach = min(stroke, pmax / b)
+        if phi > reach * (1 + 1e-12):
+            mine = arrays.pump_of == j
+            best = reach * b * arrays.gain[mine].mean()
+            raise ConfigError(
+                f"target = {tgt[mine].mean():.6g} rad needs {phi:.4g} rad of travel on pump {j}, "
+                f"beyond its stroke or max_pressure; reachable targets: [0, {best:.4g}] rad"
+            )
+    return tgt
+
+
+def settle_time(arrays: GripperArrays, speed: float, softening=None, n_sigma: float = 4.0) -> float:
+    """Time after the motor stops within which every plausible sampled finger has settled, s.
+
+    The slowest decay rate of a finger whose zeta and wn lie within ``n_sigma`` spreads of
+    nominal (at that motion speed), loading or unloading; the window is ten time constants of
+    it, so the remaining transient is below exp(-10) of its start. It depends on the config and
+    speed only, never on the draws, so every sample of a batch gets the same window.
+    """
+    sz = sigma_at(speed, arrays.table_speed, arrays.table_sigma_zeta) * arrays.spread_scale
+    sw = sigma_at(speed, arrays.table_speed, arrays.table_sigma_wn) * arrays.spread_scale
+    wn_lo = np.maximum(arrays.wn_nom - n_sigma * sw, 0.05 * arrays.wn_nom)
+    s = np.ones(arrays.n_fingers) if softening is None else np.asarray(softening)
+    rates = []
+    for z_nom in (arrays.zeta_load, arrays.zeta_unload):
+        for z in (np.maximum(z_nom - n_sigma * sz, 0.05 * z_nom), z_nom + n_sigma * sz):
+            # poles of s^2 + 2 z wn s + s_N wn^2: slowest real part
+            disc = (z * wn_lo) ** 2 - s * wn_lo**2
+            slow = np.where(disc > 0, z * wn_lo - np.sqrt(np.maximum(disc, 0)), z * wn_lo)
+            rates.append(slow)
+    return float(10.0 / np.min(rates))
+
+
+@dataclass(frozen=True)
+class GraspPlan:
+    """A grasp (and optional release) command, ready for the kernel."""
+
+    w_cmd: np.ndarray  # (P, T) rad/s
+    goal: np.ndarray  # (P, T) rad
+    travel: np.ndarray  # (P,) rad
+    target: np.ndarray  # (F,) rad
+    speed: float
+    t_stop: float  # when the motors reach the grasp travel, s
+    t_release: float | None  # when the release starts, s
+
+
+def plan_grasp(
+    arrays: GripperArrays,
+    target,
+    speed: float,
+    dt: float,
+    duration: float | None = None,
+    release: bool = False,
+    softening=None,
+) -> GraspPlan:
+    """Build a grasp command; ``duration`` None means: until settled (and settled again after a
+    release)."""
+    speed = check_speed(arrays, speed)
+    tgt = check_target(arrays, target)
+    travel = travel_for_target(arrays, tgt)
+    t_stop = float(travel.max() / speed)
+    settle = settle_time(arrays, speed, softening)
+    t_release = t_stop + settle if release else None
+    if duration is None:
+        duration = t_stop + settle if not release else 2 * (t_stop + settle)
+    elif not np.isfinite(duration) or duration <= 0:
+        raise ConfigError(f"duration = {duration}: allowed > 0 s")
+    n_steps = int(round(duration / dt))
+    if n_steps < 1:
+        raise ConfigError(f"duration = {duration} s is shorter than one step dt = {dt} s")
+    w = np.full((arrays.n_pumps, n_steps), speed)
+    goal = np.broadcast_to(travel[:, None], w.shape).copy()
+    if release:
+        k0 = int(round(t_release / dt))
+        w[:, k0:] = -speed
+        goal[:, k0:] = 0.0
+    return GraspPlan(w, goal, travel, tgt, speed, t_stop, t_release)
+
+
+def profile_inputs(arrays: GripperArrays, motor_speed) -> tuple[np.ndarray, np.ndarray]:
+    """Kernel inputs for an arbitrary motor-speed profile (pumps, steps) or (steps,) with 1 pump."""
+    w = np.asarray(motor_speed, dtype=float)
+    if w.ndim == 1 and arrays.n_pumps == 1:
+        w = w[None, :]
+    if w.ndim != 2 or w.shape[0] != arrays.n_pumps or w.shape[1] < 1:
+        raise ConfigError(
+            f"motor_speed: expected shape ({arrays.n_pumps}, steps); got {np.shape(motor_speed)}"
+        )
+    if not np.all(np.isfinite(w)):
+        raise ConfigError("motor_speed: contains NaN or infinite values")
+    vmax = arrays.max_speed[:, None]
+    bad = np.abs(w) > vmax * (1 + 1e-12)
+    if bad.any():
+        j, k = np.argwhere(bad)[0]
+        raise ConfigError(
+            f"motor_speed[{j}, {k}] = {w[j, k]:.6g} rad/s: allowed |w| <= max_speed = "
+            f"{arrays.max_speed[j]:.6g}"
+        )
+    goal = np.where(w > 0, arrays.stroke[:, None], 0.0)
+    return w, goal

@@ -1,0 +1,358 @@
+"""The paper's figures, drawn from the data :mod:`softtwin.reproduce` computes.
+
+Each function takes plain results (no computing here) and returns a matplotlib figure; library
+code never calls ``plt.show()``. Angles of single fingers are in rad where the paper states its
+uncertainty in rad (Figs. 3 and 4), in degrees where it compares fingers (Fig. 5).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from softtwin.plotting.runs import new_axes
+
+__all__ = [
+    "speed_label",
+    "plot_hysteresis",
+    "plot_monte_carlo_fan",
+    "plot_speed_uncertainty",
+    "plot_q_learning",
+    "plot_coordination",
+    "plot_softening",
+]
+
+MOTOR_STYLE = {"color": "0.5", "ls": "--", "lw": 1.0}
+FINGER_COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown")
+
+
+def speed_label(v: float) -> str:
+    """``2pi``, ``5pi/3``, ``pi/12`` when ``v`` is such a multiple of pi, else ``3.10``."""
+    for den in (1, 2, 3, 4, 6, 12):
+        num = v * den / math.pi
+        if abs(num - round(num)) < 1e-9 and round(num) > 0:
+            n = int(round(num))
+            head = "pi" if n == 1 else f"{n}pi"
+            return head if den == 1 else f"{head}/{den}"
+    return f"{v:.2f}"
+
+
+def _panels(n_cols: int, n_rows: int = 1, figsize=(12.0, 4.0), **kw):
+    fig, ax = new_axes(figsize=figsize)
+    ax.remove()
+    axes = fig.subplots(n_rows, n_cols, squeeze=False, **kw)
+    return fig, axes
+
+
+def _color(i: int) -> str:
+    return FINGER_COLORS[i % len(FINGER_COLORS)]
+
+
+def plot_hysteresis(run, finger: int = 0, zeta_load=None, zeta_unload=None, loops=()):
+    """Fig. 3: one finger inflated then deflated.
+
+    Three panels: the run in time with the motor command; the loading and the unloading
+    response overlaid from the start of each motion (normalised to the held angle), where the
+    different damping ratios show; and the (pressure, angle) loop. ``run`` is a
+    :class:`softtwin.RunResult` of ``simulate(..., release=True)``; ``loops`` are more such runs
+    (other speeds) whose loops are drawn too.
+    """
+    fig, axes = _panels(3, figsize=(15.0, 4.4))
+    ax_t, ax_n, ax_loop = axes[0]
+    j = run_pump(run, finger)
+    t, th, w = run.t, run.theta[finger], run.motor_speed[j]
+    k_rel = _release_index(w)
+    load, unload = slice(0, k_rel + 1), slice(k_rel, None)
+    zl = "" if zeta_load is None else f", zeta = {zeta_load:g}"
+    zu = "" if zeta_unload is None else f", zeta = {zeta_unload:g}"
+    ax_t.plot(t[load], th[load], color="tab:red", label=f"inflation (loading{zl})")
+    ax_t.plot(t[unload], th[unload], color="tab:blue", label=f"deflation (unloading{zu})")
+    ax_t.set_xlabel("time (s)")
+    ax_t.set_ylabel(f"finger {finger} bending angle (rad)")
+    ax_t.set_title("Inflate, hold, deflate")
+    ax_t.set_ylim(-0.05 * th.max(), th.max() * 1.35)
+    ax2 = ax_t.twinx()
+    ax2.step(t, w, where="post", label="motor command", **MOTOR_STYLE)
+    ax2.set_ylabel("motor speed (rad/s)")
+    vmax = float(np.abs(w).max()) or 1.0
+    ax2.set_ylim(-1.6 * vmax, 1.6 * vmax)
+    _merge_legends(ax_t, ax2, loc="upper right", fontsize=8)
+    held = th[k_rel] if th[k_rel] != 0 else 1.0
+    tau = t[: t.size - k_rel]
+    ax_n.plot(t[load], th[load] / held, color="tab:red", label=f"loading{zl}")
+    ax_n.plot(tau, (th[k_rel] - th[unload]) / held, color="tab:blue", label=f"unloading{zu}")
+    ax_n.axhline(1.0, color="k", ls=":", lw=0.8)
+    ax_n.set_xlim(0, min(t[k_rel], tau[-1]))
+    ax_n.set_xlabel("time since the motion started (s)")
+    ax_n.set_ylabel("response / held angle")
+    ax_n.set_title("Loading and unloading responses overlaid")
+    ax_n.legend(loc="lower right", fontsize=8)
+    styles = ("-", "--", "-.", ":")
+    for n, r in enumerate((run, *loops)):
+        jr = run_pump(r, finger)
+        kr = _release_index(r.motor_speed[jr])
+        pr, tr = r.pressure[jr], r.theta[finger]
+        lab = "" if r.speed is None else f" at {speed_label(r.speed)} rad/s"
+        ls = styles[n % len(styles)]
+        ax_loop.plot(pr[: kr + 1], tr[: kr + 1], color="tab:red", ls=ls, label=f"loading{lab}")
+        ax_loop.plot(pr[kr:], tr[kr:], color="tab:blue", ls=ls, label=f"unloading{lab}")
+        for seg, color in ((slice(0, kr + 1), "tab:red"), (slice(kr, None), "tab:blue")):
+            pp, tt = pr[seg], tr[seg]
+            m = int(np.argmin(np.abs(tt - 0.5 * tr[kr])))
+            if 0 < m < len(pp) - 1:
+                arrow = {"arrowstyle": "-|>", "color": color, "lw": 1.2}
+                ax_loop.annotate(
+                    "", xy=(pp[m + 1], tt[m + 1]), xytext=(pp[m - 1], tt[m - 1]), arrowprops=arrow
+                )
+    ax_loop.set_xlabel("pump pressure (kPa)")
+    ax_loop.set_ylabel(f"finger {finger} bending angle (rad)")
+    ax_loop.set_title("Hysteresis loop: angle against pressure")
+    ax_loop.legend(loc="upper left", fontsize=8)
+    speed = "" if run.speed is None else f" at {speed_label(run.speed)} rad/s"
+    fig.suptitle(
+        f"{run.config_name}: hysteresis, finger {finger} inflated then deflated{speed} "
+        "(paper Fig. 3)"
+    )
+    return fig
+
+
+def run_pump(run, finger: int) -> int:
+    """The pump row of ``run`` driving ``finger`` (the only one for one-pump grippers)."""
+    return 0 if run.pressure.shape[0] == 1 else min(finger, run.pressure.shape[0] - 1)
+
+
+def _release_index(w) -> int:
+    neg = np.flatnonzero(np.asarray(w) < 0)
+    return int(neg[0]) if neg.size else len(w) - 1
+
+
+def _band(ax, t, traj, color, label, n_lines=0, alpha_lines=0.15):
+    mean = traj.mean(axis=0)
+    sd = traj.std(axis=0, ddof=1)
+    for tr in traj[:n_lines]:
+        ax.plot(t, tr, color=color, lw=0.5, alpha=alpha_lines)
+    ax.fill_between(
+        t, mean - 2 * sd, mean + 2 * sd, color=color, alpha=0.25, label=f"{label}: mean +/- 2 sigma"
+    )
+    ax.plot(t, mean, color=color, lw=2.0, label=f"{label}: mean")
+
+
+def plot_monte_carlo_fan(mc, finger: int = 0, n_lines: int = 60):
+    """Fig. 4a: a fan of sampled step responses of one finger, their mean and 2-sigma band.
+
+    ``mc`` is a :class:`softtwin.MonteCarloResult` with trajectories.
+    """
+    fig, ax = new_axes(figsize=(7.5, 4.5))
+    traj = mc.trajectories[:, finger, :]
+    t = mc.dt * np.arange(traj.shape[1])
+    fan_label = f"sampled trials (first {min(n_lines, len(traj))})"
+    for k, tr in enumerate(traj[:n_lines]):
+        ax.plot(t, tr, color="tab:blue", lw=0.5, alpha=0.3, label=fan_label if k == 0 else None)
+    mean, sd = traj.mean(axis=0), traj.std(axis=0, ddof=1)
+    ax.fill_between(
+        t, mean - 2 * sd, mean + 2 * sd, color="tab:orange", alpha=0.3, label="mean +/- 2 sigma"
+    )
+    ax.plot(t, mean, color="tab:red", lw=2.0, label=f"mean of {mc.samples} trials")
+    ax.axhline(mc.target[finger], color="k", ls=":", lw=1.0, label="target")
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel(f"finger {finger} bending angle (rad)")
+    ax.set_title(
+        f"{mc.config_name}: Monte Carlo at {speed_label(mc.speed)} rad/s, "
+        f"sigma(e_ss) = {mc.sigma_ess[finger]:.3f} rad (paper Fig. 4a)"
+    )
+    ax.legend(loc="lower right", fontsize=8)
+    return fig
+
+
+def plot_speed_uncertainty(
+    mc_high, mc_low, speeds, sigma, low_speed=None, finger: int = 0, paper_levels=(0.1, 0.05)
+):
+    """Fig. 4b: high- and low-speed responses with their spread; sigma(e_ss) against speed.
+
+    ``mc_high``/``mc_low`` carry trajectories; ``speeds`` (K,) rad/s and ``sigma`` (K, F) rad.
+    """
+    fig, axes = _panels(2, figsize=(12.0, 4.5))
+    ax_r, ax_s = axes[0]
+    for mc, color in ((mc_low, "tab:red"), (mc_high, "tab:blue")):
+        traj = mc.trajectories[:, finger, :]
+        t = mc.dt * np.arange(traj.shape[1])
+        _band(ax_r, t, traj, color, f"{speed_label(mc.speed)} rad/s")
+    ax_r.axhline(mc_high.target[finger], color="k", ls=":", lw=1.0, label="target")
+    ax_r.set_xlabel("time (s)")
+    ax_r.set_ylabel(f"finger {finger} bending angle (rad)")
+    ax_r.set_title(f"High and low speed, finger {finger} ({mc_high.samples} trials each)")
+    ax_r.legend(loc="lower right", fontsize=8)
+    speeds = np.asarray(speeds, float)
+    sigma = np.asarray(sigma, float)
+    order = np.argsort(speeds)
+    for i in range(sigma.shape[1]):
+        ax_s.plot(speeds[order], sigma[order, i], "o-", color=_color(i), label=f"finger {i}")
+    if low_speed is not None:
+        ax_s.axvline(low_speed, color="0.7", lw=0.8)
+    for level in paper_levels:
+        ax_s.axhline(level, color="0.4", ls=":", lw=1.0)
+    ax_s.plot([], [], color="0.4", ls=":", label="paper: ~0.1 (low), ~0.05 (high) rad")
+    ax_s.set_xticks(speeds[order])
+    ax_s.set_xticklabels([speed_label(v) for v in speeds[order]], rotation=45, fontsize=8)
+    ax_s.set_xlabel("motor speed (rad/s)")
+    ax_s.set_ylabel("sigma of steady-state error (rad)")
+    ax_s.set_ylim(bottom=0)
+    ax_s.set_title("Uncertainty against speed")
+    ax_s.legend(fontsize=8)
+    fig.suptitle(f"{mc_high.config_name}: speed and uncertainty (paper Fig. 4b)")
+    return fig
+
+
+def plot_q_learning(result):
+    """Q-learning: mean reward and greedy speed per episode; the final value of each speed."""
+    fig, axes = _panels(3, figsize=(14.0, 4.2))
+    ax_r, ax_g, ax_q = axes[0]
+    ep = np.arange(1, result.episode_reward.size + 1)
+    ax_r.plot(ep, result.episode_reward, "o-", color="tab:blue", label="mean reward per step")
+    ax_r.set_xlabel("episode")
+    ax_r.set_ylabel("reward = -sigma(e_ss) (rad)")
+    ax_r.set_title("Reward per episode")
+    ax2 = ax_r.twinx()
+    ax2.plot(ep, result.epsilon_per_episode, color="0.5", ls="--", lw=1.0, label="epsilon")
+    ax2.set_ylabel("exploration rate epsilon")
+    ax2.set_ylim(0, 1.05)
+    _merge_legends(ax_r, ax2, loc="best", fontsize=8)
+    speeds = np.asarray(result.speeds, float)
+    ax_g.plot(
+        ep,
+        speeds[result.greedy_per_episode],
+        "s-",
+        color="tab:green",
+        label="greedy (learned) speed",
+    )
+    ax_g.set_yticks(speeds)
+    ax_g.set_yticklabels([speed_label(v) for v in speeds])
+    ax_g.set_ylim(speeds.min() - 0.3, speeds.max() + 0.3)
+    ax_g.set_xlabel("episode")
+    ax_g.set_ylabel("motor speed (rad/s)")
+    ax_g.set_title("Greedy speed after each episode")
+    ax_g.legend(loc="lower right")
+    values = result.action_values
+    x = np.arange(speeds.size)
+    delta = np.nan_to_num(values - result.agent.q_init, nan=0.0)
+    colors = ["tab:green" if k == result.best_action else "tab:gray" for k in x]
+    ax_q.bar(x, delta, color=colors)
+    from matplotlib.patches import Patch
+
+    learned = Patch(color="tab:green", label=f"learned: {speed_label(result.best_speed)} rad/s")
+    ax_q.axhline(0, color="k", lw=0.8)
+    ax_q.set_xticks(x)
+    ticks = [f"{speed_label(v)}\nn={n}" for v, n in zip(speeds, result.visits_per_action)]
+    ax_q.set_xticklabels(ticks, fontsize=8)
+    ax_q.set_xlabel("motor speed (rad/s); n = visits")
+    ax_q.set_ylabel(f"Q - q_init   (q_init = {result.agent.q_init:.3f})")
+    ax_q.set_title("Final Q-value per speed")
+    ax_q.legend(handles=[learned], loc="best", fontsize=8)
+    fig.suptitle(
+        f"Q-learning of the motor speed: {result.episode_reward.size} episodes, "
+        f"alpha = {result.agent.alpha:g}, gamma = {result.agent.gamma:g}"
+    )
+    return fig
+
+
+def plot_coordination(run_high, run_low, spread_high_deg, spread_low_deg, limits=(5.0, 10.0)):
+    """Fig. 5: both fingers at high and low speed on one seeded trial, the motor command
+    (gray dashed), the finger difference (deg), and the Monte Carlo distribution of the maximum
+    finger difference at both speeds."""
+    fig, ax0 = new_axes(figsize=(15.0, 6.5))
+    ax0.remove()
+    grid = fig.add_gridspec(2, 3, height_ratios=(2.0, 1.0))
+    for col, run in enumerate((run_high, run_low)):
+        ax = fig.add_subplot(grid[0, col])
+        axd = fig.add_subplot(grid[1, col], sharex=ax)
+        for i, th in enumerate(run.theta):
+            ax.plot(run.t, np.degrees(th), color=_color(i), label=f"finger {i}")
+        ax.axhline(np.degrees(run.target.mean()), color="k", ls=":", lw=0.8, label="target")
+        ax.set_ylabel("bending angle (deg)")
+        ax.set_title(f"{speed_label(run.speed)} rad/s, seed {run.seed}")
+        ax2 = ax.twinx()
+        ax2.step(run.t, run.motor_speed[0], where="post", label="motor command", **MOTOR_STYLE)
+        ax2.set_ylabel("motor speed (rad/s)")
+        ax2.set_ylim(0, max(1e-9, float(run.motor_speed.max())) * 1.15)
+        _merge_legends(ax, ax2, loc="center right", fontsize=8)
+        diff = np.degrees(run.theta.max(axis=0) - run.theta.min(axis=0))
+        axd.plot(run.t, diff, color="tab:purple", label=f"max {diff.max():.1f} deg")
+        side = "below" if col == 0 else "above"
+        axd.axhline(
+            limits[col], color="0.4", ls=":", lw=1.0, label=f"paper: {side} {limits[col]:g} deg"
+        )
+        axd.set_ylim(0, max(float(diff.max()), limits[col]) * 1.3)
+        axd.set_xlabel("time (s)")
+        axd.set_ylabel("finger difference (deg)")
+        axd.legend(loc="upper right", fontsize=8)
+    axh = fig.add_subplot(grid[:, 2])
+    hi, lo = np.asarray(spread_high_deg), np.asarray(spread_low_deg)
+    top = float(np.percentile(np.concatenate([hi, lo]), 99.5))
+    bins = np.linspace(0.0, max(top, limits[1] * 1.2), 40)
+    for data, run, color in ((hi, run_high, "tab:blue"), (lo, run_low, "tab:red")):
+        axh.hist(
+            data,
+            bins=bins,
+            alpha=0.6,
+            color=color,
+            label=f"{speed_label(run.speed)} rad/s: median {np.median(data):.1f} deg",
+        )
+    for lim in limits:
+        axh.axvline(lim, color="0.4", ls=":", lw=1.0)
+        axh.annotate(
+            f"{lim:g} deg",
+            (lim, 1.0),
+            xycoords=("data", "axes fraction"),
+            xytext=(3, -12),
+            textcoords="offset points",
+            fontsize=8,
+            color="0.3",
+        )
+    axh.set_xlabel("maximum finger difference over the grasp (deg)")
+    axh.set_ylabel("Monte Carlo trials")
+    axh.set_title(f"Distribution over {hi.size} trials")
+    axh.legend(fontsize=8)
+    fig.suptitle(f"{run_high.config_name}: coordination of the fingers on one pump (paper Fig. 5)")
+    return fig
+
+
+def plot_softening(grasp, final_angle, ess, softening, speed: float, config_name: str = ""):
+    """Softening over repeated grasps: steady-state angle and error per finger, s(N)."""
+    fig, axes = _panels(2, figsize=(12.0, 4.2))
+    ax_a, ax_e = axes[0]
+    grasp = np.asarray(grasp)
+    for i in range(final_angle.shape[1]):
+        ax_a.plot(grasp, final_angle[:, i], color=_color(i), label=f"finger {i}")
+        ax_e.plot(grasp, ess[:, i], color=_color(i), label=f"finger {i}")
+    ax_a.set_xlabel("grasp number")
+    ax_a.set_ylabel("steady-state angle (rad)")
+    ax_a.set_title("Steady-state angle")
+    ax2 = ax_a.twinx()
+    ax2.plot(
+        grasp,
+        softening[:, 0],
+        color="0.5",
+        ls="--",
+        lw=1.0,
+        label="stiffness factor s(N), finger 0",
+    )
+    ax2.set_ylabel("stiffness factor s(N)")
+    _merge_legends(ax_a, ax2, loc="center right", fontsize=8)
+    ax_e.axhline(0.0, color="k", lw=0.8)
+    ax_e.set_xlabel("grasp number")
+    ax_e.set_ylabel("steady-state error e_ss (rad)")
+    ax_e.set_title("Steady-state error = target - angle")
+    ax_e.legend(fontsize=8)
+    head = f"{config_name}: " if config_name else ""
+    fig.suptitle(
+        f"{head}softening (Mullins effect) over {grasp.size} grasps at "
+        f"{speed_label(speed)} rad/s, one gripper"
+    )
+    return fig
+
+
+def _merge_legends(ax, ax2, **kw):
+    lines, labels = ax.get_legend_handles_labels()
+    l2, lb2 = ax2.get_legend_handles_labels()
+    ax.legend(lines + l2, labels + lb2, **kw)

@@ -1,0 +1,285 @@
+"""TODO-DOC"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from softtwin.config import ConfigError
+from softtwin.envs.settings import ControlSettings
+
+
+class OpenLoopGrasp:
+    """The paper's constant-speed grasp command as a policy of the control environments.
+
+    At the reset of an episode with targets ``target`` (F,) rad, every pump ``j`` is given
+    ``n_j = round(travel_j / (speed * dt))`` control periods at ``speed`` and then stands still,
+    ``travel_j`` being the motor travel that brings its nominal fingers to their target
+    (:func:`softtwin.model.pump.travel_for_target`). So the motor stops at the control step
+    nearest to where the paper's command stops it (a travel error of at most half a step,
+    ``speed * dt / 2``); it never runs below ``speed``, which keeps the uncertainty of the fast
+    motion. It ignores the observations: an open-loop baseline for learned policies.
+
+    >>> import gymnasium as gym, softtwin
+    >>> env = gym.make("softtwin/GripperControl-v0")
+    >>> obs, info = env.reset(seed=0)
+    >>> policy = OpenLoopGrasp(env.unwrapped.settings, speed=6.283185307179586)
+    >>> policy.reset(info["target"])
+    >>> float(policy(obs)[0])
+    1.0
+    """
+
+    def __init__(self, settings: ControlSettings, speed: float):
+        a = settings.arrays
+        vmax = a.max_speed
+        if not math.isfinite(speed) or speed <= 0 or np.any(speed > vmax * (1 + 1e-12)):
+            raise ConfigError(
+                f"speed = {speed!r} rad/s: allowed 0 < speed <= max_speed = {float(vmax.min()):.6g}"
+            )
+        frac = float(speed) / vmax
+        if np.any(frac < settings.action_deadband):
+            raise ConfigError(
+                f"speed = {speed!r} rad/s: inside the action deadband "
+                f"({settings.action_deadband} of max_speed), the motor would not move"
+            )
+        self.settings = settings
+        self.speed = float(speed)
+        self._action = frac.astype(np.float32)
+        self._zero = np.zeros(a.n_pumps, dtype=np.float32)
+        self.steps = np.zeros(a.n_pumps, dtype=np.int64)
+        self._k = 0
+
+    def reset(self, target) -> None:
+        """Plan the episode for ``target`` (one angle or one per finger, rad)."""
+        from softtwin.model.pump import travel_for_target
+
+        travel = travel_for_target(self.settings.arrays, target)
+        self.steps = np.rint(travel / (self.speed * self.settings.control_period)).astype(np.int64)
+        self._k = 0
+
+    def __call__(self, obs=None) -> np.ndarray:
+        """The action of the next step (the observation is not used)."""
+        out = np.where(self._k < self.steps, self._action, self._zero)
+        self._k += 1
+        return out
+
+
+@dataclass
+class EpisodeStats:
+    """Per-episode results of :func:`evaluate_policy`, arrays (episodes,)."""
+
+    seeds: np.ndarray
+    episode_return: np.ndarray  # sum of rewards
+    final_tracking_error: np.ndarray  # rad, mean over fingers and over the last ``tail`` steps
+    max_spread_deg: np.ndarray  # largest finger spread (max minus min angle) of the episode
+    cycles: np.ndarray  # (episodes, F) completed cycles at the start of each episode
+
+    def summary(self) -> dict[str, float]:
+        """Means over the episodes (and the standard error of the mean return)."""
+        n = self.episode_return.size
+        sem = float(self.episode_return.std(ddof=1) / math.sqrt(n)) if n > 1 else float("nan")
+        return {
+            "episodes": int(n),
+            "mean_return": float(self.episode_return.mean()),
+            "sem_return": sem,
+            "final_tracking_error_rad": float(self.final_tracking_error.mean()),
+            "max_spread_deg": float(self.max_spread_deg.mean()),
+        }
+
+
+def evaluate_policy(
+    env, policy, seeds, *, new_gripper_each: bool = True, tail: int = 40
+) -> EpisodeStats:
+    """Run one episode per seed of a control environment with ``policy`` and measure it.
+
+    Parameters
+    ----------
+    env
+        A ``softtwin/GripperControl-v0`` environment (from ``gymnasium.make``, so that it
+        truncates).
+    policy
+        ``policy(obs) -> action``; if it has a ``reset(target)`` method (as
+        :class:`OpenLoopGrasp`), that is called with the episode's targets after each reset.
+    seeds
+        One reset seed per episode; the same seeds give every policy the same parameter draws
+        and targets.
+    new_gripper_each
+        True: every episode starts with a fresh gripper. False: the first does and the gripper
+        then ages over the episodes (softening carries across resets), the environment's
+        default behaviour.
+    tail
+        Steps at the end of an episode over which the final tracking error is averaged.
+    """
+    seeds = [int(s) for s in seeds]
+    n_f = env.unwrapped.settings.n_fingers
+    ret = np.zeros(len(seeds))
+    err = np.zeros(len(seeds))
+    spread = np.zeros(len(seeds))
+    cycles = np.zeros((len(seeds), n_f), dtype=np.int64)
+    for k, seed in enumerate(seeds):
+        fresh = new_gripper_each or k == 0
+        obs, info = env.reset(seed=seed, options={"new_gripper": True} if fresh else None)
+        cycles[k] = info["cycles"]
+        if hasattr(policy, "reset"):
+            policy.reset(info["target"])
+        errors, worst, total, done = [], 0.0, 0.0, False
+        while not done:
+            obs, reward, terminated, truncated, info = env.step(policy(obs))
+            total += reward
+            errors.append(info["tracking_error"])
+            worst = max(worst, info["spread"])
+            done = terminated or truncated
+        ret[k] = total
+        err[k] = float(np.mean(errors[-tail:]))
+        spread[k] = math.degrees(worst)
+    return EpisodeStats(np.array(seeds), ret, err, spread, cycles)
+
+
+#: Environment arguments a sidecar may set (the rest come from the command line).
+SIDECAR_ENV_KEYS = (
+    "control_period",
+    "substeps",
+    "target_range",
+    "target_per",
+    "domain_randomization",
+    "sensor_noise",
+    "reward_weights",
+    "omega_limit",
+    "action_deadband",
+)
+
+
+def policy_sidecar(policy_path: Path) -> dict:
+    """The JSON sidecar of a policy file (``FILE.softtwin.json``), or {} when there is none."""
+    side = policy_path.with_suffix(".softtwin.json")
+    if not side.exists():
+        return {}
+    try:
+        data = json.loads(side.read_text("utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise ConfigError(f"{side}: not a readable JSON sidecar ({err})") from None
+    if not isinstance(data, dict):
+        raise ConfigError(f"{side}: expected a JSON object")
+    return data
+
+
+def load_ppo_policy(path: Path, observation_space, action_space):
+    """The actor-critic network of a Stable-Baselines3 PPO zip, without unpickling.
+
+    Reads the zip's JSON ``data`` for the policy class, ``use_sde`` and the policy's keyword
+    arguments (which must be plain JSON) and loads ``policy.pth`` with
+    ``torch.load(weights_only=True)``.
+
+    Raises
+    ------
+    ConfigError
+        If the file is not such a zip, needs pickled settings, or does not fit the spaces.
+    ImportError
+        If Stable-Baselines3 / torch are not installed (``pip install softtwin[rl]``).
+    """
+    import io
+    import zipfile
+
+    try:
+        import torch
+        from stable_baselines3.common.policies import ActorCriticPolicy
+    except ImportError as err:
+        raise ImportError(
+            f"--policy needs Stable-Baselines3 and torch: pip install 'softtwin[rl]' ({err})"
+        ) from None
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError(f"policy {path}: no such file")
+    try:
+        with zipfile.ZipFile(path) as z:
+            data = json.loads(z.read("data"))
+            weights = z.read("policy.pth")
+    except (zipfile.BadZipFile, KeyError, json.JSONDecodeError, UnicodeDecodeError) as err:
+        raise ConfigError(f"policy {path}: not a Stable-Baselines3 model zip ({err})") from None
+    cls = data.get("policy_class", {})
+    if not (isinstance(cls, dict) and "ActorCriticPolicy.__init__" in str(cls.get("__init__", ""))):
+        raise ConfigError(f"policy {path}: not a PPO MlpPolicy (ActorCriticPolicy)")
+    kwargs = data.get("policy_kwargs", {})
+    if not isinstance(kwargs, dict) or ":serialized:" in kwargs:
+        raise ConfigError(
+            f"policy {path}: policy_kwargs are pickled, refusing to load them; "
+            "train with plain JSON policy_kwargs (e.g. net_arch, log_std_init)"
+        )
+    shape = data.get("observation_space", {}).get("_shape")
+    if shape is not None and tuple(shape) != observation_space.shape:
+        raise ConfigError(
+            f"policy {path}: observations of shape {tuple(shape)}, the environment "
+            f"gives {observation_space.shape}"
+        )
+    use_sde = data.get("use_sde", False)
+    if not isinstance(use_sde, bool):
+        raise ConfigError(f"policy {path}: use_sde = {use_sde!r} is not a bool")
+    net = ActorCriticPolicy(
+        observation_space, action_space, lr_schedule=lambda _: 0.0, use_sde=use_sde, **kwargs
+    )
+    state = torch.load(io.BytesIO(weights), map_location="cpu", weights_only=True)
+    try:
+        net.load_state_dict(state)
+    except RuntimeError as err:
+        first = " ".join(line.strip() for line in str(err).splitlines()[:2])
+        raise ConfigError(f"policy {path}: weights do not fit the environment ({first})") from None
+    net.set_training_mode(False)
+    return net
+
+
+class PolicyRunner:
+    """Deterministic actions of a PPO policy file for raw observations of the environment.
+
+    ``obs_norm`` (from the sidecar) holds ``mean``, ``var``, ``epsilon`` and ``clip`` of
+    Stable-Baselines3's ``VecNormalize``; observations are normalised the same way first.
+    ``action_mode`` (from the sidecar): "continuous", or "full-speed" for a policy trained
+    through :class:`softtwin.envs.wrappers.FullSpeedActions` (its choices are mapped back).
+    """
+
+    def __init__(
+        self,
+        path,
+        observation_space,
+        action_space,
+        obs_norm: dict | None = None,
+        action_mode: str = "continuous",
+    ):
+        from softtwin.envs.wrappers import ACTION_MODES
+
+        if action_mode not in ACTION_MODES:
+            raise ConfigError(
+                f"policy sidecar action_mode = {action_mode!r}: allowed {', '.join(ACTION_MODES)}"
+            )
+        self.full_speed = action_mode == "full-speed"
+        if self.full_speed:
+            import gymnasium as gym
+
+            action_space = gym.spaces.MultiDiscrete([3] * action_space.shape[0])
+        self.net = load_ppo_policy(path, observation_space, action_space)
+        self.norm = None
+        if obs_norm:
+            try:
+                mean = np.asarray(obs_norm["mean"], dtype=np.float64)
+                var = np.asarray(obs_norm["var"], dtype=np.float64)
+                eps, clip = float(obs_norm["epsilon"]), float(obs_norm["clip"])
+            except (KeyError, TypeError, ValueError) as err:
+                raise ConfigError(f"policy sidecar obs_norm: incomplete ({err})") from None
+            if mean.shape != observation_space.shape or var.shape != observation_space.shape:
+                raise ConfigError("policy sidecar obs_norm: mean/var do not fit the observations")
+            self.norm = (mean, np.sqrt(var + eps), clip)
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        x = np.asarray(obs, dtype=np.float64)
+        if self.norm is not None:
+            mean, scale, clip = self.norm
+            x = np.clip((x - mean) / scale, -clip, clip)
+        action, _ = self.net.predict(x.astype(np.float32), deterministic=True)
+        if self.full_speed:
+            from softtwin.envs.wrappers import full_speed_action
+
+            return full_speed_action(action)
+        return action

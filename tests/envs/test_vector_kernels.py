@@ -1,0 +1,162 @@
+"""The compiled helpers of the vector env against their plain numpy references."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from gymnasium.utils import seeding
+
+from softtwin.envs import kernels, settings
+from softtwin.envs.batch import GripperBatch, RowGenerators
+from softtwin.envs.kernels import (
+    _prepare_inputs,
+    _prepare_inputs_reference,
+    _vector_step,
+    _vector_step_reference,
+)
+from softtwin.envs.settings import make_settings
+
+
+def _state(rng, n, f, p, settings):
+    theta = rng.uniform(-0.1, 1.2 * settings.arrays.theta_max.max(), (n, f))
+    omega = rng.normal(0.0, 0.6 * settings.omega_limit, (n, f))
+    pressure = rng.uniform(-1.0, 1.1 * settings.arrays.max_pressure.max(), (n, p))
+    theta[rng.random((n, f)) < 0.03] = np.nan
+    omega[rng.random((n, f)) < 0.03] = np.inf
+    pressure[rng.random((n, p)) < 0.03] = np.nan
+    return theta, omega, pressure
+
+
+@pytest.mark.parametrize(
+    "config, noise", [("paper", None), ("four-finger-two-pump", {"angle": 0.02, "pressure": 1.0})]
+)
+def test_vector_step_matches_numpy_reference(config, noise):
+    s = make_settings(config, sensor_noise=noise)
+    f, p, n = s.n_fingers, s.n_pumps, 777
+    rng = np.random.default_rng(3)
+    theta, omega, pressure = _state(rng, n, f, p, s)
+    target = rng.uniform(0.2, 1.0, (n, f))
+    action = rng.uniform(-1, 1, (n, p))
+    w_cmd = rng.uniform(-5, 5, (n, p, 1))
+    cycles = rng.integers(0, 9, (n, f))
+    elapsed = rng.integers(0, 200, n)
+    resetting = rng.random(n) < 0.2
+    if s.has_noise:
+        noise_arr = rng.standard_normal((n, settings.NOISE_BLOCK, 2 * f + p))
+        pos = rng.integers(0, settings.NOISE_BLOCK, n)
+    else:
+        noise_arr, pos = kernels._NO_NOISE, kernels._NO_POS
+    weights = np.array([s.reward_weights[t] for t in settings.REWARD_TERMS])
+    args = (
+        theta,
+        omega,
+        pressure,
+        target,
+        action,
+        s.arrays.max_pressure,
+        s.omega_limit,
+        weights,
+        s.control_period,
+    )
+    ref = _vector_step_reference(
+        *args,
+        noise_arr,
+        pos,
+        s.noise_std,
+        s.obs_low,
+        s.obs_high,
+        w_cmd,
+        cycles,
+        elapsed,
+        200,
+        resetting,
+    )
+    el, ps = elapsed.copy(), pos.copy()
+    obs, values, flags, motor, cyc = kernels.vector_step_arrays(n, s.obs_size, p, f)
+    done = np.empty(n, bool)
+    n_done = _vector_step(
+        *args,
+        noise_arr,
+        ps,
+        s.noise_std,
+        s.obs_low,
+        s.obs_high,
+        w_cmd,
+        cycles,
+        el,
+        200,
+        resetting,
+        obs,
+        values,
+        flags,
+        motor,
+        cyc,
+        done,
+    )
+    r_el, r_pos, r_obs, r_values, r_flags, r_motor, r_cyc, r_done = ref
+    np.testing.assert_array_equal(el, r_el)
+    np.testing.assert_array_equal(ps, r_pos)
+    # sums over fingers may differ by an ulp between numpy's reduction and the loop
+    np.testing.assert_allclose(values, r_values, rtol=1e-14, atol=1e-300)
+    np.testing.assert_allclose(obs, r_obs, rtol=1e-6, atol=0)
+    np.testing.assert_array_equal(flags, r_flags)
+    np.testing.assert_array_equal(motor, r_motor)
+    np.testing.assert_array_equal(cyc, r_cyc)
+    np.testing.assert_array_equal(done, r_done)
+    assert n_done == int(r_done.sum())
+    assert flags[0].any() and flags[1].any() and resetting.any()  # every branch was taken
+
+
+def test_prepare_inputs_matches_numpy_reference():
+    s = make_settings("four-finger-two-pump", action_deadband=0.1)
+    a = s.arrays
+    rng = np.random.default_rng(5)
+    n, p = 500, s.n_pumps
+    action = rng.uniform(-1.5, 1.5, (n, p)).astype(np.float32)
+    action[3, 1] = np.inf
+    skip = rng.random(n) < 0.3
+    for mask in (skip, kernels._NO_ROWS):
+        clipped, w, g = np.empty((n, p)), np.empty((n, p, 1)), np.empty((n, p, 1))
+        bad = _prepare_inputs(action, mask, a.max_speed, a.stroke, s.action_deadband, clipped, w, g)
+        r_bad, r_clipped, r_w, r_g = _prepare_inputs_reference(
+            action, mask, a.max_speed, a.stroke, s.action_deadband
+        )
+        assert bad == r_bad == -1
+        np.testing.assert_array_equal(clipped, r_clipped)
+        np.testing.assert_array_equal(w, r_w)
+        np.testing.assert_array_equal(g, r_g)
+    action[7, 0] = np.nan
+    assert (
+        _prepare_inputs(action, kernels._NO_ROWS, a.max_speed, a.stroke, 0.1, clipped, w, g) == 14
+    )
+    skip[:] = False
+    skip[7] = True  # a row being reset ignores its action, NaN included
+    assert _prepare_inputs(action, skip, a.max_speed, a.stroke, 0.1, clipped, w, g) == -1
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {},
+        {"target_per": "finger", "sensor_noise": {"velocity": 0.1}},
+        {"domain_randomization": False},
+    ],
+)
+def test_compiled_reset_draws_equal_per_row_numpy_draws(kwargs):
+    """The draws of a reset through RowGenerators equal GripperBatch.reset's numpy calls, and
+    leave every generator in the same state."""
+    s = make_settings("four-finger-two-pump", **kwargs)
+    n = 50
+    rows = np.array([0, 3, 4, 17, 49])
+    one, two = GripperBatch(s, n), GripperBatch(s, n)
+    gens_a = RowGenerators([seeding.np_random(100 + i)[0] for i in range(n)])
+    gens_b = [seeding.np_random(100 + i)[0] for i in range(n)]
+    for _ in range(3):
+        one.reset(rows, gens_a)
+        two.reset(rows, [gens_b[i] for i in rows])
+        np.testing.assert_array_equal(one.xi, two.xi)
+        np.testing.assert_array_equal(one.target, two.target)
+        if one._noise is not None:
+            np.testing.assert_array_equal(one._noise, two._noise)
+            np.testing.assert_array_equal(one._noise_pos, two._noise_pos)
+    assert [g.random() for g in gens_a.rngs] == [g.random() for g in gens_b]

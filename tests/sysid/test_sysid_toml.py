@@ -1,0 +1,85 @@
+"""The config TOML writer: round trips through tomllib and load_config, comments, refusals."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+import tomllib
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from softtwin.config import GripperConfig, list_presets, load_config
+from softtwin.sysid.toml_writer import dumps, dumps_config, write_config
+
+
+@pytest.mark.parametrize("name", list_presets())
+def test_every_preset_round_trips(tmp_path, name):
+    cfg = load_config(name)
+    path = write_config(
+        tmp_path / f"{name}.toml",
+        cfg,
+        comments={"fingers.0.wn": "a comment"},
+        header="line one\nline two",
+    )
+    assert load_config(path) == cfg
+    text = path.read_text()
+    assert text.startswith("# line one\n# line two\n")
+    assert "# a comment" in text
+
+
+text_st = st.text(st.characters(blacklist_categories=("Cs",)), max_size=40)
+positive = st.floats(1e-6, 1e6, allow_nan=False, allow_infinity=False)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    name=text_st,
+    description=text_st,
+    wn=positive,
+    g=positive,
+    zeta=positive,
+    sigma=st.lists(st.floats(0.0, 10.0), min_size=1, max_size=5),
+    comment=text_st,
+)
+def test_random_values_and_strings_round_trip(name, description, wn, g, zeta, sigma, comment):
+    cfg = load_config("paper").with_updates(
+        {
+            "name": name,
+            "description": description,
+            "fingers.0.wn": wn,
+            "fingers.1.G": g,
+            "fingers.0.zeta_unload": zeta,
+            "uncertainty.speeds": [float(k + 1) for k in range(len(sigma))],
+            "uncertainty.sigma_zeta": sigma,
+            "uncertainty.sigma_wn": sigma[::-1],
+        }
+    )
+    text = dumps_config(cfg, comments={"fingers.0.wn": comment, "name": comment}, header=comment)
+    assert GripperConfig.model_validate(tomllib.loads(text)) == cfg
+
+
+def test_geometric_finger_form_survives(tmp_path):
+    cfg = load_config("paper").with_updates(
+        {"fingers.0.wn": None, "fingers.0.E": 3.0e5, "fingers.0.I": 2.0e-10, "fingers.0.L": 0.1}
+    )
+    text = dumps_config(cfg)
+    assert "wn" not in text.split("[[fingers]]")[1].split("[[fingers]]")[0]
+    assert GripperConfig.model_validate(tomllib.loads(text)) == cfg
+
+
+def test_refuses_non_finite_values_and_writes_nothing(tmp_path):
+    cfg = load_config("paper").with_updates({"pumps.0.max_pressure": math.inf})
+    path = tmp_path / "bad.toml"
+    with pytest.raises(ValueError, match="finite"):
+        write_config(path, cfg)
+    assert not path.exists()
+    with pytest.raises(TypeError, match="nested"):
+        dumps({"a": [[1, 2]]})
+
+
+def test_integers_stay_integers_and_floats_stay_floats():
+    text = dumps({"a": 1, "b": 2.0, "c": 1e-7, "d": True, "e": [1.0, 2], "t": {"x": 3}})
+    back = tomllib.loads(text)
+    assert back == {"a": 1, "b": 2.0, "c": 1e-7, "d": True, "e": [1.0, 2], "t": {"x": 3}}
+    assert isinstance(back["b"], float) and isinstance(back["a"], int)
