@@ -181,7 +181,7 @@ def _trial_inputs(cfg, target: float, speed: float):
     """The nominal grasp's time grid (T+1,) and motor speed per step (T+1,), zero-order hold."""
     import softtwin as st
 
-    run = st.simulate(cfg, target=target, speed=speed)
+    run = st.simulate(cfg, target=target, speed=speed, nominal=True)
     return run.t, run.motor_speed[0]
 
 
@@ -252,9 +252,10 @@ def workload_mc_linear(sz: Sizes) -> dict:
 
     cfg = st.load_config("paper")
     target, speed = 1.0, 2 * PI
-    st.monte_carlo(cfg, target, speed, samples=256, seed=0)  # load the compiled kernel
+    st.monte_carlo(cfg, target=target, speed=speed, samples=256, seed=0)  # load the compiled kernel
     elapsed, mc = best_time(
-        lambda: st.monte_carlo(cfg, target, speed, samples=sz.mc_samples, seed=0), sz.repeat
+        lambda: st.monte_carlo(cfg, target=target, speed=speed, samples=sz.mc_samples, seed=0),
+        sz.repeat,
     )
     n_t = int(round(mc.duration / mc.dt))
     steps = sz.mc_samples * cfg.n_fingers * n_t
@@ -479,12 +480,14 @@ def workload_scaling(sz: Sizes) -> dict:
     import softtwin as st
 
     cfg = st.load_config("paper")
-    st.monte_carlo(cfg, 1.0, 2 * PI, samples=256, seed=0)
+    st.monte_carlo(cfg, target=1.0, speed=2 * PI, samples=256, seed=0)
     rows = []
     for n in sz.scale_samples:
         rep = sz.repeat if n <= 100_000 else 1
         log(f"    {n} samples ...")
-        elapsed, mc = best_time(lambda: st.monte_carlo(cfg, 1.0, 2 * PI, samples=n, seed=0), rep)
+        elapsed, mc = best_time(
+            lambda: st.monte_carlo(cfg, target=1.0, speed=2 * PI, samples=n, seed=0), rep
+        )
         n_t = int(round(mc.duration / mc.dt))
         rows.append(
             {
@@ -497,10 +500,10 @@ def workload_scaling(sz: Sizes) -> dict:
     n = sz.scale_fingers_samples
     for f in sz.scale_fingers:
         cfg_f = _fingers_config(f)
-        st.monte_carlo(cfg_f, 1.0, 2 * PI, samples=64, seed=0)
+        st.monte_carlo(cfg_f, target=1.0, speed=2 * PI, samples=64, seed=0)
         log(f"    {f} fingers ...")
         elapsed, mc = best_time(
-            lambda: st.monte_carlo(cfg_f, 1.0, 2 * PI, samples=n, seed=0), sz.repeat
+            lambda: st.monte_carlo(cfg_f, target=1.0, speed=2 * PI, samples=n, seed=0), sz.repeat
         )
         n_t = int(round(mc.duration / mc.dt))
         frows.append(
@@ -632,12 +635,13 @@ def workload_grasp(sz: Sizes) -> dict:
 
     obj = {"kind": "cylinder", "radius": 0.03, "mass": 0.05, "mu": 0.5}
     t0 = time.perf_counter()
-    grasp_success("paper", obj, 2 * PI, samples=2, seed=0)
+    grasp_success("paper", obj=obj, speed=2 * PI, samples=2, seed=0)
     warm = time.perf_counter() - t0
     out = {"samples": sz.grasp_samples, "object": obj, "first_call_s": warm, "speeds": []}
     for v in (2 * PI, PI / 3):
         secs, res = best_time(
-            lambda v=v: grasp_success("paper", obj, v, samples=sz.grasp_samples, seed=0), sz.repeat
+            lambda v=v: grasp_success("paper", obj=obj, speed=v, samples=sz.grasp_samples, seed=0),
+            sz.repeat,
         )
         out["speeds"].append(
             {
@@ -912,7 +916,7 @@ def forced_response_rate_only(sz: Sizes) -> float:
     import softtwin as st
 
     cfg = st.load_config("paper")
-    mc = st.monte_carlo(cfg, 1.0, 2 * PI, samples=sz.fr_samples, seed=0)
+    mc = st.monte_carlo(cfg, target=1.0, speed=2 * PI, samples=sz.fr_samples, seed=0)
     t, u = _trial_inputs(cfg, 1.0, 2 * PI)
     return forced_response_loop(cfg, mc, t, u, sz.fr_samples)["finger_steps_per_s"]
 

@@ -17,7 +17,7 @@ from softtwin.config import ConfigError
 def test_every_preset_loads_and_runs(name):
     cfg = st.load_config(name)
     assert cfg.name == name
-    run = st.simulate(cfg, speed=np.pi, duration=2.0)
+    run = st.simulate(cfg, speed=np.pi, duration=2.0, nominal=True)
     assert run.theta.shape == (cfg.n_fingers, run.t.size)
     assert run.pressure.shape == (cfg.n_pumps, run.t.size)
 
@@ -92,9 +92,9 @@ def test_bad_arguments_are_refused(paper, kwargs, message):
 
 def test_monte_carlo_arguments(paper):
     with pytest.raises(ConfigError, match="samples = 0"):
-        st.monte_carlo(paper, speed=1.0, samples=0)
+        st.monte_carlo(paper, speed=1.0, samples=0, nominal=True)
     with pytest.raises(ConfigError, match="speed = 7"):
-        st.monte_carlo(paper, speed=7.0, samples=10)
+        st.monte_carlo(paper, speed=7.0, samples=10, nominal=True)
 
 
 def test_config_errors_are_value_errors():

@@ -44,7 +44,7 @@ def test_lift_profile_rises_exactly_by_the_height(h, v, acc):
 
 def test_success_is_reported_with_interval_and_failure_breakdown(paper):
     obj = dict(kind="cylinder", radius=0.03, mass=0.05, mu=0.5)
-    res = gr.grasp_success(paper, obj, 2 * math.pi, samples=40, seed=0, task=FAST)
+    res = gr.grasp_success(paper, obj=obj, speed=2 * math.pi, samples=40, seed=0, task=FAST)
     assert res.samples == 40 and res.outcome.shape == (40,)
     assert res.success_rate == res.successes / 40
     assert res.ci == pytest.approx(gr.wilson_interval(res.successes, 40))
@@ -57,7 +57,10 @@ def test_success_is_reported_with_interval_and_failure_breakdown(paper):
 
 
 def rates(paper, objs, speed=math.pi / 3, samples=100, seed=11, task=FAST):
-    return [gr.grasp_success(paper, o, speed, samples=samples, seed=seed, task=task) for o in objs]
+    return [
+        gr.grasp_success(paper, obj=o, speed=speed, samples=samples, seed=seed, task=task)
+        for o in objs
+    ]
 
 
 def test_heavier_objects_are_held_less_often(paper):
@@ -85,27 +88,29 @@ def test_fast_closing_narrows_the_spread_of_the_grip(paper):
     observation) shows as a higher success rate."""
     obj = dict(kind="cylinder", radius=0.03, mass=0.065, mu=0.5)
     task = dict(hold_time=1.0)  # the fast fingers need the full close to settle on the object
-    slow = gr.grasp_success(paper, obj, math.pi / 3, samples=150, seed=2, task=task)
-    fast = gr.grasp_success(paper, obj, 2 * math.pi, samples=150, seed=2, task=task)
+    slow = gr.grasp_success(paper, obj=obj, speed=math.pi / 3, samples=150, seed=2, task=task)
+    fast = gr.grasp_success(paper, obj=obj, speed=2 * math.pi, samples=150, seed=2, task=task)
     assert fast.ci[0] > slow.ci[1]
 
 
 def test_an_object_out_of_reach_is_missed(paper):
     obj = dict(kind="cylinder", radius=0.02, mass=0.05, position=(0.0, 0.25))
-    res = gr.grasp_success(paper, obj, 2 * math.pi, samples=8, seed=0, task=FAST)
+    res = gr.grasp_success(paper, obj=obj, speed=2 * math.pi, samples=8, seed=0, task=FAST)
     assert res.failures["missed"] == 8 and res.success_rate == 0.0
     assert np.all(res.force_max == 0.0)
 
 
 def test_a_wider_object_is_refused_clearly(paper):
     with pytest.raises(st.ConfigError, match=r"object\.radius.*wider than the opening"):
-        gr.grasp_success(paper, dict(kind="cylinder", radius=0.045, mass=0.05), 2 * math.pi, 4)
+        gr.grasp_success(
+            paper, obj=dict(kind="cylinder", radius=0.045, mass=0.05), speed=2 * math.pi, samples=4
+        )
 
 
 def test_a_fragile_object_is_crushed_by_the_fast_close_only(paper):
     obj = dict(kind="cylinder", radius=0.03, mass=0.03, crush_force=2.5)
-    fast = gr.grasp_success(paper, obj, 2 * math.pi, samples=20, seed=0, task=FAST)
-    slow = gr.grasp_success(paper, obj, math.pi / 3, samples=20, seed=0, task=FAST)
+    fast = gr.grasp_success(paper, obj=obj, speed=2 * math.pi, samples=20, seed=0, task=FAST)
+    slow = gr.grasp_success(paper, obj=obj, speed=math.pi / 3, samples=20, seed=0, task=FAST)
     assert fast.failures["crushed"] == 20  # the impact of the fast fingers
     assert slow.failures["crushed"] == 0 and slow.success_rate > 0.9
     assert np.all(fast.force_max.max(axis=1) > 2.5)
@@ -114,7 +119,9 @@ def test_a_fragile_object_is_crushed_by_the_fast_close_only(paper):
 def test_an_object_near_the_fingertips_is_pushed_out(paper):
     """Curling fingertips squeeze a small object near their tips back past their reach."""
     obj = dict(kind="cylinder", radius=0.015, mass=0.02, mu=0.3, position=(0.0, 0.085))
-    res = gr.grasp_success(paper, obj, 2 * math.pi, samples=10, seed=0, task=dict(hold_time=0.5))
+    res = gr.grasp_success(
+        paper, obj=obj, speed=2 * math.pi, samples=10, seed=0, task=dict(hold_time=0.5)
+    )
     assert res.failures["ejected"] == 10
     assert np.all(res.force_max.max(axis=1) > 0)  # touched, then lost
 
@@ -122,25 +129,25 @@ def test_an_object_near_the_fingertips_is_pushed_out(paper):
 def test_bad_arguments_are_refused_by_name(paper):
     obj = dict(kind="cylinder", radius=0.03, mass=0.05)
     with pytest.raises(st.ConfigError, match="samples"):
-        gr.grasp_success(paper, obj, 2 * math.pi, samples=0)
+        gr.grasp_success(paper, obj=obj, speed=2 * math.pi, samples=0)
     with pytest.raises(st.ConfigError, match="speed"):
-        gr.grasp_success(paper, obj, 10.0, samples=4)
+        gr.grasp_success(paper, obj=obj, speed=10.0, samples=4)
     with pytest.raises(st.ConfigError, match=r"object\.mass"):
-        gr.grasp_success(paper, dict(obj, mass=-1.0), 2 * math.pi, samples=4)
+        gr.grasp_success(paper, obj=dict(obj, mass=-1.0), speed=2 * math.pi, samples=4)
     with pytest.raises(st.ConfigError, match=r"task\.hold_time"):
-        gr.grasp_success(paper, obj, 2 * math.pi, samples=4, task=dict(hold_time=-1))
+        gr.grasp_success(paper, obj=obj, speed=2 * math.pi, samples=4, task=dict(hold_time=-1))
     with pytest.raises(st.ConfigError, match="target"):
-        gr.grasp_success(paper, obj, 2 * math.pi, samples=4, task=dict(target=3.0))
+        gr.grasp_success(paper, obj=obj, speed=2 * math.pi, samples=4, task=dict(target=3.0))
 
 
 def test_the_same_seed_predicts_the_same_grasps(paper):
     obj = dict(kind="cylinder", radius=0.03, mass=0.065)
-    a = gr.grasp_success(paper, obj, math.pi, samples=12, seed=9, task=FAST)
-    b = gr.grasp_success(paper, obj, math.pi, samples=12, seed=9, task=FAST)
+    a = gr.grasp_success(paper, obj=obj, speed=math.pi, samples=12, seed=9, task=FAST)
+    b = gr.grasp_success(paper, obj=obj, speed=math.pi, samples=12, seed=9, task=FAST)
     np.testing.assert_array_equal(a.outcome, b.outcome)
     np.testing.assert_array_equal(a.force_max, b.force_max)
     # sample k is the same gripper whatever the batch size
-    c = gr.grasp_success(paper, obj, math.pi, samples=5, seed=9, task=FAST)
+    c = gr.grasp_success(paper, obj=obj, speed=math.pi, samples=5, seed=9, task=FAST)
     np.testing.assert_array_equal(a.force_max[:5], c.force_max)
 
 
@@ -148,7 +155,7 @@ def test_one_recorded_grasp_and_the_sweep(paper, tmp_path):
     from softtwin.plotting.runs import save_figure
 
     obj = dict(kind="cylinder", radius=0.03, mass=0.05)
-    run = gr.grasp_run(paper, obj, 2 * math.pi, task=FAST)
+    run = gr.grasp_run(paper, obj=obj, speed=2 * math.pi, task=FAST, nominal=True)
     assert run.outcome == "success"
     n = run.t.size
     assert run.theta.shape == (2, n) and run.object.shape == (4, n) and run.force.shape == (2, n)
@@ -157,7 +164,7 @@ def test_one_recorded_grasp_and_the_sweep(paper, tmp_path):
     save_figure(run.plot(), tmp_path / "grasp.png")
     save_figure(run.plot_traces(), tmp_path / "traces.png")
     sweep = gr.success_vs_speed(
-        paper, obj, speeds=[math.pi / 3, 2 * math.pi], samples=10, seed=0, task=FAST
+        paper, obj=obj, speeds=[math.pi / 3, 2 * math.pi], samples=10, seed=0, task=FAST
     )
     assert sweep.success_rate.shape == (2,) and np.all(sweep.ci_low <= sweep.success_rate)
     save_figure(sweep.plot(), tmp_path / "sweep.png")
@@ -170,21 +177,23 @@ def test_three_fingers_and_boxes_run(paper):
     three = st.load_config("three-finger")
     res = gr.grasp_success(
         three,
-        dict(kind="cylinder", radius=0.03, mass=0.05),
-        2 * math.pi,
+        obj=dict(kind="cylinder", radius=0.03, mass=0.05),
+        speed=2 * math.pi,
         samples=6,
         seed=0,
         task=FAST,
     )
     assert res.force_max.shape == (6, 3)
     box = dict(kind="box", width=0.055, depth=0.04, mass=0.05, mu=0.6)
-    res = gr.grasp_success(paper, box, 2 * math.pi, samples=6, seed=0, task=FAST)
+    res = gr.grasp_success(paper, obj=box, speed=2 * math.pi, samples=6, seed=0, task=FAST)
     assert np.all(res.force_max.max(axis=1) > 0)
 
 
 def test_the_top_level_call_of_the_issue(paper):
     """``st.grasp_success(cfg, obj, speed=..., samples=..., seed=...)`` is the documented entry."""
     obj = st.Cylinder(radius=0.03, mass=0.05)
-    res = st.grasp_success(paper, obj, speed=2 * math.pi, samples=6, seed=1, task=FAST)
-    same = gr.grasp_success(paper, obj.model_dump(), 2 * math.pi, 6, 1, FAST)
+    res = st.grasp_success(paper, obj=obj, speed=2 * math.pi, samples=6, seed=1, task=FAST)
+    same = gr.grasp_success(
+        paper, obj=obj.model_dump(), speed=2 * math.pi, samples=6, seed=1, task=FAST
+    )
     assert res.outcome.tolist() == same.outcome.tolist() and res.ci == same.ci

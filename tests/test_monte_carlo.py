@@ -107,7 +107,7 @@ def test_simulate_with_seed_is_sample_zero(paper):
     run = st.simulate(paper, target=1.0, speed=np.pi, seed=21)
     mc = st.monte_carlo(paper, target=1.0, speed=np.pi, samples=3, seed=21, trajectories=True)
     np.testing.assert_array_equal(run.theta, mc.trajectories[0])
-    nominal = st.simulate(paper, target=1.0, speed=np.pi)
+    nominal = st.simulate(paper, target=1.0, speed=np.pi, nominal=True)
     assert not np.array_equal(run.theta, nominal.theta)
 
 
@@ -135,3 +135,29 @@ def test_draws_stay_positive(paper):
     mc = st.monte_carlo(cfg, target=0.5, speed=np.pi, samples=500, seed=0, duration=15.0)
     assert np.all(mc.wn > 0) and np.all(mc.zeta_load > 0) and np.all(mc.zeta_unload > 0)
     assert np.all(np.isfinite(mc.steady_state_error))
+
+
+def test_seed_none_draws_fresh_entropy_and_nominal_is_explicit(paper):
+    """Like numpy, seed=None means fresh entropy; the nominal twin is asked for by name."""
+    a = st.monte_carlo(paper, target=1.0, speed=2 * np.pi, samples=64)
+    b = st.monte_carlo(paper, target=1.0, speed=2 * np.pi, samples=64)
+    assert np.all(a.sigma_ess > 0) and not np.array_equal(a.final_theta, b.final_theta)
+    again = st.monte_carlo(paper, target=1.0, speed=2 * np.pi, samples=64, seed=a.seed)
+    assert np.array_equal(again.final_theta, a.final_theta)  # the fresh seed is kept
+    nominal = st.monte_carlo(paper, target=1.0, speed=2 * np.pi, samples=3, nominal=True)
+    assert np.all(nominal.sigma_ess == 0)
+    run = st.simulate(paper, target=1.0, speed=2 * np.pi, nominal=True)
+    assert np.array_equal(nominal.final_theta[0], run.theta[:, -1])
+    with pytest.raises(st.ConfigError, match="seed = 3: the nominal twin"):
+        st.monte_carlo(paper, target=1.0, speed=2 * np.pi, samples=3, seed=3, nominal=True)
+    with pytest.raises(st.ConfigError, match="nominal = 1"):
+        st.simulate(paper, target=1.0, speed=2 * np.pi, nominal=1)
+
+
+def test_public_calls_take_keywords_after_the_config(paper):
+    with pytest.raises(TypeError):
+        st.monte_carlo(paper, 1.0, 2 * np.pi)
+    with pytest.raises(TypeError):
+        st.simulate(paper, 1.0, 2 * np.pi)
+    with pytest.raises(TypeError):
+        st.transfer_function(paper, 0)

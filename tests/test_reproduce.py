@@ -77,14 +77,14 @@ def test_trials_and_learning_are_library_calls(small_run):
         assert summary["coordination"][key]["trial_max_diff_deg"] == pytest.approx(
             np.degrees(np.max(run.theta.max(axis=0) - run.theta.min(axis=0)))
         )
-        nominal = st.simulate("paper", speed=v)
+        nominal = st.simulate("paper", speed=v, nominal=True)
         assert summary["coordination"][key]["nominal_max_diff_deg"] == pytest.approx(
             np.degrees(nominal.max_spread)
         )
     q = train_speed_selection("paper", episodes=2, seed=3, samples=16)
     assert summary["q_learning"]["best_speed"] == q.best_speed
     np.testing.assert_allclose(summary["q_learning"]["q_table"], q.q_table)
-    hyst = st.simulate("paper", speed=2 * np.pi, release=True)
+    hyst = st.simulate("paper", speed=2 * np.pi, release=True, nominal=True)
     assert summary["hysteresis"]["peak_angle_loading"] == pytest.approx(hyst.theta[0].max())
 
 
@@ -107,11 +107,13 @@ def test_grasp_success_is_the_library_sweep(small_run):
 
     _, summary = small_run
     g = summary["grasp"]
-    sweep = success_vs_speed("paper", GRASP_OBJECT, samples=12, seed=3)
+    sweep = success_vs_speed("paper", obj=GRASP_OBJECT, samples=12, seed=3)
     np.testing.assert_allclose(g["speeds"], sweep.speeds)
     assert g["success_rate"] == sweep.success_rate.tolist()
     assert g["ci_low"] == sweep.ci_low.tolist() and g["failures"] == sweep.failures
-    drawn = grasp_run("paper", GRASP_OBJECT, summary["q_learning"]["best_speed"])
+    drawn = grasp_run(
+        "paper", obj=GRASP_OBJECT, speed=summary["q_learning"]["best_speed"], nominal=True
+    )
     assert g["drawn"]["outcome"] == drawn.outcome
     assert summary["headline"][-1]["paper"] == "not modelled (future work)"
 

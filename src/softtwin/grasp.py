@@ -238,12 +238,12 @@ class GraspResult:
 
 def grasp_success(
     cfg: str | GripperConfig,
+    *,
     obj: Cylinder | Box | dict,
     speed: float,
     samples: int = 500,
     seed=0,
     task: GraspTask | dict | None = None,
-    *,
     chunk_size: int = 4096,
     progress: ProgressFn | None = None,
     backend: str = "numba",
@@ -348,18 +348,27 @@ class GraspRun:
 
 def grasp_run(
     cfg: str | GripperConfig,
+    *,
     obj: Cylinder | Box | dict,
     speed: float,
     seed=None,
+    nominal: bool = False,
     task: GraspTask | dict | None = None,
-    *,
     backend: str = "numba",
 ) -> GraspRun:
-    """Run and record one grasp: the nominal gripper (``seed=None``) or sample 0 of ``seed``."""
+    """Run and record one grasp: sample 0 of ``seed`` (fresh entropy for None), or the nominal
+    gripper with ``nominal=True``."""
     cfg, obj, task, arrays, speed, carr = _setup(cfg, obj, task, speed)
     phases = _phases(cfg, arrays, task, speed)
     n_f = arrays.n_fingers
-    xi = np.zeros((1, n_f, 2)) if seed is None else standard_draws(seed, 0, 1, n_f)
+    if not isinstance(nominal, bool):
+        raise ConfigError(f"nominal = {nominal!r}: allowed True or False")
+    if nominal and seed is not None:
+        raise ConfigError(f"seed = {seed!r}: the nominal gripper draws nothing; give no seed")
+    if nominal:
+        xi = np.zeros((1, n_f, 2))
+    else:
+        xi = standard_draws(np.random.SeedSequence() if seed is None else seed, 0, 1, n_f)
     _g, c_state, force_close, rec = _run(cfg, arrays, carr, phases, xi, True, backend)
     code = int(_classify(task, obj, force_close, c_state)[0])
     n_t = rec["theta"].shape[2]
@@ -417,12 +426,12 @@ class SuccessSweep:
 
 def success_vs_speed(
     cfg: str | GripperConfig,
+    *,
     obj: Cylinder | Box | dict,
     speeds: Sequence[float] | None = None,
     samples: int = 500,
     seed=0,
     task: GraspTask | dict | None = None,
-    *,
     progress: ProgressFn | None = None,
     backend: str = "numba",
 ) -> SuccessSweep:
@@ -437,7 +446,9 @@ def success_vs_speed(
     rates, lo, hi, fails = [], [], [], []
     obj = make_object(obj)
     for n, v in enumerate(speeds):
-        res = grasp_success(cfg, obj, v, samples, seed, task, backend=backend)
+        res = grasp_success(
+            cfg, obj=obj, speed=v, samples=samples, seed=seed, task=task, backend=backend
+        )
         rates.append(res.success_rate)
         lo.append(res.ci[0])
         hi.append(res.ci[1])

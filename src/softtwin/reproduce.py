@@ -176,8 +176,8 @@ def reproduce(
     # 1. hysteresis (Fig. 3): nominal finger, inflate then deflate at the high speed (and the
     #    loop at the slowest search speed too)
     t0 = time.perf_counter()
-    hyst = simulate(cfg, speed=v_high, release=True)
-    hyst_slow = simulate(cfg, speed=float(search_speeds.min()), release=True)
+    hyst = simulate(cfg, speed=v_high, release=True, nominal=True)
+    hyst_slow = simulate(cfg, speed=float(search_speeds.min()), release=True, nominal=True)
     f0 = cfg.fingers[0]
     figures["hysteresis.png"] = figs.plot_hysteresis(
         hyst, 0, f0.zeta_load, f0.zeta_unload, loops=(hyst_slow,)
@@ -254,8 +254,8 @@ def reproduce(
     figures["coordination.png"] = figs.plot_coordination(run_high, run_low, d_high, d_low)
     coord_summary = {
         "seed": seed,
-        "high": _coordination_numbers(run_high, d_high, simulate(cfg, speed=v_high)),
-        "low": _coordination_numbers(run_low, d_low, simulate(cfg, speed=v_low)),
+        "high": _coordination_numbers(run_high, d_high, simulate(cfg, speed=v_high, nominal=True)),
+        "low": _coordination_numbers(run_low, d_low, simulate(cfg, speed=v_low, nominal=True)),
     }
     timing["coordination"] = time.perf_counter() - t0
     tick()
@@ -302,10 +302,15 @@ def reproduce(
         from softtwin.plotting.grasp import plot_grasp, plot_success_vs_speed
 
         gsweep = success_vs_speed(
-            cfg, GRASP_OBJECT, search_speeds, grasp_samples, seed, progress=lambda k, n: tick()
+            cfg,
+            obj=GRASP_OBJECT,
+            speeds=search_speeds,
+            samples=grasp_samples,
+            seed=seed,
+            progress=lambda k, n: tick(),
         )
         figures["grasp_success.png"] = plot_success_vs_speed(gsweep)
-        grun = grasp_run(cfg, GRASP_OBJECT, v_soft)
+        grun = grasp_run(cfg, obj=GRASP_OBJECT, speed=v_soft, nominal=True)
         figures["grasp.png"] = plot_grasp(grun)
         tick()
         grasp_summary = {

@@ -69,12 +69,13 @@ class Gripper:
 
     def simulate(
         self,
+        *,
         target=None,
         speed: float | None = None,
         duration: float | None = None,
         dt: float | None = None,
         seed=None,
-        *,
+        nominal: bool = False,
         motor_speed=None,
         release: bool = False,
         backend: str = "numba",
@@ -93,8 +94,11 @@ class Gripper:
         dt
             Output step, s. Default: the config's.
         seed
-            None runs the nominal twin; an int (or SeedSequence) runs one sampled trial, the
-            same as sample 0 of :func:`monte_carlo` with that seed.
+            Seed of the trial's parameter draws (an int or a SeedSequence): the trial is sample
+            0 of :func:`monte_carlo` with that seed. None draws fresh entropy, as numpy does.
+        nominal
+            Run the nominal twin (every parameter at its nominal value) instead of a sampled
+            trial; ``seed`` must then be None.
         motor_speed
             Instead of a grasp command, a motor-speed profile (pumps, steps) in rad/s held over
             each step of ``dt`` (zero-order hold).
@@ -123,6 +127,7 @@ class Gripper:
                 self.softening,
             )
             w, goal, tgt, spd = plan.w_cmd, plan.goal, plan.target, plan.speed
+        seed = _resolve_seed(seed, nominal)
         xi = _draws(seed, 0, 1, a.n_fingers)
         state = self._state(1)
         th, p, ws, spread = advance(
@@ -151,13 +156,14 @@ class Gripper:
 
     def monte_carlo(
         self,
+        *,
         target=None,
         speed: float | None = None,
         samples: int = 1000,
         seed=None,
+        nominal: bool = False,
         duration: float | None = None,
         dt: float | None = None,
-        *,
         trajectories: bool = False,
         chunk_size: int = 65536,
         progress: ProgressFn | None = None,
@@ -170,6 +176,7 @@ class Gripper:
         not aged. ``progress(done, total)`` is called after each chunk.
         """
         cfg, a = self.config, self.arrays
+        seed = _resolve_seed(seed, nominal)
         if speed is None:
             raise ConfigError("speed: required (rad/s)")
         samples = _check_count(samples, "samples")
@@ -339,7 +346,20 @@ class MonteCarloResult:
         }
 
 
+def _resolve_seed(seed, nominal: bool):
+    """The seed the draws come from: None for the nominal twin; for ``seed=None`` a fresh
+    SeedSequence, made once so that every chunk shares it and the result can be rerun."""
+    if not isinstance(nominal, bool):
+        raise ConfigError(f"nominal = {nominal!r}: allowed True or False")
+    if nominal:
+        if seed is not None:
+            raise ConfigError(f"seed = {seed!r}: the nominal twin draws nothing; give no seed")
+        return None
+    return np.random.SeedSequence() if seed is None else seed
+
+
 def _draws(seed, lo: int, hi: int, n_f: int) -> np.ndarray:
+    """Standard normal draws of samples lo..hi-1, or zeros for the nominal twin (seed None)."""
     if seed is None:
         return np.zeros((hi - lo, n_f, 2))
     return standard_draws(seed, lo, hi, n_f)
@@ -361,25 +381,21 @@ def _gripper(cfg) -> Gripper:
     return cfg if isinstance(cfg, Gripper) else Gripper(cfg)
 
 
-def simulate(
-    cfg, target=None, speed=None, duration=None, dt=None, seed=None, **kwargs
-) -> RunResult:
+def simulate(cfg, **kwargs) -> RunResult:
     """Run one trial; ``cfg`` is a preset name, a path, a config or a :class:`Gripper`.
 
     A config gives a fresh gripper each call; pass a :class:`Gripper` to let softening
     accumulate across runs. See :meth:`Gripper.simulate` for the arguments.
     """
-    return _gripper(cfg).simulate(target, speed, duration, dt, seed, **kwargs)
+    return _gripper(cfg).simulate(**kwargs)
 
 
-def monte_carlo(
-    cfg, target=None, speed=None, samples=1000, seed=None, duration=None, dt=None, **kwargs
-) -> MonteCarloResult:
+def monte_carlo(cfg, **kwargs) -> MonteCarloResult:
     """Monte Carlo batch of a grasp command; see :meth:`Gripper.monte_carlo`."""
-    return _gripper(cfg).monte_carlo(target, speed, samples, seed, duration, dt, **kwargs)
+    return _gripper(cfg).monte_carlo(**kwargs)
 
 
-def transfer_function(cfg, finger: int = 0, direction: str = "load"):
+def transfer_function(cfg, *, finger: int = 0, direction: str = "load"):
     """(num, den) of theta_i(s) / Omega(s) for the nominal finger (paper eq. 7).
 
     Descending powers of s with den[0] == 1; ``direction`` "load" (zeta_load, the default) or

@@ -57,7 +57,7 @@ def test_simulate_json_and_plot(capsys, tmp_path):
     )
     assert code == 0
     data = json.loads(out)
-    run = st.simulate("paper", target=0.8, speed=2 * np.pi)
+    run = st.simulate("paper", target=0.8, speed=2 * np.pi, nominal=True)
     np.testing.assert_allclose(data["final_theta"], run.theta[:, -1])
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert [p.name for p in tmp_path.iterdir()] == ["run.png"]  # no temporary left behind

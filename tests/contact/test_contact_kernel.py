@@ -256,12 +256,14 @@ def test_chunking_and_thread_count_do_not_change_a_grasp(paper):
 
     obj = dict(kind="cylinder", radius=0.03, mass=0.065)
     task = dict(close_settle=1.0, hold_time=0.3)
-    a = grasp_success(paper, obj, 2 * math.pi, samples=24, seed=4, task=task)
-    b = grasp_success(paper, obj, 2 * math.pi, samples=24, seed=4, task=task, chunk_size=5)
+    a = grasp_success(paper, obj=obj, speed=2 * math.pi, samples=24, seed=4, task=task)
+    b = grasp_success(
+        paper, obj=obj, speed=2 * math.pi, samples=24, seed=4, task=task, chunk_size=5
+    )
     threads = numba.get_num_threads()
     try:
         numba.set_num_threads(1)
-        c = grasp_success(paper, obj, 2 * math.pi, samples=24, seed=4, task=task)
+        c = grasp_success(paper, obj=obj, speed=2 * math.pi, samples=24, seed=4, task=task)
     finally:
         numba.set_num_threads(threads)
     for other in (b, c):

@@ -30,7 +30,7 @@ def exact_input_response(cfg, finger, t_out, t_stop, speed):
 @pytest.mark.parametrize("speed", [np.pi / 3, np.pi, 2 * np.pi])
 def test_nominal_grasp_matches_python_control(preset, speed):
     cfg = st.load_config(preset)
-    run = st.simulate(cfg, target=1.0, speed=speed)
+    run = st.simulate(cfg, target=1.0, speed=speed, nominal=True)
     arrays = GripperArrays.from_config(cfg)
     for i in range(cfg.n_fingers):
         travel = 1.0 / (arrays.gain[i] * arrays.B[arrays.pump_of[i]])
@@ -45,7 +45,7 @@ def test_speed_profile_matches_python_control(paper):
     k = np.arange(n)
     w = 1.2 + 1.2 * np.sin(2 * np.pi * k * dt / 4.0)  # 9.6 rad of travel, inside the stroke
     w[k * dt > 8.0] = 0.0
-    run = st.simulate(paper, motor_speed=w[None, :])
+    run = st.simulate(paper, motor_speed=w[None, :], nominal=True)
     np.testing.assert_allclose(run.motor_speed[0, :-1], w)
     for i in range(paper.n_fingers):
         sys = control.tf(*st.transfer_function(paper, finger=i))
@@ -76,7 +76,7 @@ def finger_rhs(cfg, finger, speed, t_stop):
 def test_nonlinear_stiffness_matches_solve_ivp():
     cfg = st.load_config("nonlinear")
     speed, target = 2 * np.pi, 1.5
-    run = st.simulate(cfg, target=target, speed=speed, duration=12.0)
+    run = st.simulate(cfg, target=target, speed=speed, duration=12.0, nominal=True)
     a = GripperArrays.from_config(cfg)
     for i in range(cfg.n_fingers):
         t_stop = target / (a.gain[i] * a.B[0]) / speed
@@ -103,7 +103,7 @@ def test_hard_stop_matches_event_driven_solve_ivp(paper):
     w = np.concatenate(
         [np.full(150, 2 * np.pi), np.zeros(400), np.full(100, -2 * np.pi), np.zeros(400)]
     )
-    run = st.simulate(cfg, motor_speed=w[None, :])
+    run = st.simulate(cfg, motor_speed=w[None, :], nominal=True)
     grid_t = np.arange(len(w) + 1) * dt
     travel = np.concatenate([[0.0], np.cumsum(w) * dt])
     f0, b = cfg.fingers[0], cfg.pumps[0].B
@@ -218,4 +218,4 @@ def test_simulate_backends_agree(paper):
 
 def test_unknown_backend_is_refused(paper):
     with pytest.raises(ValueError, match="backend"):
-        st.simulate(paper, speed=1.0, backend="cuda")
+        st.simulate(paper, speed=1.0, backend="cuda", nominal=True)

@@ -198,7 +198,7 @@ def test_a_grasp_split_over_threads_matches_one_thread():
         for threads in (1, 2):
             st.set_num_threads(threads)
             assert (engine_threads.split_bounds(600, 100) is None) == (threads == 1)
-            runs.append(grasp_success(paper, obj, np.pi / 3, samples=600, seed=4))
+            runs.append(grasp_success(paper, obj=obj, speed=np.pi / 3, samples=600, seed=4))
     finally:
         st.set_num_threads(before)
     one, two = runs

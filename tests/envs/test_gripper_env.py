@@ -141,7 +141,7 @@ def test_env_runs_the_same_physics_as_simulate(preset):
     obs, _, _ = run(env, acts)
     ref_cfg = cfg.with_updates({"dt": 0.05, "substeps": 2})
     w = (acts * np.array([q.max_speed for q in cfg.pumps])).T
-    ref = softtwin.simulate(ref_cfg, motor_speed=w)
+    ref = softtwin.simulate(ref_cfg, motor_speed=w, nominal=True)
     f = cfg.n_fingers
     np.testing.assert_allclose(obs[:, :f], ref.theta[:, 1:].T, rtol=0, atol=1e-6)
     np.testing.assert_allclose(

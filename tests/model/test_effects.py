@@ -17,7 +17,7 @@ def loop_area(pressure, theta):
 
 
 def release_run(cfg, speed):
-    return st.simulate(cfg, target=1.0, speed=speed, release=True)
+    return st.simulate(cfg, target=1.0, speed=speed, release=True, nominal=True)
 
 
 def test_unloading_path_is_slower_than_loading(paper):
@@ -89,7 +89,7 @@ def test_softening_lowers_stiffness_and_raises_the_angle(paper):
     g = st.Gripper(paper)
     holds, soft = [], []
     for n in range(6):
-        run = g.simulate(target=1.0, speed=2 * np.pi, release=True)
+        run = g.simulate(target=1.0, speed=2 * np.pi, release=True, nominal=True)
         holds.append(grasp_hold_angle(run))
         soft.append(g.softening.copy())
         assert np.all(g.cycles == n + 1)  # one completed load-unload cycle per grasp
@@ -106,21 +106,21 @@ def test_softening_lowers_stiffness_and_raises_the_angle(paper):
 
 def test_cycle_count_persists_and_resets(paper):
     g = st.Gripper(paper)
-    g.simulate(target=1.0, speed=2 * np.pi, release=True)
-    g.simulate(target=1.0, speed=2 * np.pi, release=True)
+    g.simulate(target=1.0, speed=2 * np.pi, release=True, nominal=True)
+    g.simulate(target=1.0, speed=2 * np.pi, release=True, nominal=True)
     assert np.all(g.cycles == 2)
     # a grasp without release completes no cycle, and a Monte Carlo batch does not age it
-    g.simulate(target=1.0, speed=2 * np.pi)
+    g.simulate(target=1.0, speed=2 * np.pi, nominal=True)
     g.monte_carlo(target=1.0, speed=2 * np.pi, samples=16, seed=0)
     assert np.all(g.cycles == 2)
-    worn = g.simulate(target=1.0, speed=2 * np.pi).theta[:, -1]
+    worn = g.simulate(target=1.0, speed=2 * np.pi, nominal=True).theta[:, -1]
     g.reset()
     assert np.all(g.cycles == 0) and np.all(g.softening == 1.0)
-    fresh = g.simulate(target=1.0, speed=2 * np.pi).theta[:, -1]
+    fresh = g.simulate(target=1.0, speed=2 * np.pi, nominal=True).theta[:, -1]
     assert np.all(worn > fresh)
     # a plain config never carries softening between calls
-    a = st.simulate(paper, target=1.0, speed=2 * np.pi, release=True)
-    b = st.simulate(paper, target=1.0, speed=2 * np.pi, release=True)
+    a = st.simulate(paper, target=1.0, speed=2 * np.pi, release=True, nominal=True)
+    b = st.simulate(paper, target=1.0, speed=2 * np.pi, release=True, nominal=True)
     np.testing.assert_array_equal(a.theta, b.theta)
 
 
@@ -128,9 +128,9 @@ def test_recovery_at_rest(paper):
     cfg = paper.with_updates({"softening.tau_rec": 20.0})
     g = st.Gripper(cfg)
     for _ in range(3):
-        g.simulate(target=1.0, speed=2 * np.pi, release=True)
+        g.simulate(target=1.0, speed=2 * np.pi, release=True, nominal=True)
     before = g.effective_cycles
-    g.simulate(motor_speed=np.zeros((1, 2000)))  # 20 s at rest
+    g.simulate(motor_speed=np.zeros((1, 2000)), nominal=True)  # 20 s at rest
     after = g.effective_cycles
     # recovery runs only while the finger rests below the threshold; it did for most of the
     # release run's tail and the whole 20 s rest
@@ -147,7 +147,7 @@ def test_recovery_at_rest(paper):
 )
 def test_a_stable_nominal_finger_settles_on_its_target(paper, wn, zeta, target, speed):
     cfg = paper.with_updates({"fingers.0.wn": wn, "fingers.0.zeta_load": zeta})
-    run = st.simulate(cfg, target=target, speed=speed)
+    run = st.simulate(cfg, target=target, speed=speed, nominal=True)
     assert abs(run.steady_state_error[0]) < 1e-3
     assert np.all(run.theta >= 0) and np.all(run.theta <= cfg.fingers[0].theta_max)
     assert abs(run.theta[0, -1] - run.theta[0, -2]) < 1e-5  # at rest

@@ -310,7 +310,7 @@ def test_grasp_sweep_rows_are_grasp_predictions(tmp_path):
     for _, row in df.iterrows():
         cfg = base.with_updates({"fingers.0.wn": row["fingers.0.wn"]})
         obj = st.Cylinder(radius=0.03, mass=0.065, mu=0.5)
-        res = st.grasp_success(cfg, obj, speed=row["speed"], samples=24, seed=4)
+        res = st.grasp_success(cfg, obj=obj, speed=row["speed"], samples=24, seed=4)
         assert row["success_rate"] == res.success_rate
         assert (row["ci_low"], row["ci_high"]) == res.ci
         assert row["failed_slipped"] == res.failures["slipped"]

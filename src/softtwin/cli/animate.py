@@ -82,7 +82,9 @@ def _grasp_frames(cfg, speed, target, seed, duration, fps):
     from softtwin.plotting.drawing import GripperDrawing
     from softtwin.sim import simulate
 
-    run = simulate(cfg, target=target, speed=speed, duration=duration, seed=seed)
+    run = simulate(
+        cfg, target=target, speed=speed, duration=duration, seed=seed, nominal=seed is None
+    )
     dt = float(run.t[1] - run.t[0])
     stride = max(1, int(round(1.0 / (fps * dt))))
     a_pump = [f.pump for f in cfg.fingers]

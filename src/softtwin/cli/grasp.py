@@ -91,11 +91,20 @@ def grasp(
             _check_out_file(plot, ".png")
         chunk = max(1, min(4096, samples // 20 or 1))
         with progress_bar("grasp", show_progress(quiet)) as update:
-            res = grasp_success(cfg, obj, v, samples, seed, task, chunk_size=chunk, progress=update)
+            res = grasp_success(
+                cfg,
+                obj=obj,
+                speed=v,
+                samples=samples,
+                seed=seed,
+                task=task,
+                chunk_size=chunk,
+                progress=update,
+            )
         if plot is not None:
             from softtwin.plotting.runs import save_figure
 
-            save_figure(grasp_run(cfg, obj, v, task=task).plot(), plot)
+            save_figure(grasp_run(cfg, obj=obj, speed=v, task=task, nominal=True).plot(), plot)
     if as_json:
         write_json(res.summary())
         return

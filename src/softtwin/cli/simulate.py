@@ -57,7 +57,14 @@ def simulate(
         if plot is not None:
             _check_out_file(plot, ".png")
         run = sim.simulate(
-            cfg, target=target, speed=v, duration=duration, dt=dt, seed=seed, release=release
+            cfg,
+            target=target,
+            speed=v,
+            duration=duration,
+            dt=dt,
+            seed=seed,
+            nominal=seed is None,
+            release=release,
         )
         if plot is not None:
             from softtwin.plotting.runs import save_figure

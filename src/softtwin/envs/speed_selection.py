@@ -149,7 +149,9 @@ class SpeedSelectionEnv(gym.Env):
             raise ValueError(f"action = {action!r}: allowed 0..{self.speeds.size - 1}")
         speed = float(self.speeds[int(action)])
         mc_seed = int(self.np_random.integers(0, 2**63 - 1))
-        mc = self.gripper.monte_carlo(self.target, speed, samples=self.samples, seed=mc_seed)
+        mc = self.gripper.monte_carlo(
+            target=self.target, speed=speed, samples=self.samples, seed=mc_seed
+        )
         sigma = mc.sigma_ess
         uncertainty = float(COMBINE[self.combine](sigma))
         reward = -uncertainty

@@ -48,7 +48,7 @@ def _grasp(cfg: GripperConfig, cmd: dict, seed: int) -> dict[str, float]:
 
     obj, task = grasp_inputs(cfg, cmd)
     res = grasp_success(
-        cfg, obj, cmd["speed"], samples=cmd.get("samples", 500), seed=seed, task=task
+        cfg, obj=obj, speed=cmd["speed"], samples=cmd.get("samples", 500), seed=seed, task=task
     )
     row = {
         "success_rate": float(res.success_rate),

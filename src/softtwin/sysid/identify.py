@@ -1014,7 +1014,7 @@ def _evaluate(cfg: GripperConfig, inp: TrialInput, delays: dict[int, float], rol
     """Re-run a trial through :func:`softtwin.simulate` with the fitted config."""
     profile = np.zeros((cfg.n_pumps, inp.n_steps))
     profile[inp.pump] = inp.w
-    run = simulate(cfg, motor_speed=profile, dt=inp.dt)
+    run = simulate(cfg, motor_speed=profile, dt=inp.dt, nominal=True)
     fingers = inp.trial.fingers
     grid = run.theta[list(fingers)]
     sim = delayed(inp, grid, [delays.get(f, 0.0) for f in fingers])
