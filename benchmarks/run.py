@@ -466,10 +466,10 @@ def _loglog_slope(x, y) -> float:
 _MEMORY_SCRIPT = r"""
 import json, resource, sys, numpy as np
 import softtwin as st
-st.monte_carlo("paper", 1.0, 2 * np.pi, samples=256, seed=0)
+st.monte_carlo("paper", target=1.0, speed=2 * np.pi, samples=256, seed=0)
 before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
 n = int(sys.argv[1])
-mc = st.monte_carlo("paper", 1.0, 2 * np.pi, samples=n, seed=0)
+mc = st.monte_carlo("paper", target=1.0, speed=2 * np.pi, samples=n, seed=0)
 after = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
 print(json.dumps({"samples": n, "rss_before_kib": before, "peak_rss_kib": after,
                   "sigma_ess": mc.sigma_ess.tolist()}))
@@ -556,9 +556,9 @@ import time
 t0 = time.perf_counter()
 import numpy as np, softtwin as st
 t1 = time.perf_counter()
-st.monte_carlo("paper", 1.0, 2 * np.pi, samples=1000, seed=0)
+st.monte_carlo("paper", target=1.0, speed=2 * np.pi, samples=1000, seed=0)
 t2 = time.perf_counter()
-st.monte_carlo("paper", 1.0, 2 * np.pi, samples=1000, seed=0)
+st.monte_carlo("paper", target=1.0, speed=2 * np.pi, samples=1000, seed=0)
 t3 = time.perf_counter()
 print(t1 - t0, t2 - t1, t3 - t2)
 """

@@ -92,7 +92,20 @@ def finite(value: object, name: str, unit: str = "") -> float:
 
 
 def positive(value: object, name: str, unit: str = "") -> float:
-    """Return ``value`` as a float if it is finite and > 0 (see :func:`finite`).
+    """Return ``value`` as a float if it is finite and > 0.
+
+    Parameters
+    ----------
+    value : object
+        The value to check; a bool or a string is refused (no coercion).
+    name : str
+        The field or flag named in the message.
+    unit : str, optional
+        The unit named in the message (``"rad/s"``).
+
+    Returns
+    -------
+    float
 
     Raises
     ------
@@ -105,7 +118,20 @@ def positive(value: object, name: str, unit: str = "") -> float:
 
 
 def non_negative(value: object, name: str, unit: str = "") -> float:
-    """Return ``value`` as a float if it is finite and >= 0 (see :func:`finite`).
+    """Return ``value`` as a float if it is finite and >= 0.
+
+    Parameters
+    ----------
+    value : object
+        The value to check; a bool or a string is refused (no coercion).
+    name : str
+        The field or flag named in the message.
+    unit : str, optional
+        The unit named in the message (``"rad/s"``).
+
+    Returns
+    -------
+    float
 
     Raises
     ------
@@ -200,6 +226,17 @@ def output_file(path: str | Path, name: str, suffixes: Sequence[str] | None = No
 
 def output_folder(path: str | Path, name: str) -> Path:
     """Return ``path`` as a Path if it is, or can be made as, a folder for outputs.
+
+    Parameters
+    ----------
+    path : str or Path
+        The folder outputs will be written to.
+    name : str
+        The parameter or flag named in the message (``"out"``, ``"--out"``).
+
+    Returns
+    -------
+    Path
 
     Raises
     ------

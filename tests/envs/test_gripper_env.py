@@ -60,7 +60,7 @@ def test_gymnasium_check_env_rgb_array_without_warnings():
 
 def test_sb3_check_env_without_warnings():
     pytest.importorskip("stable_baselines3")  # the [rl] extra; CI installs it
-    from stable_baselines3.batch.env_checker import check_env
+    from stable_baselines3.common.env_checker import check_env
 
     env = GripperControlEnv()
     with warnings.catch_warnings():

@@ -66,7 +66,7 @@ def step_trials(cfg, speeds, *, deflate=True, seeds=None, noise0=0, travel=6.0, 
     )
     seeds = seeds or [None] * len(speeds)
     return [
-        synthesize(cfg, p, DT, seed=s, noise_seed=noise0 + k)
+        synthesize(cfg, p, DT, seed=s, nominal=s is None, noise_seed=noise0 + k)
         for k, (p, s) in enumerate(zip(profiles, seeds))
     ]
 
@@ -383,7 +383,7 @@ def softening_result(tmp_path_factory, nominal_trials):
     profile = cyclic_profile(
         2 * math.pi, 6.0, 0.1, cycles=16, hold=8.0, rest=1.5, pauses={10: 60.0}
     )
-    write_csv(folder / "cyclic.csv", synthesize(TRUE, profile, 0.1, seed=None, noise_seed=99))
+    write_csv(folder / "cyclic.csv", synthesize(TRUE, profile, 0.1, nominal=True, noise_seed=99))
     return identify(folder, "paper")
 
 
@@ -407,7 +407,7 @@ def test_a_gripper_that_does_not_soften_gets_d_inf_zero(tmp_path, nominal_trials
     hard = TRUE.with_updates({"softening.d_inf": 0.0, "softening.tau_rec": 0.0})
     write_trials(tmp_path, "steps.csv", nominal_trials)  # d_inf only acts after a cycle
     profile = cyclic_profile(2 * math.pi, 6.0, 0.1, cycles=8, hold=8.0, rest=1.5, pauses={5: 30.0})
-    write_csv(tmp_path / "cyclic.csv", synthesize(hard, profile, 0.1, noise_seed=98))
+    write_csv(tmp_path / "cyclic.csv", synthesize(hard, profile, 0.1, nominal=True, noise_seed=98))
     res = identify(tmp_path, "paper")  # the prior softens (d_inf 0.15): the data must win
     loss = res.parameter("softening.loss")
     assert loss.status == "derived" and loss.high < 0.02
@@ -426,7 +426,7 @@ def test_nonlinear_stiffness_from_a_large_amplitude_trial(tmp_path):
     trials = step_trials(cfg, SPEEDS[:2], noise0=20)
     large = padded([step_profile(math.pi / 5, 10.5, DT, hold=5.0, rest=5.0)])[0]
     write_trials(tmp_path, "steps.csv", trials)
-    write_csv(tmp_path / "large.csv", synthesize(cfg, large, DT, noise_seed=30))
+    write_csv(tmp_path / "large.csv", synthesize(cfg, large, DT, nominal=True, noise_seed=30))
     res = identify(tmp_path, "paper")
     for i in (0, 1):
         assert res.parameter(f"fingers.{i}.k3").status == "fitted"
@@ -443,7 +443,10 @@ def test_second_pump_of_a_two_pump_gripper(tmp_path):
     prior = load_config("four-finger-two-pump")
     truth = prior.with_updates({"pumps.1.B": 12.0, "fingers.2.wn": 2.1, "fingers.3.G": 0.0118})
     profiles = padded([step_profile(v, 6.0, DT, hold=5.0, rest=5.0) for v in SPEEDS[:2]])
-    trials = [synthesize(truth, p, DT, pump=1, noise_seed=40 + k) for k, p in enumerate(profiles)]
+    trials = [
+        synthesize(truth, p, DT, pump=1, nominal=True, noise_seed=40 + k)
+        for k, p in enumerate(profiles)
+    ]
     tmp_path.mkdir(exist_ok=True)
     write_csv(tmp_path / "pump1.csv", trials_table(trials, pump=1))
     assert set(load_data(tmp_path).trials[0].fingers) == {2, 3}

@@ -111,6 +111,7 @@ def synthesize(
     *,
     pump: int = 0,
     seed=None,
+    nominal: bool = False,
     noise_seed=0,
     sensor: SensorModel = SensorModel(),
     log_motor_speed: bool = True,
@@ -119,8 +120,9 @@ def synthesize(
     """One synthetic trial: columns ``t``, ``motor_speed``, ``pressure``, ``theta_<i>``.
 
     ``motor_speed`` (T,) is the speed of ``pump`` per logged sample of ``dt`` s (the other
-    pumps stay idle); the fingers on that pump are logged. ``seed`` None runs the nominal
-    twin; an int or SeedSequence runs one sampled trial (as :func:`softtwin.simulate` does).
+    pumps stay idle); the fingers on that pump are logged. ``seed`` (an int or
+    SeedSequence; None for fresh entropy) runs one sampled trial, ``nominal=True`` the nominal
+    twin, as :func:`softtwin.simulate` does.
     ``noise_seed`` seeds the sensor noise.
     """
     cfg = load_config(cfg)
@@ -129,7 +131,7 @@ def synthesize(
     fine = dt / m
     profile = np.zeros((cfg.n_pumps, w.size * m))
     profile[pump] = np.repeat(w, m)
-    run = simulate(cfg, motor_speed=profile, dt=fine, seed=seed)
+    run = simulate(cfg, motor_speed=profile, dt=fine, seed=seed, nominal=nominal)
     rng = np.random.default_rng(noise_seed)
     n = w.size
     k = np.arange(n) * m
