@@ -5,7 +5,7 @@ VENV   ?= .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: run test venv clean clean-cache figures bench
+.PHONY: run test lint venv clean clean-cache figures bench
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -13,7 +13,7 @@ $(STAMP): pyproject.toml
 	# torch 2.13.0 first: a CPU build that pip finds on this machine's disk; the `rl` extra
 	# (Stable-Baselines3) then installs nothing more of torch
 	$(BIN)/python -m pip install --quiet "torch==2.13.0"
-	$(BIN)/python -m pip install --quiet -e ".[test,rl,sweep]"
+	$(BIN)/python -m pip install --quiet -e ".[test,rl,sweep,dev]"
 	touch $(STAMP)
 
 venv: $(STAMP)
@@ -29,7 +29,12 @@ figures: $(STAMP)
 	$(BIN)/softtwin sweep-plot docs/figures/sweep_grasp.parquet --x speed --x2 fingers.0.wn --y success_rate --out docs/figures/sweep_grasp.png
 	rm -f docs/figures/sweep_grasp.parquet
 
-test: $(STAMP)
+# The style check runs first: ruff (pinned in the `dev` extra) formats and lints every Python file.
+lint: $(STAMP)
+	$(BIN)/ruff format --check src tests benchmarks examples
+	$(BIN)/ruff check src tests benchmarks examples
+
+test: lint
 	$(BIN)/python -m pytest
 
 # The benchmark suite (a few minutes); ratios against baselines measured in the same run.

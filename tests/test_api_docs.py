@@ -138,3 +138,20 @@ def test_the_docs_check_fails_on_an_undocumented_parameter():
 
     assert set(parameters(good)) <= documented_names(inspect.getdoc(good))
     assert "samples" not in documented_names(inspect.getdoc(bad))
+
+
+def test_the_type_checkers_view_of_the_root_matches_its_lazy_names():
+    """The TYPE_CHECKING imports of softtwin/__init__.py name exactly the lazily loaded API."""
+    import ast
+    from pathlib import Path
+
+    tree = ast.parse(Path(softtwin.__file__).read_text())
+    block = next(n for n in tree.body if isinstance(n, ast.If) and "TYPE_CHECKING" in ast.dump(n))
+    typed = {
+        (node.module, alias.name)
+        for node in ast.walk(block)
+        if isinstance(node, ast.ImportFrom)
+        for alias in node.names
+    }
+    lazy = {(f"softtwin.{module}", name) for name, module in softtwin._LAZY.items()}
+    assert typed == lazy

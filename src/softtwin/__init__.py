@@ -2,7 +2,7 @@
 
 >>> import softtwin as st
 >>> cfg = st.load_config("paper")
->>> run = st.simulate(cfg, target=1.0, speed=6.283185307179586)
+>>> run = st.simulate(cfg, target=1.0, speed=6.283185307179586, nominal=True)
 >>> run.theta.shape[0]
 2
 """
@@ -19,29 +19,9 @@ __version__ = "0.1.0"
 
 register_envs()
 
-__all__ = [
-    "ConfigError",
-    "Gripper",
-    "GripperConfig",
-    "MonteCarloResult",
-    "RunResult",
-    "list_presets",
-    "load_config",
-    "monte_carlo",
-    "parse_speed",
-    "set_num_threads",
-    "simulate",
-    "transfer_function",
-    "identify",
-    "grasp_success",
-    "Cylinder",
-    "Box",
-    "__version__",
-]
-
-# The public names and the submodule each lives in. A submodule is imported on first use of one
-# of its names, so `import softtwin` stays fast: it registers the environments (Gymnasium) but
-# loads neither pydantic and the config models nor the engine until they are needed.
+# The public API: each name and the submodule it lives in. A submodule is imported on first use
+# of one of its names, so `import softtwin` stays fast: it registers the environments (Gymnasium)
+# but loads neither pydantic and the config models nor the engine until they are needed.
 _LAZY = {
     "ConfigError": "config",
     "GripperConfig": "config",
@@ -60,6 +40,8 @@ _LAZY = {
     "Cylinder": "contact.objects",
     "Box": "contact.objects",
 }
+
+__all__ = [*_LAZY, "__version__"]
 
 if TYPE_CHECKING:  # for type checkers and IDEs; at run time the names load lazily
     from softtwin.checks import parse_speed
