@@ -155,3 +155,9 @@ def test_the_type_checkers_view_of_the_root_matches_its_lazy_names():
     }
     lazy = {(f"softtwin.{module}", name) for name, module in softtwin._LAZY.items()}
     assert typed == lazy
+
+
+def test_the_package_ships_its_type_marker():
+    from importlib import resources
+
+    assert resources.files("softtwin").joinpath("py.typed").is_file()
