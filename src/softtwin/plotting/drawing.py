@@ -16,27 +16,55 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["arc_points", "finger_layout", "GripperDrawing", "has_display", "write_gif"]
+__all__ = [
+    "ARC_POINTS",
+    "GripperDrawing",
+    "arc_points",
+    "finger_layout",
+    "has_display",
+    "write_gif",
+]
 
 #: Points per drawn arc.
 ARC_POINTS = 41
 
 
 def has_display() -> bool:
-    """True when a window can be opened (macOS and Windows, or an X11/Wayland display)."""
+    """Whether a window can be opened: on macOS and Windows, or with an X11/Wayland display.
+
+    Returns
+    -------
+    bool
+    """
     if sys.platform in ("darwin", "win32"):
         return True
     return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
 
 
 def arc_points(theta: float, length: float = 1.0, n: int = ARC_POINTS) -> np.ndarray:
-    """Points (n, 2) of a constant-curvature arc of ``length`` bent by ``theta`` rad.
+    """Points of a constant-curvature arc of ``length`` bent by ``theta``.
 
     Local frame: the base at (0, 0), the straight finger along -y, bending towards +x. At arc
     length s the tangent has turned by phi = theta s / L, and the point is
     ((1 - cos phi) / kappa, -sin phi / kappa) with kappa = theta / L, written with ``np.sinc``
     so that theta = 0 gives the straight finger without a division by zero.
 
+    Parameters
+    ----------
+    theta : float
+        Bending angle, rad: how far the tangent turns from base to tip.
+    length : float, optional
+        Arc length, in the units of the points (1: fractions of the finger's length).
+    n : int, optional
+        Number of points, evenly spaced along the arc from base to tip.
+
+    Returns
+    -------
+    numpy.ndarray
+        Shape (n, 2): x and y of each point.
+
+    Examples
+    --------
     >>> arc_points(0.0, 2.0, 3).round(6).tolist()
     [[0.0, -0.0], [0.0, -1.0], [0.0, -2.0]]
     """
@@ -54,6 +82,20 @@ def finger_layout(n_fingers: int, length: float = 1.0) -> tuple[np.ndarray, np.n
     Two fingers face each other, at -L/2 and +L/2, and bend towards the middle, as a two-finger
     gripper seen from the front. Any other count stands in a row, 3/4 L apart, all bending to
     the right, so that no two arcs cross at any angle up to 180 deg.
+
+    Parameters
+    ----------
+    n_fingers : int
+        Number of fingers.
+    length : float, optional
+        Finger length L, in the units of the drawing.
+
+    Returns
+    -------
+    base_x : numpy.ndarray
+        Shape (n_fingers,): x of each finger's base.
+    direction : numpy.ndarray
+        Shape (n_fingers,): +1.0 for a finger bending right, -1.0 for one bending left.
     """
     if n_fingers == 2:
         return np.array([-0.5, 0.5]) * length, np.array([1.0, -1.0])
@@ -66,16 +108,20 @@ class GripperDrawing:
 
     Parameters
     ----------
-    n_fingers, pump_of
-        Finger count and the pump of each finger (fingers on one pump share a colour).
-    theta_max
-        Upper stop of each finger, rad (sets the view).
-    max_pressure
-        Largest pressure of each pump, kPa (shown with the pressure).
-    size_px
-        Width and height of the frame in pixels.
-    window
+    n_fingers : int
+        Number of fingers.
+    pump_of : array_like of int
+        The pump of each finger, shape (n_fingers,); fingers on one pump share a colour.
+    theta_max : float or array_like
+        Upper stop of each finger, rad (angles are drawn clipped to [0, theta_max]).
+    max_pressure : float or array_like
+        Largest pressure of each pump, kPa.
+    size_px : int, optional
+        Width and height of the frame, pixels.
+    window : bool, optional
         Draw in a pyplot window (render mode "human") instead of an off-screen canvas.
+    title : str, optional
+        Text above the fingers, such as the gripper's name.
     """
 
     def __init__(
@@ -151,9 +197,23 @@ class GripperDrawing:
         return pts
 
     def draw(self, theta, target=None, pressure=None, time: float | None = None):
-        """Draw the fingers at ``theta`` (F,) rad with ``target`` (F,) rad marked.
+        """Draw the fingers at ``theta`` with ``target`` marked.
 
-        Returns the RGB frame (H, W, 3) uint8, or None when drawing in a window.
+        Parameters
+        ----------
+        theta : array_like
+            Bending angle of each finger, rad, shape (F,).
+        target : array_like, optional
+            Target angle of each finger, rad, shape (F,), drawn dashed.
+        pressure : array_like, optional
+            Pressure of each pump, kPa, written above the fingers.
+        time : float, optional
+            Simulated time, s, written above the fingers.
+
+        Returns
+        -------
+        numpy.ndarray or None
+            The RGB frame (H, W, 3) uint8, or None when drawing in a window.
         """
         theta = np.asarray(theta, dtype=float)
         for i in range(self.n_fingers):
@@ -189,10 +249,29 @@ class GripperDrawing:
 
 
 def write_gif(path: str | Path, frames: Iterable[np.ndarray], fps: float) -> Path:
-    """Write RGB frames (H, W, 3) uint8 as a looping GIF, atomically.
+    """Write RGB frames as a looping GIF, atomically.
 
     Uses matplotlib's :class:`~matplotlib.animation.PillowWriter` on a temporary ``.gif`` beside
     ``path``, renamed over ``path`` when complete; on error no file is left behind.
+
+    Parameters
+    ----------
+    path : str or Path
+        The GIF to write; its folder must exist.
+    frames : iterable of numpy.ndarray
+        RGB frames (H, W, 3) uint8, all of one size; at least one.
+    fps : float
+        Frames per second.
+
+    Returns
+    -------
+    Path
+        ``path``.
+
+    Raises
+    ------
+    ValueError
+        If ``frames`` is empty.
     """
     import tempfile
 
@@ -204,7 +283,7 @@ def write_gif(path: str | Path, frames: Iterable[np.ndarray], fps: float) -> Pat
     frames = iter(frames)
     first = next(frames, None)
     if first is None:
-        raise ValueError("write_gif: no frames to write")
+        raise ValueError("frames: no frames to write; allowed one or more")
     h, w = first.shape[:2]
     dpi = 100
     fig = Figure(figsize=(w / dpi, h / dpi), dpi=dpi)

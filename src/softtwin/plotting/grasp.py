@@ -1,7 +1,7 @@
-"""Figures of grasps: success rate against speed, and a grasp drawn in the plane.
+"""Figures of grasps: success rate against speed, a grasp drawn in the plane, its traces.
 
-Matplotlib is imported lazily through :func:`softtwin.plotting.runs.new_axes` (Agg canvas, no global
-backend change); every function returns the figure and never calls ``plt.show()``.
+Matplotlib is imported lazily through :func:`softtwin.plotting.runs.new_axes` (Agg canvas, no
+global backend change); every function returns the figure and never calls ``plt.show()``.
 """
 
 from __future__ import annotations
@@ -12,28 +12,35 @@ import numpy as np
 
 from softtwin.contact.geometry import arc_point_np, arc_tangent_np
 from softtwin.contact.objects import Cylinder
+from softtwin.contact.params import LAYOUT_COLUMNS
 from softtwin.plotting.runs import new_axes
+from softtwin.plotting.style import merge_legends, speed_label
 
 __all__ = [
-    "plot_success_vs_speed",
     "plot_grasp",
     "plot_grasp_traces",
+    "plot_success_vs_speed",
 ]
 
-
-def _pi_label(v: float) -> str:
-    frac = v / math.pi
-    for den in (1, 2, 3, 4, 6, 12):
-        num = frac * den
-        if abs(num - round(num)) < 1e-6 and round(num) != 0:
-            n = int(round(num))
-            top = "" if n == 1 else str(n)
-            return f"{top}pi" if den == 1 else f"{top}pi/{den}"
-    return f"{v:.3g}"
+_BASE_X = LAYOUT_COLUMNS.index("bx")
+_BASE_Y = LAYOUT_COLUMNS.index("by")
+_LENGTH = LAYOUT_COLUMNS.index("length")
 
 
 def plot_success_vs_speed(sweep, ax=None):
-    """Success rate (with its Wilson 95% interval) against the closing motor speed."""
+    """Success rate (with its Wilson 95% interval) against the closing motor speed.
+
+    Parameters
+    ----------
+    sweep : softtwin.grasp.SuccessSweep
+        The result of :func:`softtwin.grasp.success_vs_speed`.
+    ax : matplotlib.axes.Axes, optional
+        Axes to draw into; a new figure when None.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
     fig, ax = new_axes(ax)
     v = np.asarray(sweep.speeds)
     rate = np.asarray(sweep.success_rate)
@@ -49,7 +56,7 @@ def plot_success_vs_speed(sweep, ax=None):
         label="predicted success rate",
     )
     ax.set_xticks(v)
-    ax.set_xticklabels([_pi_label(x) for x in v])
+    ax.set_xticklabels([speed_label(x) for x in v])
     ax.set_xlabel("closing motor speed (rad/s)")
     ax.set_ylabel("grasp success rate")
     ax.set_ylim(-0.02, 1.02)
@@ -64,7 +71,7 @@ def plot_success_vs_speed(sweep, ax=None):
     return fig
 
 
-def _band(row, theta, n=60):
+def _finger_outline(row, theta, n=60):
     """Outline (2, 2n) of a finger band of half-thickness w around its centre line."""
     bx, by, dx, dy, nx, ny, _sig, length, w = row
     s = np.linspace(0.0, length, n)
@@ -75,14 +82,29 @@ def _band(row, theta, n=60):
 
 
 def plot_grasp(run, ax=None, time: float | None = None):
-    """The fingers (bands around their arcs), the palm and the object at ``time`` (default: the
-    end of the hold), seen in the grasp plane; the title gives the height the object rose."""
+    """The fingers (bands around their arcs), the palm and the object, seen in the grasp plane.
+
+    The title gives the height the object rose.
+
+    Parameters
+    ----------
+    run : softtwin.grasp.GraspRun
+        The result of :func:`softtwin.grasp.grasp_run`.
+    ax : matplotlib.axes.Axes, optional
+        Axes to draw into; a new figure when None.
+    time : float, optional
+        The moment drawn, s (the sample nearest to it); the end of the hold when None.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
     from matplotlib.patches import Circle, Polygon
 
     fig, ax = new_axes(ax, figsize=(5.0, 5.0))
     k = len(run.t) - 1 if time is None else int(np.argmin(np.abs(run.t - time)))
     for i, row in enumerate(run.layout):
-        xs, ys = _band(row, run.theta[i, k])
+        xs, ys = _finger_outline(row, run.theta[i, k])
         ax.add_patch(
             Polygon(
                 np.c_[xs, ys],
@@ -107,15 +129,15 @@ def plot_grasp(run, ax=None, time: float | None = None):
         ]
         patch = Polygon(corners, closed=True, fc="0.75", ec="k", lw=1.0)
     ax.add_patch(patch)
-    reach = float(np.max(run.layout[:, 7])) * 1.1
-    xmid = float(np.mean(run.layout[:, 0]))
+    reach = float(np.max(run.layout[:, _LENGTH])) * 1.1
+    xmid = float(np.mean(run.layout[:, _BASE_X]))
     if run.palm_y is not None:
         ax.axhline(run.palm_y, color="k", lw=2.0)
         ax.axhspan(run.palm_y - 0.1 * reach, run.palm_y, color="0.85", zorder=0)
     ax.set_xlim(xmid - reach, xmid + reach)
     ax.set_ylim(
-        float(np.min(run.layout[:, 1])) - 0.15 * reach,
-        float(np.min(run.layout[:, 1])) + 1.3 * reach,
+        float(np.min(run.layout[:, _BASE_Y])) - 0.15 * reach,
+        float(np.min(run.layout[:, _BASE_Y])) + 1.3 * reach,
     )
     ax.set_aspect("equal")
     ax.set_xlabel("x (m)")
@@ -130,7 +152,19 @@ def plot_grasp(run, ax=None, time: float | None = None):
 
 
 def plot_grasp_traces(run, ax=None):
-    """Finger angles (deg), normal forces (N) and the object's and gripper's heights (mm)."""
+    """Finger angles (deg), normal forces (N) and the object's and gripper's heights (cm).
+
+    Parameters
+    ----------
+    run : softtwin.grasp.GraspRun
+        The result of :func:`softtwin.grasp.grasp_run`.
+    ax : matplotlib.axes.Axes, optional
+        Axes to draw into; a new figure when None.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
     fig, ax = new_axes(ax, figsize=(7.0, 4.0))
     for i, th in enumerate(run.theta):
         ax.plot(run.t, np.degrees(th), color=f"C{i}", label=f"finger {i} angle")
@@ -145,8 +179,6 @@ def plot_grasp_traces(run, ax=None):
     ax2.plot(run.t, 1e2 * run.object[2], color="k", lw=1.2, label="object height (cm)")
     ax2.plot(run.t, 1e2 * run.object[3], color="0.5", lw=1, ls="-.", label="gripper height (cm)")
     ax2.set_ylabel("force (N), height (cm)")
-    lines, labels = ax.get_legend_handles_labels()
-    l2, lb2 = ax2.get_legend_handles_labels()
-    ax.legend(lines + l2, labels + lb2, loc="center right", fontsize=7)
+    merge_legends(ax, ax2, loc="center right", fontsize=7)
     ax.set_title(f"{run.config_name}: grasp at {run.speed:.3f} rad/s: {run.outcome}")
     return fig

@@ -7,46 +7,19 @@ uncertainty in rad (Figs. 3 and 4), in degrees where it compares fingers (Fig. 5
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
-from softtwin.plotting.runs import new_axes
+from softtwin.plotting.runs import new_axes, new_figure, new_panels
+from softtwin.plotting.style import MOTOR_STYLE, finger_color, merge_legends, speed_label
 
 __all__ = [
-    "speed_label",
+    "plot_coordination",
     "plot_hysteresis",
     "plot_monte_carlo_fan",
-    "plot_speed_uncertainty",
     "plot_q_learning",
-    "plot_coordination",
-    "plot_softening",
+    "plot_softening_over_grasps",
+    "plot_speed_uncertainty",
 ]
-
-MOTOR_STYLE = {"color": "0.5", "ls": "--", "lw": 1.0}
-FINGER_COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown")
-
-
-def speed_label(v: float) -> str:
-    """``2pi``, ``5pi/3``, ``pi/12`` when ``v`` is such a multiple of pi, else ``3.10``."""
-    for den in (1, 2, 3, 4, 6, 12):
-        num = v * den / math.pi
-        if abs(num - round(num)) < 1e-9 and round(num) > 0:
-            n = int(round(num))
-            head = "pi" if n == 1 else f"{n}pi"
-            return head if den == 1 else f"{head}/{den}"
-    return f"{v:.2f}"
-
-
-def _panels(n_cols: int, n_rows: int = 1, figsize=(12.0, 4.0), **kw):
-    fig, ax = new_axes(figsize=figsize)
-    ax.remove()
-    axes = fig.subplots(n_rows, n_cols, squeeze=False, **kw)
-    return fig, axes
-
-
-def _color(i: int) -> str:
-    return FINGER_COLORS[i % len(FINGER_COLORS)]
 
 
 def plot_hysteresis(run, finger: int = 0, zeta_load=None, zeta_unload=None, loops=()):
@@ -54,13 +27,26 @@ def plot_hysteresis(run, finger: int = 0, zeta_load=None, zeta_unload=None, loop
 
     Three panels: the run in time with the motor command; the loading and the unloading
     response overlaid from the start of each motion (normalised to the held angle), where the
-    different damping ratios show; and the (pressure, angle) loop. ``run`` is a
-    :class:`softtwin.RunResult` of ``simulate(..., release=True)``; ``loops`` are more such runs
-    (other speeds) whose loops are drawn too.
+    different damping ratios show; and the (pressure, angle) loop.
+
+    Parameters
+    ----------
+    run : softtwin.sim.RunResult
+        A run of ``simulate(..., release=True)``: inflate, hold, deflate.
+    finger : int, optional
+        The finger drawn.
+    zeta_load, zeta_unload : float, optional
+        Damping ratios named in the legend (none when None).
+    loops : sequence of softtwin.sim.RunResult, optional
+        More such runs (other speeds) whose (pressure, angle) loops are drawn too.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
     """
-    fig, axes = _panels(3, figsize=(15.0, 4.4))
+    fig, axes = new_panels(1, 3, figsize=(15.0, 4.4))
     ax_t, ax_n, ax_loop = axes[0]
-    j = run_pump(run, finger)
+    j = _run_pump(run, finger)
     t, th, w = run.t, run.theta[finger], run.motor_speed[j]
     k_rel = _release_index(w)
     load, unload = slice(0, k_rel + 1), slice(k_rel, None)
@@ -77,7 +63,7 @@ def plot_hysteresis(run, finger: int = 0, zeta_load=None, zeta_unload=None, loop
     ax2.set_ylabel("motor speed (rad/s)")
     vmax = float(np.abs(w).max()) or 1.0
     ax2.set_ylim(-1.6 * vmax, 1.6 * vmax)
-    _merge_legends(ax_t, ax2, loc="upper right", fontsize=8)
+    merge_legends(ax_t, ax2, loc="upper right", fontsize=8)
     held = th[k_rel] if th[k_rel] != 0 else 1.0
     tau = t[: t.size - k_rel]
     ax_n.plot(t[load], th[load] / held, color="tab:red", label=f"loading{zl}")
@@ -90,7 +76,7 @@ def plot_hysteresis(run, finger: int = 0, zeta_load=None, zeta_unload=None, loop
     ax_n.legend(loc="lower right", fontsize=8)
     styles = ("-", "--", "-.", ":")
     for n, r in enumerate((run, *loops)):
-        jr = run_pump(r, finger)
+        jr = _run_pump(r, finger)
         kr = _release_index(r.motor_speed[jr])
         pr, tr = r.pressure[jr], r.theta[finger]
         lab = "" if r.speed is None else f" at {speed_label(r.speed)} rad/s"
@@ -117,7 +103,7 @@ def plot_hysteresis(run, finger: int = 0, zeta_load=None, zeta_unload=None, loop
     return fig
 
 
-def run_pump(run, finger: int) -> int:
+def _run_pump(run, finger: int) -> int:
     """The pump row of ``run`` driving ``finger`` (the only one for one-pump grippers)."""
     return 0 if run.pressure.shape[0] == 1 else min(finger, run.pressure.shape[0] - 1)
 
@@ -127,11 +113,10 @@ def _release_index(w) -> int:
     return int(neg[0]) if neg.size else len(w) - 1
 
 
-def _band(ax, t, traj, color, label, n_lines=0, alpha_lines=0.15):
+def _mean_band(ax, t, traj, color, label):
+    """The mean of the trajectories (rows of ``traj``) and a band of two standard deviations."""
     mean = traj.mean(axis=0)
     sd = traj.std(axis=0, ddof=1)
-    for tr in traj[:n_lines]:
-        ax.plot(t, tr, color=color, lw=0.5, alpha=alpha_lines)
     ax.fill_between(
         t, mean - 2 * sd, mean + 2 * sd, color=color, alpha=0.25, label=f"{label}: mean +/- 2 sigma"
     )
@@ -141,7 +126,18 @@ def _band(ax, t, traj, color, label, n_lines=0, alpha_lines=0.15):
 def plot_monte_carlo_fan(mc, finger: int = 0, n_lines: int = 60):
     """Fig. 4a: a fan of sampled step responses of one finger, their mean and 2-sigma band.
 
-    ``mc`` is a :class:`softtwin.MonteCarloResult` with trajectories.
+    Parameters
+    ----------
+    mc : softtwin.sim.MonteCarloResult
+        A batch run with ``trajectories=True``; angles in rad.
+    finger : int, optional
+        The finger drawn.
+    n_lines : int, optional
+        How many sampled trials are drawn as lines.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
     """
     fig, ax = new_axes(figsize=(7.5, 4.5))
     traj = mc.trajectories[:, finger, :]
@@ -170,14 +166,31 @@ def plot_speed_uncertainty(
 ):
     """Fig. 4b: high- and low-speed responses with their spread; sigma(e_ss) against speed.
 
-    ``mc_high``/``mc_low`` carry trajectories; ``speeds`` (K,) rad/s and ``sigma`` (K, F) rad.
+    Parameters
+    ----------
+    mc_high, mc_low : softtwin.sim.MonteCarloResult
+        Batch runs at a high and a low speed, with ``trajectories=True``.
+    speeds : array_like
+        Motor speeds, rad/s, shape (K,).
+    sigma : array_like
+        Standard deviation of the steady-state error at each speed, rad, shape (K, F).
+    low_speed : float, optional
+        A speed marked by a vertical line, rad/s.
+    finger : int, optional
+        The finger whose responses are drawn.
+    paper_levels : sequence of float, optional
+        The paper's uncertainty levels, rad, drawn as dotted lines.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
     """
-    fig, axes = _panels(2, figsize=(12.0, 4.5))
+    fig, axes = new_panels(1, 2, figsize=(12.0, 4.5))
     ax_r, ax_s = axes[0]
     for mc, color in ((mc_low, "tab:red"), (mc_high, "tab:blue")):
         traj = mc.trajectories[:, finger, :]
         t = mc.dt * np.arange(traj.shape[1])
-        _band(ax_r, t, traj, color, f"{speed_label(mc.speed)} rad/s")
+        _mean_band(ax_r, t, traj, color, f"{speed_label(mc.speed)} rad/s")
     ax_r.axhline(mc_high.target[finger], color="k", ls=":", lw=1.0, label="target")
     ax_r.set_xlabel("time (s)")
     ax_r.set_ylabel(f"finger {finger} bending angle (rad)")
@@ -187,7 +200,7 @@ def plot_speed_uncertainty(
     sigma = np.asarray(sigma, float)
     order = np.argsort(speeds)
     for i in range(sigma.shape[1]):
-        ax_s.plot(speeds[order], sigma[order, i], "o-", color=_color(i), label=f"finger {i}")
+        ax_s.plot(speeds[order], sigma[order, i], "o-", color=finger_color(i), label=f"finger {i}")
     if low_speed is not None:
         ax_s.axvline(low_speed, color="0.7", lw=0.8)
     for level in paper_levels:
@@ -205,8 +218,18 @@ def plot_speed_uncertainty(
 
 
 def plot_q_learning(result):
-    """Q-learning: mean reward and greedy speed per episode; the final value of each speed."""
-    fig, axes = _panels(3, figsize=(14.0, 4.2))
+    """Q-learning: mean reward and greedy speed per episode; the final value of each speed.
+
+    Parameters
+    ----------
+    result : softtwin.agents.qlearning.QLearningResult
+        The result of :func:`softtwin.agents.qlearning.train_speed_selection`.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    fig, axes = new_panels(1, 3, figsize=(14.0, 4.2))
     ax_r, ax_g, ax_q = axes[0]
     ep = np.arange(1, result.episode_reward.size + 1)
     ax_r.plot(ep, result.episode_reward, "o-", color="tab:blue", label="mean reward per step")
@@ -217,7 +240,7 @@ def plot_q_learning(result):
     ax2.plot(ep, result.epsilon_per_episode, color="0.5", ls="--", lw=1.0, label="epsilon")
     ax2.set_ylabel("exploration rate epsilon")
     ax2.set_ylim(0, 1.05)
-    _merge_legends(ax_r, ax2, loc="best", fontsize=8)
+    merge_legends(ax_r, ax2, loc="best", fontsize=8)
     speeds = np.asarray(result.speeds, float)
     ax_g.plot(
         ep,
@@ -257,17 +280,32 @@ def plot_q_learning(result):
 
 
 def plot_coordination(run_high, run_low, spread_high_deg, spread_low_deg, limits=(5.0, 10.0)):
-    """Fig. 5: both fingers at high and low speed on one seeded trial, the motor command
-    (gray dashed), the finger difference (deg), and the Monte Carlo distribution of the maximum
-    finger difference at both speeds."""
-    fig, ax0 = new_axes(figsize=(15.0, 6.5))
-    ax0.remove()
+    """Fig. 5: the fingers on one pump at a high and a low speed, and their differences.
+
+    Both fingers at each speed on one seeded trial with the motor command (gray dashed), the
+    finger difference, and the Monte Carlo distribution of the maximum finger difference at both
+    speeds.
+
+    Parameters
+    ----------
+    run_high, run_low : softtwin.sim.RunResult
+        One seeded trial at the high and at the low speed.
+    spread_high_deg, spread_low_deg : array_like
+        Maximum finger difference of each Monte Carlo trial at the two speeds, deg.
+    limits : tuple of float, optional
+        The paper's bounds on the difference at the high and the low speed, deg.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    fig = new_figure(figsize=(15.0, 6.5))
     grid = fig.add_gridspec(2, 3, height_ratios=(2.0, 1.0))
     for col, run in enumerate((run_high, run_low)):
         ax = fig.add_subplot(grid[0, col])
         axd = fig.add_subplot(grid[1, col], sharex=ax)
         for i, th in enumerate(run.theta):
-            ax.plot(run.t, np.degrees(th), color=_color(i), label=f"finger {i}")
+            ax.plot(run.t, np.degrees(th), color=finger_color(i), label=f"finger {i}")
         ax.axhline(np.degrees(run.target.mean()), color="k", ls=":", lw=0.8, label="target")
         ax.set_ylabel("bending angle (deg)")
         ax.set_title(f"{speed_label(run.speed)} rad/s, seed {run.seed}")
@@ -275,7 +313,7 @@ def plot_coordination(run_high, run_low, spread_high_deg, spread_low_deg, limits
         ax2.step(run.t, run.motor_speed[0], where="post", label="motor command", **MOTOR_STYLE)
         ax2.set_ylabel("motor speed (rad/s)")
         ax2.set_ylim(0, max(1e-9, float(run.motor_speed.max())) * 1.15)
-        _merge_legends(ax, ax2, loc="center right", fontsize=8)
+        merge_legends(ax, ax2, loc="center right", fontsize=8)
         diff = np.degrees(run.theta.max(axis=0) - run.theta.min(axis=0))
         axd.plot(run.t, diff, color="tab:purple", label=f"max {diff.max():.1f} deg")
         side = "below" if col == 0 else "above"
@@ -317,14 +355,37 @@ def plot_coordination(run_high, run_low, spread_high_deg, spread_low_deg, limits
     return fig
 
 
-def plot_softening(grasp, final_angle, ess, softening, speed: float, config_name: str = ""):
-    """Softening over repeated grasps: steady-state angle and error per finger, s(N)."""
-    fig, axes = _panels(2, figsize=(12.0, 4.2))
+def plot_softening_over_grasps(
+    grasp, final_angle, ess, softening, speed: float, config_name: str = ""
+):
+    """Softening over repeated grasps of one gripper: steady-state angle and error per finger,
+    with the stiffness factor s(N) of finger 0.
+
+    Parameters
+    ----------
+    grasp : array_like
+        Grasp numbers, shape (N,).
+    final_angle : numpy.ndarray
+        Steady-state angle of each finger after each grasp, rad, shape (N, F).
+    ess : numpy.ndarray
+        Steady-state error (target - angle), rad, shape (N, F).
+    softening : numpy.ndarray
+        Stiffness factor s of each finger before each grasp, shape (N, F).
+    speed : float
+        Motor speed of the grasps, rad/s.
+    config_name : str, optional
+        Name of the gripper, put in the title.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    fig, axes = new_panels(1, 2, figsize=(12.0, 4.2))
     ax_a, ax_e = axes[0]
     grasp = np.asarray(grasp)
     for i in range(final_angle.shape[1]):
-        ax_a.plot(grasp, final_angle[:, i], color=_color(i), label=f"finger {i}")
-        ax_e.plot(grasp, ess[:, i], color=_color(i), label=f"finger {i}")
+        ax_a.plot(grasp, final_angle[:, i], color=finger_color(i), label=f"finger {i}")
+        ax_e.plot(grasp, ess[:, i], color=finger_color(i), label=f"finger {i}")
     ax_a.set_xlabel("grasp number")
     ax_a.set_ylabel("steady-state angle (rad)")
     ax_a.set_title("Steady-state angle")
@@ -338,7 +399,7 @@ def plot_softening(grasp, final_angle, ess, softening, speed: float, config_name
         label="stiffness factor s(N), finger 0",
     )
     ax2.set_ylabel("stiffness factor s(N)")
-    _merge_legends(ax_a, ax2, loc="center right", fontsize=8)
+    merge_legends(ax_a, ax2, loc="center right", fontsize=8)
     ax_e.axhline(0.0, color="k", lw=0.8)
     ax_e.set_xlabel("grasp number")
     ax_e.set_ylabel("steady-state error e_ss (rad)")
@@ -350,9 +411,3 @@ def plot_softening(grasp, final_angle, ess, softening, speed: float, config_name
         f"{speed_label(speed)} rad/s, one gripper"
     )
     return fig
-
-
-def _merge_legends(ax, ax2, **kw):
-    lines, labels = ax.get_legend_handles_labels()
-    l2, lb2 = ax2.get_legend_handles_labels()
-    ax.legend(lines + l2, labels + lb2, **kw)

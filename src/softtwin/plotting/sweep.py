@@ -7,7 +7,7 @@ import numpy as np
 from softtwin.config import ConfigError
 from softtwin.plotting.runs import new_axes
 
-__all__ = ["plot_sweep", "axis_label"]
+__all__ = ["UNITS", "axis_label", "plot_sweep"]
 
 #: Units of the command fields and of common summaries, for axis labels.
 UNITS = {
@@ -30,7 +30,19 @@ UNITS = {
 
 
 def axis_label(name: str) -> str:
-    """``name`` with its unit when one is known, e.g. ``speed (rad/s)``."""
+    """``name`` with its unit when one is known, e.g. ``speed (rad/s)``.
+
+    Parameters
+    ----------
+    name : str
+        A varied parameter (``fingers.0.wn``) or a summary column (``sigma_ess_0``); its unit
+        is looked up in :data:`UNITS` by the whole name, its last dotted part, and the name
+        without or only with its last ``_`` suffix.
+
+    Returns
+    -------
+    str
+    """
     for key in (name, name.split(".")[-1], name.rsplit("_", 1)[0], name.rsplit("_", 1)[-1]):
         unit = UNITS.get(key)
         if unit:
@@ -51,8 +63,32 @@ def _interval(group, y: str):
 
 
 def plot_sweep(df, x: str, y: str, x2: str | None = None, ax=None):
-    """Plot summary ``y`` against varied ``x`` (with 95% intervals over seeds), or a heat map of
-    the mean of ``y`` over ``x`` and ``x2``. Returns the figure."""
+    """Plot a summary against one varied parameter, or a heat map of it over two.
+
+    Parameters
+    ----------
+    df : pandas.DataFrame
+        The results table of :func:`softtwin.sweep.run_sweep`; only rows of status ``ok`` are
+        drawn.
+    x : str
+        The varied parameter on the x axis.
+    y : str
+        The summary column drawn: its mean over the seeds of each point with a 95% interval
+        (the Wilson interval of ``success_rate`` for a single seed).
+    x2 : str, optional
+        A second varied parameter: draws a heat map of the mean of ``y`` over ``x`` and ``x2``.
+    ax : matplotlib.axes.Axes, optional
+        Axes to draw into; a new figure when None.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+
+    Raises
+    ------
+    ConfigError
+        If a column is not in the table, or no point succeeded.
+    """
     ok = df[df["status"] == "ok"]
     for name in (x, y) + ((x2,) if x2 else ()):
         if name not in df.columns:

@@ -1,24 +1,32 @@
-"""TODO-DOC"""
+"""Figures of system identification: a trial's fit, the fitted softening, the spread table.
+
+:mod:`softtwin.sysid.report` renders them into the identification report. Every function
+returns the figure and never calls ``plt.show()``.
+"""
 
 from __future__ import annotations
 
 import numpy as np
 
+from softtwin.plotting.runs import new_axes, new_panels
 
-def _figure(nrows: int = 1, figsize=(8.0, 5.0)):
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=figsize, layout="constrained")
-    axes = fig.subplots(nrows, 1, sharex=True, squeeze=False)[:, 0]
-    return fig, axes
+__all__ = ["plot_fitted_softening", "plot_spread", "plot_trial"]
 
 
 def plot_trial(tf):
-    """Measured (dots) against simulated (lines) angles, and the residuals; returns the figure."""
-    fig, (ax, res) = _figure(2, (8.0, 5.5))
+    """Measured (dots) against simulated (lines) angles of one trial, and the residuals.
+
+    Parameters
+    ----------
+    tf : softtwin.sysid.identify.TrialFit
+        The fit of one trial: time (s), measured and simulated angles (rad) of its fingers.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    fig, axes = new_panels(2, 1, figsize=(8.0, 5.5), sharex=True)
+    ax, res = axes[:, 0]
     step = max(1, tf.t.size // 600)
     for a, f in enumerate(tf.fingers):
         line = ax.plot(
@@ -46,10 +54,23 @@ def plot_trial(tf):
     return fig
 
 
-def plot_softening(soft):
-    """Per-cycle stiffness from the holds against the fitted law s(N_eff), scaled by the run's
-    own stiffness (wn_run / wn)^2 (the run is one sampled trial)."""
-    fig, (ax,) = _figure(1, (7.0, 4.0))
+def plot_fitted_softening(soft):
+    """Per-cycle stiffness estimated from the holds of a cyclic run against the fitted law.
+
+    The law s(N_eff) is scaled by the run's own stiffness (wn_run / wn)^2, since the run is one
+    sampled trial.
+
+    Parameters
+    ----------
+    soft : softtwin.sysid.softening_fit.SofteningFit
+        The fitted softening: its per-cycle estimates (``cycles``) and the fitted ``d_inf``
+        and ``N_c``.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    fig, ax = new_axes(figsize=(7.0, 4.0))
     fingers = sorted({c["finger"] for c in soft.cycles})
     for f in fingers:
         cs = [c for c in soft.cycles if c["finger"] == f]
@@ -77,8 +98,19 @@ def plot_softening(soft):
 
 
 def plot_spread(table):
-    """The fitted speed-to-spread table with its intervals."""
-    fig, (ax,) = _figure(1, (7.0, 4.0))
+    """The fitted speed-to-spread table with its 95% intervals.
+
+    Parameters
+    ----------
+    table : softtwin.sysid.spread.SpreadTable
+        The fitted table: speeds (rad/s), ``sigma_zeta`` and ``sigma_wn`` (rad/s) with their
+        intervals.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    fig, ax = new_axes(figsize=(7.0, 4.0))
     for name, vals, ci in (
         ("sigma_zeta", table.sigma_zeta, table.sigma_zeta_ci),
         ("sigma_wn (rad/s)", table.sigma_wn, table.sigma_wn_ci),
@@ -90,11 +122,3 @@ def plot_spread(table):
     ax.set_title("speed-to-spread table (95% chi-square intervals)")
     ax.legend(fontsize=8)
     return fig
-
-
-def _png(fig) -> bytes:
-    import io
-
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=90)
-    return buf.getvalue()
