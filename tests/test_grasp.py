@@ -50,7 +50,7 @@ def test_success_is_reported_with_interval_and_failure_breakdown(paper):
     assert res.ci == pytest.approx(gr.wilson_interval(res.successes, 40))
     assert sum(res.failures.values()) + res.successes == 40
     assert set(res.failures) == set(gr.FAILURE_MODES)
-    summary = res.summary()
+    summary = res.to_dict()
     assert {"success_rate", "ci", "failures"} <= set(summary)
     assert res.success_rate > 0.9  # a light cylinder is held
     np.testing.assert_allclose(res.lift_z[res.outcome == 0], 0.05, atol=0.005)
@@ -197,3 +197,30 @@ def test_the_top_level_call_of_the_issue(paper):
         paper, obj=obj.model_dump(), speed=2 * math.pi, samples=6, seed=1, task=FAST
     )
     assert res.outcome.tolist() == same.outcome.tolist() and res.ci == same.ci
+
+
+def test_grasp_results_have_plot_and_to_dict(paper):
+    import json
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib.figure import Figure
+
+    obj = dict(kind="cylinder", radius=0.03, mass=0.05, mu=0.5)
+    res = gr.grasp_success(paper, obj=obj, speed=2 * math.pi, samples=8, seed=0, task=FAST)
+    run = gr.grasp_run(paper, obj=obj, speed=2 * math.pi, nominal=True, task=FAST)
+    for r in (res, run):
+        assert isinstance(r.plot(), Figure)
+        json.dumps(r.to_dict())
+    assert not hasattr(res, "summary")
+    assert run.to_dict()["outcome"] == run.outcome
+    np.testing.assert_array_equal(run.to_dict()["object_trace"], run.object)
+
+
+def test_grasp_seed_none_is_fresh_entropy_kept_in_the_result(paper):
+    obj = dict(kind="cylinder", radius=0.03, mass=0.05, mu=0.5)
+    res = gr.grasp_success(paper, obj=obj, speed=2 * math.pi, samples=4, seed=None, task=FAST)
+    assert isinstance(res.seed, np.random.SeedSequence)
+    again = gr.grasp_success(paper, obj=obj, speed=2 * math.pi, samples=4, seed=res.seed, task=FAST)
+    np.testing.assert_array_equal(again.force_max, res.force_max)

@@ -18,7 +18,7 @@ import numpy as np
 from softtwin.config import ConfigError, GripperConfig, load_config
 from softtwin.contact.objects import Box, Cylinder, GraspTask, make_object, make_task
 from softtwin.contact.params import contact_arrays
-from softtwin.contact.state import ContactState
+from softtwin.contact.state import OBJ_RECORDED, OBJ_X, OBJ_Y, OBJ_Z, ContactState
 from softtwin.engine.rollout import GripperState, advance
 from softtwin.model.command import check_speed, plan_grasp, settle_time
 from softtwin.model.params import GripperArrays
@@ -50,6 +50,27 @@ ProgressFn = Callable[[int, int], None]
 def wilson_interval(successes: int, n: int, z: float = Z95) -> tuple[float, float]:
     """Wilson score interval of a binomial proportion (E. B. Wilson, JASA 22, 1927).
 
+    Parameters
+    ----------
+    successes : int
+        Number of successes, 0 .. n.
+    n : int
+        Number of trials, >= 1.
+    z : float, optional
+        Standard normal quantile of the interval (default: two-sided 95%).
+
+    Returns
+    -------
+    tuple of float
+        The interval's ends, in [0, 1].
+
+    Raises
+    ------
+    ValueError
+        If ``successes`` or ``n`` is out of range.
+
+    Examples
+    --------
     >>> [round(v, 4) for v in wilson_interval(0, 10)]
     [0.0, 0.2775]
     """
@@ -65,8 +86,21 @@ def wilson_interval(successes: int, n: int, z: float = Z95) -> tuple[float, floa
 
 
 def lift_profile(task: GraspTask, dt: float) -> np.ndarray:
-    """Base lift speed per output step (m/s): a trapezoidal (or triangular) speed profile that
-    rises by ``lift_height`` exactly; each step holds the mean speed of the profile over it."""
+    """Base lift speed per output step: a trapezoidal (or triangular) speed profile that rises
+    by ``task.lift_height`` exactly; each step holds the mean speed of the profile over it.
+
+    Parameters
+    ----------
+    task : GraspTask
+        Its ``lift_height`` (m), ``lift_speed`` (m/s) and ``lift_accel`` (m/s^2).
+    dt : float
+        Output step, s.
+
+    Returns
+    -------
+    ndarray, (steps,)
+        Lift speed per step, m/s.
+    """
     h, v, a = task.lift_height, task.lift_speed, task.lift_accel
     t_acc = v / a
     if a * t_acc * t_acc >= h:  # never reaches the top speed
@@ -125,7 +159,7 @@ def _classify(
     touched = state.force_max.max(axis=1) > 0.0
     crushed = state.force_max.max(axis=1) > obj.crush_force
     closed_on = (force_end_close > 0.0).sum(axis=1) >= 2
-    risen = state.obj[:, 4] >= task.lift_height - task.slip_tolerance
+    risen = state.obj[:, OBJ_Z] >= task.lift_height - task.slip_tolerance
     code = np.zeros(state.n_samples, dtype=np.int64)
     code[~risen] = OUTCOMES.index("slipped")
     code[~closed_on] = OUTCOMES.index("ejected")
@@ -186,7 +220,7 @@ def _run(cfg, arrays, carr, phases, xi, record, backend):
             "theta": np.concatenate([out1[0], out2[0], g_state.theta[:, :, None]], axis=2),
             "pressure": np.concatenate([out1[1], out2[1], g_state.pressure[:, :, None]], axis=2),
             "object": np.concatenate(
-                [rec1[0], c_state.obj_out, c_state.obj[:, [0, 1, 4, 6], None]], axis=2
+                [rec1[0], c_state.obj_out, c_state.obj[:, list(OBJ_RECORDED), None]], axis=2
             ),
             "force": np.concatenate(
                 [rec1[1], c_state.force_out, c_state.force[:, :, None]], axis=2
@@ -197,29 +231,95 @@ def _run(cfg, arrays, carr, phases, xi, record, backend):
 
 @dataclass
 class GraspResult:
-    """Monte Carlo prediction of one grasp. Arrays are (samples,) or (samples, fingers)."""
+    """Monte Carlo prediction of one grasp. Arrays are (samples,) or (samples, fingers).
+
+    Attributes
+    ----------
+    success_rate : float
+        Fraction of samples that held the object.
+    ci : tuple of float
+        Wilson 95% interval of the success rate.
+    failures : dict of str to int
+        Count of each failure mode (:data:`FAILURE_MODES`).
+    outcome : ndarray, (S,) int
+        Each sample's outcome, an index into :data:`OUTCOMES`.
+    samples : int
+        Number of samples S.
+    seed : int or SeedSequence
+        The seed of the parameter draws.
+    speed : float
+        Motor speed of the closing command, rad/s.
+    target : ndarray, (F,)
+        The grasp target, rad.
+    force_max : ndarray, (S, F)
+        Largest normal force of each finger, N.
+    lift_z : ndarray, (S,)
+        The object's height at the end of the hold, m.
+    final_xy : ndarray, (S, 2)
+        The object's position in the grasp plane at the end, m.
+    object : dict
+        The object's fields.
+    task : dict
+        The task's fields.
+    config_name : str
+        Name of the config.
+    """
 
     success_rate: float
-    ci: tuple[float, float]  # Wilson 95% interval of the success rate
-    failures: dict[str, int]  # count per failure mode
-    outcome: np.ndarray  # (S,) int, index into OUTCOMES
+    ci: tuple[float, float]
+    failures: dict[str, int]
+    outcome: np.ndarray
     samples: int
     seed: object
-    speed: float  # rad/s
-    target: np.ndarray  # (F,) rad
-    force_max: np.ndarray  # (S, F) N, largest normal force of each finger
-    lift_z: np.ndarray  # (S,) m, the object's height at the end of the hold
-    final_xy: np.ndarray  # (S, 2) m, the object's position in the plane at the end
+    speed: float
+    target: np.ndarray
+    force_max: np.ndarray
+    lift_z: np.ndarray
+    final_xy: np.ndarray
     object: dict = field(default_factory=dict)
     task: dict = field(default_factory=dict)
     config_name: str = ""
 
     @property
     def successes(self) -> int:
+        """Number of samples that held the object."""
         return int(np.sum(self.outcome == 0))
 
-    def summary(self) -> dict:
-        """The headline numbers, JSON-ready."""
+    def plot(self, ax=None):
+        """Bar chart of the count of each outcome.
+
+        Parameters
+        ----------
+        ax : matplotlib.axes.Axes, optional
+            Draw into these axes; default a new figure.
+
+        Returns
+        -------
+        matplotlib.figure.Figure
+        """
+        from softtwin.plotting.runs import new_axes
+
+        fig, ax = new_axes(ax)
+        counts = [int(np.sum(self.outcome == k)) for k in range(len(OUTCOMES))]
+        ax.bar(OUTCOMES, counts, color=["C2"] + ["C3"] * len(FAILURE_MODES))
+        ax.set_ylabel("samples")
+        lo, hi = self.ci
+        ax.set_title(
+            f"{self.config_name}: success {self.success_rate:.1%} "
+            f"[{lo:.1%}, {hi:.1%}] at {self.speed:.3g} rad/s, {self.samples} samples"
+        )
+        return fig
+
+    def to_dict(self) -> dict:
+        """The headline numbers, JSON-ready (the per-sample arrays are left out).
+
+        Returns
+        -------
+        dict
+            ``config``, ``object``, ``speed`` (rad/s), ``target`` (rad), ``samples``,
+            ``seed``, ``success_rate``, ``ci``, ``failures``, ``force_max_median`` (N, the
+            median over samples of the largest finger force) and ``task``.
+        """
         seed = self.seed if isinstance(self.seed, (int, type(None))) else str(self.seed)
         return {
             "config": self.config_name,
@@ -261,9 +361,16 @@ def grasp_success(
         Motor speed of the closing command, rad/s, in (0, max_speed].
     samples, seed
         Number of sampled grippers and the seed of their parameter draws (the draws of
-        :func:`softtwin.monte_carlo`: sample k is the same gripper in both).
+        :func:`softtwin.monte_carlo`: sample k is the same gripper in both); ``seed=None``
+        draws fresh entropy.
     task
         The phases and tolerances (:class:`GraspTask`); default ``GraspTask()``.
+    chunk_size
+        Samples per kernel call, a whole number >= 1 (bounds the memory, not the result).
+    progress
+        Called as ``progress(done, total)`` after each chunk.
+    backend
+        "numba" (compiled kernel) or "numpy" (reference implementation).
 
     Returns
     -------
@@ -279,6 +386,8 @@ def grasp_success(
     if isinstance(chunk_size, bool) or int(chunk_size) != chunk_size or chunk_size < 1:
         raise ConfigError(f"chunk_size = {chunk_size!r}: allowed a whole number >= 1")
     samples = int(samples)
+    # one SeedSequence for every chunk, kept in the result so the prediction can be rerun
+    seed = np.random.SeedSequence() if seed is None else seed
     phases = _phases(cfg, arrays, task, speed)
     n_f = arrays.n_fingers
     outcome = np.empty(samples, dtype=np.int64)
@@ -291,8 +400,8 @@ def grasp_success(
         _g, c_state, force_close, _ = _run(cfg, arrays, carr, phases, xi, False, backend)
         outcome[lo:hi] = _classify(task, obj, force_close, c_state)
         fmax[lo:hi] = c_state.force_max
-        lift_z[lo:hi] = c_state.obj[:, 4]
-        final_xy[lo:hi] = c_state.obj[:, :2]
+        lift_z[lo:hi] = c_state.obj[:, OBJ_Z]
+        final_xy[lo:hi] = c_state.obj[:, [OBJ_X, OBJ_Y]]
         if progress is not None:
             progress(hi, samples)
     wins = int(np.sum(outcome == 0))
@@ -316,8 +425,38 @@ def grasp_success(
 
 @dataclass
 class GraspRun:
-    """One recorded grasp. Time last: ``t`` (T,) s, ``theta`` (F, T) rad, ``pressure`` (P, T)
-    kPa, ``object`` (4, T) the object's x, y, z and the base height zb (m), ``force`` (F, T) N."""
+    """One recorded grasp, time last.
+
+    Attributes
+    ----------
+    t : ndarray, (T,)
+        Time, s.
+    theta : ndarray, (F, T)
+        Bending angles, rad.
+    pressure : ndarray, (P, T)
+        Pump pressures, kPa.
+    object : ndarray, (4, T)
+        The object's x, y, z and the base height zb, m (rows
+        :data:`softtwin.contact.state.REC_X` .. ``REC_ZB``).
+    force : ndarray, (F, T)
+        Normal force of each finger, N.
+    outcome : str
+        One of :data:`OUTCOMES` (or a note, for an environment's snapshot).
+    t_close : float
+        End of the close phase, s.
+    t_lift : float
+        End of the lift, s.
+    speed : float
+        Motor speed of the closing command, rad/s.
+    layout : ndarray, (F, 9)
+        The finger layout, columns :data:`softtwin.contact.params.LAYOUT_COLUMNS`.
+    shape : Cylinder or Box
+        The object.
+    palm_y : float or None
+        The palm's y in the grasp plane, m (None: no palm).
+    config_name : str
+        Name of the config.
+    """
 
     t: np.ndarray
     theta: np.ndarray
@@ -325,25 +464,68 @@ class GraspRun:
     object: np.ndarray
     force: np.ndarray
     outcome: str
-    t_close: float  # s, end of the close phase
-    t_lift: float  # s, end of the lift
+    t_close: float
+    t_lift: float
     speed: float
-    layout: np.ndarray  # (F, 9), see softtwin.contact.params.LAYOUT_COLUMNS
+    layout: np.ndarray
     shape: Cylinder | Box
     palm_y: float | None
     config_name: str = ""
 
     def plot(self, ax=None, time: float | None = None):
-        """Fingers and object in the grasp plane at ``time`` (default: the end of the hold)."""
+        """Fingers and object in the grasp plane.
+
+        Parameters
+        ----------
+        ax : matplotlib.axes.Axes, optional
+            Draw into these axes; default a new figure.
+        time : float, optional
+            The instant drawn, s (default: the end of the hold).
+
+        Returns
+        -------
+        matplotlib.figure.Figure
+        """
         from softtwin.plotting.grasp import plot_grasp
 
         return plot_grasp(self, ax=ax, time=time)
 
     def plot_traces(self, ax=None):
-        """Finger angles, normal forces and the object's height against time."""
+        """Finger angles, normal forces and the object's height against time.
+
+        Parameters
+        ----------
+        ax : matplotlib.axes.Axes, optional
+            Draw into these axes; default a new figure.
+
+        Returns
+        -------
+        matplotlib.figure.Figure
+        """
         from softtwin.plotting.grasp import plot_grasp_traces
 
         return plot_grasp_traces(self, ax=ax)
+
+    def to_dict(self) -> dict:
+        """The run as plain lists and numbers, JSON-ready.
+
+        Returns
+        -------
+        dict
+        """
+        return {
+            "config": self.config_name,
+            "object": self.shape.model_dump(),
+            "outcome": self.outcome,
+            "speed": self.speed,
+            "t_close": self.t_close,
+            "t_lift": self.t_lift,
+            "t": self.t.tolist(),
+            "theta": self.theta.tolist(),
+            "pressure": self.pressure.tolist(),
+            "object_trace": self.object.tolist(),
+            "force": self.force.tolist(),
+        }
 
 
 def grasp_run(
@@ -356,8 +538,31 @@ def grasp_run(
     task: GraspTask | dict | None = None,
     backend: str = "numba",
 ) -> GraspRun:
-    """Run and record one grasp: sample 0 of ``seed`` (fresh entropy for None), or the nominal
-    gripper with ``nominal=True``."""
+    """Run and record one grasp: sample 0 of ``seed``, or the nominal gripper.
+
+    Parameters
+    ----------
+    cfg
+        Preset name, path or :class:`~softtwin.config.GripperConfig`.
+    obj
+        A :class:`Cylinder`, a :class:`Box` or a dict of their fields.
+    speed
+        Motor speed of the closing command, rad/s, in (0, max_speed].
+    seed
+        Seed of the parameter draws: the run is sample 0 of :func:`grasp_success` with it.
+        None draws fresh entropy.
+    nominal
+        Grasp with the nominal gripper (no draws); ``seed`` must then be None.
+    task
+        The phases and tolerances (:class:`GraspTask`); default ``GraspTask()``.
+    backend
+        "numba" (compiled kernel) or "numpy" (reference implementation).
+
+    Returns
+    -------
+    GraspRun
+        The recorded traces and the outcome.
+    """
     cfg, obj, task, arrays, speed, carr = _setup(cfg, obj, task, speed)
     phases = _phases(cfg, arrays, task, speed)
     n_f = arrays.n_fingers
@@ -392,9 +597,29 @@ def grasp_run(
 
 @dataclass
 class SuccessSweep:
-    """Success rate against motor speed: arrays (n_speeds,)."""
+    """Success rate against motor speed: arrays (n_speeds,).
 
-    speeds: np.ndarray  # rad/s
+    Attributes
+    ----------
+    speeds : ndarray
+        Motor speeds of the closing command, rad/s.
+    success_rate : ndarray
+        Predicted success rate at each speed.
+    ci_low, ci_high : ndarray
+        Ends of its Wilson 95% interval.
+    failures : list of dict
+        Count of each failure mode at each speed.
+    samples : int
+        Samples per speed.
+    seed : int or SeedSequence
+        The seed of the parameter draws (the same grippers at every speed).
+    object : dict
+        The object's fields.
+    config_name : str
+        Name of the config.
+    """
+
+    speeds: np.ndarray
     success_rate: np.ndarray
     ci_low: np.ndarray
     ci_high: np.ndarray
@@ -405,12 +630,28 @@ class SuccessSweep:
     config_name: str = ""
 
     def plot(self, ax=None):
-        """Success rate with its 95% intervals against speed; returns the figure."""
+        """Success rate with its 95% intervals against speed.
+
+        Parameters
+        ----------
+        ax : matplotlib.axes.Axes, optional
+            Draw into these axes; default a new figure.
+
+        Returns
+        -------
+        matplotlib.figure.Figure
+        """
         from softtwin.plotting.grasp import plot_success_vs_speed
 
         return plot_success_vs_speed(self, ax=ax)
 
     def to_dict(self) -> dict:
+        """The sweep as plain lists and numbers, JSON-ready.
+
+        Returns
+        -------
+        dict
+        """
         return {
             "config": self.config_name,
             "object": self.object,
@@ -435,8 +676,32 @@ def success_vs_speed(
     progress: ProgressFn | None = None,
     backend: str = "numba",
 ) -> SuccessSweep:
-    """:func:`grasp_success` at each speed (default: the speeds of the config's uncertainty
-    table); the same seed, so every speed grasps with the same sampled grippers."""
+    """:func:`grasp_success` at each speed, with the same seed: every speed grasps with the
+    same sampled grippers.
+
+    Parameters
+    ----------
+    cfg
+        Preset name, path or :class:`~softtwin.config.GripperConfig`.
+    obj
+        A :class:`Cylinder`, a :class:`Box` or a dict of their fields.
+    speeds
+        Motor speeds, rad/s (default: the speeds of the config's uncertainty table).
+    samples
+        Sampled grippers per speed, a whole number >= 1.
+    seed
+        Seed of the parameter draws (None: fresh entropy, drawn once for every speed).
+    task
+        The phases and tolerances (:class:`GraspTask`); default ``GraspTask()``.
+    progress
+        Called as ``progress(done, total)`` after each speed.
+    backend
+        "numba" (compiled kernel) or "numpy" (reference implementation).
+
+    Returns
+    -------
+    SuccessSweep
+    """
     cfg = load_config(cfg)
     if speeds is None:
         speeds = cfg.uncertainty.speeds
@@ -445,6 +710,7 @@ def success_vs_speed(
         raise ConfigError(f"speeds: give one or more motor speeds, rad/s; got {speeds.tolist()!r}")
     rates, lo, hi, fails = [], [], [], []
     obj = make_object(obj)
+    seed = np.random.SeedSequence() if seed is None else seed  # the same grippers every speed
     for n, v in enumerate(speeds):
         res = grasp_success(
             cfg, obj=obj, speed=v, samples=samples, seed=seed, task=task, backend=backend

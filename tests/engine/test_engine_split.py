@@ -36,9 +36,10 @@ def _run(a, xi, w_cmd, goal, ranges, n_t, record=True):
     state = GripperState.initial(n, a, n_eff=np.linspace(0.0, 30.0, a.n_fingers))
     max_spread = np.zeros(n)
     outs = tuple(np.full((n, m, n_t), np.nan) for m in (a.n_fingers, a.n_pumps, a.n_pumps))
-    args = list(kernel_arguments(a, xi, state, w_cmd, goal, 0.05, 2, max_spread))
+    args = kernel_arguments(a, xi, state, w_cmd, goal, 0.05, 2, max_spread)
     if record:
-        args[19:23] = [True, *outs]
+        theta_out, p_out, w_out = outs
+        args = args._replace(record=True, theta_out=theta_out, p_out=p_out, w_out=w_out)
     if ranges is None:
         rollout_kernel(*args)
     else:

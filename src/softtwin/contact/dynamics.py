@@ -2,6 +2,7 @@
 
 The object is a rigid body that translates in the grasp plane (x, y) and along the lift axis
 (z, up, out of the plane); it does not rotate. Its state per sample is the row
+:data:`softtwin.contact.state.OBJ_STATE`
 
     [x, y, vx, vy, z, vz, zb, n_support]        (m, m/s; zb: height of the gripper's base, m;
                                                  n_support: the support's normal force, N)
@@ -48,8 +49,9 @@ from softtwin.contact.geometry import (
 )
 
 __all__ = [
-    "OBJ_STATE",
     "NEAR_ABS",
+    "SOLVE_VECTOR_ROWS",
+    "SOLVE_MATRIX_ROWS",
     "FORCE_FLOOR",
     "surface_gap",
     "surface_gap_np",
@@ -65,8 +67,6 @@ __all__ = [
     "free_object_step_np",
 ]
 
-#: Names of the object state's columns.
-OBJ_STATE = ("x", "y", "vx", "vy", "z", "vz", "zb", "n_support")
 #: Extra distance (m) within which a finger counts as near the object whatever the speeds.
 NEAR_ABS = 1e-4
 #: Force (N) added to the current contact force when choosing the micro-step.
@@ -92,7 +92,38 @@ def surface_gap(
 def surface_gap_np(
     bx, by, dx, dy, nx, ny, length, w, theta, shape, ox, oy, radius, cos_a, sin_a, hx, hy
 ):
-    """:func:`surface_gap` over arrays."""
+    """:func:`surface_gap` over arrays.
+
+    Parameters
+    ----------
+    bx, by : float or ndarray
+        Base point of the finger, m.
+    dx, dy : float or ndarray
+        Unit direction of the straight finger's axis.
+    nx, ny : float or ndarray
+        Unit normal towards the bending side, sigma rot90(d).
+    length : float
+        The finger's length, m.
+    w : float
+        The finger's half-thickness, m.
+    theta : float or ndarray
+        Bending angle, rad.
+    shape : int
+        SHAPE_CIRCLE or SHAPE_BOX.
+    ox, oy : float or ndarray
+        The object's position, m.
+    radius : float
+        The circle's radius, m.
+    cos_a, sin_a : float or ndarray
+        Cosine and sine of the rectangle's angle from x.
+    hx, hy : float or ndarray
+        The rectangle's half-sizes along its own axes, m.
+
+    Returns
+    -------
+    ndarray
+        Distance between the finger's surface and the object's, m (negative: overlap).
+    """
     if shape == SHAPE_CIRCLE:
         gap = circle_contact_point_np(bx, by, dx, dy, nx, ny, length, theta, ox, oy, radius)[0]
     else:
@@ -126,7 +157,34 @@ def contact_substeps(f_now, n_fingers, k, lam, inv_mass, inv_j_max, length, h, n
 
 
 def contact_substeps_np(f_now, n_fingers, k, lam, inv_mass, inv_j_max, length, h, n_cap):
-    """:func:`contact_substeps` over arrays of ``f_now``; returns int64 counts."""
+    """:func:`contact_substeps` over arrays of ``f_now``.
+
+    Parameters
+    ----------
+    f_now : float or ndarray
+        The largest current normal force of each sample, N.
+    n_fingers : int
+        Number of fingers.
+    k : float
+        Hertz stiffness, N/m^1.5.
+    lam : float
+        Hunt-Crossley damping lambda, N s/m^2.5.
+    inv_mass : float
+        1 / the object's mass, 1/kg (0: fixed).
+    inv_j_max : float
+        Largest inverse bending inertia of the fingers, 1/(kg m^2).
+    length : float
+        Longest finger, m.
+    h : float
+        The kernel's substep, s.
+    n_cap : int
+        Most micro-steps per substep.
+
+    Returns
+    -------
+    ndarray of int64
+        Micro-steps per substep, in [1, n_cap].
+    """
     f = 2.0 * np.asarray(f_now, dtype=float) + FORCE_FLOOR
     kn = 1.5 * k ** (2.0 / 3.0) * f ** (1.0 / 3.0)
     arm2 = length * length * inv_j_max
@@ -149,7 +207,26 @@ def normal_linearisation(fn, d, d_rate, k, lam):
 
 
 def normal_linearisation_np(fn, d, d_rate, k, lam):
-    """:func:`normal_linearisation` over arrays."""
+    """:func:`normal_linearisation` over arrays.
+
+    Parameters
+    ----------
+    fn : float or ndarray
+        Normal force, N.
+    d : float or ndarray
+        Penetration, m (negative: a gap).
+    d_rate : float or ndarray
+        Rate of the penetration, m/s.
+    k : float
+        Hertz stiffness, N/m^1.5.
+    lam : float
+        Hunt-Crossley damping lambda, N s/m^2.5.
+
+    Returns
+    -------
+    k_n, c_n : ndarray
+        dF_n/dd (N/m) and dF_n/dd' (N s/m); 0 where apart.
+    """
     on = (fn > 0.0) & (d > 0.0)
     sq = np.sqrt(np.maximum(d, 0.0))
     kn = np.where(on, np.maximum(1.5 * sq * (k + lam * d_rate), 0.0), 0.0)
@@ -173,7 +250,32 @@ def palm_contact(oy, ovy, shape, radius, cos_a, sin_a, hx, hy, palm_y, k, lam):
 
 
 def palm_contact_np(oy, ovy, shape, radius, cos_a, sin_a, hx, hy, palm_y, k, lam):
-    """:func:`palm_contact` over arrays."""
+    """:func:`palm_contact` over arrays.
+
+    Parameters
+    ----------
+    oy, ovy : float or ndarray
+        The object's y (m) and its speed along y (m/s).
+    shape : int
+        SHAPE_CIRCLE or SHAPE_BOX.
+    radius : float
+        The circle's radius, m.
+    cos_a, sin_a : float
+        Cosine and sine of the box's angle.
+    hx, hy : float
+        The box's half-sizes, m.
+    palm_y : float
+        The palm's line y = palm_y, m.
+    k : float
+        Hertz stiffness, N/m^1.5.
+    lam : float
+        Hunt-Crossley damping lambda, N s/m^2.5.
+
+    Returns
+    -------
+    fn, d, d_rate : ndarray
+        Normal force on the object along +y (N), penetration (m) and its rate (m/s).
+    """
     if shape == SHAPE_CIRCLE:
         low = oy - radius
     else:
@@ -185,6 +287,18 @@ def palm_contact_np(oy, ovy, shape, radius, cos_a, sin_a, hx, hy, palm_y, k, lam
 
 #: Newton iterations of the implicit friction solve (it converges in a few).
 MAX_NEWTON = 40
+
+# rows of contact_solve's vector scratch (row, F + 3): the unknowns, their prediction, the mass
+# diagonal, the gradient, the Newton step, the two slip rows of a friction contact and the
+# normal forces' quadratic coefficients
+_X, _X_PRED, _MDIAG, _GRAD, _STEP, _A1, _A2, _QA, _QB = range(9)
+#: Rows of the vector scratch :func:`contact_solve` takes, (SOLVE_VECTOR_ROWS, F + 3).
+SOLVE_VECTOR_ROWS = 9
+# rows of its matrix scratch (row, F + 3, F + 3): the Hessian; row 0 of the second holds the
+# line search's trial point
+_HESS, _TRIAL = range(2)
+#: Rows of the matrix scratch :func:`contact_solve` takes, (SOLVE_MATRIX_ROWS, F + 3, F + 3).
+SOLVE_MATRIX_ROWS = 2
 
 
 @njit(cache=True, inline="always")
@@ -399,7 +513,8 @@ def contact_solve(
     velocities at the start of the step, which are close to the solution while contacts stick
     (the last step's friction already balances the load). The object stays on
     its support (z = 0) when the free solution would move it down; ``n_sup`` is then the
-    support's force. Scratch: ``scratch`` (9, F+3), ``sq`` (2, F+3, F+3).
+    support's force. Scratch: ``scratch`` (:data:`SOLVE_VECTOR_ROWS`, F+3), ``sq``
+    (:data:`SOLVE_MATRIX_ROWS`, F+3, F+3).
 
     Writes the new bending speeds into ``omega_new`` (F,), adds each finger's friction work
     (J; negative: taken from the finger) into ``work`` (F,); returns (vx, vy, vz, n_support).
@@ -408,16 +523,16 @@ def contact_solve(
     n = n_f + 3
     ix, iy, iz = n_f, n_f + 1, n_f + 2
     fixed = inv_mass == 0.0
-    x = scratch[0]
-    x_pred = scratch[1]
-    mdiag = scratch[2]
-    g = scratch[3]
-    step = scratch[4]
-    a1 = scratch[5]
-    a2 = scratch[6]
-    qa = scratch[7]
-    qb = scratch[8]
-    h = sq[0]
+    x = scratch[_X]
+    x_pred = scratch[_X_PRED]
+    mdiag = scratch[_MDIAG]
+    g = scratch[_GRAD]
+    step = scratch[_STEP]
+    a1 = scratch[_A1]
+    a2 = scratch[_A2]
+    qa = scratch[_QA]
+    qb = scratch[_QB]
+    h = sq[_HESS]
     for i in range(n_f):
         mdiag[i] = 1.0 / inv_j[i]
         x_pred[i] = omega_star[i]
@@ -514,9 +629,9 @@ def contact_solve(
             # a step below eps / 10 stays where the quadratic model holds: no line search
             for _ls in range(40 if big >= 0.1 * eps else 0):
                 for r in range(n):
-                    sq[1, 0, r] = x[r] + a * step[r]
+                    sq[_TRIAL, 0, r] = x[r] + a * step[r]
                 trial = _objective(
-                    sq[1, 0],
+                    sq[_TRIAL, 0],
                     x_pred,
                     mdiag,
                     n_f,
@@ -758,8 +873,57 @@ def contact_solve_np(
 ):
     """:func:`contact_solve` over samples: finger arrays (S, F), object arrays (S,).
 
-    The same Newton iteration, line search and support logic, per sample with masks. Returns
-    (omega_new (S, F), friction work (S, F), vx, vy, vz, n_support).
+    The same Newton iteration, line search and support logic, per sample with masks.
+
+    Parameters
+    ----------
+    u : float
+        The micro-step, s.
+    vbz : float or ndarray
+        The base's lift speed, m/s.
+    inv_j : ndarray, (F,)
+        Inverse bending inertia of each finger, 1/(kg m^2).
+    omega0, omega_star : ndarray, (S, F)
+        Bending speeds at the start and predicted (after the finger's own and normal contact
+        forces), rad/s.
+    fn, ux, uy, jn, jt, d : ndarray, (S, F)
+        Each finger's contact at the start (:func:`~softtwin.contact.forces.finger_contact`):
+        normal force (N), unit normal, normal and tangential arms (m/rad), penetration (m).
+    vx0, vy0, vz0 : ndarray, (S,)
+        The object's velocity at the start, m/s.
+    z : ndarray, (S,)
+        The object's height above its support, m.
+    n_sup : ndarray, (S,)
+        The support's normal force of the last step, N.
+    px, py : ndarray, (S,)
+        The fingers' normal impulse on the object, N s.
+    palm_fn, palm_d, palm_rate : ndarray, (S,)
+        The palm's normal force (N), penetration (m) and its rate (m/s) at the start.
+    mass : float
+        The object's mass, kg.
+    inv_mass : float
+        1 / mass, 1/kg (0: a fixed object).
+    k : float
+        Hertz stiffness, N/m^1.5.
+    lam : float
+        Hunt-Crossley damping lambda, N s/m^2.5.
+    mu : float
+        Finger-object (and palm) friction coefficient.
+    eps : float
+        Slip velocity of the regularised friction, m/s.
+    gravity : float
+        Gravity, m/s^2.
+    support_mu : float
+        Friction coefficient of the support.
+
+    Returns
+    -------
+    omega_new : ndarray, (S, F)
+        Bending speeds after the step, rad/s.
+    work : ndarray, (S, F)
+        Each finger's friction work, J (negative: taken from the finger).
+    vx, vy, vz, n_support : ndarray, (S,)
+        The object's velocity (m/s) and the support's force (N) after the step.
     """
     n_s, n_f = omega_star.shape
     n = n_f + 3
@@ -945,7 +1109,33 @@ def free_object_step(x, y, vx, vy, z, vz, zb, u, vbz, mass, inv_mass, gravity, s
 
 
 def free_object_step_np(x, y, vx, vy, z, vz, zb, u, vbz, mass, inv_mass, gravity, support_mu, eps):
-    """:func:`free_object_step` over arrays (samples)."""
+    """:func:`free_object_step` over arrays (samples).
+
+    Parameters
+    ----------
+    x, y, vx, vy, z, vz, zb : float or ndarray
+        The object's state row without ``n_support``
+        (:data:`softtwin.contact.state.OBJ_STATE`; m, m/s).
+    u : float
+        The step, s.
+    vbz : float or ndarray
+        The base's lift speed, m/s.
+    mass : float
+        The object's mass, kg.
+    inv_mass : float
+        1 / mass, 1/kg (0: a fixed object).
+    gravity : float
+        Gravity, m/s^2.
+    support_mu : float
+        Friction coefficient of the support.
+    eps : float
+        Slip velocity of the regularised friction, m/s.
+
+    Returns
+    -------
+    tuple of ndarray
+        The new state row (x, y, vx, vy, z, vz, zb, n_support), in the columns' order.
+    """
     zb_new = zb + u * vbz
     if inv_mass == 0.0:
         zero = np.zeros_like(np.asarray(x, dtype=float))

@@ -2,7 +2,8 @@
 
 Built from a validated :class:`~softtwin.config.GripperConfig` and object; checks that the object
 clears every (straight) finger at the start. Kernels never see these models, so a new object
-never recompiles anything.
+never recompiles anything. The columns of the finger layout (``LAY_*``) and the entries of the
+object vector (``OBJP_*``) are named here; the kernel and its reference index with the names.
 """
 
 from __future__ import annotations
@@ -20,15 +21,61 @@ from softtwin.contact.objects import Box, Cylinder
 __all__ = [
     "ContactArrays",
     "finger_placements",
+    "finger_gaps",
     "grasp_centre",
     "contact_arrays",
     "LAYOUT_COLUMNS",
+    "LAY_BX",
+    "LAY_BY",
+    "LAY_DX",
+    "LAY_DY",
+    "LAY_NX",
+    "LAY_NY",
+    "LAY_SIGMA",
+    "LAY_LENGTH",
+    "LAY_RADIUS",
     "OBJECT_FIELDS",
+    "OBJP_SHAPE",
+    "OBJP_RADIUS",
+    "OBJP_COS_A",
+    "OBJP_SIN_A",
+    "OBJP_HX",
+    "OBJP_HY",
+    "OBJP_INV_MASS",
+    "OBJP_MASS",
+    "OBJP_K",
+    "OBJP_LAM",
+    "OBJP_MU",
+    "OBJP_EPS",
+    "OBJP_GRAVITY",
+    "OBJP_SUPPORT_MU",
+    "OBJP_PALM",
+    "OBJP_PALM_Y",
 ]
 
-#: Columns of :attr:`ContactArrays.layout`, one row per finger.
+#: Columns of :attr:`ContactArrays.layout`, one row per finger: base point (m), unit direction
+#: and unit bending normal, bending sign (+1/-1), length (m) and the finger's half-thickness
+#: (m). The first eight are the leading parameters of
+#: :func:`~softtwin.contact.forces.finger_contact`, in order.
 LAYOUT_COLUMNS = ("bx", "by", "dx", "dy", "nx", "ny", "sigma", "length", "radius")
-#: Entries of :attr:`ContactArrays.obj`, in order.
+(
+    LAY_BX,
+    LAY_BY,
+    LAY_DX,
+    LAY_DY,
+    LAY_NX,
+    LAY_NY,
+    LAY_SIGMA,
+    LAY_LENGTH,
+    LAY_RADIUS,
+) = range(len(LAYOUT_COLUMNS))
+#: Entries of :attr:`ContactArrays.obj`, in order: shape code
+#: (:data:`~softtwin.contact.forces.SHAPE_CIRCLE` or ``SHAPE_BOX``), cylinder radius (m), cosine
+#: and sine of the box's angle, the box's half width and half depth (m), 1/mass (1/kg, 0 for a
+#: fixed object), mass (kg), Hertz stiffness k (N/m^1.5), Hunt-Crossley damping lambda
+#: (N s/m^2.5), friction coefficient, slip velocity eps of the regularised friction (m/s),
+#: gravity (m/s^2), the support's friction coefficient, 1.0 when there is a palm, the palm's
+#: y (m).
 OBJECT_FIELDS = (
     "shape",
     "radius",
@@ -47,13 +94,43 @@ OBJECT_FIELDS = (
     "palm",
     "palm_y",
 )
+(
+    OBJP_SHAPE,
+    OBJP_RADIUS,
+    OBJP_COS_A,
+    OBJP_SIN_A,
+    OBJP_HX,
+    OBJP_HY,
+    OBJP_INV_MASS,
+    OBJP_MASS,
+    OBJP_K,
+    OBJP_LAM,
+    OBJP_MU,
+    OBJP_EPS,
+    OBJP_GRAVITY,
+    OBJP_SUPPORT_MU,
+    OBJP_PALM,
+    OBJP_PALM_Y,
+) = range(len(OBJECT_FIELDS))
 
 
 @dataclass(frozen=True)
 class ContactArrays:
-    """The contact model as arrays: ``layout`` (F, 9) (see :data:`LAYOUT_COLUMNS`),
-    ``inv_inertia`` (F,) 1/(kg m^2), ``obj`` (16,) (see :data:`OBJECT_FIELDS`), the object's
-    start position (m) and the largest normal force the fingers can produce (N)."""
+    """The contact model as arrays.
+
+    Attributes
+    ----------
+    layout : ndarray, (F, 9)
+        One row per finger, columns :data:`LAYOUT_COLUMNS` (``layout[i, LAY_LENGTH]``).
+    inv_inertia : ndarray, (F,)
+        Inverse bending inertia of each finger, 1/(kg m^2).
+    obj : ndarray, (16,)
+        The object, entries :data:`OBJECT_FIELDS` (``obj[OBJP_MASS]``).
+    start : tuple of float
+        The object's start position (x, y), m.
+    force_scale : float
+        The largest normal force the fingers can produce, N.
+    """
 
     layout: np.ndarray
     inv_inertia: np.ndarray
@@ -62,12 +139,33 @@ class ContactArrays:
     force_scale: float
 
     def field(self, name: str) -> float:
+        """One entry of :attr:`obj` by its name in :data:`OBJECT_FIELDS`.
+
+        Parameters
+        ----------
+        name : str
+            The entry, such as ``"mass"`` (kg) or ``"k"`` (N/m^1.5).
+
+        Returns
+        -------
+        float
+        """
         return float(self.obj[OBJECT_FIELDS.index(name)])
 
 
 def finger_placements(cfg: GripperConfig) -> list[tuple[tuple[float, float], float, int]]:
-    """(base (x, y) m, direction rad, bend +1/-1) per finger: the config's layout or the default
-    two opposed bases (see :class:`~softtwin.config.ContactConfig`)."""
+    """Where each finger stands: the config's layout or the default two opposed bases.
+
+    Parameters
+    ----------
+    cfg : GripperConfig
+        The config (its ``contact`` section, see :class:`~softtwin.config.ContactConfig`).
+
+    Returns
+    -------
+    list of (base, direction, bend)
+        Per finger: base point (x, y) in m, direction in rad, bending sign +1 or -1.
+    """
     c = cfg.contact
     if c.layout is not None:
         return [(tuple(p.base), float(p.direction), int(p.bend)) for p in c.layout]
@@ -82,7 +180,18 @@ def finger_placements(cfg: GripperConfig) -> list[tuple[tuple[float, float], flo
 
 def grasp_centre(cfg: GripperConfig) -> tuple[float, float]:
     """Default object position: the mean base point moved half a finger length along the mean
-    finger direction (over distinct placements), m."""
+    finger direction (over distinct placements).
+
+    Parameters
+    ----------
+    cfg : GripperConfig
+        The config.
+
+    Returns
+    -------
+    tuple of float
+        The position (x, y), m.
+    """
     # distinct placements only: fingers stacked on one base count once
     places = sorted({(p[0], round(p[1], 12)) for p in finger_placements(cfg)})
     bx = np.mean([p[0][0] for p in places])
@@ -99,21 +208,43 @@ def grasp_centre(cfg: GripperConfig) -> tuple[float, float]:
 
 def _layout(cfg: GripperConfig) -> np.ndarray:
     c = cfg.contact
-    rows = []
-    for (bx, by), ang, bend in finger_placements(cfg):
+    places = finger_placements(cfg)
+    out = np.empty((len(places), len(LAYOUT_COLUMNS)))
+    for i, ((bx, by), ang, bend) in enumerate(places):
         dx, dy = math.cos(ang), math.sin(ang)
-        nx, ny = -bend * dy, bend * dx  # sigma * rot90(d)
-        rows.append([bx, by, dx, dy, nx, ny, float(bend), c.length, c.radius])
-    out = np.ascontiguousarray(rows, dtype=np.float64)
+        row = out[i]
+        row[LAY_BX], row[LAY_BY], row[LAY_DX], row[LAY_DY] = bx, by, dx, dy
+        row[LAY_NX], row[LAY_NY] = -bend * dy, bend * dx  # sigma * rot90(d)
+        row[LAY_SIGMA], row[LAY_LENGTH], row[LAY_RADIUS] = float(bend), c.length, c.radius
     out.setflags(write=False)
     return out
 
 
-def _gaps(layout: np.ndarray, obj: Cylinder | Box, x: float, y: float, theta: float = 0.0):
-    """Distance from each finger's surface to the object (m; < 0 overlapping)."""
+def finger_gaps(
+    layout: np.ndarray, obj: Cylinder | Box, x: float, y: float, theta: float = 0.0
+) -> np.ndarray:
+    """Distance from each finger's surface to the object.
+
+    Parameters
+    ----------
+    layout : ndarray, (F, 9)
+        The finger layout (:attr:`ContactArrays.layout`).
+    obj : Cylinder or Box
+        The object.
+    x, y : float
+        The object's position, m.
+    theta : float, optional
+        Every finger's bending angle, rad (default 0: straight).
+
+    Returns
+    -------
+    ndarray, (F,)
+        Gaps, m; negative where a finger overlaps the object.
+    """
     gaps = []
     for row in layout:
-        bx, by, dx, dy, nx, ny, _sig, length, w = row
+        bx, by, dx, dy = row[LAY_BX], row[LAY_BY], row[LAY_DX], row[LAY_DY]
+        nx, ny, length, w = row[LAY_NX], row[LAY_NY], row[LAY_LENGTH], row[LAY_RADIUS]
         if isinstance(obj, Cylinder):
             g, *_ = circle_contact_point_np(bx, by, dx, dy, nx, ny, length, theta, x, y, obj.radius)
         else:
@@ -155,7 +286,7 @@ def _check_clear(cfg: GripperConfig, layout: np.ndarray, obj: Cylinder | Box, x:
                 "at the start; allowed: "
                 f"y >= {palm_y + (y - low):.4g} m"
             )
-    gaps = _gaps(layout, obj, x, y)
+    gaps = finger_gaps(layout, obj, x, y)
     i = int(np.argmin(gaps))
     if gaps[i] >= 0.0:
         return
@@ -186,6 +317,21 @@ def contact_arrays(
 ) -> ContactArrays:
     """Flat arrays of the contact between the config's fingers and ``obj``.
 
+    Parameters
+    ----------
+    cfg : GripperConfig
+        The config; its ``contact`` section places the fingers and sets their material.
+    obj : Cylinder or Box
+        The object, validated.
+    gravity : float, optional
+        Gravity, m/s^2.
+    support_mu : float, optional
+        Friction coefficient between the object and its support.
+
+    Returns
+    -------
+    ContactArrays
+
     Raises
     ------
     ConfigError
@@ -210,27 +356,12 @@ def contact_arrays(
     inv_mass = 0.0 if obj.fixed else 1.0 / obj.mass
     palm = c.palm_y is not None
     palm_y = float(c.palm_y) if palm else 0.0
-    vec = np.array(
-        [
-            shape,
-            radius,
-            ca,
-            sa,
-            hx,
-            hy,
-            inv_mass,
-            obj.mass,
-            k,
-            lam,
-            obj.mu,
-            c.slip_velocity,
-            gravity,
-            support_mu,
-            float(palm),
-            palm_y,
-        ],
-        dtype=np.float64,
-    )
+    vec = np.empty(len(OBJECT_FIELDS))
+    vec[OBJP_SHAPE], vec[OBJP_RADIUS], vec[OBJP_COS_A], vec[OBJP_SIN_A] = shape, radius, ca, sa
+    vec[OBJP_HX], vec[OBJP_HY], vec[OBJP_INV_MASS], vec[OBJP_MASS] = hx, hy, inv_mass, obj.mass
+    vec[OBJP_K], vec[OBJP_LAM], vec[OBJP_MU], vec[OBJP_EPS] = k, lam, obj.mu, c.slip_velocity
+    vec[OBJP_GRAVITY], vec[OBJP_SUPPORT_MU] = gravity, support_mu
+    vec[OBJP_PALM], vec[OBJP_PALM_Y] = float(palm), palm_y
     vec.setflags(write=False)
     inv_j = np.ascontiguousarray(1.0 / inertia)
     inv_j.setflags(write=False)

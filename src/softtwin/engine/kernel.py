@@ -72,6 +72,8 @@ from numba import njit
 
 from softtwin.contact.dynamics import (
     NEAR_ABS,
+    SOLVE_MATRIX_ROWS,
+    SOLVE_VECTOR_ROWS,
     contact_solve,
     contact_substeps,
     free_object_step,
@@ -79,7 +81,73 @@ from softtwin.contact.dynamics import (
     surface_gap,
 )
 from softtwin.contact.forces import finger_contact
-from softtwin.model.params import WN_FLOOR_FRACTION, ZETA_FLOOR_FRACTION
+from softtwin.contact.params import (
+    LAY_BX,
+    LAY_BY,
+    LAY_DX,
+    LAY_DY,
+    LAY_LENGTH,
+    LAY_NX,
+    LAY_NY,
+    LAY_RADIUS,
+    LAY_SIGMA,
+    OBJP_COS_A,
+    OBJP_EPS,
+    OBJP_GRAVITY,
+    OBJP_HX,
+    OBJP_HY,
+    OBJP_INV_MASS,
+    OBJP_K,
+    OBJP_LAM,
+    OBJP_MASS,
+    OBJP_MU,
+    OBJP_PALM,
+    OBJP_PALM_Y,
+    OBJP_RADIUS,
+    OBJP_SHAPE,
+    OBJP_SIN_A,
+    OBJP_SUPPORT_MU,
+)
+from softtwin.contact.state import (
+    OBJ_N_SUPPORT,
+    OBJ_VX,
+    OBJ_VY,
+    OBJ_VZ,
+    OBJ_X,
+    OBJ_Y,
+    OBJ_Z,
+    OBJ_ZB,
+    REC_X,
+    REC_Y,
+    REC_Z,
+    REC_ZB,
+    WORK_GIVEN,
+    WORK_TAKEN,
+)
+from softtwin.model.params import (
+    FINGER_GAIN,
+    FINGER_K2,
+    FINGER_K3,
+    FINGER_SPREAD_SCALE,
+    FINGER_THETA_MAX,
+    FINGER_WN_NOM,
+    FINGER_ZETA_LOAD,
+    FINGER_ZETA_UNLOAD,
+    PUMP_B,
+    PUMP_INV_TAU_LEAK,
+    PUMP_MAX_PRESSURE,
+    PUMP_STROKE,
+    SCALAR_CYCLE_THRESHOLD,
+    SCALAR_D_INF,
+    SCALAR_INV_TAU_REC,
+    SCALAR_N_C,
+    TABLE_SIGMA_WN,
+    TABLE_SIGMA_ZETA,
+    TABLE_SPEED,
+    WN_FLOOR_FRACTION,
+    ZETA_FLOOR_FRACTION,
+)
+from softtwin.model.uncertainty import XI_WN, XI_ZETA
 
 __all__ = [
     "rollout_kernel",
@@ -102,14 +170,44 @@ MAP_AFTER = 2
 #: Shortest call (in substeps) in which the RK4 maps are used.
 MAP_MIN_SUBSTEPS = 16
 
-# rows of the per-finger scratch (finger, sample); the completed cycles and the softening cache
-# are updated in the state arrays themselves (they change rarely: no copy in and out)
+# rows of the per-finger scratch (row, finger, sample); the completed cycles and the softening
+# cache are updated in the state arrays themselves (they change rarely: no copy in and out)
 _TH, _OM, _NE, _AR, _CD, _KS, _XZ, _XW, _STB, _MOK, _DN, _THN, _OMN = range(13)
-_M = 13  # 8 rows of the RK4 map: theta' = M0 th + M1 om + M2 p + M3 w, omega' = M4 th + ...
+# the RK4 map of a linear finger: theta' = M0 th + M1 om + M2 p + M3 w in the four rows from
+# _M_TH, omega' = M4 th + M5 om + M6 p + M7 w in the four from _M_OM; the columns follow the
+# unit inputs _U_TH, _U_OM, _U_P, _U_W
+_M_TH = 13
+_M_OM = 17
+_U_TH, _U_OM, _U_P, _U_W = range(4)
 _N_FROWS = 21
-# rows of the per-pump scratch (pump, sample)
+# rows of the per-pump scratch (row, pump, sample)
 _PH, _PR, _P0, _DI, _VL, _TA, _WE, _PM, _P1, _OKP, _UNI, _PS, _SZ, _SW, _WC, _GC = range(16)
 _N_PROWS = 16
+# rows of a contact block's per-sample scratch (row, max(F, P)): the rows from _C_FN to _C_OM0
+# are :func:`_contact_substep`'s own (each finger's contact at a micro-step's start, the bending
+# speeds predicted, solved and at the start, the friction work), the rest carry one sample's
+# finger coefficients, pump motion and finger state into it
+(
+    _C_FN,
+    _C_UX,
+    _C_UY,
+    _C_JN,
+    _C_JT,
+    _C_D,
+    _C_OM_STAR,
+    _C_OM_NEW,
+    _C_WORK,
+    _C_OM0,
+    _C_A0,
+    _C_CD,
+    _C_KS,
+    _C_W,
+    _C_TAU,
+    _C_P0,
+    _C_TH,
+    _C_OM,
+) = range(18)
+_N_CROWS = 18
 
 
 @njit(cache=True)
@@ -320,15 +418,15 @@ def _stage(
 ):
     """One RK4 stage of the finger equation with the normal contact torque: (Q, Fx, Fy, acc)."""
     fn, ux, uy, jn, _jt, _d = finger_contact(
-        lay_i[0],
-        lay_i[1],
-        lay_i[2],
-        lay_i[3],
-        lay_i[4],
-        lay_i[5],
-        lay_i[6],
-        lay_i[7],
-        lay_i[8],
+        lay_i[LAY_BX],
+        lay_i[LAY_BY],
+        lay_i[LAY_DX],
+        lay_i[LAY_DY],
+        lay_i[LAY_NX],
+        lay_i[LAY_NY],
+        lay_i[LAY_SIGMA],
+        lay_i[LAY_LENGTH],
+        lay_i[LAY_RADIUS],
         th,
         om,
         shape,
@@ -501,25 +599,25 @@ def _rk4_contact(
 @njit(cache=True)
 def _contact_near(theta_s, omega_s, obj_s, lay, obj_par, h):
     """True when a finger's surface or the palm may reach the object within this substep."""
-    shape = int(obj_par[0])
-    speed = math.sqrt(obj_s[2] * obj_s[2] + obj_s[3] * obj_s[3])
+    shape = int(obj_par[OBJP_SHAPE])
+    speed = math.sqrt(obj_s[OBJ_VX] * obj_s[OBJ_VX] + obj_s[OBJ_VY] * obj_s[OBJ_VY])
     w_fast = 0.0
     reach = 0.0
     for i in range(lay.shape[0]):
         w_fast = max(w_fast, abs(omega_s[i]))
-        reach = max(reach, lay[i, 7] + lay[i, 8])
+        reach = max(reach, lay[i, LAY_LENGTH] + lay[i, LAY_RADIUS])
     margin = 2.0 * h * (speed + w_fast * reach) + NEAR_ABS
-    if obj_par[14] > 0.0:
+    if obj_par[OBJP_PALM] > 0.0:
         _f, d, _r = palm_contact(
-            obj_s[1],
-            obj_s[3],
+            obj_s[OBJ_Y],
+            obj_s[OBJ_VY],
             shape,
-            obj_par[1],
-            obj_par[2],
-            obj_par[3],
-            obj_par[4],
-            obj_par[5],
-            obj_par[15],
+            obj_par[OBJP_RADIUS],
+            obj_par[OBJP_COS_A],
+            obj_par[OBJP_SIN_A],
+            obj_par[OBJP_HX],
+            obj_par[OBJP_HY],
+            obj_par[OBJP_PALM_Y],
             1.0,
             0.0,
         )
@@ -527,23 +625,23 @@ def _contact_near(theta_s, omega_s, obj_s, lay, obj_par, h):
             return True
     for i in range(lay.shape[0]):
         gap = surface_gap(
-            lay[i, 0],
-            lay[i, 1],
-            lay[i, 2],
-            lay[i, 3],
-            lay[i, 4],
-            lay[i, 5],
-            lay[i, 7],
-            lay[i, 8],
+            lay[i, LAY_BX],
+            lay[i, LAY_BY],
+            lay[i, LAY_DX],
+            lay[i, LAY_DY],
+            lay[i, LAY_NX],
+            lay[i, LAY_NY],
+            lay[i, LAY_LENGTH],
+            lay[i, LAY_RADIUS],
             theta_s[i],
             shape,
-            obj_s[0],
-            obj_s[1],
-            obj_par[1],
-            obj_par[2],
-            obj_par[3],
-            obj_par[4],
-            obj_par[5],
+            obj_s[OBJ_X],
+            obj_s[OBJ_Y],
+            obj_par[OBJP_RADIUS],
+            obj_par[OBJP_COS_A],
+            obj_par[OBJP_SIN_A],
+            obj_par[OBJP_HX],
+            obj_par[OBJP_HY],
         )
         if gap < margin:
             return True
@@ -586,31 +684,33 @@ def _contact_substep(
     ``w_s`` (P,) motor speeds, ``tau`` (P,) how long each motor runs in the substep, ``p_s``
     (P,) pressures at its start; ``fa0``, ``fcd``, ``fks`` (F,) each finger's input gain,
     damping and stiffness coefficients. Finger and object state are updated in place; hard
-    stops apply after every micro-step. Scratch: rows 0-9 of ``scratch`` (.., >= F), ``svec``
-    (9, F+3), ``sm`` (2, F+3, F+3).
+    stops apply after every micro-step. Scratch: rows ``_C_FN`` .. ``_C_OM0`` of ``scratch``
+    (.., >= F), ``svec`` (SOLVE_VECTOR_ROWS, F+3), ``sm`` (SOLVE_MATRIX_ROWS, F+3, F+3).
     """
     n_f = theta_s.shape[0]
-    shape = int(obj_par[0])
-    radius, ca, sa, hx, hy = obj_par[1], obj_par[2], obj_par[3], obj_par[4], obj_par[5]
+    shape = int(obj_par[OBJP_SHAPE])
+    radius, ca, sa = obj_par[OBJP_RADIUS], obj_par[OBJP_COS_A], obj_par[OBJP_SIN_A]
+    hx, hy = obj_par[OBJP_HX], obj_par[OBJP_HY]
     inv_m, mass, kc, lam, mu, eps = (
-        obj_par[6],
-        obj_par[7],
-        obj_par[8],
-        obj_par[9],
-        obj_par[10],
-        obj_par[11],
+        obj_par[OBJP_INV_MASS],
+        obj_par[OBJP_MASS],
+        obj_par[OBJP_K],
+        obj_par[OBJP_LAM],
+        obj_par[OBJP_MU],
+        obj_par[OBJP_EPS],
     )
-    grav, mu_s, palm, palm_y = obj_par[12], obj_par[13], obj_par[14], obj_par[15]
-    fn = scratch[0, :n_f]
-    ux = scratch[1, :n_f]
-    uy = scratch[2, :n_f]
-    jn = scratch[3, :n_f]
-    jt = scratch[4, :n_f]
-    dd = scratch[5, :n_f]
-    om_star = scratch[6, :n_f]
-    om_new = scratch[7, :n_f]
-    wk = scratch[8, :n_f]
-    om0 = scratch[9, :n_f]
+    grav, mu_s = obj_par[OBJP_GRAVITY], obj_par[OBJP_SUPPORT_MU]
+    palm, palm_y = obj_par[OBJP_PALM], obj_par[OBJP_PALM_Y]
+    fn = scratch[_C_FN, :n_f]
+    ux = scratch[_C_UX, :n_f]
+    uy = scratch[_C_UY, :n_f]
+    jn = scratch[_C_JN, :n_f]
+    jt = scratch[_C_JT, :n_f]
+    dd = scratch[_C_D, :n_f]
+    om_star = scratch[_C_OM_STAR, :n_f]
+    om_new = scratch[_C_OM_NEW, :n_f]
+    wk = scratch[_C_WORK, :n_f]
+    om0 = scratch[_C_OM0, :n_f]
 
     f_now = 0.0
     inv_j_max = 0.0
@@ -618,23 +718,23 @@ def _contact_substep(
     for i in range(n_f):
         f_now = max(f_now, cforce_s[i])
         inv_j_max = max(inv_j_max, inv_j[i])
-        len_max = max(len_max, lay[i, 7])
+        len_max = max(len_max, lay[i, LAY_LENGTH])
     n_sub = contact_substeps(f_now, n_f, kc, lam, inv_m, inv_j_max, len_max, h, n_cap)
     u = h / n_sub
     for m in range(n_sub):
         t0 = m * u
-        ox, oy, ovx, ovy = obj_s[0], obj_s[1], obj_s[2], obj_s[3]
+        ox, oy, ovx, ovy = obj_s[OBJ_X], obj_s[OBJ_Y], obj_s[OBJ_VX], obj_s[OBJ_VY]
         for i in range(n_f):
             fn[i], ux[i], uy[i], jn[i], jt[i], dd[i] = finger_contact(
-                lay[i, 0],
-                lay[i, 1],
-                lay[i, 2],
-                lay[i, 3],
-                lay[i, 4],
-                lay[i, 5],
-                lay[i, 6],
-                lay[i, 7],
-                lay[i, 8],
+                lay[i, LAY_BX],
+                lay[i, LAY_BY],
+                lay[i, LAY_DX],
+                lay[i, LAY_DY],
+                lay[i, LAY_NX],
+                lay[i, LAY_NY],
+                lay[i, LAY_SIGMA],
+                lay[i, LAY_LENGTH],
+                lay[i, LAY_RADIUS],
                 theta_s[i],
                 omega_s[i],
                 shape,
@@ -734,9 +834,9 @@ def _contact_substep(
             py += iy
             for wseg in (w1, w2):
                 if wseg < 0.0:
-                    cwork_s[i, 0] -= wseg
+                    cwork_s[i, WORK_TAKEN] -= wseg
                 else:
-                    cwork_s[i, 1] += wseg
+                    cwork_s[i, WORK_GIVEN] += wseg
             theta_s[i] = th
             om_star[i] = om
         vx_new, vy_new, vz_new, n_sup = contact_solve(
@@ -753,9 +853,9 @@ def _contact_substep(
             dd,
             ovx,
             ovy,
-            obj_s[4],
-            obj_s[5],
-            obj_s[7],
+            obj_s[OBJ_Z],
+            obj_s[OBJ_VZ],
+            obj_s[OBJ_N_SUPPORT],
             px,
             py,
             fp,
@@ -776,9 +876,9 @@ def _contact_substep(
         )
         for i in range(n_f):
             if wk[i] < 0.0:
-                cwork_s[i, 0] -= wk[i]
+                cwork_s[i, WORK_TAKEN] -= wk[i]
             else:
-                cwork_s[i, 1] += wk[i]
+                cwork_s[i, WORK_GIVEN] += wk[i]
             th = theta_s[i] + u * (om_new[i] - om_star[i])
             om = om_new[i]
             if th <= 0.0:
@@ -790,18 +890,18 @@ def _contact_substep(
             theta_s[i] = th
             omega_s[i] = om
         if inv_m > 0.0:
-            obj_s[0] = ox + u * vx_new
-            obj_s[1] = oy + u * vy_new
-            obj_s[2] = vx_new
-            obj_s[3] = vy_new
-            z_new = obj_s[4] + u * vz_new
+            obj_s[OBJ_X] = ox + u * vx_new
+            obj_s[OBJ_Y] = oy + u * vy_new
+            obj_s[OBJ_VX] = vx_new
+            obj_s[OBJ_VY] = vy_new
+            z_new = obj_s[OBJ_Z] + u * vz_new
             if z_new < 0.0:
                 z_new = 0.0
                 vz_new = 0.0
-            obj_s[4] = z_new
-            obj_s[5] = vz_new
-            obj_s[7] = n_sup
-        obj_s[6] += u * vbz
+            obj_s[OBJ_Z] = z_new
+            obj_s[OBJ_VZ] = vz_new
+            obj_s[OBJ_N_SUPPORT] = n_sup
+        obj_s[OBJ_ZB] += u * vbz
 
 
 @njit(cache=True)
@@ -861,24 +961,23 @@ def _run_blocks(
 
     ``fs`` (rows, F, BLOCK), ``ps_`` (rows, P, BLOCK), ``idx`` (BLOCK,) int and ``dirty``
     (BLOCK,) are scratch, reused from block to block; so are the contact's ``cth``, ``com``
-    (F, BLOCK), ``cnear`` (BLOCK,), ``c_scr`` (18, max(F, P)), ``c_vec`` (9, F+3) and ``c_mat``
-    (2, F+3, F+3). Without an object ``lay`` is None: numba then drops every contact branch
-    (``if lay is not None``) when it compiles, so the core twin compiles and runs as it would
-    without them.
+    (F, BLOCK), ``cnear`` (BLOCK,), ``c_scr`` (_N_CROWS, max(F, P)), ``c_vec``
+    (SOLVE_VECTOR_ROWS, F+3) and ``c_mat`` (SOLVE_MATRIX_ROWS, F+3, F+3). Without an object
+    ``lay`` is None: numba then drops every contact branch (``if lay is not None``) when it
+    compiles, so the core twin compiles and runs as it would without them.
     """
-    wn_nom, zeta_load, zeta_unload, gain, theta_max, k2, k3, spread_scale = (
-        fpar[0],
-        fpar[1],
-        fpar[2],
-        fpar[3],
-        fpar[4],
-        fpar[5],
-        fpar[6],
-        fpar[7],
+    wn_nom, zeta_load, zeta_unload = (
+        fpar[FINGER_WN_NOM],
+        fpar[FINGER_ZETA_LOAD],
+        fpar[FINGER_ZETA_UNLOAD],
     )
-    B, max_pressure, stroke, inv_tau_leak = ppar[0], ppar[1], ppar[2], ppar[3]
-    tab_v, tab_sz, tab_sw = table[0], table[1], table[2]
-    d_inf, n_c, inv_tau_rec, cycle_threshold = spar[0], spar[1], spar[2], spar[3]
+    gain, theta_max = fpar[FINGER_GAIN], fpar[FINGER_THETA_MAX]
+    k2, k3, spread_scale = fpar[FINGER_K2], fpar[FINGER_K3], fpar[FINGER_SPREAD_SCALE]
+    B, max_pressure = ppar[PUMP_B], ppar[PUMP_MAX_PRESSURE]
+    stroke, inv_tau_leak = ppar[PUMP_STROKE], ppar[PUMP_INV_TAU_LEAK]
+    tab_v, tab_sz, tab_sw = table[TABLE_SPEED], table[TABLE_SIGMA_ZETA], table[TABLE_SIGMA_WN]
+    d_inf, n_c = spar[SCALAR_D_INF], spar[SCALAR_N_C]
+    inv_tau_rec, cycle_threshold = spar[SCALAR_INV_TAU_REC], spar[SCALAR_CYCLE_THRESHOLD]
     n_f = theta.shape[1]
     n_p = phi.shape[1]
     n_t = w_cmd.shape[2]
@@ -902,16 +1001,15 @@ def _run_blocks(
         fs[_OMN],
     )
     M0, M1, M2, M3, M4, M5, M6, M7 = (
-        fs[_M],
-        fs[_M + 1],
-        fs[_M + 2],
-        fs[_M + 3],
-        fs[_M + 4],
-        fs[_M + 5],
-        fs[_M + 6],
-        fs[_M + 7],
+        fs[_M_TH + _U_TH],
+        fs[_M_TH + _U_OM],
+        fs[_M_TH + _U_P],
+        fs[_M_TH + _U_W],
+        fs[_M_OM + _U_TH],
+        fs[_M_OM + _U_OM],
+        fs[_M_OM + _U_P],
+        fs[_M_OM + _U_W],
     )
-    MAPS = fs[_M:]
     PH, PR, P0, DI, VL, TA, WE, PM, P1, OKP, UNI, PS, SZ, SW, WC, GC = (
         ps_[_PH],
         ps_[_PR],
@@ -953,8 +1051,8 @@ def _run_blocks(
                 OM[i, b] = omega[s, i]
                 NE[i, b] = n_eff[s, i]
                 AR[i, b] = armed[s, i]
-                XZ[i, b] = xi[s, i, 0]
-                XW[i, b] = xi[s, i, 1]
+                XZ[i, b] = xi[s, i, XI_ZETA]
+                XW[i, b] = xi[s, i, XI_WN]
         if use_maps:  # the maps' bookkeeping (see below); unused by shorter calls
             for i in range(n_f):
                 for b in range(nb):
@@ -981,7 +1079,8 @@ def _run_blocks(
 
         need = True
         for k in range(n_t):
-            # spread at the start of the step (unless not tracked: max_spread empty)
+            # spread at the start of the step (unless not tracked: max_spread empty); row 0 of
+            # THN and OMN holds the smallest and largest angle until the fingers' step fills them
             if track_spread:
                 for b in range(nb):
                     THN[0, b] = TH[0, b]
@@ -1002,10 +1101,10 @@ def _run_blocks(
                         p_out[s0 + b, j, k] = PR[j, b * ps]
                     if lay is not None:
                         s = s0 + b
-                        obj_out[s, 0, k] = obj[s, 0]
-                        obj_out[s, 1, k] = obj[s, 1]
-                        obj_out[s, 2, k] = obj[s, 4]
-                        obj_out[s, 3, k] = obj[s, 6]
+                        obj_out[s, REC_X, k] = obj[s, OBJ_X]
+                        obj_out[s, REC_Y, k] = obj[s, OBJ_Y]
+                        obj_out[s, REC_Z, k] = obj[s, OBJ_Z]
+                        obj_out[s, REC_ZB, k] = obj[s, OBJ_ZB]
                         for i in range(n_f):
                             force_out[s, i, k] = cforce[s, i]
             for j in range(n_p):
@@ -1159,11 +1258,11 @@ def _run_blocks(
                                 continue
                             cd, ks = CD[i, b], KS[i, b]
                             for q in range(4):  # unit theta, omega, pressure, motor speed
-                                p0 = 1.0 if q == 2 else 0.0
-                                w = 1.0 if q == 3 else 0.0
+                                p0 = 1.0 if q == _U_P else 0.0
+                                w = 1.0 if q == _U_W else 0.0
                                 th_q, om_q = _rk4p(
-                                    1.0 if q == 0 else 0.0,
-                                    1.0 if q == 1 else 0.0,
+                                    1.0 if q == _U_TH else 0.0,
+                                    1.0 if q == _U_OM else 0.0,
                                     h,
                                     p0,
                                     _pressure_free(p0, w, bj, itj, 0.5 * h),
@@ -1174,8 +1273,8 @@ def _run_blocks(
                                     0.0,
                                     0.0,
                                 )
-                                MAPS[q, i, b] = th_q
-                                MAPS[4 + q, i, b] = om_q
+                                fs[_M_TH + q, i, b] = th_q
+                                fs[_M_OM + q, i, b] = om_q
                             MOK[i, b] = 1.0
                 # ---- contact: samples near the object advance fingers and object together,
                 # into cth, com; the others' object moves freely
@@ -1185,32 +1284,32 @@ def _run_blocks(
                         s = s0 + b
                         vbz = base_vz[s * c_stride, k]
                         for i in range(n_f):
-                            c_scr[16, i] = TH[i, b]
-                            c_scr[17, i] = OM[i, b]
+                            c_scr[_C_TH, i] = TH[i, b]
+                            c_scr[_C_OM, i] = OM[i, b]
                         near = _contact_near(
-                            c_scr[16, :n_f], c_scr[17, :n_f], obj[s], lay, obj_par, h
+                            c_scr[_C_TH, :n_f], c_scr[_C_OM, :n_f], obj[s], lay, obj_par, h
                         )
                         cnear[b] = 1.0 if near else 0.0
                         if near:
                             n_near += 1
                             for i in range(n_f):
-                                c_scr[10, i] = wn_nom[i] * wn_nom[i] * gain[i]
-                                c_scr[11, i] = CD[i, b]
-                                c_scr[12, i] = KS[i, b]
+                                c_scr[_C_A0, i] = wn_nom[i] * wn_nom[i] * gain[i]
+                                c_scr[_C_CD, i] = CD[i, b]
+                                c_scr[_C_KS, i] = KS[i, b]
                             for j in range(n_p):  # a shared pump lives in column 0
-                                c_scr[13, j] = WE[j, b * ps]
-                                c_scr[14, j] = TA[j, b * ps]
-                                c_scr[15, j] = P0[j, b * ps]
+                                c_scr[_C_W, j] = WE[j, b * ps]
+                                c_scr[_C_TAU, j] = TA[j, b * ps]
+                                c_scr[_C_P0, j] = P0[j, b * ps]
                             _contact_substep(
                                 h,
                                 n_cap,
                                 vbz,
-                                c_scr[13, :n_p],
-                                c_scr[14, :n_p],
-                                c_scr[15, :n_p],
-                                c_scr[10, :n_f],
-                                c_scr[11, :n_f],
-                                c_scr[12, :n_f],
+                                c_scr[_C_W, :n_p],
+                                c_scr[_C_TAU, :n_p],
+                                c_scr[_C_P0, :n_p],
+                                c_scr[_C_A0, :n_f],
+                                c_scr[_C_CD, :n_f],
+                                c_scr[_C_KS, :n_f],
                                 pump_of,
                                 theta_max,
                                 k2,
@@ -1218,8 +1317,8 @@ def _run_blocks(
                                 B,
                                 max_pressure,
                                 inv_tau_leak,
-                                c_scr[16, :n_f],
-                                c_scr[17, :n_f],
+                                c_scr[_C_TH, :n_f],
+                                c_scr[_C_OM, :n_f],
                                 lay,
                                 inv_j,
                                 obj_par,
@@ -1232,27 +1331,36 @@ def _run_blocks(
                                 c_mat,
                             )
                             for i in range(n_f):
-                                cth[i, b] = c_scr[16, i]
-                                com[i, b] = c_scr[17, i]
+                                cth[i, b] = c_scr[_C_TH, i]
+                                com[i, b] = c_scr[_C_OM, i]
                         else:
                             o = obj[s]
                             for i in range(n_f):
                                 cforce[s, i] = 0.0
-                            (o[0], o[1], o[2], o[3], o[4], o[5], o[6], o[7]) = free_object_step(
-                                o[0],
-                                o[1],
-                                o[2],
-                                o[3],
-                                o[4],
-                                o[5],
-                                o[6],
+                            (
+                                o[OBJ_X],
+                                o[OBJ_Y],
+                                o[OBJ_VX],
+                                o[OBJ_VY],
+                                o[OBJ_Z],
+                                o[OBJ_VZ],
+                                o[OBJ_ZB],
+                                o[OBJ_N_SUPPORT],
+                            ) = free_object_step(
+                                o[OBJ_X],
+                                o[OBJ_Y],
+                                o[OBJ_VX],
+                                o[OBJ_VY],
+                                o[OBJ_Z],
+                                o[OBJ_VZ],
+                                o[OBJ_ZB],
                                 h,
                                 vbz,
-                                obj_par[7],
-                                obj_par[6],
-                                obj_par[12],
-                                obj_par[13],
-                                obj_par[11],
+                                obj_par[OBJP_MASS],
+                                obj_par[OBJP_INV_MASS],
+                                obj_par[OBJP_GRAVITY],
+                                obj_par[OBJP_SUPPORT_MU],
+                                obj_par[OBJP_EPS],
                             )
                 # ---- fingers: integrate into THN, OMN, then stops and cycles
                 for i in range(n_f):
@@ -1465,11 +1573,12 @@ def rollout_kernel(
 ):
     """Advance every sample by ``w_cmd.shape[2]`` output steps, in place.
 
-    Parameters, packed (fewer arguments make a call cheaper): ``pump_of`` (F,) int64;
-    ``fpar`` (8, F) rows wn_nom, zeta_load, zeta_unload, gain, theta_max, k2, k3, spread_scale;
-    ``ppar`` (4, P) rows B, max_pressure, stroke, inv_tau_leak; ``table`` (3, K) rows speed,
-    sigma_zeta, sigma_wn; ``spar`` (4,) d_inf, n_c, inv_tau_rec, cycle_threshold (units as in
-    :class:`softtwin.model.params.GripperArrays`).
+    The arguments are documented one by one in :class:`softtwin.engine.rollout.KernelArgs`,
+    which :func:`~softtwin.engine.rollout.kernel_arguments` makes. Parameters, packed (fewer
+    arguments make a call cheaper): ``pump_of`` (F,) int64; ``fpar`` (8, F), ``ppar`` (4, P),
+    ``table`` (3, K) and ``spar`` (4,) with the rows named in :mod:`softtwin.model.params`
+    (``FINGER_*``, ``PUMP_*``, ``TABLE_*``, ``SCALAR_*``; units as in
+    :class:`~softtwin.model.params.GripperArrays`).
 
     Shapes: S samples, F fingers, P pumps, T steps. ``xi`` (S, F, 2); finger state ``theta``,
     ``omega``, ``n_eff`` (S, F) float64, ``cycles`` (S, F) int64, ``armed`` (S, F) int8; pump
@@ -1662,12 +1771,15 @@ def rollout_kernel_contact(
 ):
     """:func:`rollout_kernel` with an object to grasp (:mod:`softtwin.contact`).
 
-    Extra arguments: ``lay`` (F, 9) the finger layout, ``inv_j`` (F,) 1/(kg m^2), ``obj_par``
-    (16,) the object, ``n_cap`` the most micro-steps per substep; per sample ``obj`` (S, 8) the
-    object's state, ``cforce``, ``cmax`` (S, F) the normal forces now and at most, ``cwork``
-    (S, F, 2) the contact's work taken from and given back to each finger, all advanced in
-    place; input ``base_vz`` (1 or S, T), the base's lift speed in m/s; with ``record``,
-    ``obj_out`` (S, 4, T) the object's x, y, z and the base's height and ``force_out``
+    Extra arguments (:class:`softtwin.engine.rollout.ContactArgs`): ``lay`` (F, 9) the finger
+    layout (columns ``LAY_*``), ``inv_j`` (F,) 1/(kg m^2), ``obj_par`` (16,) the object
+    (entries ``OBJP_*``, :mod:`softtwin.contact.params`), ``n_cap`` the most micro-steps per
+    substep; per sample ``obj`` (S, 8) the object's state (columns ``OBJ_*``,
+    :mod:`softtwin.contact.state`), ``cforce``, ``cmax`` (S, F) the normal forces now and at
+    most, ``cwork`` (S, F, 2) the contact's work taken from and given back to each finger, all
+    advanced in place; input ``base_vz`` (1 or S, T), the base's lift speed in m/s; with
+    ``record``, ``obj_out`` (S, 4, T) the object's x, y, z and the base's height (rows
+    ``REC_*``) and ``force_out``
     (S, F, T) the normal forces at the start of each step.
     """
     n_blocks = (theta.shape[0] + BLOCK - 1) // BLOCK
@@ -1721,7 +1833,7 @@ def rollout_kernel_contact(
         np.empty((n_f, BLOCK)),
         np.empty((n_f, BLOCK)),
         np.empty(BLOCK),
-        np.empty((18, max(n_f, n_p))),
-        np.empty((9, n_f + 3)),
-        np.empty((2, n_f + 3, n_f + 3)),
+        np.empty((_N_CROWS, max(n_f, n_p))),
+        np.empty((SOLVE_VECTOR_ROWS, n_f + 3)),
+        np.empty((SOLVE_MATRIX_ROWS, n_f + 3, n_f + 3)),
     )

@@ -19,9 +19,70 @@ from softtwin.contact.dynamics import (
     surface_gap_np,
 )
 from softtwin.contact.forces import finger_contact_np
-from softtwin.model.params import WN_FLOOR_FRACTION, ZETA_FLOOR_FRACTION
+from softtwin.contact.params import (
+    LAY_BX,
+    LAY_BY,
+    LAY_DX,
+    LAY_DY,
+    LAY_LENGTH,
+    LAY_NX,
+    LAY_NY,
+    LAY_RADIUS,
+    OBJP_COS_A,
+    OBJP_EPS,
+    OBJP_GRAVITY,
+    OBJP_HX,
+    OBJP_HY,
+    OBJP_INV_MASS,
+    OBJP_K,
+    OBJP_LAM,
+    OBJP_MASS,
+    OBJP_MU,
+    OBJP_PALM,
+    OBJP_PALM_Y,
+    OBJP_RADIUS,
+    OBJP_SHAPE,
+    OBJP_SIN_A,
+    OBJP_SUPPORT_MU,
+)
+from softtwin.contact.state import (
+    OBJ_N_SUPPORT,
+    OBJ_RECORDED,
+    OBJ_VX,
+    OBJ_VY,
+    OBJ_VZ,
+    OBJ_X,
+    OBJ_Y,
+    OBJ_Z,
+    OBJ_ZB,
+    WORK_GIVEN,
+    WORK_TAKEN,
+)
+from softtwin.model.params import (
+    FINGER_GAIN,
+    FINGER_K2,
+    FINGER_K3,
+    FINGER_SPREAD_SCALE,
+    FINGER_THETA_MAX,
+    FINGER_WN_NOM,
+    FINGER_ZETA_LOAD,
+    FINGER_ZETA_UNLOAD,
+    PUMP_B,
+    PUMP_INV_TAU_LEAK,
+    PUMP_MAX_PRESSURE,
+    PUMP_STROKE,
+    SCALAR_CYCLE_THRESHOLD,
+    SCALAR_D_INF,
+    SCALAR_INV_TAU_REC,
+    SCALAR_N_C,
+    TABLE_SIGMA_WN,
+    TABLE_SIGMA_ZETA,
+    TABLE_SPEED,
+    WN_FLOOR_FRACTION,
+    ZETA_FLOOR_FRACTION,
+)
 from softtwin.model.softening import softening_factor
-from softtwin.model.uncertainty import sigma_at
+from softtwin.model.uncertainty import XI_WN, XI_ZETA, sigma_at
 
 __all__ = ["rollout_reference"]
 
@@ -66,8 +127,10 @@ def _rk4_contact(
 ):
     """:func:`_rk4` with the normal contact torque at every stage, the object held still.
 
-    ``obj`` is (shape, ox, oy, ovx, ovy, radius, cos_a, sin_a, hx, hy, k, lam). Returns
-    (theta, omega, impulse_x, impulse_y, work)."""
+    ``lay_i`` is the finger's layout row (:data:`softtwin.contact.params.LAYOUT_COLUMNS`, the
+    leading parameters of ``finger_contact_np`` in order); ``obj`` is (shape, ox, oy, ovx,
+    ovy, radius, cos_a, sin_a, hx, hy, k, lam). Returns (theta, omega, impulse_x, impulse_y,
+    work)."""
 
     def stage(t_, o_, pf):
         fn, ux, uy, jn, _jt, _d = finger_contact_np(*lay_i, t_, o_, *obj)
@@ -95,34 +158,46 @@ def _rk4_contact(
     return th_new, om_new, ix, iy, work
 
 
+def _body(obj_par):
+    """The object's shape parameters: (radius, cos_a, sin_a, hx, hy)."""
+    return (
+        obj_par[OBJP_RADIUS],
+        obj_par[OBJP_COS_A],
+        obj_par[OBJP_SIN_A],
+        obj_par[OBJP_HX],
+        obj_par[OBJP_HY],
+    )
+
+
 def _contact_near(theta, omega, obj, lay, obj_par, h):
     """:func:`softtwin.engine.kernel._contact_near` over samples: a bool per sample."""
-    shape = int(obj_par[0])
-    speed = np.sqrt(obj[:, 2] ** 2 + obj[:, 3] ** 2)
-    reach = np.max(lay[:, 7] + lay[:, 8])
+    shape = int(obj_par[OBJP_SHAPE])
+    speed = np.sqrt(obj[:, OBJ_VX] ** 2 + obj[:, OBJ_VY] ** 2)
+    reach = np.max(lay[:, LAY_LENGTH] + lay[:, LAY_RADIUS])
     margin = 2.0 * h * (speed + np.max(np.abs(omega), axis=1) * reach) + NEAR_ABS
     near = np.zeros(theta.shape[0], bool)
-    if obj_par[14] > 0.0:
+    body = _body(obj_par)
+    if obj_par[OBJP_PALM] > 0.0:
         _f, d, _r = palm_contact_np(
-            obj[:, 1], obj[:, 3], shape, *obj_par[1:6], obj_par[15], 1.0, 0.0
+            obj[:, OBJ_Y], obj[:, OBJ_VY], shape, *body, obj_par[OBJP_PALM_Y], 1.0, 0.0
         )
         near |= -d < margin
     for i in range(lay.shape[0]):
         r = lay[i]
         gap = surface_gap_np(
-            r[0],
-            r[1],
-            r[2],
-            r[3],
-            r[4],
-            r[5],
-            r[7],
-            r[8],
+            r[LAY_BX],
+            r[LAY_BY],
+            r[LAY_DX],
+            r[LAY_DY],
+            r[LAY_NX],
+            r[LAY_NY],
+            r[LAY_LENGTH],
+            r[LAY_RADIUS],
             theta[:, i],
             shape,
-            obj[:, 0],
-            obj[:, 1],
-            *obj_par[1:6],
+            obj[:, OBJ_X],
+            obj[:, OBJ_Y],
+            *body,
         )
         near |= gap < margin
     return near
@@ -156,16 +231,18 @@ def _contact_substep(
 ):
     """The samples ``rows`` (all with ``n_sub`` micro-steps) through one substep in contact."""
     n_f = theta.shape[1]
-    shape = int(obj_par[0])
-    radius, ca, sa, hx, hy = obj_par[1:6]
-    inv_m, mass, kc, lam, mu, eps, grav, mu_s, palm, palm_y = obj_par[6:16]
+    shape = int(obj_par[OBJP_SHAPE])
+    radius, ca, sa, hx, hy = _body(obj_par)
+    inv_m, mass, kc, lam = (obj_par[n] for n in (OBJP_INV_MASS, OBJP_MASS, OBJP_K, OBJP_LAM))
+    mu, eps, grav, mu_s = (obj_par[n] for n in (OBJP_MU, OBJP_EPS, OBJP_GRAVITY, OBJP_SUPPORT_MU))
+    palm, palm_y = obj_par[OBJP_PALM], obj_par[OBJP_PALM_Y]
     a0, fcd, fks = (c[rows] for c in coef)
     u = h / n_sub
     vb = vbz[rows]
     for m in range(n_sub):
         t0 = m * u
         o = obj[rows]
-        ox, oy, ovx, ovy = o[:, 0], o[:, 1], o[:, 2], o[:, 3]
+        ox, oy, ovx, ovy = o[:, OBJ_X], o[:, OBJ_Y], o[:, OBJ_VX], o[:, OBJ_VY]
         th0 = theta[rows]
         om0 = omega[rows]
         res = [
@@ -244,8 +321,8 @@ def _contact_substep(
             )
             px, py = px + ix, py + iy
             for wseg in (w1, w2):
-                cwork[rows, i, 0] -= np.minimum(wseg, 0.0)
-                cwork[rows, i, 1] += np.maximum(wseg, 0.0)
+                cwork[rows, i, WORK_TAKEN] -= np.minimum(wseg, 0.0)
+                cwork[rows, i, WORK_GIVEN] += np.maximum(wseg, 0.0)
             th_star[:, i], om_star[:, i] = th, om
         om_new, wk, vx, vy, vz, n_sup = contact_solve_np(
             u,
@@ -261,9 +338,9 @@ def _contact_substep(
             dd,
             ovx,
             ovy,
-            o[:, 4],
-            o[:, 5],
-            o[:, 7],
+            o[:, OBJ_Z],
+            o[:, OBJ_VZ],
+            o[:, OBJ_N_SUPPORT],
             px,
             py,
             fp,
@@ -278,23 +355,23 @@ def _contact_substep(
             grav,
             mu_s,
         )
-        cwork[rows, :, 0] -= np.minimum(wk, 0.0)
-        cwork[rows, :, 1] += np.maximum(wk, 0.0)
+        cwork[rows, :, WORK_TAKEN] -= np.minimum(wk, 0.0)
+        cwork[rows, :, WORK_GIVEN] += np.maximum(wk, 0.0)
         th = th_star + u * (om_new - om_star)
         low, high = th <= 0.0, th >= theta_max
         om = np.where(low, np.maximum(om_new, 0.0), np.where(high, np.minimum(om_new, 0.0), om_new))
         theta[rows] = np.clip(th, 0.0, theta_max)
         omega[rows] = om
         if inv_m > 0.0:
-            z_new = o[:, 4] + u * vz
+            z_new = o[:, OBJ_Z] + u * vz
             landed = z_new < 0.0
-            o[:, 0] = ox + u * vx
-            o[:, 1] = oy + u * vy
-            o[:, 2], o[:, 3] = vx, vy
-            o[:, 4] = np.where(landed, 0.0, z_new)
-            o[:, 5] = np.where(landed, 0.0, vz)
-            o[:, 7] = n_sup
-        o[:, 6] = o[:, 6] + u * vb
+            o[:, OBJ_X] = ox + u * vx
+            o[:, OBJ_Y] = oy + u * vy
+            o[:, OBJ_VX], o[:, OBJ_VY] = vx, vy
+            o[:, OBJ_Z] = np.where(landed, 0.0, z_new)
+            o[:, OBJ_VZ] = np.where(landed, 0.0, vz)
+            o[:, OBJ_N_SUPPORT] = n_sup
+        o[:, OBJ_ZB] = o[:, OBJ_ZB] + u * vb
         obj[rows] = o
 
 
@@ -340,26 +417,46 @@ def rollout_reference(
 ):
     """Numpy twin of the compiled kernel; mutates the state and output arrays the same way.
 
-    With ``contact`` True the arguments after it are those of
-    :func:`softtwin.engine.kernel.rollout_kernel_contact`.
-
     ``soft_key`` and ``soft`` (the kernel's softening cache) are not read: the softening factor
     is computed from ``n_eff``; on return they describe the final state, as the kernel leaves
     them.
+
+    Parameters
+    ----------
+    pump_of, fpar, ppar, table, spar : ndarray
+        The packed parameters, described one by one in
+        :class:`softtwin.engine.rollout.KernelArgs`.
+    xi, theta, omega, phi, pressure, direction, v_last, cycles, n_eff, armed : ndarray
+        Draws and state of the S samples (see ``KernelArgs``), advanced in place.
+    w_cmd, goal : ndarray, (1 or S, P, T)
+        Motor speed (rad/s) and travel goal (rad) per step.
+    dt : float
+        Output step, s.
+    substeps : int
+        Integration substeps per output step.
+    record : bool
+        Whether ``theta_out``, ``p_out`` and ``w_out`` are written.
+    theta_out, p_out, w_out, max_spread, soft_key, soft : ndarray
+        Outputs and the softening cache (see ``KernelArgs``).
+    contact : bool, optional
+        With an object: the arguments after it are those of
+        :func:`softtwin.engine.kernel.rollout_kernel_contact`.
+    lay, inv_j, obj_par, n_cap, obj, cforce, cmax, cwork, base_vz, obj_out, force_out : optional
+        The contact's arguments, described one by one in
+        :class:`softtwin.engine.rollout.ContactArgs`.
     """
-    wn_nom, zeta_load, zeta_unload, gain, theta_max, k2, k3, spread_scale = (
-        fpar[0],
-        fpar[1],
-        fpar[2],
-        fpar[3],
-        fpar[4],
-        fpar[5],
-        fpar[6],
-        fpar[7],
+    wn_nom, zeta_load, zeta_unload = (
+        fpar[FINGER_WN_NOM],
+        fpar[FINGER_ZETA_LOAD],
+        fpar[FINGER_ZETA_UNLOAD],
     )
-    B, max_pressure, stroke, inv_tau_leak = ppar[0], ppar[1], ppar[2], ppar[3]
-    tab_v, tab_sz, tab_sw = table[0], table[1], table[2]
-    d_inf, n_c, inv_tau_rec, cycle_threshold = spar[0], spar[1], spar[2], spar[3]
+    gain, theta_max = fpar[FINGER_GAIN], fpar[FINGER_THETA_MAX]
+    k2, k3, spread_scale = fpar[FINGER_K2], fpar[FINGER_K3], fpar[FINGER_SPREAD_SCALE]
+    B, max_pressure = ppar[PUMP_B], ppar[PUMP_MAX_PRESSURE]
+    stroke, inv_tau_leak = ppar[PUMP_STROKE], ppar[PUMP_INV_TAU_LEAK]
+    tab_v, tab_sz, tab_sw = table[TABLE_SPEED], table[TABLE_SIGMA_ZETA], table[TABLE_SIGMA_WN]
+    d_inf, n_c = spar[SCALAR_D_INF], spar[SCALAR_N_C]
+    inv_tau_rec, cycle_threshold = spar[SCALAR_INV_TAU_REC], spar[SCALAR_CYCLE_THRESHOLD]
     n_f = theta.shape[1]
     n_p = phi.shape[1]
     h = dt / substeps
@@ -372,7 +469,7 @@ def rollout_reference(
             theta_out[:, :, k] = theta
             p_out[:, :, k] = pressure
             if contact:
-                obj_out[:, :, k] = obj[:, [0, 1, 4, 6]]
+                obj_out[:, :, k] = obj[:, list(OBJ_RECORDED)]
                 force_out[:, :, k] = cforce
         vbz = np.broadcast_to(base_vz[:, k], (theta.shape[0],)) if contact else None
         phi_start = phi.copy()
@@ -397,8 +494,8 @@ def rollout_reference(
                 coef.append(
                     _coefficients(
                         z_nom,
-                        xi[:, i, 0],
-                        xi[:, i, 1],
+                        xi[:, i, XI_ZETA],
+                        xi[:, i, XI_WN],
                         sz[:, j],
                         sw[:, j],
                         spread_scale[i],
@@ -415,11 +512,11 @@ def rollout_reference(
                     n_sub = contact_substeps_np(
                         cforce[rows].max(axis=1),
                         n_f,
-                        obj_par[8],
-                        obj_par[9],
-                        obj_par[6],
+                        obj_par[OBJP_K],
+                        obj_par[OBJP_LAM],
+                        obj_par[OBJP_INV_MASS],
                         inv_j.max(),
-                        lay[:, 7].max(),
+                        lay[:, LAY_LENGTH].max(),
                         h,
                         n_cap,
                     )
@@ -487,15 +584,22 @@ def rollout_reference(
                 cforce[free] = 0.0
                 o = obj[free]
                 res = free_object_step_np(
-                    *(o[:, q] for q in range(7)),
+                    o[:, OBJ_X],
+                    o[:, OBJ_Y],
+                    o[:, OBJ_VX],
+                    o[:, OBJ_VY],
+                    o[:, OBJ_Z],
+                    o[:, OBJ_VZ],
+                    o[:, OBJ_ZB],
                     h,
                     vbz[free],
-                    obj_par[7],
-                    obj_par[6],
-                    obj_par[12],
-                    obj_par[13],
-                    obj_par[11],
+                    obj_par[OBJP_MASS],
+                    obj_par[OBJP_INV_MASS],
+                    obj_par[OBJP_GRAVITY],
+                    obj_par[OBJP_SUPPORT_MU],
+                    obj_par[OBJP_EPS],
                 )
+                # free_object_step_np returns the state row's columns in order
                 obj[free] = np.stack(res, axis=1)
             for j in range(n_p):
                 p0 = pressure[:, j]

@@ -8,14 +8,18 @@ from __future__ import annotations
 
 import weakref
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
+from softtwin.contact.state import OBJ_RECORDED, OBJ_STATE
 from softtwin.engine.threads import BLOCK, run_blocks
 from softtwin.model.params import GripperArrays
 
 __all__ = [
     "GripperState",
+    "KernelArgs",
+    "ContactArgs",
     "advance",
     "BACKENDS",
     "kernel_arguments",
@@ -28,9 +32,32 @@ BACKENDS = ("numba", "numpy")
 class GripperState:
     """Mutable state of S sampled grippers: finger arrays (S, F), pump arrays (S, P).
 
-    ``soft`` and ``soft_key`` (S, F) are a cache the kernel keeps: the softening factor and the
-    effective cycle count it was computed at. They are filled on first use, never need resetting
-    (an entry whose key differs from ``n_eff`` is recomputed) and are not part of the physics.
+    Attributes
+    ----------
+    theta : ndarray, (S, F)
+        Bending angle, rad.
+    omega : ndarray, (S, F)
+        Bending speed, rad/s.
+    n_eff : ndarray, (S, F)
+        Effective count of completed cycles (the softening's N).
+    cycles : ndarray, (S, F) int64
+        Completed load-unload cycles.
+    armed : ndarray, (S, F) int8
+        1 while a finger is above the cycle threshold in a cycle.
+    phi : ndarray, (S, P)
+        Motor travel, rad.
+    pressure : ndarray, (S, P)
+        Pump pressure, kPa.
+    direction : ndarray, (S, P) int8
+        +1 loading, -1 unloading (the last motion's sign).
+    v_last : ndarray, (S, P)
+        Speed of the last motion, rad/s (sets the sampled spread).
+    extra : dict
+        Bookkeeping of the driver (the softening law the cache belongs to).
+    soft_key, soft : ndarray, (S, F), optional
+        A cache the kernel keeps: the softening factor and the effective cycle count it was
+        computed at. Filled on first use, never in need of a reset (an entry whose key differs
+        from ``n_eff`` is recomputed) and not part of the physics.
     """
 
     theta: np.ndarray
@@ -48,7 +75,21 @@ class GripperState:
 
     @classmethod
     def initial(cls, n_samples: int, arrays: GripperArrays, n_eff=None, cycles=None, armed=None):
-        """Fingers straight and at rest, pumps empty at zero travel, loading direction."""
+        """Fingers straight and at rest, pumps empty at zero travel, loading direction.
+
+        Parameters
+        ----------
+        n_samples : int
+            Number of samples S.
+        arrays : GripperArrays
+            The gripper's parameters.
+        n_eff, cycles, armed : array_like, (F,) or (S, F), optional
+            Starting softening count, completed cycles and armed flags (default 0).
+
+        Returns
+        -------
+        GripperState
+        """
         f, p = arrays.n_fingers, arrays.n_pumps
 
         def fill(value, dtype):
@@ -70,7 +111,15 @@ class GripperState:
         )
 
     def reset_where(self, mask: np.ndarray, n_eff=None, cycles=None, armed=None) -> None:
-        """Reinitialise the samples selected by ``mask`` (S,) in place."""
+        """Reinitialise the selected samples in place.
+
+        Parameters
+        ----------
+        mask : ndarray, (S,) bool
+            The samples to reset.
+        n_eff, cycles, armed : array_like, optional
+            Their new softening count, completed cycles and armed flags (default 0).
+        """
         for name in ("theta", "omega", "phi", "pressure", "v_last"):
             getattr(self, name)[mask] = 0.0
         self.direction[mask] = 1
@@ -80,10 +129,194 @@ class GripperState:
 
     @property
     def spread(self) -> np.ndarray:
+        """Finger spread of each sample (max minus min angle), rad, (S,)."""
         return self.theta.max(axis=1) - self.theta.min(axis=1)
 
 
 _EMPTY3 = np.empty((0, 0, 0))
+
+
+class KernelArgs(NamedTuple):
+    """The arguments of :func:`softtwin.engine.kernel.rollout_kernel`, in its order, by name.
+
+    A tuple: ``rollout_kernel(*args)`` and ``rollout_blocks(lo, hi, *args)`` take it unpacked
+    (the compiled signature sees the same arrays), and so does
+    :func:`softtwin.engine.reference.rollout_reference`. Shapes: S samples, F fingers, P pumps,
+    T steps, K rows of the speed-to-spread table.
+
+    Attributes
+    ----------
+    pump_of : ndarray, (F,) int64
+        Pump index of each finger.
+    fpar : ndarray, (8, F)
+        Per-finger parameters, rows :data:`softtwin.model.params.FINGER_ROWS`.
+    ppar : ndarray, (4, P)
+        Per-pump parameters, rows :data:`softtwin.model.params.PUMP_ROWS`.
+    table : ndarray, (3, K)
+        Speed-to-spread table, rows :data:`softtwin.model.params.TABLE_ROWS`.
+    spar : ndarray, (4,)
+        Scalars, entries :data:`softtwin.model.params.SCALAR_ROWS`.
+    xi : ndarray, (S, F, 2)
+        Standard normal draws, columns :data:`softtwin.model.uncertainty.XI_ZETA` and
+        :data:`~softtwin.model.uncertainty.XI_WN`.
+    theta, omega, n_eff : ndarray, (S, F) float64
+        Bending angle (rad), bending speed (rad/s), effective cycle count.
+    phi, pressure, v_last : ndarray, (S, P) float64
+        Motor travel (rad), pressure (kPa), speed of the last motion (rad/s).
+    direction : ndarray, (S, P) int8
+        +1 loading, -1 unloading.
+    cycles : ndarray, (S, F) int64
+        Completed load-unload cycles.
+    armed : ndarray, (S, F) int8
+        1 while a finger is above the cycle threshold in a cycle.
+    w_cmd, goal : ndarray, (1 or S, P, T)
+        Motor speed (rad/s) and travel goal (rad) per step.
+    dt : float
+        Output step, s.
+    substeps : int
+        Integration substeps per output step.
+    record : bool
+        Whether ``theta_out``, ``p_out`` and ``w_out`` are written.
+    theta_out : ndarray, (S, F, T) or empty
+        Angles at the start of each step, rad.
+    p_out, w_out : ndarray, (S, P, T) or empty
+        Pressure at the start of each step (kPa), mean motor speed over it (rad/s).
+    max_spread : ndarray, (S,) or empty
+        Largest finger spread seen, rad, raised in place; empty: not tracked.
+    soft_key, soft : ndarray, (S, F)
+        The kernel's softening cache (the effective cycle count and the factor at it).
+    """
+
+    pump_of: np.ndarray
+    fpar: np.ndarray
+    ppar: np.ndarray
+    table: np.ndarray
+    spar: np.ndarray
+    xi: np.ndarray
+    theta: np.ndarray
+    omega: np.ndarray
+    phi: np.ndarray
+    pressure: np.ndarray
+    direction: np.ndarray
+    v_last: np.ndarray
+    cycles: np.ndarray
+    n_eff: np.ndarray
+    armed: np.ndarray
+    w_cmd: np.ndarray
+    goal: np.ndarray
+    dt: float
+    substeps: int
+    record: bool
+    theta_out: np.ndarray
+    p_out: np.ndarray
+    w_out: np.ndarray
+    max_spread: np.ndarray
+    soft_key: np.ndarray
+    soft: np.ndarray
+
+    def rows(self, lo: int, hi: int) -> KernelArgs:
+        """The arguments for samples ``lo`` .. ``hi - 1`` only (views, no copies).
+
+        Parameters
+        ----------
+        lo, hi : int
+            First sample and one past the last.
+
+        Returns
+        -------
+        KernelArgs
+            Per-sample arrays sliced; parameters, a shared command (leading size 1) and empty
+            outputs as they are.
+        """
+        cut = slice(lo, hi)
+        shared = self.w_cmd.shape[0] == 1
+        return self._replace(
+            **{name: getattr(self, name)[cut] for name in _PER_SAMPLE},
+            **{name: getattr(self, name)[cut] for name in _OUTPUTS if getattr(self, name).shape[0]},
+            w_cmd=self.w_cmd if shared else self.w_cmd[cut],
+            goal=self.goal if shared else self.goal[cut],
+        )
+
+
+_PER_SAMPLE = (
+    "xi",
+    "theta",
+    "omega",
+    "phi",
+    "pressure",
+    "direction",
+    "v_last",
+    "cycles",
+    "n_eff",
+    "armed",
+    "soft_key",
+    "soft",
+)
+_OUTPUTS = ("theta_out", "p_out", "w_out", "max_spread")
+
+
+class ContactArgs(NamedTuple):
+    """The arguments :func:`softtwin.engine.kernel.rollout_kernel_contact` takes after those of
+    :class:`KernelArgs`, in its order, by name.
+
+    Attributes
+    ----------
+    lay : ndarray, (F, 9)
+        Finger layout, columns :data:`softtwin.contact.params.LAYOUT_COLUMNS`.
+    inv_j : ndarray, (F,)
+        Inverse bending inertia of each finger, 1/(kg m^2).
+    obj_par : ndarray, (16,)
+        The object, entries :data:`softtwin.contact.params.OBJECT_FIELDS`.
+    n_cap : int
+        Most contact micro-steps per substep.
+    obj : ndarray, (S, 8)
+        Object state, columns :data:`softtwin.contact.state.OBJ_STATE`.
+    cforce, cmax : ndarray, (S, F)
+        Normal force of each finger now and at most, N.
+    cwork : ndarray, (S, F, 2)
+        Contact work taken from and given back to each finger, J.
+    base_vz : ndarray, (1 or S, T)
+        Lift speed of the gripper's base per step, m/s.
+    obj_out : ndarray, (S, 4, T) or empty
+        Recorded object rows, :data:`softtwin.contact.state.OBJ_RECORDED`.
+    force_out : ndarray, (S, F, T) or empty
+        Recorded normal forces, N.
+    """
+
+    lay: np.ndarray
+    inv_j: np.ndarray
+    obj_par: np.ndarray
+    n_cap: int
+    obj: np.ndarray
+    cforce: np.ndarray
+    cmax: np.ndarray
+    cwork: np.ndarray
+    base_vz: np.ndarray
+    obj_out: np.ndarray
+    force_out: np.ndarray
+
+    def rows(self, lo: int, hi: int) -> ContactArgs:
+        """The arguments for samples ``lo`` .. ``hi - 1`` only (views, no copies).
+
+        Parameters
+        ----------
+        lo, hi : int
+            First sample and one past the last.
+
+        Returns
+        -------
+        ContactArgs
+        """
+        cut = slice(lo, hi)
+        return self._replace(
+            obj=self.obj[cut],
+            cforce=self.cforce[cut],
+            cmax=self.cmax[cut],
+            cwork=self.cwork[cut],
+            base_vz=self.base_vz if self.base_vz.shape[0] == 1 else self.base_vz[cut],
+            obj_out=self.obj_out[cut] if self.obj_out.shape[0] else self.obj_out,
+            force_out=self.force_out[cut] if self.force_out.shape[0] else self.force_out,
+        )
 
 
 def _softening_cache(state: GripperState, law: tuple):
@@ -103,9 +336,9 @@ def _softening_cache(state: GripperState, law: tuple):
     return key, soft
 
 
-# The kernel's parameter arguments of each GripperArrays in use, packed into five arrays once
-# per object (a call then costs a dict look-up, and numba checks five arguments instead of
-# twenty). Entries go with their object.
+# The kernel's parameter arguments of each GripperArrays in use, packed once per object (a call
+# then costs a dict look-up, and numba checks five arguments instead of twenty). Entries go with
+# their object.
 _PARAMS: dict[int, tuple] = {}
 
 
@@ -113,31 +346,7 @@ def _params(a: GripperArrays) -> tuple:
     entry = _PARAMS.get(id(a))
     if entry is not None and entry[0]() is a:
         return entry[1]
-    params = (
-        np.array(a.pump_of, dtype=np.int64),  # a writable copy: one compiled signature
-        np.ascontiguousarray(
-            np.stack(
-                [
-                    a.wn_nom,
-                    a.zeta_load,
-                    a.zeta_unload,
-                    a.gain,
-                    a.theta_max,
-                    a.k2,
-                    a.k3,
-                    a.spread_scale,
-                ]
-            ),
-            dtype=np.float64,
-        ),
-        np.ascontiguousarray(
-            np.stack([a.B, a.max_pressure, a.stroke, a.inv_tau_leak]), dtype=np.float64
-        ),
-        np.ascontiguousarray(
-            np.stack([a.table_speed, a.table_sigma_zeta, a.table_sigma_wn]), dtype=np.float64
-        ),
-        np.array([a.d_inf, a.n_c, a.inv_tau_rec, a.cycle_threshold], dtype=np.float64),
-    )
+    params = a.packed()
     law = (float(a.d_inf), float(a.n_c))
     try:
         key = id(a)
@@ -180,15 +389,34 @@ def kernel_arguments(
     dt: float,
     substeps: int,
     max_spread: np.ndarray,
-) -> tuple:
-    """The arguments of :func:`softtwin.engine.kernel.rollout_blocks` after the block range,
-    for advancing ``state`` without recording (what :func:`advance` passes), for compiled
-    callers that advance their rows themselves (the vector environment's step).
+) -> KernelArgs:
+    """The arguments of :func:`softtwin.engine.kernel.rollout_kernel` (and of
+    :func:`~softtwin.engine.kernel.rollout_blocks` after the block range) that advance
+    ``state`` without recording, as :func:`advance` passes them, for compiled callers that
+    advance their rows themselves (the vector environment's step).
 
-    The arrays must be the kernel's types: ``xi``, ``w_cmd``, ``goal`` and ``max_spread``
-    C-contiguous writable float64 (as :func:`advance` would make them), the state as made by
-    :class:`GripperState`. ``max_spread`` may be empty (``np.zeros(0)``): the spread is then not
-    tracked.
+    Parameters
+    ----------
+    arrays : GripperArrays
+        The gripper's parameters.
+    xi : ndarray, (S, F, 2)
+        Standard normal draws, C-contiguous writable float64.
+    state : GripperState
+        The state to advance, as made by :class:`GripperState`.
+    w_cmd, goal : ndarray, (1 or S, P, T)
+        Motor speed (rad/s) and travel goal (rad) per step, C-contiguous writable float64.
+    dt : float
+        Output step, s.
+    substeps : int
+        Integration substeps per output step.
+    max_spread : ndarray, (S,) or (0,)
+        Raised in place to the largest finger spread, rad; empty (``np.zeros(0)``): the spread
+        is not tracked.
+
+    Returns
+    -------
+    KernelArgs
+        A tuple in the kernel's order.
     """
     params, law = _params(arrays)
     soft_key, soft = _softening_cache(state, law)
@@ -209,28 +437,36 @@ def kernel_arguments(
 
 
 def _pack(params, xi, st, w_cmd, goal, dt, substeps, record, outs, max_spread, soft_key, soft):
-    """The arguments of the kernel and of its numpy reference, in their order."""
-    return (
-        *params,
-        xi,
-        st.theta,
-        st.omega,
-        st.phi,
-        st.pressure,
-        st.direction,
-        st.v_last,
-        st.cycles,
-        st.n_eff,
-        st.armed,
-        w_cmd,
-        goal,
-        dt,
-        substeps,
-        record,
-        *outs,
-        max_spread,
-        soft_key,
-        soft,
+    """The arguments of the kernel and of its numpy reference."""
+    pump_of, fpar, ppar, table, spar = params
+    theta_out, p_out, w_out = outs
+    return KernelArgs(
+        pump_of=pump_of,
+        fpar=fpar,
+        ppar=ppar,
+        table=table,
+        spar=spar,
+        xi=xi,
+        theta=st.theta,
+        omega=st.omega,
+        phi=st.phi,
+        pressure=st.pressure,
+        direction=st.direction,
+        v_last=st.v_last,
+        cycles=st.cycles,
+        n_eff=st.n_eff,
+        armed=st.armed,
+        w_cmd=w_cmd,
+        goal=goal,
+        dt=dt,
+        substeps=substeps,
+        record=record,
+        theta_out=theta_out,
+        p_out=p_out,
+        w_out=w_out,
+        max_spread=max_spread,
+        soft_key=soft_key,
+        soft=soft,
     )
 
 
@@ -242,8 +478,7 @@ def _compiled():
 
         if kernel.BLOCK != BLOCK:  # pragma: no cover - a maintenance slip, not a user error
             raise RuntimeError(f"kernel.BLOCK = {kernel.BLOCK} but threads.BLOCK = {BLOCK}")
-        rollout_kernel = kernel.rollout_kernel
-        _kernel = rollout_kernel
+        _kernel = kernel.rollout_kernel
     return _kernel
 
 
@@ -264,18 +499,49 @@ def advance(
 ):
     """Advance ``state`` in place by ``w_cmd.shape[2]`` steps of ``dt`` seconds.
 
-    ``w_cmd`` and ``goal`` are (1 or S, P, T) float arrays (rad/s and rad). Returns
-    ``(theta, pressure, motor_speed, max_spread)``: the first three (S, F, T), (S, P, T),
-    ``contact``: a :class:`softtwin.contact.state.ContactState` of the same S samples, to grasp
-    an object (None, the default: no object, and exactly the call without the argument). It is
-    advanced in place and, with ``record``, gets ``obj_out`` (S, 4, T) and ``force_out``
-    (S, F, T). ``lift``: the gripper base's lift speed per step, (1 or S, T) m/s (default 0).
+    Shapes: S samples, F fingers, P pumps, T steps.
 
-    (S, P, T) when ``record`` else None; ``max_spread`` (S,) is updated in place if given.
+    Parameters
+    ----------
+    arrays : GripperArrays
+        The gripper's parameters.
+    xi : ndarray, (S, F, 2)
+        Standard normal parameter draws (zeros: the nominal twin).
+    state : GripperState
+        The state of the S samples, advanced in place.
+    w_cmd, goal : ndarray, (1 or S, P, T)
+        Motor speed (rad/s) and travel goal (rad) per step; leading size 1: one command for
+        every sample.
+    dt : float
+        Output step, s.
+    substeps : int
+        Integration substeps per output step.
+    record : bool, optional
+        Record the trajectories (see Returns).
+    contact : ContactState, optional
+        A :class:`softtwin.contact.state.ContactState` of the same S samples, to grasp an
+        object; advanced in place and, with ``record``, given ``obj_out`` (S, 4, T) and
+        ``force_out`` (S, F, T). None (the default): no object, exactly the call without it.
+    lift : ndarray, (1 or S, T), optional
+        The gripper base's lift speed per step, m/s (default 0); only with ``contact``.
+    max_spread : ndarray, (S,), optional
+        Raised in place to the largest finger spread (max minus min angle) at the start of
+        each step, rad.
+    backend : {"numba", "numpy"}
+        The compiled kernel or its numpy reference (same numbers, for tests).
 
-    Large batches (at least :data:`PARALLEL_MIN_WORK` sample-steps and two blocks of samples per
-    thread) are split into slices run on :func:`get_num_threads` threads, smaller ones run on the
-    calling thread; the results are the same either way, bit for bit.
+    Returns
+    -------
+    theta, pressure, motor_speed : ndarray or None
+        With ``record``, (S, F, T) angles (rad) and (S, P, T) pressures (kPa) at the start of
+        each step and (S, P, T) mean motor speeds over it (rad/s); None otherwise.
+    max_spread : ndarray, (S,)
+        The largest spread, rad (``max_spread`` itself when given).
+
+    Notes
+    -----
+    :func:`softtwin.engine.threads.run_blocks` decides whether the batch runs on the calling
+    thread or in slices on several threads; the results are the same either way, bit for bit.
     """
     n_s = state.theta.shape[0]
     n_t = w_cmd.shape[2]
@@ -287,42 +553,28 @@ def advance(
         w_out = np.empty((n_s, arrays.n_pumps, n_t))
     else:
         th_out = p_out = w_out = _EMPTY3
+    if backend not in BACKENDS:
+        raise ValueError(f"backend={backend!r}: allowed: {', '.join(BACKENDS)}")
     params, law = _params(arrays)
     soft_key, soft = _softening_cache(state, law)
     xi, w_cmd, goal = _as_float(xi), _as_float(w_cmd), _as_float(goal)
-    dt, substeps, record = float(dt), int(substeps), bool(record)
-    st = state
+    args = _pack(
+        params,
+        xi,
+        state,
+        w_cmd,
+        goal,
+        float(dt),
+        int(substeps),
+        bool(record),
+        (th_out, p_out, w_out),
+        max_spread,
+        soft_key,
+        soft,
+    )
     if contact is not None or lift is not None:
-        _advance_contact(
-            arrays,
-            params,
-            xi,
-            st,
-            w_cmd,
-            goal,
-            dt,
-            substeps,
-            record,
-            (th_out, p_out, w_out, max_spread, soft_key, soft),
-            contact,
-            lift,
-            backend,
-        )
+        _advance_contact(arrays, args, contact, lift, backend)
     elif backend == "numba":
-        args = _pack(
-            params,
-            xi,
-            st,
-            w_cmd,
-            goal,
-            dt,
-            substeps,
-            record,
-            (th_out, p_out, w_out),
-            max_spread,
-            soft_key,
-            soft,
-        )
         n_blocks = -(-n_s // BLOCK)
 
         def job(lo: int, hi: int) -> None:
@@ -334,38 +586,21 @@ def advance(
                 _blocks_kernel()(lo, hi, *args)
 
         run_blocks(n_s, n_t, job)
-    elif backend == "numpy":
+    else:
         from softtwin.engine.reference import rollout_reference
 
-        rollout_reference(
-            *_pack(
-                params,
-                xi,
-                st,
-                w_cmd,
-                goal,
-                dt,
-                substeps,
-                record,
-                (th_out, p_out, w_out),
-                max_spread,
-                soft_key,
-                soft,
-            )
-        )
-    else:
-        raise ValueError(f"backend={backend!r}: allowed: {', '.join(BACKENDS)}")
+        rollout_reference(*args)
     if record:
         return th_out, p_out, w_out, max_spread
     return None, None, None, max_spread
 
 
 def _contact_args(arrays: GripperArrays, contact, lift, n_s: int, n_t: int, record: bool):
-    """The kernel's contact arguments: (parameters, per-sample state, lift, outputs)."""
+    """The kernel's contact arguments, checked against the gripper state's shape."""
     if contact is None:
         raise ValueError("lift: given without an object (contact=None)")
     n_f = arrays.n_fingers
-    if contact.obj.shape != (n_s, 8) or contact.force.shape != (n_s, n_f):
+    if contact.obj.shape != (n_s, len(OBJ_STATE)) or contact.force.shape != (n_s, n_f):
         raise ValueError(
             f"contact: a state of {contact.obj.shape[0]} samples x {contact.force.shape[1]} "
             f"fingers for a gripper state of {n_s} x {n_f}"
@@ -374,74 +609,39 @@ def _contact_args(arrays: GripperArrays, contact, lift, n_s: int, n_t: int, reco
     if lift.ndim != 2 or lift.shape[1] != n_t or lift.shape[0] not in (1, n_s):
         raise ValueError(f"lift: expected shape (1 or {n_s}, {n_t}); got {lift.shape}")
     if record:
-        contact.obj_out = np.empty((n_s, 4, n_t))
+        contact.obj_out = np.empty((n_s, len(OBJ_RECORDED), n_t))
         contact.force_out = np.empty((n_s, n_f, n_t))
     c = contact.arrays
     # writable copies: the kernel is compiled for writable arrays (one signature for all callers)
-    params = (np.array(c.layout), np.array(c.inv_inertia), np.array(c.obj), int(contact.n_cap))
-    outs = (contact.obj_out, contact.force_out) if record else (_EMPTY3, _EMPTY3)
-    return params, (contact.obj, contact.force, contact.force_max, contact.work), lift, outs
+    return ContactArgs(
+        lay=np.array(c.layout),
+        inv_j=np.array(c.inv_inertia),
+        obj_par=np.array(c.obj),
+        n_cap=int(contact.n_cap),
+        obj=contact.obj,
+        cforce=contact.force,
+        cmax=contact.force_max,
+        cwork=contact.work,
+        base_vz=lift,
+        obj_out=contact.obj_out if record else _EMPTY3,
+        force_out=contact.force_out if record else _EMPTY3,
+    )
 
 
-def _advance_contact(
-    arrays, params, xi, st, w_cmd, goal, dt, substeps, record, outputs, contact, lift, backend
-):
+def _advance_contact(arrays, args: KernelArgs, contact, lift, backend):
     """:func:`advance` with an object: the contact kernel (or its reference), split over
     threads the same way."""
-    n_s, n_t = st.theta.shape[0], w_cmd.shape[2]
-    c_par, c_state, c_lift, c_outs = _contact_args(arrays, contact, lift, n_s, n_t, record)
-    per_sample = (
-        xi,
-        st.theta,
-        st.omega,
-        st.phi,
-        st.pressure,
-        st.direction,
-        st.v_last,
-        st.cycles,
-        st.n_eff,
-        st.armed,
-    )
+    n_s, n_t = args.theta.shape[0], args.w_cmd.shape[2]
+    cargs = _contact_args(arrays, contact, lift, n_s, n_t, args.record)
     if backend == "numpy":
         from softtwin.engine.reference import rollout_reference
 
-        rollout_reference(
-            *params,
-            *per_sample,
-            w_cmd,
-            goal,
-            dt,
-            substeps,
-            record,
-            *outputs,
-            True,
-            *c_par,
-            *c_state,
-            c_lift,
-            *c_outs,
-        )
+        rollout_reference(*args, True, *cargs)
         return
-    if backend != "numba":
-        raise ValueError(f"backend={backend!r}: allowed: {', '.join(BACKENDS)}")
     from softtwin.engine.kernel import rollout_kernel_contact as kernel
 
-    shared = w_cmd.shape[0] == 1
+    def job(lo: int, hi: int) -> None:
+        rows = (lo * BLOCK, min(hi * BLOCK, n_s))
+        kernel(*args.rows(*rows), *cargs.rows(*rows))
 
-    def piece(lo, hi):
-        cut = slice(lo, hi)
-        return (
-            *params,
-            *(x[cut] for x in per_sample),
-            w_cmd if shared else w_cmd[cut],
-            goal if shared else goal[cut],
-            dt,
-            substeps,
-            record,
-            *(o[cut] if o.shape[0] else o for o in outputs),
-            *c_par,
-            *(x[cut] for x in c_state),
-            c_lift if c_lift.shape[0] == 1 else c_lift[cut],
-            *(o[cut] if o.shape[0] else o for o in c_outs),
-        )
-
-    run_blocks(n_s, n_t, lambda lo, hi: kernel(*piece(lo * BLOCK, min(hi * BLOCK, n_s))))
+    run_blocks(n_s, n_t, job)

@@ -13,8 +13,15 @@ from gymnasium import spaces
 
 from softtwin.config import ConfigError, GripperConfig, load_config
 from softtwin.contact.objects import Box, Cylinder, GraspTask, make_object, make_task
-from softtwin.contact.params import ContactArrays, _gaps, contact_arrays
-from softtwin.contact.state import ContactState
+from softtwin.contact.params import ContactArrays, contact_arrays, finger_gaps
+from softtwin.contact.state import (
+    OBJ_RECORDED,
+    OBJ_X,
+    OBJ_Y,
+    OBJ_Z,
+    OBJ_ZB,
+    ContactState,
+)
 from softtwin.engine.rollout import GripperState, advance
 from softtwin.model.params import GripperArrays
 
@@ -213,12 +220,23 @@ class GraspEnv(gym.Env):
                    render_mode=None)
     ```
 
-    ``object``: a :class:`~softtwin.contact.objects.Cylinder`, a
-    :class:`~softtwin.contact.objects.Box` or a dict of their fields (default: a cylinder of
-    radius 0.03 m and 0.05 kg, mu 0.5); ``task``: a :class:`~softtwin.contact.objects.GraspTask`
-    or dict (lift height, slip tolerance, hold time, gravity, support friction);
-    ``lift_speed``: top gripper speed, m/s (default ``task.lift_speed``). Invalid arguments
-    raise ``ValueError`` (``softtwin.ConfigError``) naming the argument.
+    - ``config``: a preset name, a path or a :class:`~softtwin.config.GripperConfig`; its
+      ``[contact]`` section places the fingers.
+    - ``object``: a :class:`~softtwin.contact.objects.Cylinder`, a
+      :class:`~softtwin.contact.objects.Box` or a dict of their fields (default: a cylinder of
+      radius 0.03 m and 0.05 kg, mu 0.5).
+    - ``task``: a :class:`~softtwin.contact.objects.GraspTask` or dict (lift height, slip
+      tolerance, hold time, gravity, support friction).
+    - ``control_period``: time of one step, s, in (0, 10].
+    - ``lift_speed``: top gripper speed, m/s (default ``task.lift_speed``).
+    - ``position_noise``: standard deviation of the object's start offset in the plane, m.
+    - ``domain_randomization``: draw each episode's finger parameters (else the nominal twin).
+    - ``reward_weights``: weights of the named terms, merged into the defaults.
+    - ``omega_limit``: bound of the bending-speed observations, rad/s (default
+      4 max(wn_nom) max(theta_max)).
+    - ``render_mode``: None or ``"rgb_array"``.
+
+    Invalid arguments raise ``ValueError`` (``softtwin.ConfigError``) naming the argument.
 
     ``info`` of a step: the seven ``reward_<term>`` values, ``object_height``,
     ``gripper_height`` (m), ``forces`` (F,) N, ``held_time`` (s), ``success`` (bool),
@@ -279,12 +297,12 @@ class GraspEnv(gym.Env):
         if s.position_noise > 0:
             for _ in range(100):
                 dx, dy = rng.normal(0.0, s.position_noise, 2)
-                if np.all(_gaps(s.contact.layout, s.obj, x0 + dx, y0 + dy) > 0.0):
+                if np.all(finger_gaps(s.contact.layout, s.obj, x0 + dx, y0 + dy) > 0.0):
                     x0, y0 = x0 + dx, y0 + dy
                     break
         self._gripper = GripperState.initial(1, s.arrays)
         self._contact = ContactState.initial(1, s.contact)
-        self._contact.obj[0, 0], self._contact.obj[0, 1] = x0, y0
+        self._contact.obj[0, OBJ_X], self._contact.obj[0, OBJ_Y] = x0, y0
         self._start = (x0, y0)
         self._steps = 0
         self._held = 0.0
@@ -311,11 +329,11 @@ class GraspEnv(gym.Env):
         self._w[0, :, 0] = a[:p] * arr.max_speed
         self._goal[0, :, 0] = np.where(self._w[0, :, 0] > 0, arr.stroke, 0.0)
         c = self._contact
-        zb = c.obj[0, 6]
+        zb = c.obj[0, OBJ_ZB]
         dt = s.control_period
         vbz = float(np.clip(a[p] * s.lift_speed, -zb / dt, (s.z_max - zb) / dt))
         self._lift[0, 0] = vbz
-        z_old, gap_old = c.obj[0, 4], zb - c.obj[0, 4]
+        z_old, gap_old = c.obj[0, OBJ_Z], zb - c.obj[0, OBJ_Z]
         advance(
             arr,
             self._xi,
@@ -328,14 +346,14 @@ class GraspEnv(gym.Env):
             lift=self._lift,
         )
         self._steps += 1
-        z, zb = c.obj[0, 4], c.obj[0, 6]
+        z, zb = c.obj[0, OBJ_Z], c.obj[0, OBJ_ZB]
         task, w, h = s.task, s.weights, s.task.lift_height
         pressing = int(np.sum(c.force[0] > 0.0))
         up = z >= h - task.slip_tolerance and pressing >= 2
         self._held = self._held + dt if up else 0.0
         crushed = bool(c.force_max[0].max() > s.obj.crush_force)
         lost = bool(
-            math.hypot(c.obj[0, 0] - self._start[0], c.obj[0, 1] - self._start[1])
+            math.hypot(c.obj[0, OBJ_X] - self._start[0], c.obj[0, OBJ_Y] - self._start[1])
             > s.config.contact.length
         )
         success = self._held >= task.hold_time - 1e-9
@@ -386,7 +404,7 @@ class GraspEnv(gym.Env):
                 g.theta[0],
                 g.omega[0],
                 g.pressure[0],
-                [o[0] - self._start[0], o[1] - self._start[1], o[4], o[6]],
+                [o[OBJ_X] - self._start[0], o[OBJ_Y] - self._start[1], o[OBJ_Z], o[OBJ_ZB]],
                 c.force[0],
             ]
         )
@@ -402,7 +420,7 @@ class GraspEnv(gym.Env):
             t=np.array([self._steps * s.control_period]),
             theta=g.theta[0][:, None].copy(),
             pressure=g.pressure[0][:, None].copy(),
-            object=np.array([[o[0]], [o[1]], [o[4]], [o[6]]]),
+            object=o[list(OBJ_RECORDED), None],
             force=c.force[0][:, None].copy(),
             outcome=f"held {self._held:.2f} s",
             t_close=0.0,
