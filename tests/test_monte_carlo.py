@@ -161,3 +161,42 @@ def test_public_calls_take_keywords_after_the_config(paper):
         st.simulate(paper, 1.0, 2 * np.pi)
     with pytest.raises(TypeError):
         st.transfer_function(paper, 0)
+
+
+def test_the_module_functions_have_the_methods_keywords(paper):
+    """simulate and monte_carlo take exactly the keyword-only parameters of the Gripper
+    methods, with the same defaults (one signature, written out, no **kwargs)."""
+    import inspect
+
+    for fn, method in (
+        (st.simulate, st.Gripper.simulate),
+        (st.monte_carlo, st.Gripper.monte_carlo),
+    ):
+        outer = inspect.signature(fn).parameters
+        inner = inspect.signature(method).parameters
+        assert list(outer)[0] == "cfg" and list(inner)[0] == "self"
+        assert all(p.kind is p.KEYWORD_ONLY for p in list(outer.values())[1:])
+        assert [(p.name, p.default) for p in list(outer.values())[1:]] == [
+            (p.name, p.default) for p in list(inner.values())[1:]
+        ]
+
+
+def test_every_result_has_plot_and_to_dict(paper):
+    import json
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib.figure import Figure
+
+    mc = st.monte_carlo(paper, target=1.0, speed=2 * np.pi, samples=32, seed=0)
+    run = st.simulate(paper, target=1.0, speed=2 * np.pi, seed=0)
+    for res in (mc, run):
+        assert isinstance(res.plot(), Figure)
+        json.dumps(res.to_dict())
+    d = mc.to_dict()
+    assert d["sigma_ess"] == mc.sigma_ess.tolist() and d["samples"] == 32 and d["seed"] == 0
+    assert not hasattr(mc, "summary")
+    fig = Figure()
+    ax = fig.add_subplot()
+    assert mc.plot(ax=ax) is fig

@@ -1,7 +1,12 @@
 """Simulation API: a gripper instance, single runs and Monte Carlo batches, and their results.
 
 Shape convention (as python-control's time responses): fingers or pumps first, time last;
-Monte Carlo arrays are (samples, fingers).
+Monte Carlo arrays are (samples, fingers). Every result has ``.plot(ax=None)``, returning the
+figure, and ``.to_dict()``, JSON-ready.
+
+Seeds: ``seed=None`` draws fresh entropy (as numpy does) and the result keeps the
+:class:`numpy.random.SeedSequence` it drew, so the run can be repeated; ``nominal=True`` asks
+for the nominal twin, every parameter at its nominal value.
 """
 
 from __future__ import annotations
@@ -37,6 +42,25 @@ class Gripper:
     The count of completed load-unload cycles is state of the instance: every
     :meth:`simulate` adds the cycles its fingers complete, and it persists until :meth:`reset`.
     :meth:`monte_carlo` evaluates hypothetical trials on the gripper as it is and does not age it.
+
+    Parameters
+    ----------
+    config : str or GripperConfig
+        A preset name, a path to a TOML file or a validated config.
+
+    Attributes
+    ----------
+    config : GripperConfig
+        The validated config.
+    arrays : GripperArrays
+        Its parameters as flat arrays (:class:`softtwin.model.params.GripperArrays`).
+
+    Examples
+    --------
+    >>> g = Gripper("paper")
+    >>> run = g.simulate(target=1.0, speed=6.283185307179586, nominal=True)
+    >>> bool(g.cycles.sum() == 0)
+    True
     """
 
     def __init__(self, config: str | GripperConfig):
@@ -106,6 +130,16 @@ class Gripper:
             After the grasp has settled, run the motor back to zero travel at ``-speed``.
         backend
             "numba" (compiled kernel) or "numpy" (reference implementation).
+
+        Returns
+        -------
+        RunResult
+            Angles, pressures and motor speeds over time, fingers or pumps first.
+
+        Raises
+        ------
+        ConfigError
+            If an argument is out of range or the combination is not allowed.
         """
         cfg, a = self.config, self.arrays
         dt = _check_dt(cfg.dt if dt is None else dt)
@@ -173,7 +207,46 @@ class Gripper:
 
         Memory is O(samples) unless ``trajectories`` is set. Sample k's draws depend only on
         ``seed`` and k, not on ``samples``, ``chunk_size`` or the thread count. The gripper is
-        not aged. ``progress(done, total)`` is called after each chunk.
+        not aged.
+
+        Parameters
+        ----------
+        target
+            Grasp target angle, rad: one value or one per finger. Default: the config's.
+        speed
+            Motor speed of the grasp command, rad/s, in (0, max_speed]. Required.
+        samples
+            Number of sampled trials, a whole number >= 1.
+        seed
+            Seed of the parameter draws (an int or a SeedSequence); sample k is the same
+            gripper for every call with this seed. None draws fresh entropy, as numpy does (the
+            result's ``seed`` holds the SeedSequence used).
+        nominal
+            Run the nominal twin instead: every trial has the nominal parameters (so the spread
+            is zero); ``seed`` must then be None.
+        duration
+            Simulated time, s. Default: until the slowest sampled finger has settled.
+        dt
+            Output step, s. Default: the config's.
+        trajectories
+            Keep every trial's angles over time (``trajectories``, memory O(samples x steps)).
+        chunk_size
+            Trials per kernel call, a whole number >= 1 (bounds the memory, not the result).
+        progress
+            Called as ``progress(done, total)`` after each chunk.
+        backend
+            "numba" (compiled kernel) or "numpy" (reference implementation).
+
+        Returns
+        -------
+        MonteCarloResult
+            Final angles, steady-state errors, spreads and the sampled parameters, (samples,
+            fingers).
+
+        Raises
+        ------
+        ConfigError
+            If an argument is out of range.
         """
         cfg, a = self.config, self.arrays
         seed = _resolve_seed(seed, nominal)
@@ -247,22 +320,45 @@ class Gripper:
 
 @dataclass
 class RunResult:
-    """One simulated run. Arrays are (fingers or pumps, n_steps); ``t`` is (n_steps,) in s.
+    """One simulated run: arrays (fingers or pumps, n_steps), time last.
 
-    ``motor_speed[:, k]`` is the mean motor speed over [t_k, t_k+1) (zero-order hold; the last
-    column repeats the one before).
+    Attributes
+    ----------
+    t : ndarray, (n_steps,)
+        Time, s, from 0 in steps of ``dt``.
+    theta : ndarray, (fingers, n_steps)
+        Bending angles, rad.
+    pressure : ndarray, (pumps, n_steps)
+        Pump pressures, kPa.
+    motor_speed : ndarray, (pumps, n_steps)
+        ``motor_speed[:, k]`` is the mean motor speed over [t_k, t_k+1), rad/s (zero-order
+        hold; the last column repeats the one before).
+    target : ndarray, (fingers,) or None
+        The grasp target, rad (None for a motor-speed profile).
+    speed : float or None
+        The grasp command's motor speed, rad/s (None for a profile).
+    seed : int, SeedSequence or None
+        The seed the trial was drawn from (None: the nominal twin).
+    cycles : ndarray, (fingers,) int
+        Completed load-unload cycles of the gripper after the run.
+    softening : ndarray, (fingers,)
+        Stiffness factor s(N) after the run, in (1 - d_inf, 1].
+    max_spread : float
+        Largest finger spread (max minus min angle) during the run, rad.
+    config_name : str
+        Name of the config.
     """
 
     t: np.ndarray
-    theta: np.ndarray  # rad
-    pressure: np.ndarray  # kPa
-    motor_speed: np.ndarray  # rad/s
+    theta: np.ndarray
+    pressure: np.ndarray
+    motor_speed: np.ndarray
     target: np.ndarray | None
     speed: float | None
     seed: object
     cycles: np.ndarray
     softening: np.ndarray
-    max_spread: float  # rad
+    max_spread: float
     config_name: str = ""
 
     @property
@@ -271,12 +367,28 @@ class RunResult:
         return None if self.target is None else self.target - self.theta[:, -1]
 
     def plot(self, ax=None):
-        """Angles (deg) and motor command against time; returns the figure."""
+        """Angles (deg) and motor command against time.
+
+        Parameters
+        ----------
+        ax : matplotlib.axes.Axes, optional
+            Draw into these axes; default a new figure.
+
+        Returns
+        -------
+        matplotlib.figure.Figure
+        """
         from softtwin.plotting.runs import plot_run
 
         return plot_run(self, ax=ax)
 
     def to_dict(self) -> dict:
+        """The run as plain lists and numbers, JSON-ready.
+
+        Returns
+        -------
+        dict
+        """
         return {
             "config": self.config_name,
             "t": self.t.tolist(),
@@ -292,22 +404,56 @@ class RunResult:
 
 @dataclass
 class MonteCarloResult:
-    """Summaries of a Monte Carlo batch; arrays (samples, fingers) unless noted."""
+    """Summaries of a Monte Carlo batch; arrays (samples, fingers) unless noted.
 
-    target: np.ndarray  # (fingers,) rad
-    speed: float  # rad/s
+    Attributes
+    ----------
+    target : ndarray, (fingers,)
+        The grasp target, rad.
+    speed : float
+        The grasp command's motor speed, rad/s.
+    samples : int
+        Number of trials.
+    seed : int, SeedSequence or None
+        The seed of the draws (None: the nominal twin).
+    final_theta : ndarray
+        Angles at the end of the settling window, rad.
+    steady_state_error : ndarray
+        ``target - final_theta``, rad.
+    steady_state_error_fvt : ndarray or None
+        The same from the final value theorem, rad (linear fingers without leak; else None).
+    max_spread : ndarray, (samples,)
+        Largest finger spread over time (max_i theta_i - min_i theta_i), rad.
+    zeta_load, zeta_unload : ndarray
+        Sampled damping ratios (dimensionless) at the command's speed.
+    wn : ndarray
+        Sampled natural frequencies, rad/s.
+    duration : float
+        Simulated time, s.
+    dt : float
+        Output step, s.
+    trajectories : ndarray, (samples, fingers, n_steps), optional
+        Every trial's angles over time, rad, when asked for.
+    config_name : str
+        Name of the config.
+    extra : dict
+        Further entries callers attach (not part of :meth:`to_dict`).
+    """
+
+    target: np.ndarray
+    speed: float
     samples: int
     seed: object
-    final_theta: np.ndarray  # rad, at the end of the settling window
-    steady_state_error: np.ndarray  # rad, target - final_theta
-    steady_state_error_fvt: np.ndarray | None  # rad, final value theorem (linear, no leak)
-    max_spread: np.ndarray  # (samples,) rad, max over time of max_i theta_i - min_i theta_i
-    zeta_load: np.ndarray  # sampled
-    zeta_unload: np.ndarray  # sampled
-    wn: np.ndarray  # sampled, rad/s
-    duration: float  # s
-    dt: float  # s
-    trajectories: np.ndarray | None = None  # (samples, fingers, n_steps) rad, when asked for
+    final_theta: np.ndarray
+    steady_state_error: np.ndarray
+    steady_state_error_fvt: np.ndarray | None
+    max_spread: np.ndarray
+    zeta_load: np.ndarray
+    zeta_unload: np.ndarray
+    wn: np.ndarray
+    duration: float
+    dt: float
+    trajectories: np.ndarray | None = None
     config_name: str = ""
     extra: dict = field(default_factory=dict)
 
@@ -322,7 +468,8 @@ class MonteCarloResult:
         return self.steady_state_error.mean(axis=0)
 
     def spread_deg(self) -> dict[str, float]:
-        """Median, 90th percentile and max of the max finger spread, degrees."""
+        """Median (``median``), 90th percentile (``p90``) and maximum (``max``) of the largest
+        finger spread, degrees."""
         d = np.degrees(self.max_spread)
         return {
             "median": float(np.median(d)),
@@ -330,8 +477,46 @@ class MonteCarloResult:
             "max": float(d.max()),
         }
 
-    def summary(self) -> dict:
-        """The headline numbers, JSON-ready."""
+    def plot(self, ax=None):
+        """Histogram of the steady-state error of each finger.
+
+        Parameters
+        ----------
+        ax : matplotlib.axes.Axes, optional
+            Draw into these axes; default a new figure.
+
+        Returns
+        -------
+        matplotlib.figure.Figure
+        """
+        from softtwin.plotting.runs import new_axes
+
+        fig, ax = new_axes(ax)
+        for i in range(self.steady_state_error.shape[1]):
+            ax.hist(
+                self.steady_state_error[:, i],
+                bins=40,
+                alpha=0.5,
+                label=f"finger {i}: sigma = {self.sigma_ess[i]:.3g} rad"
+                if self.samples > 1
+                else f"finger {i}",
+            )
+        ax.set_xlabel("steady-state error (rad)")
+        ax.set_ylabel("trials")
+        ax.set_title(f"{self.config_name}: {self.samples} trials at {self.speed:.3g} rad/s")
+        ax.legend(fontsize=8)
+        return fig
+
+    def to_dict(self) -> dict:
+        """The headline numbers, JSON-ready (the per-trial arrays are left out).
+
+        Returns
+        -------
+        dict
+            ``config``, ``speed`` (rad/s), ``target`` (rad), ``samples``, ``seed``,
+            ``sigma_ess`` and ``mean_ess`` (rad, per finger), ``spread_deg`` (see
+            :meth:`spread_deg`), ``duration`` and ``dt`` (s).
+        """
         return {
             "config": self.config_name,
             "speed": self.speed,
@@ -381,25 +566,194 @@ def _gripper(cfg) -> Gripper:
     return cfg if isinstance(cfg, Gripper) else Gripper(cfg)
 
 
-def simulate(cfg, **kwargs) -> RunResult:
-    """Run one trial; ``cfg`` is a preset name, a path, a config or a :class:`Gripper`.
+def simulate(
+    cfg: str | GripperConfig | Gripper,
+    *,
+    target=None,
+    speed: float | None = None,
+    duration: float | None = None,
+    dt: float | None = None,
+    seed=None,
+    nominal: bool = False,
+    motor_speed=None,
+    release: bool = False,
+    backend: str = "numba",
+) -> RunResult:
+    """Run one trial of a grasp command or a motor-speed profile.
 
     A config gives a fresh gripper each call; pass a :class:`Gripper` to let softening
-    accumulate across runs. See :meth:`Gripper.simulate` for the arguments.
+    accumulate across runs (:meth:`Gripper.simulate`).
+
+    Parameters
+    ----------
+    cfg
+        A preset name, a path to a TOML file, a :class:`~softtwin.config.GripperConfig` or a
+        :class:`Gripper`.
+    target
+        Grasp target angle, rad: one value or one per finger. Default: the config's.
+    speed
+        Motor speed of the grasp command, rad/s, in (0, max_speed]. Required unless
+        ``motor_speed`` is given.
+    duration
+        Simulated time, s. Default: until settled (after the release too, with ``release``).
+    dt
+        Output step, s, in (0, 0.1]. Default: the config's.
+    seed
+        Seed of the trial's parameter draws (an int or a SeedSequence): the trial is sample 0
+        of :func:`monte_carlo` with that seed. None draws fresh entropy, as numpy does.
+    nominal
+        Run the nominal twin (every parameter at its nominal value); ``seed`` must be None.
+    motor_speed
+        Instead of a grasp command, a motor-speed profile, array (pumps, steps) in rad/s, each
+        value held over one step of ``dt`` (zero-order hold).
+    release
+        After the grasp has settled, run the motor back to zero travel at ``-speed``.
+    backend
+        "numba" (compiled kernel) or "numpy" (reference implementation).
+
+    Returns
+    -------
+    RunResult
+        Time ``t`` (n_steps,) s; ``theta`` (fingers, n_steps) rad; ``pressure`` and
+        ``motor_speed`` (pumps, n_steps) in kPa and rad/s.
+
+    Raises
+    ------
+    ConfigError
+        If an argument is out of range or the combination is not allowed.
+
+    Examples
+    --------
+    >>> run = simulate("paper", target=1.0, speed=6.283185307179586, nominal=True)
+    >>> run.theta.shape[0], run.t[0]
+    (2, 0.0)
     """
-    return _gripper(cfg).simulate(**kwargs)
+    return _gripper(cfg).simulate(
+        target=target,
+        speed=speed,
+        duration=duration,
+        dt=dt,
+        seed=seed,
+        nominal=nominal,
+        motor_speed=motor_speed,
+        release=release,
+        backend=backend,
+    )
 
 
-def monte_carlo(cfg, **kwargs) -> MonteCarloResult:
-    """Monte Carlo batch of a grasp command; see :meth:`Gripper.monte_carlo`."""
-    return _gripper(cfg).monte_carlo(**kwargs)
+def monte_carlo(
+    cfg: str | GripperConfig | Gripper,
+    *,
+    target=None,
+    speed: float | None = None,
+    samples: int = 1000,
+    seed=None,
+    nominal: bool = False,
+    duration: float | None = None,
+    dt: float | None = None,
+    trajectories: bool = False,
+    chunk_size: int = 65536,
+    progress: ProgressFn | None = None,
+    backend: str = "numba",
+) -> MonteCarloResult:
+    """Run ``samples`` sampled trials of a grasp command (paper Sec. II-C).
+
+    The gripper (a fresh one for a config) is not aged. Sample k's draws depend only on
+    ``seed`` and k, not on ``samples``, ``chunk_size`` or the thread count.
+
+    Parameters
+    ----------
+    cfg
+        A preset name, a path to a TOML file, a :class:`~softtwin.config.GripperConfig` or a
+        :class:`Gripper` (whose softening the trials start from).
+    target
+        Grasp target angle, rad: one value or one per finger. Default: the config's.
+    speed
+        Motor speed of the grasp command, rad/s, in (0, max_speed]. Required.
+    samples
+        Number of sampled trials, a whole number >= 1.
+    seed
+        Seed of the parameter draws (an int or a SeedSequence). None draws fresh entropy, as
+        numpy does; the result's ``seed`` holds the SeedSequence used.
+    nominal
+        Every trial the nominal twin (a spread of zero); ``seed`` must then be None.
+    duration
+        Simulated time, s. Default: until the slowest sampled finger has settled.
+    dt
+        Output step, s, in (0, 0.1]. Default: the config's.
+    trajectories
+        Keep every trial's angles over time (memory O(samples x steps)).
+    chunk_size
+        Trials per kernel call, a whole number >= 1 (bounds the memory, not the result).
+    progress
+        Called as ``progress(done, total)`` after each chunk.
+    backend
+        "numba" (compiled kernel) or "numpy" (reference implementation).
+
+    Returns
+    -------
+    MonteCarloResult
+        Final angles and steady-state errors (samples, fingers) in rad, the largest spread
+        (samples,) in rad and the sampled parameters.
+
+    Raises
+    ------
+    ConfigError
+        If an argument is out of range.
+
+    Examples
+    --------
+    >>> mc = monte_carlo("paper", speed=6.283185307179586, samples=100, seed=1)
+    >>> mc.final_theta.shape
+    (100, 2)
+    """
+    return _gripper(cfg).monte_carlo(
+        target=target,
+        speed=speed,
+        samples=samples,
+        seed=seed,
+        nominal=nominal,
+        duration=duration,
+        dt=dt,
+        trajectories=trajectories,
+        chunk_size=chunk_size,
+        progress=progress,
+        backend=backend,
+    )
 
 
-def transfer_function(cfg, *, finger: int = 0, direction: str = "load"):
-    """(num, den) of theta_i(s) / Omega(s) for the nominal finger (paper eq. 7).
+def transfer_function(
+    cfg: str | GripperConfig | Gripper, *, finger: int = 0, direction: str = "load"
+) -> tuple[np.ndarray, np.ndarray]:
+    """Transfer function theta_i(s) / Omega(s) of the nominal finger (paper eq. 7).
 
-    Descending powers of s with den[0] == 1; ``direction`` "load" (zeta_load, the default) or
-    "unload".
+    From motor speed Omega (rad/s) to bending angle theta_i (rad), for the linear nominal
+    finger at full stiffness (no softening, even for an aged :class:`Gripper`).
+
+    Parameters
+    ----------
+    cfg
+        A preset name, a path, a :class:`~softtwin.config.GripperConfig` or a :class:`Gripper`.
+    finger
+        Index of the finger, 0 .. fingers - 1.
+    direction
+        "load" (zeta_load, the default) or "unload" (zeta_unload).
+
+    Returns
+    -------
+    num, den : ndarray
+        Coefficients in descending powers of s, with ``den[0] == 1``.
+
+    Raises
+    ------
+    ConfigError
+        If ``finger`` or ``direction`` is not allowed.
+
+    Examples
+    --------
+    >>> num, den = transfer_function("paper")
+    >>> float(den[0])
+    1.0
     """
     a = cfg.arrays if isinstance(cfg, Gripper) else GripperArrays.from_config(load_config(cfg))
     if not isinstance(finger, (int, np.integer)) or not 0 <= finger < a.n_fingers:
