@@ -57,8 +57,29 @@ SHAPE_BOX = 1
 
 
 def hertz_stiffness(e1: float, nu1: float, e2: float, nu2: float, r1: float, r2: float) -> float:
-    """Hertz contact stiffness k = 4/3 E* sqrt(R*) (N / m^1.5); ``r2 = inf`` for a flat face.
+    """Hertz contact stiffness k = 4/3 E* sqrt(R*) of two elastic bodies.
 
+    Parameters
+    ----------
+    e1, e2 : float
+        Young's moduli of the two bodies, Pa (> 0; ``e2 = inf``: a rigid body).
+    nu1, nu2 : float
+        Their Poisson ratios, in [0, 0.5].
+    r1, r2 : float
+        Their radii of curvature at the contact, m (> 0; ``r2 = inf``: a flat face).
+
+    Returns
+    -------
+    float
+        k, N/m^1.5 (the normal force of a penetration d is k d^1.5).
+
+    Raises
+    ------
+    ValueError
+        If a modulus or radius is not positive or a Poisson ratio is outside [0, 0.5].
+
+    Examples
+    --------
     >>> round(hertz_stiffness(1e6, 0.5, math.inf, 0.0, 0.01, math.inf), 1)  # rigid flat
     177777.8
     """
@@ -83,7 +104,24 @@ def hunt_crossley(d, d_rate, k, lam):
 
 
 def hunt_crossley_np(d, d_rate, k, lam):
-    """:func:`hunt_crossley` over arrays."""
+    """:func:`hunt_crossley` over arrays.
+
+    Parameters
+    ----------
+    d : float or ndarray
+        Penetration, m (negative: a gap).
+    d_rate : float or ndarray
+        Rate of the penetration, m/s.
+    k : float
+        Hertz stiffness, N/m^1.5.
+    lam : float
+        Hunt-Crossley damping lambda, N s/m^2.5.
+
+    Returns
+    -------
+    ndarray
+        Normal force, N (0 where apart).
+    """
     d = np.asarray(d, dtype=float)
     dp = np.maximum(d, 0.0)
     d15 = dp * np.sqrt(dp)
@@ -106,7 +144,24 @@ def regularised_friction(fn, mu, s1, s2, eps):
 
 
 def regularised_friction_np(fn, mu, s1, s2, eps):
-    """:func:`regularised_friction` over arrays."""
+    """:func:`regularised_friction` over arrays.
+
+    Parameters
+    ----------
+    fn : float or ndarray
+        Normal force, N.
+    mu : float
+        Friction coefficient.
+    s1, s2 : float or ndarray
+        Slip velocity, m/s.
+    eps : float
+        Slip velocity of the regularisation, m/s.
+
+    Returns
+    -------
+    f1, f2, d11, d12, d22 : ndarray
+        The friction force (N) and its Jacobian (N s/m), as :func:`regularised_friction`.
+    """
     r2 = s1 * s1 + s2 * s2 + eps * eps
     r = np.sqrt(r2)
     a = mu * fn / r
@@ -199,7 +254,48 @@ def finger_contact_np(
     k,
     lam,
 ):
-    """:func:`finger_contact` over arrays (samples)."""
+    """:func:`finger_contact` over arrays (samples).
+
+    Parameters
+    ----------
+    bx, by : float or ndarray
+        Base point of the finger, m.
+    dx, dy : float or ndarray
+        Unit direction of the straight finger's axis.
+    nx, ny : float or ndarray
+        Unit normal towards the bending side, sigma rot90(d).
+    sigma : float or ndarray
+        Bending side, +1 (counter-clockwise) or -1.
+    length : float
+        The finger's length, m.
+    w : float
+        The finger's half-thickness, m.
+    theta : float or ndarray
+        Bending angle, rad.
+    omega : float or ndarray
+        Bending speed, rad/s.
+    shape : int
+        SHAPE_CIRCLE or SHAPE_BOX.
+    ox, oy : float or ndarray
+        The object's position, m.
+    ovx, ovy : float or ndarray
+        The object's velocity in the plane, m/s.
+    radius : float
+        The circle's radius, m.
+    cos_a, sin_a : float or ndarray
+        Cosine and sine of the rectangle's angle from x.
+    hx, hy : float or ndarray
+        The rectangle's half-sizes along its own axes, m.
+    k : float
+        Hertz stiffness, N/m^1.5.
+    lam : float
+        Hunt-Crossley damping lambda, N s/m^2.5.
+
+    Returns
+    -------
+    fn, ux, uy, jn, jt, d : ndarray
+        As :func:`finger_contact` (jn and jt zero where apart).
+    """
     if shape == SHAPE_CIRCLE:
         gap, s, ux, uy = circle_contact_point_np(
             bx, by, dx, dy, nx, ny, length, theta, ox, oy, radius

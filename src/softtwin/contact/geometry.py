@@ -382,7 +382,28 @@ def _dg2_np(phi):
 
 
 def arc_point_np(bx, by, dx, dy, nx, ny, length, theta, s):
-    """:func:`arc_point` over arrays."""
+    """:func:`arc_point` over arrays.
+
+    Parameters
+    ----------
+    bx, by : float or ndarray
+        Base point of the finger, m.
+    dx, dy : float or ndarray
+        Unit direction of the straight finger's axis.
+    nx, ny : float or ndarray
+        Unit normal towards the bending side, sigma rot90(d).
+    length : float
+        The finger's length, m.
+    theta : float or ndarray
+        Bending angle, rad.
+    s : float or ndarray
+        Arc length along the centre line, m.
+
+    Returns
+    -------
+    x, y : ndarray
+        The centre-line point p(s), m.
+    """
     phi = theta * s / length
     a = s * _g1_np(phi)
     b = s * _g2_np(phi)
@@ -390,13 +411,51 @@ def arc_point_np(bx, by, dx, dy, nx, ny, length, theta, s):
 
 
 def arc_tangent_np(dx, dy, nx, ny, length, theta, s):
-    """:func:`arc_tangent` over arrays."""
+    """:func:`arc_tangent` over arrays.
+
+    Parameters
+    ----------
+    dx, dy : float or ndarray
+        Unit direction of the straight finger's axis.
+    nx, ny : float or ndarray
+        Unit normal towards the bending side, sigma rot90(d).
+    length : float
+        The finger's length, m.
+    theta : float or ndarray
+        Bending angle, rad.
+    s : float or ndarray
+        Arc length along the centre line, m.
+
+    Returns
+    -------
+    tx, ty : ndarray
+        The unit tangent at ``s``.
+    """
     phi = theta * s / length
     return np.cos(phi) * dx + np.sin(phi) * nx, np.cos(phi) * dy + np.sin(phi) * ny
 
 
 def arc_jacobian_np(dx, dy, nx, ny, length, theta, s):
-    """:func:`arc_jacobian` over arrays."""
+    """:func:`arc_jacobian` over arrays.
+
+    Parameters
+    ----------
+    dx, dy : float or ndarray
+        Unit direction of the straight finger's axis.
+    nx, ny : float or ndarray
+        Unit normal towards the bending side, sigma rot90(d).
+    length : float
+        The finger's length, m.
+    theta : float or ndarray
+        Bending angle, rad.
+    s : float or ndarray
+        Arc length along the centre line, m.
+
+    Returns
+    -------
+    jx, jy : ndarray
+        dp(s)/dtheta at fixed ``s``, m/rad.
+    """
     phi = theta * s / length
     f = s * s / length
     a = f * _dg1_np(phi)
@@ -405,7 +464,28 @@ def arc_jacobian_np(dx, dy, nx, ny, length, theta, s):
 
 
 def closest_on_arc_np(bx, by, dx, dy, nx, ny, length, theta, cx, cy):
-    """:func:`closest_on_arc` over arrays."""
+    """:func:`closest_on_arc` over arrays.
+
+    Parameters
+    ----------
+    bx, by : float or ndarray
+        Base point of the finger, m.
+    dx, dy : float or ndarray
+        Unit direction of the straight finger's axis.
+    nx, ny : float or ndarray
+        Unit normal towards the bending side, sigma rot90(d).
+    length : float
+        The finger's length, m.
+    theta : float or ndarray
+        Bending angle, rad.
+    cx, cy : float or ndarray
+        The point, m.
+
+    Returns
+    -------
+    ndarray
+        Arc length in [0, L] of the closest centre-line point, m.
+    """
     theta = np.asarray(theta, dtype=float)
     rx, ry = cx - bx, cy - by
     c_d = rx * dx + ry * dy
@@ -424,7 +504,24 @@ def closest_on_arc_np(bx, by, dx, dy, nx, ny, length, theta, cx, cy):
 
 
 def box_sdf_np(px, py, cx, cy, cos_a, sin_a, hx, hy):
-    """:func:`box_sdf` over arrays."""
+    """:func:`box_sdf` over arrays.
+
+    Parameters
+    ----------
+    px, py : float or ndarray
+        The point, m.
+    cx, cy : float or ndarray
+        The rectangle's centre, m.
+    cos_a, sin_a : float or ndarray
+        Cosine and sine of the rectangle's angle from x.
+    hx, hy : float or ndarray
+        The rectangle's half-sizes along its own axes, m.
+
+    Returns
+    -------
+    sdf, gx, gy : ndarray
+        Signed distance (m, negative inside) and the outward unit gradient.
+    """
     rx, ry = px - cx, py - cy
     qx = cos_a * rx + sin_a * ry
     qy = -sin_a * rx + cos_a * ry
@@ -443,7 +540,30 @@ def box_sdf_np(px, py, cx, cy, cos_a, sin_a, hx, hy):
 
 
 def circle_contact_point_np(bx, by, dx, dy, nx, ny, length, theta, cx, cy, radius):
-    """:func:`circle_contact_point` over arrays."""
+    """:func:`circle_contact_point` over arrays.
+
+    Parameters
+    ----------
+    bx, by : float or ndarray
+        Base point of the finger, m.
+    dx, dy : float or ndarray
+        Unit direction of the straight finger's axis.
+    nx, ny : float or ndarray
+        Unit normal towards the bending side, sigma rot90(d).
+    length : float
+        The finger's length, m.
+    theta : float or ndarray
+        Bending angle, rad.
+    cx, cy : float or ndarray
+        The circle's centre, m.
+    radius : float
+        The circle's radius, m.
+
+    Returns
+    -------
+    gap, s, ux, uy : ndarray
+        As :func:`circle_contact_point`.
+    """
     s = closest_on_arc_np(bx, by, dx, dy, nx, ny, length, theta, cx, cy)
     px, py = arc_point_np(bx, by, dx, dy, nx, ny, length, theta, s)
     rx, ry = cx - px, cy - py
@@ -456,7 +576,32 @@ def circle_contact_point_np(bx, by, dx, dy, nx, ny, length, theta, cx, cy, radiu
 
 
 def box_contact_point_np(bx, by, dx, dy, nx, ny, length, theta, cx, cy, cos_a, sin_a, hx, hy):
-    """:func:`box_contact_point` over arrays."""
+    """:func:`box_contact_point` over arrays.
+
+    Parameters
+    ----------
+    bx, by : float or ndarray
+        Base point of the finger, m.
+    dx, dy : float or ndarray
+        Unit direction of the straight finger's axis.
+    nx, ny : float or ndarray
+        Unit normal towards the bending side, sigma rot90(d).
+    length : float
+        The finger's length, m.
+    theta : float or ndarray
+        Bending angle, rad.
+    cx, cy : float or ndarray
+        The rectangle's centre, m.
+    cos_a, sin_a : float or ndarray
+        Cosine and sine of the rectangle's angle from x.
+    hx, hy : float or ndarray
+        The rectangle's half-sizes along its own axes, m.
+
+    Returns
+    -------
+    gap, s, ux, uy : ndarray
+        As :func:`box_contact_point`.
+    """
     theta = np.asarray(theta, dtype=float)
     shape = np.broadcast(theta, cx, cy).shape
     best = np.full(shape, 1e300)

@@ -140,6 +140,24 @@ def _format(err: ValidationError, prefix: str) -> str:
 def make_object(obj: Cylinder | Box | dict[str, Any] | None = None, **fields) -> Cylinder | Box:
     """A validated object from a model, a dict or keywords (``kind`` "cylinder" or "box").
 
+    Parameters
+    ----------
+    obj : Cylinder, Box, dict or None
+        The object, or its fields; None: only ``fields``.
+    **fields
+        Fields that override those of ``obj`` (SI units: m, kg).
+
+    Returns
+    -------
+    Cylinder or Box
+
+    Raises
+    ------
+    ConfigError
+        If a field is unknown or out of range, naming it.
+
+    Examples
+    --------
     >>> make_object(kind="cylinder", radius=0.03, mass=0.05).radius
     0.03
     """
@@ -158,7 +176,24 @@ def make_object(obj: Cylinder | Box | dict[str, Any] | None = None, **fields) ->
 
 
 def make_task(task: GraspTask | dict[str, Any] | None = None, **fields) -> GraspTask:
-    """A validated :class:`GraspTask` from a model, a dict or keywords."""
+    """A validated :class:`GraspTask` from a model, a dict or keywords.
+
+    Parameters
+    ----------
+    task : GraspTask, dict or None
+        The task, or its fields; None: the defaults.
+    **fields
+        Fields that override those of ``task`` (SI units: m, m/s, s).
+
+    Returns
+    -------
+    GraspTask
+
+    Raises
+    ------
+    ConfigError
+        If a field is unknown or out of range, naming it.
+    """
     if isinstance(task, GraspTask) and not fields:
         return task
     data = dict(task.model_dump() if isinstance(task, GraspTask) else (task or {}))

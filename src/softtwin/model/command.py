@@ -29,7 +29,26 @@ __all__ = [
 
 
 def check_speed(arrays: GripperArrays, speed: float, name: str = "speed") -> float:
-    """Refuse a speed outside (0, max_speed] of every pump."""
+    """Return ``speed`` if it lies in (0, max_speed] of every pump.
+
+    Parameters
+    ----------
+    arrays : GripperArrays
+        The gripper's parameters.
+    speed : float
+        Motor speed, rad/s.
+    name : str, optional
+        The parameter named in the message.
+
+    Returns
+    -------
+    float
+
+    Raises
+    ------
+    ConfigError
+        If the speed is not finite or outside (0, max_speed].
+    """
     vmax = float(arrays.max_speed.min())
     if not np.isfinite(speed) or speed <= 0 or speed > vmax * (1 + 1e-12):
         raise ConfigError(
@@ -39,7 +58,26 @@ def check_speed(arrays: GripperArrays, speed: float, name: str = "speed") -> flo
 
 
 def check_target(arrays: GripperArrays, target) -> np.ndarray:
-    """Refuse a target outside [0, theta_max] or beyond what the pump's stroke and pressure give."""
+    """Return the target per finger if each lies in [0, theta_max] and its pump can reach it.
+
+    Parameters
+    ----------
+    arrays : GripperArrays
+        The gripper's parameters.
+    target : float or array_like, (F,)
+        Target angle, rad: one value or one per finger.
+
+    Returns
+    -------
+    ndarray, (F,)
+        The target of each finger, rad.
+
+    Raises
+    ------
+    ConfigError
+        If a target is outside [0, theta_max] or needs more travel than the pump's stroke or
+        pressure allows.
+    """
     tgt = np.asarray(target, dtype=float)
     if tgt.ndim > 1 or (tgt.ndim == 1 and tgt.shape[0] != arrays.n_fingers):
         raise ConfigError(
@@ -67,12 +105,28 @@ def check_target(arrays: GripperArrays, target) -> np.ndarray:
 
 
 def settle_time(arrays: GripperArrays, speed: float, softening=None, n_sigma: float = 4.0) -> float:
-    """Time after the motor stops within which every plausible sampled finger has settled, s.
+    """Time after the motor stops within which every plausible sampled finger has settled.
 
     The slowest decay rate of a finger whose zeta and wn lie within ``n_sigma`` spreads of
     nominal (at that motion speed), loading or unloading; the window is ten time constants of
     it, so the remaining transient is below exp(-10) of its start. It depends on the config and
     speed only, never on the draws, so every sample of a batch gets the same window.
+
+    Parameters
+    ----------
+    arrays : GripperArrays
+        The gripper's parameters.
+    speed : float
+        Motion speed, rad/s (sets the spread).
+    softening : array_like, (F,), optional
+        Stiffness factor of each finger (default 1).
+    n_sigma : float, optional
+        How many spreads from nominal a plausible finger may lie (0: the nominal finger).
+
+    Returns
+    -------
+    float
+        The settling window, s.
     """
     sz = sigma_at(speed, arrays.table_speed, arrays.table_sigma_zeta) * arrays.spread_scale
     sw = sigma_at(speed, arrays.table_speed, arrays.table_sigma_wn) * arrays.spread_scale
@@ -90,15 +144,33 @@ def settle_time(arrays: GripperArrays, speed: float, softening=None, n_sigma: fl
 
 @dataclass(frozen=True)
 class GraspPlan:
-    """A grasp (and optional release) command, ready for the kernel."""
+    """A grasp (and optional release) command, ready for the kernel.
 
-    w_cmd: np.ndarray  # (P, T) rad/s
-    goal: np.ndarray  # (P, T) rad
-    travel: np.ndarray  # (P,) rad
-    target: np.ndarray  # (F,) rad
+    Attributes
+    ----------
+    w_cmd : ndarray, (P, T)
+        Motor speed per step, rad/s.
+    goal : ndarray, (P, T)
+        Travel goal per step, rad.
+    travel : ndarray, (P,)
+        The grasp travel of each pump, rad.
+    target : ndarray, (F,)
+        The target of each finger, rad.
+    speed : float
+        The command's motor speed, rad/s.
+    t_stop : float
+        When the motors reach the grasp travel, s.
+    t_release : float or None
+        When the release starts, s (None: no release).
+    """
+
+    w_cmd: np.ndarray
+    goal: np.ndarray
+    travel: np.ndarray
+    target: np.ndarray
     speed: float
-    t_stop: float  # when the motors reach the grasp travel, s
-    t_release: float | None  # when the release starts, s
+    t_stop: float
+    t_release: float | None
 
 
 def plan_grasp(
@@ -110,8 +182,34 @@ def plan_grasp(
     release: bool = False,
     softening=None,
 ) -> GraspPlan:
-    """Build a grasp command; ``duration`` None means: until settled (and settled again after a
-    release)."""
+    """Build a grasp command: every pump at ``speed`` until its travel gives the target.
+
+    Parameters
+    ----------
+    arrays : GripperArrays
+        The gripper's parameters.
+    target : float or array_like, (F,)
+        Target angle, rad: one value or one per finger.
+    speed : float
+        Motor speed, rad/s, in (0, max_speed].
+    dt : float
+        Output step, s.
+    duration : float, optional
+        Length of the command, s; None: until settled (and settled again after a release).
+    release : bool, optional
+        After the grasp has settled, run back to zero travel at ``-speed``.
+    softening : array_like, (F,), optional
+        Stiffness factor of each finger, for the settling window (default 1).
+
+    Returns
+    -------
+    GraspPlan
+
+    Raises
+    ------
+    ConfigError
+        If the speed, target or duration is not allowed.
+    """
     speed = check_speed(arrays, speed)
     tgt = check_target(arrays, target)
     travel = travel_for_target(arrays, tgt)
@@ -135,7 +233,25 @@ def plan_grasp(
 
 
 def profile_inputs(arrays: GripperArrays, motor_speed) -> tuple[np.ndarray, np.ndarray]:
-    """Kernel inputs for an arbitrary motor-speed profile (pumps, steps) or (steps,) with 1 pump."""
+    """Kernel inputs of a motor-speed profile: the speeds and the stroke ends as goals.
+
+    Parameters
+    ----------
+    arrays : GripperArrays
+        The gripper's parameters.
+    motor_speed : array_like, (P, T) or (T,) with one pump
+        Motor speed per step, rad/s, ``|w| <= max_speed``.
+
+    Returns
+    -------
+    w_cmd, goal : ndarray, (P, T)
+        Motor speed (rad/s) and travel goal (rad) per step.
+
+    Raises
+    ------
+    ConfigError
+        If the shape is wrong or a speed is not finite or too fast.
+    """
     w = np.asarray(motor_speed, dtype=float)
     if w.ndim == 1 and arrays.n_pumps == 1:
         w = w[None, :]

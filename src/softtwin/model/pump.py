@@ -15,9 +15,19 @@ __all__ = ["travel_for_target"]
 
 
 def travel_for_target(arrays: GripperArrays, target) -> np.ndarray:
-    """Motor travel per pump (rad) that brings the nominal fingers to ``target`` (rad).
+    """Motor travel per pump that brings the nominal fingers to ``target`` at steady state.
 
-    ``target`` is a scalar or one angle per finger.
+    Parameters
+    ----------
+    arrays : GripperArrays
+        The gripper's parameters.
+    target : float or array_like, (F,)
+        Target angle, rad: one value or one per finger.
+
+    Returns
+    -------
+    ndarray, (P,)
+        Travel per pump, rad (mean target over mean gain of the pump's fingers, over B).
     """
     tgt = np.broadcast_to(np.asarray(target, dtype=float), (arrays.n_fingers,))
     out = np.empty(arrays.n_pumps)

@@ -1,18 +1,33 @@
-"""Finger stiffness: the restoring curve f(theta) and K = M_eq * wn^2 (paper eqs. 1-2)."""
+"""Finger stiffness: the restoring curve f(theta) of the finger equation (paper eqs. 1-2)."""
 
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["restoring_curve", "natural_frequency_from_geometry"]
+__all__ = ["restoring_curve"]
 
 
 def restoring_curve(theta, k2, k3):
-    """f(theta) = theta * (1 + k2*theta + k3*theta^2), rad; linear when k2 = k3 = 0."""
+    """The restoring curve f(theta) = theta (1 + k2 theta + k3 theta^2); linear for k2 = k3 = 0.
+
+    Parameters
+    ----------
+    theta : array_like
+        Bending angle, rad.
+    k2 : float or array_like
+        Quadratic coefficient, 1/rad.
+    k3 : float or array_like
+        Cubic coefficient, 1/rad^2.
+
+    Returns
+    -------
+    ndarray
+        f(theta), rad (the stiffness term is s wn^2 f(theta)).
+
+    Examples
+    --------
+    >>> float(restoring_curve(0.5, 0.0, 0.0))
+    0.5
+    """
     theta = np.asarray(theta, dtype=float)
     return theta * (1.0 + k2 * theta + k3 * theta * theta)
-
-
-def natural_frequency_from_geometry(E: float, I: float, L: float, M_eq: float) -> float:  # noqa: E741
-    """wn = sqrt(K_n / M_eq) with K_n = 2 E I / L^2 (paper eq. 2), rad/s."""
-    return float(np.sqrt(2.0 * E * I / L**2 / M_eq))
