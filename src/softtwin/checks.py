@@ -66,12 +66,12 @@ def whole_number(value: object, name: str, *, low: int = 0, high: int | None = N
 
 
 def finite(value: object, name: str, unit: str = "") -> float:
-    """Return ``value`` as a float if it is a finite real number (not a bool or a string).
+    """Return ``value`` as a float if it is a finite real number.
 
     Parameters
     ----------
     value : object
-        The value to check.
+        The value to check; a bool or a string is refused (no coercion).
     name : str
         The field or flag named in the message.
     unit : str, optional
@@ -85,14 +85,17 @@ def finite(value: object, name: str, unit: str = "") -> float:
     ------
     ConfigError
         If ``value`` is not a finite real number.
+
+    Examples
+    --------
+    >>> finite(2, "target", "rad")
+    2.0
     """
-    if not _is_real(value) or not math.isfinite(float(value)):
-        raise ConfigError(f"{name} = {value!r}: allowed a finite number{_in(unit)}")
-    return float(value)
+    return _real(value, name, unit)
 
 
 def positive(value: object, name: str, unit: str = "") -> float:
-    """Return ``value`` as a float if it is finite and > 0.
+    """Return ``value`` as a float if it is a finite real number above zero.
 
     Parameters
     ----------
@@ -112,13 +115,11 @@ def positive(value: object, name: str, unit: str = "") -> float:
     ConfigError
         If ``value`` is not a finite number above zero.
     """
-    if not _is_real(value) or not math.isfinite(float(value)) or float(value) <= 0:
-        raise ConfigError(f"{name} = {value!r}: allowed a finite number > 0{_in(unit)}")
-    return float(value)
+    return _real(value, name, unit, low=0.0, strict=True)
 
 
 def non_negative(value: object, name: str, unit: str = "") -> float:
-    """Return ``value`` as a float if it is finite and >= 0.
+    """Return ``value`` as a float if it is a finite real number of at least zero.
 
     Parameters
     ----------
@@ -138,9 +139,22 @@ def non_negative(value: object, name: str, unit: str = "") -> float:
     ConfigError
         If ``value`` is not a finite number of at least zero.
     """
-    if not _is_real(value) or not math.isfinite(float(value)) or float(value) < 0:
-        raise ConfigError(f"{name} = {value!r}: allowed a finite number >= 0{_in(unit)}")
-    return float(value)
+    return _real(value, name, unit, low=0.0)
+
+
+def _real(
+    value: object, name: str, unit: str, low: float | None = None, strict: bool = False
+) -> float:
+    """``value`` as a float if it is a finite real number above ``low`` (or equal to it unless
+    ``strict``); the message names the field, the value, the bound and the unit."""
+    try:
+        v = float(value) if _is_real(value) else math.nan
+    except OverflowError:  # an int too large for a float
+        v = math.inf
+    if not math.isfinite(v) or (low is not None and (v < low or (strict and v == low))):
+        bound = "" if low is None else f" {'>' if strict else '>='} {low:g}"
+        raise ConfigError(f"{name} = {value!r}: allowed a finite number{bound}{_in(unit)}")
+    return v
 
 
 def _in(unit: str) -> str:
@@ -171,7 +185,7 @@ def parse_speed(text: str | float, name: str = "speed") -> float:
     Raises
     ------
     ConfigError
-        If ``text`` has none of these forms, or divides by zero.
+        If ``text`` has none of these forms, divides by zero, or is not finite.
 
     Examples
     --------
@@ -179,18 +193,33 @@ def parse_speed(text: str | float, name: str = "speed") -> float:
     5.235988
     """
     if _is_real(text):
-        return float(text)
+        return finite(text, name)
     m = _SPEED.match(str(text).lower())
-    if not m or (not m.group(1) and not m.group(2)) or m.group(1) in ("+", "-", "."):
-        raise ConfigError(f"{name} {text!r}: not a number; allowed forms: 3.1, 2pi, 5pi/3, pi/12")
-    coef = float(m.group(1)) if m.group(1) else 1.0
+    coef = _number(m.group(1)) if m else None
+    if coef is None or (not m.group(1) and not m.group(2)):
+        raise ConfigError(f"{name} {text!r}: not a number; allowed forms: {_FORMS}")
     value = coef * (math.pi if m.group(2) else 1.0)
     if m.group(3) is not None:
         den = float(m.group(3))
         if den == 0:
             raise ConfigError(f"{name} {text!r}: division by zero")
         value /= den
+    if not math.isfinite(value):
+        raise ConfigError(f"{name} {text!r}: not a finite number; allowed forms: {_FORMS}")
     return value
+
+
+_FORMS = "3.1, 2pi, 5pi/3, pi/12"
+
+
+def _number(text: str) -> float | None:
+    """The coefficient in front of ``pi`` (1 when there is none), or None if it is no number."""
+    if not text:
+        return 1.0
+    try:
+        return float(text)
+    except ValueError:  # "+", "-", ".", "e5", "+.": the pattern lets them through
+        return None
 
 
 def output_file(path: str | Path, name: str, suffixes: Sequence[str] | None = None) -> Path:
@@ -224,8 +253,10 @@ def output_file(path: str | Path, name: str, suffixes: Sequence[str] | None = No
     return path
 
 
-def output_folder(path: str | Path, name: str) -> Path:
+def output_folder(path: str | Path, name: str, *, parents: bool = False) -> Path:
     """Return ``path`` as a Path if it is, or can be made as, a folder for outputs.
+
+    Nothing is created here; the caller makes the folder when it writes.
 
     Parameters
     ----------
@@ -233,6 +264,9 @@ def output_folder(path: str | Path, name: str) -> Path:
         The folder outputs will be written to.
     name : str
         The parameter or flag named in the message (``"out"``, ``"--out"``).
+    parents : bool, optional
+        Whether missing parent folders will be made too (as ``Path.mkdir(parents=True)``
+        does); then the nearest existing parent must be a folder, else the parent itself.
 
     Returns
     -------
@@ -241,11 +275,16 @@ def output_folder(path: str | Path, name: str) -> Path:
     Raises
     ------
     ConfigError
-        If ``path`` is a file, or its parent folder does not exist.
+        If ``path`` is an existing file, or its parent folder does not exist (with
+        ``parents``: the nearest existing parent is a file).
     """
     path = Path(path)
     if path.exists() and not path.is_dir():
-        raise ConfigError(f"{name} {path}: is a file, expected a folder")
-    if not path.parent.is_dir():
+        raise ConfigError(f"{name} {path}: is an existing file, expected a folder")
+    if parents:
+        parent = next(p for p in path.absolute().parents if p.exists())
+        if not parent.is_dir():
+            raise ConfigError(f"{name} {path}: {parent} is a file, not a folder")
+    elif not path.parent.is_dir():
         raise ConfigError(f"{name} {path}: parent folder {path.parent} does not exist")
     return path
