@@ -4,6 +4,7 @@ failures recorded; bad specs refused before any work."""
 from __future__ import annotations
 
 import os
+import re
 import signal
 import socket
 import subprocess
@@ -19,6 +20,7 @@ pytest.importorskip("distributed", reason="the sweep extra is installed by `make
 from softtwin.cli import main  # noqa: E402
 from softtwin.config import ConfigError  # noqa: E402
 from softtwin.sweep import load_spec, run_sweep  # noqa: E402
+from softtwin.sweep.store import ResultStore  # noqa: E402
 
 BIN = Path(sys.executable).parent
 
@@ -230,17 +232,73 @@ def test_a_failing_point_is_recorded_and_the_rest_complete(tmp_path):
             "'episodes' is not a field of job 'montecarlo'",
         ),
         ('job = "montecarlo"\ncolour = 1\n', "colour: unknown key"),
+        (
+            'job = "montecarlo"\nseeds = 0\n[command]\nspeed = 1.0\n',
+            "seeds = 0: allowed a whole number >= 1",
+        ),
+        (
+            'job = "montecarlo"\nseeds = [2, -1]\n[command]\nspeed = 1.0\n',
+            "seeds[1] = -1: allowed a whole number >= 0",
+        ),
+        ('job = "montecarlo"\n[command]\nspeed = true\n', "command.speed True: not a number"),
+        (
+            'job = "montecarlo"\n[command]\nspeed = 1.0\nsamples = 0\n',
+            "command.samples: samples = 0: allowed a whole number >= 1",
+        ),
+        (
+            'job = "montecarlo"\n[command]\nspeed = 1.0\ntarget = "high"\n',
+            "command.target: target = 'high': allowed a finite number",
+        ),
+        (
+            'job = "montecarlo"\n[command]\nspeed = 1.0\n[random]\ndraws = 2\nseed = -1\n'
+            '"fingers.0.wn" = [1.5, 2.0]\n',
+            "random.seed = -1: allowed a whole number >= 0",
+        ),
     ],
 )
 def test_bad_specs_are_refused_before_work(tmp_path, capsys, body, fragment):
     path = tmp_path / "bad.toml"
     path.write_text(body, encoding="utf-8")
-    with pytest.raises(ConfigError, match=fragment.replace("(", r"\(")):
+    with pytest.raises(ConfigError, match=re.escape(fragment)):
         load_spec(path)
     code = main(["sweep", str(path), "--out", str(tmp_path / "x.parquet")])
     err = capsys.readouterr().err
     assert code == 2 and err.count("\n") == 1
     assert list(tmp_path.iterdir()) == [path]  # nothing was written
+
+
+TINY = 'base = "paper"\njob = "montecarlo"\n[command]\nspeed = "2pi"\nsamples = 20\n'
+
+
+def test_library_errors_name_the_parameter_and_write_nothing(tmp_path, capsys):
+    path = tmp_path / "tiny.toml"
+    path.write_text(TINY, encoding="utf-8")
+    spec = load_spec(path)
+    with pytest.raises(ConfigError, match=r"^workers = -1: allowed a whole number >= 0$"):
+        run_sweep(spec, tmp_path / "r.parquet", workers=-1)
+    with pytest.raises(ConfigError, match=r"^workers = 1\.5: allowed a whole number >= 0$"):
+        run_sweep(spec, tmp_path / "r.parquet", workers=1.5)
+    with pytest.raises(ConfigError, match=r"^out \S+r\.csv: must end in \.parquet$"):
+        run_sweep(spec, tmp_path / "r.csv", workers=0)
+    with pytest.raises(ConfigError, match=r"^out \S+: folder \S+nope does not exist$"):
+        ResultStore(tmp_path / "nope" / "r.parquet")
+    (tmp_path / "d.parquet").mkdir()
+    with pytest.raises(ConfigError, match=r"^out \S+d\.parquet: is a folder"):
+        ResultStore(tmp_path / "d.parquet")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["d.parquet", "tiny.toml"]
+    code = main(["sweep", str(path), "--out", str(tmp_path / "r.parquet"), "--workers", "-1"])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1 and "workers" in err
+
+
+def test_an_output_of_a_different_sweep_is_refused(tmp_path):
+    path = tmp_path / "tiny.toml"
+    path.write_text(TINY, encoding="utf-8")
+    out = tmp_path / "r.parquet"
+    assert list(run_sweep(load_spec(path), out, workers=0)["status"]) == ["ok"]
+    path.write_text(TINY.replace("samples = 20", "samples = 21"), encoding="utf-8")
+    with pytest.raises(ConfigError, match=r"^out \S+r\.parquet: holds 1 rows of a different"):
+        run_sweep(load_spec(path), out, workers=0)
 
 
 def test_output_in_a_missing_folder_is_refused(tmp_path, capsys):

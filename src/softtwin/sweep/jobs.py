@@ -14,7 +14,7 @@ import numpy as np
 from softtwin.config import GripperConfig
 from softtwin.sweep.spec import COMMAND_FIELDS, grasp_inputs
 
-__all__ = ["run_point", "run_task"]
+__all__ = ["JOB_FUNCTIONS", "run_point", "run_task"]
 
 
 def _split(values: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
@@ -71,11 +71,34 @@ def _train_q(cfg: GripperConfig, cmd: dict, seed: int) -> dict[str, float]:
     return {"best_speed": float(res.best_speed)}
 
 
+#: The function of each job: ``f(cfg, command, seed)`` returns the row's summary numbers.
 JOB_FUNCTIONS = {"montecarlo": _montecarlo, "grasp": _grasp, "train-q": _train_q}
 
 
 def run_point(payload: dict, index: int, point_id: str, seed: int, values: dict) -> dict:
-    """Run one point; a failure becomes a row with status "failed" and the error message."""
+    """Run one point and return its table row; a failure becomes a row, not an exception.
+
+    Parameters
+    ----------
+    payload : dict
+        What every point of the sweep shares (:meth:`softtwin.sweep.spec.SweepSpec.payload`):
+        the base config as a dict, the job and the fixed command.
+    index : int
+        The point's index in the sweep.
+    point_id : str
+        The point's id (:func:`softtwin.sweep.spec.point_id`).
+    seed : int
+        The seed of the point's job.
+    values : dict
+        The point's own values: command fields and dotted config paths.
+
+    Returns
+    -------
+    dict
+        ``point``, ``point_id``, ``seed``, the values, ``status`` ("ok" or "failed"),
+        ``error`` (the first line of the error of a failed point, else ""), the job's summary
+        numbers and ``seconds`` (wall time of the point, s).
+    """
     row: dict[str, Any] = {"point": index, "point_id": point_id, "seed": seed, **values}
     start = time.perf_counter()
     try:
@@ -91,7 +114,23 @@ def run_point(payload: dict, index: int, point_id: str, seed: int, values: dict)
 
 
 def run_task(payload: dict, points: list[tuple], threads: int | None = None) -> list[dict]:
-    """Run a batch of points (index, point_id, seed, values) in order; one row each."""
+    """Run a batch of points in order and return one row each (:func:`run_point`).
+
+    Parameters
+    ----------
+    payload : dict
+        What every point shares (see :func:`run_point`).
+    points : list of tuple
+        ``(index, point_id, seed, values)`` of each point.
+    threads : int, optional
+        Threads of the engine in this process (:func:`softtwin.engine.threads.set_num_threads`);
+        None keeps the current count. A Dask worker runs its tasks with 1.
+
+    Returns
+    -------
+    list of dict
+        The rows, with numpy scalars turned into Python numbers.
+    """
     if threads is not None:
         from softtwin.engine.threads import set_num_threads
 

@@ -9,18 +9,22 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from contextlib import ExitStack
+from pathlib import Path
 
+from softtwin.checks import whole_number
 from softtwin.config import ConfigError
 from softtwin.sweep.jobs import run_task
 from softtwin.sweep.spec import SweepSpec
 from softtwin.sweep.store import ResultStore
 
-__all__ = ["run_sweep", "SweepProgress"]
+__all__ = ["IN_PROCESS_MAX_POINTS", "SweepProgress", "run_sweep"]
 
 #: Sweeps with at most this many points run in-process unless workers are asked for.
 IN_PROCESS_MAX_POINTS = 4
 
-SweepProgress = Callable[[int, int, int, int], None]  # done, running, failed, total
+#: ``progress(done, running, failed, total)``: points with a row, points running, points failed
+#: and all points of the sweep.
+SweepProgress = Callable[[int, int, int, int], None]
 
 
 def _tasks(spec: SweepSpec, skip: set[str]) -> list[list[tuple]]:
@@ -31,18 +35,45 @@ def _tasks(spec: SweepSpec, skip: set[str]) -> list[list[tuple]]:
 
 def run_sweep(
     spec: SweepSpec,
-    out,
+    out: str | Path,
     *,
     workers: int | None = None,
     scheduler: str | None = None,
     progress: SweepProgress | None = None,
 ):
-    """Run every point of ``spec`` not already in ``out``; return the full table (DataFrame).
+    """Run every point of ``spec`` not already in ``out``; return the full table.
 
-    ``workers`` 0 runs in-process; None picks in-process for tiny sweeps and otherwise a local
-    cluster of 2 worker processes bound to 127.0.0.1; ``scheduler`` is the address of an
-    existing Dask scheduler (``tcp://host:port``).
+    Parameters
+    ----------
+    spec : SweepSpec
+        The validated sweep (:func:`softtwin.sweep.load_spec`).
+    out : str or Path
+        The results table (``.parquet``, see :class:`~softtwin.sweep.store.ResultStore`);
+        the points it already holds are skipped, so an interrupted sweep resumes.
+    workers : int, optional
+        Local worker processes, a whole number >= 0; 0 runs every point in-process. None:
+        in-process for a sweep of at most :data:`IN_PROCESS_MAX_POINTS` points, otherwise a
+        local Dask cluster of 2 worker processes bound to 127.0.0.1.
+    scheduler : str, optional
+        Address of an existing Dask scheduler (``tcp://host:port``) whose workers run the
+        points; ``workers`` is then ignored.
+    progress : callable, optional
+        ``progress(done, running, failed, total)`` (:data:`SweepProgress`) before the first
+        task and after each task starts and ends.
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per point of ``spec``, in point order (the columns of docs/sweep.md).
+
+    Raises
+    ------
+    ConfigError
+        If ``workers`` is not a whole number >= 0, ``out`` is not a usable ``.parquet`` path
+        or holds rows of a different sweep, or the scheduler cannot be reached.
     """
+    if workers is not None:
+        workers = whole_number(workers, "workers", low=0)
     store = ResultStore(out)
     wanted = [p.point_id for p in spec.points]
     done = store.done_ids(set(wanted))
@@ -61,8 +92,6 @@ def run_sweep(
             progress(counts["done"], running, counts["failed"], total)
 
     report(0)
-    if workers is not None and workers < 0:
-        raise ConfigError(f"--workers {workers}: allowed >= 0")
     local = scheduler is None and (
         workers == 0 or (workers is None and total <= IN_PROCESS_MAX_POINTS)
     )
@@ -88,7 +117,7 @@ def _run_dask(payload, tasks, workers, scheduler, finished, report) -> None:
             try:
                 client = stack.enter_context(Client(scheduler, timeout="20s"))
             except OSError as err:
-                raise ConfigError(f"--scheduler {scheduler}: cannot connect ({err})") from None
+                raise ConfigError(f"scheduler {scheduler!r}: cannot connect ({err})") from None
         else:
             cluster = stack.enter_context(
                 LocalCluster(

@@ -37,19 +37,22 @@ import numpy as np
 import tomllib
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
-from softtwin.checks import parse_speed
+from softtwin.checks import finite, parse_speed, whole_number
 from softtwin.config import ConfigError, GripperConfig, load_config
 
 __all__ = [
-    "SweepSpec",
-    "Point",
-    "load_spec",
-    "JOBS",
     "COMMAND_FIELDS",
+    "JOBS",
     "OBJECT_FIELDS",
+    "Point",
+    "SweepSpec",
     "grasp_inputs",
+    "load_spec",
+    "point_id",
+    "spec_from_dict",
 ]
 
+#: The jobs a spec may run at each point.
 JOBS = ("montecarlo", "grasp", "train-q")
 
 #: Command fields a spec may fix or vary, with what each job accepts.
@@ -82,7 +85,21 @@ class _SpecModel(BaseModel):
 
 @dataclass(frozen=True)
 class Point:
-    """One point of a sweep: its index, id, seed and the values it sets."""
+    """One point of a sweep: its index, id, seed and the values it sets.
+
+    Parameters
+    ----------
+    index : int
+        Position in the sweep, from 0.
+    point_id : str
+        Hash of the base config, the job, the command, ``values`` and ``seed``
+        (:func:`point_id`), so a rerun recognises the points it already has.
+    seed : int
+        The seed of the point's job.
+    values : dict
+        What the point sets: command fields (``speed`` in rad/s, ``mass`` in kg, ...) and
+        dotted config paths (``fingers.0.wn``).
+    """
 
     index: int
     point_id: str
@@ -92,7 +109,23 @@ class Point:
 
 @dataclass(frozen=True)
 class SweepSpec:
-    """A validated sweep: base config, job, fixed command and the list of points."""
+    """A validated sweep: base config, job, fixed command and the list of points.
+
+    Parameters
+    ----------
+    base : GripperConfig
+        The config every point starts from.
+    job : str
+        One of :data:`JOBS`.
+    command : dict
+        The command fields fixed for every point (speeds in rad/s).
+    varied : tuple of str
+        The fields the points vary: the grid's, then the random draws'.
+    points : tuple of Point
+        Every point, each seed of a set of values being a point of its own.
+    points_per_task : int
+        Points run together in one task.
+    """
 
     base: GripperConfig
     job: str
@@ -102,24 +135,26 @@ class SweepSpec:
     points_per_task: int
 
     def payload(self) -> dict[str, Any]:
-        """Plain data a worker needs to run points (the base config as a dict)."""
+        """Return the plain data a worker needs to run points.
+
+        Returns
+        -------
+        dict
+            ``base`` (the base config as a dict), ``job`` and ``command``.
+        """
         return {"base": self.base.model_dump(), "job": self.job, "command": dict(self.command)}
 
 
 def _normalise(field: str, value: Any, where: str) -> Any:
     if field == "speed":
-        return parse_speed(value) if isinstance(value, str) else float(value)
+        return parse_speed(value, where)
     if field in ("samples", "episodes"):
-        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-            raise ConfigError(f"{where}: {field} = {value!r}: allowed a whole number >= 1")
-        return int(value)
+        return whole_number(value, f"{where}: {field}", low=1)
     if field == "object":
         if value not in ("cylinder", "box"):
             raise ConfigError(f"{where}: object = {value!r}: allowed 'cylinder' or 'box'")
         return value
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ConfigError(f"{where}: {field} = {value!r}: expected a number")
-    return float(value)
+    return finite(value, f"{where}: {field}")
 
 
 def _check_field(base: GripperConfig, job: str, field: str, value: Any, where: str) -> Any:
@@ -136,6 +171,26 @@ def _check_field(base: GripperConfig, job: str, field: str, value: Any, where: s
 
 
 def point_id(base: GripperConfig, job: str, command: dict, values: dict, seed: int) -> str:
+    """Return the id of a point: a hash of everything that decides its row.
+
+    Parameters
+    ----------
+    base : GripperConfig
+        The sweep's base config.
+    job : str
+        One of :data:`JOBS`.
+    command : dict
+        The command fields fixed for every point.
+    values : dict
+        The point's own values.
+    seed : int
+        The point's seed.
+
+    Returns
+    -------
+    str
+        20 hexadecimal digits of a SHA-256 over the JSON of the arguments.
+    """
     blob = json.dumps(
         {"base": base.model_dump(), "job": job, "command": command, "values": values, "seed": seed},
         sort_keys=True,
@@ -145,7 +200,23 @@ def point_id(base: GripperConfig, job: str, command: dict, values: dict, seed: i
 
 
 def load_spec(path: str | Path) -> SweepSpec:
-    """Read and validate a sweep spec; every error names the field and nothing runs."""
+    """Read and validate a sweep spec (the TOML format of the module docstring).
+
+    Parameters
+    ----------
+    path : str or Path
+        The spec file; a ``base`` naming a file is read relative to its folder.
+
+    Returns
+    -------
+    SweepSpec
+
+    Raises
+    ------
+    ConfigError
+        If the file cannot be read, is not TOML, or any field is wrong; the message names the
+        file and the field, and nothing has run.
+    """
     path = Path(path)
     try:
         data = tomllib.loads(path.read_text("utf-8"))
@@ -157,6 +228,29 @@ def load_spec(path: str | Path) -> SweepSpec:
 
 
 def spec_from_dict(data: dict, source: str = "sweep spec", root: Path | None = None) -> SweepSpec:
+    """Validate a sweep spec given as a dict (the parsed TOML of :func:`load_spec`).
+
+    Parameters
+    ----------
+    data : dict
+        The spec's keys: ``base``, ``job``, ``seeds``, ``points_per_task``, ``command``,
+        ``grid``, ``random``.
+    source : str, optional
+        Where the spec comes from, named first in every error message.
+    root : Path, optional
+        The folder a ``base`` naming a config file is read relative to; None: the working
+        folder.
+
+    Returns
+    -------
+    SweepSpec
+
+    Raises
+    ------
+    ConfigError
+        If any field is wrong, naming ``source`` and the field. For a grasp job every point's
+        object is also built and placed between its fingers first.
+    """
     try:
         raw = _SpecModel.model_validate(data)
     except ValidationError as err:
@@ -180,11 +274,12 @@ def spec_from_dict(data: dict, source: str = "sweep spec", root: Path | None = N
             raise ConfigError(f"{source}: grid.{key}: empty list; give at least one value")
         grid[key] = [_check_field(base, raw.job, key, v, f"{source}: grid.{key}") for v in values]
     draws = _random_draws(raw.random, base, raw.job, source)
-    seeds = list(range(raw.seeds)) if isinstance(raw.seeds, int) else list(raw.seeds)
+    if isinstance(raw.seeds, int):
+        seeds = list(range(whole_number(raw.seeds, f"{source}: seeds", low=1)))
+    else:
+        seeds = [whole_number(s, f"{source}: seeds[{k}]") for k, s in enumerate(raw.seeds)]
     if not seeds:
         raise ConfigError(f"{source}: seeds: give at least one seed")
-    if isinstance(raw.seeds, int) and raw.seeds < 1:
-        raise ConfigError(f"{source}: seeds = {raw.seeds}: allowed >= 1")
     if raw.job != "train-q" and "speed" not in command and "speed" not in grid:
         raise ConfigError(f"{source}: speed: job {raw.job!r} needs a speed (command or grid)")
     overlap = set(command) & (set(grid) | set(draws[0] if draws else {}))
@@ -204,11 +299,32 @@ def spec_from_dict(data: dict, source: str = "sweep spec", root: Path | None = N
     return SweepSpec(base, raw.job, command, varied, tuple(points), raw.points_per_task)
 
 
+#: The object fields a grasp point may set: mass (kg), radius, width, depth (m), mu.
 OBJECT_FIELDS = ("mass", "radius", "width", "depth", "mu")
 
 
 def grasp_inputs(cfg: GripperConfig, cmd: dict):
-    """The validated object and task of a grasp point (raises ConfigError naming the field)."""
+    """Return the validated object and task of a grasp point.
+
+    Parameters
+    ----------
+    cfg : GripperConfig
+        The point's config; its ``contact`` section places the fingers.
+    cmd : dict
+        The point's command: ``object`` ("cylinder" by default), the fields of
+        :data:`OBJECT_FIELDS` and optionally ``target`` (rad).
+
+    Returns
+    -------
+    obj : Cylinder or Box
+    task : GraspTask
+
+    Raises
+    ------
+    ConfigError
+        If the object is not valid or does not fit between the config's fingers; the message
+        names the field.
+    """
     from softtwin.contact.objects import make_object, make_task
     from softtwin.contact.params import contact_arrays
 
@@ -249,9 +365,8 @@ def _random_draws(section: dict, base: GripperConfig, job: str, source: str) -> 
         return []
     section = dict(section)
     n = section.pop("draws", None)
-    seed = section.pop("seed", 0)
-    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
-        raise ConfigError(f"{source}: random.draws = {n!r}: allowed a whole number >= 1")
+    seed = whole_number(section.pop("seed", 0), f"{source}: random.seed")
+    n = whole_number(n, f"{source}: random.draws", low=1)
     if not section:
         raise ConfigError(f"{source}: random: name at least one field with [low, high]")
     ranges = {}
