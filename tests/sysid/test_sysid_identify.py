@@ -20,7 +20,7 @@ import pytest
 from scipy.stats import chi2
 
 from softtwin.cli import main
-from softtwin.config import load_config
+from softtwin.config import ConfigError, load_config
 from softtwin.model.params import GripperArrays
 from softtwin.model.stiffness import restoring_curve
 from softtwin.model.uncertainty import sampled_parameters, standard_draws
@@ -253,6 +253,33 @@ def test_cli_identify_writes_config_and_report_accepted_by_other_commands(
     assert json.loads(capsys.readouterr().out)["config"] == cfg.name
     assert main(["montecarlo", "--config", str(out), "--samples", "64", "--json", "-q"]) == 0
     assert json.loads(capsys.readouterr().out)["samples"] == 64
+
+
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        ({"holdout": 1.0}, "holdout = 1.0: allowed a fraction 0 <= holdout < 1"),
+        ({"holdout": "0.2"}, "holdout = '0.2': allowed a finite number"),
+        ({"seed": -1}, "seed = -1: allowed a whole number >= 0"),
+        ({"deadband": -0.1}, "deadband = -0.1: allowed a finite number >= 0 rad/s"),
+    ],
+)
+def test_bad_arguments_are_named_by_their_parameter_before_the_data_are_read(
+    tmp_path, change, message
+):
+    with pytest.raises(ConfigError) as err:
+        identify(tmp_path / "missing", "paper", **change)
+    assert str(err.value) == message
+
+
+def test_the_report_folder_is_checked_before_any_figure(tmp_path, nominal):
+    taken = tmp_path / "taken"
+    taken.write_text("keep")
+    with pytest.raises(ConfigError, match=r"^folder \S+taken: is .*file, expected a folder"):
+        nominal.write_report(taken)
+    with pytest.raises(ConfigError, match=r"^folder \S+: parent folder \S+nope does not exist"):
+        nominal.write_report(tmp_path / "nope" / "report")
+    assert taken.read_text() == "keep" and not (tmp_path / "nope").exists()
 
 
 def test_fitted_config_drives_the_environments(tmp_path, nominal):

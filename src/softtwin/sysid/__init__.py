@@ -10,7 +10,8 @@
 - :mod:`.spread`: the speed-to-spread table from repeated trials.
 - :mod:`.softening_fit`: softening from a long cyclic run.
 - :mod:`.identify`: the whole pipeline and its result object.
-- :mod:`.report`, :mod:`.toml_writer`: report files and the config writer.
+- :mod:`.report`, :mod:`.toml_writer`: report files and the config writer (the report's
+  figures are drawn by :mod:`softtwin.plotting.sysid`).
 - :mod:`.synthetic`: synthetic logs from the twin (examples and tests; not measurements).
 """
 

@@ -35,7 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["DataError", "DataWarning", "Trial", "Dataset", "load_data", "read_csv", "MIN_ROWS"]
+__all__ = ["MIN_ROWS", "DataError", "DataWarning", "Dataset", "Trial", "load_data", "read_csv"]
 
 #: Fewest rows a trial needs to be fitted.
 MIN_ROWS = 30
@@ -54,10 +54,30 @@ class DataWarning(UserWarning):
 
 @dataclass(frozen=True)
 class Trial:
-    """One logged trial. Arrays are (T,) or (fingers logged, T); units s, rad/s, kPa, rad.
+    """One logged trial; its arrays are read-only.
 
-    ``fingers[k]`` is the config finger index of ``theta[k]``. ``motor_speed`` and
-    ``pressure`` are None when not logged. ``first_line`` is the file line of its first row.
+    Parameters
+    ----------
+    source : str
+        The file it was read from.
+    trial_id : int or None
+        Its number in the file's ``trial`` column; None when the file has no such column.
+    first_line : int
+        The file line of its first row (line 1 is the first line of the file).
+    t : ndarray
+        Times, s, shape (T,), strictly increasing.
+    fingers : tuple of int
+        The config finger of each row of ``theta``.
+    theta : ndarray
+        Bending angles, rad, shape (fingers logged, T).
+    motor_speed : ndarray or None
+        Motor speed, rad/s, shape (T,); None when not logged.
+    pressure : ndarray or None
+        Pump pressure, kPa, shape (T,); None when not logged.
+    pump : int
+        The pump whose motor and pressure the trial logs.
+    synthetic : bool, optional
+        True when the file is labelled synthetic in its comment lines.
     """
 
     source: str
@@ -79,6 +99,7 @@ class Trial:
 
     @property
     def n_rows(self) -> int:
+        """Number of samples, T."""
         return int(self.t.shape[0])
 
     @property
@@ -88,20 +109,52 @@ class Trial:
 
     @property
     def duration(self) -> float:
+        """Time from the first to the last sample, s."""
         return float(self.t[-1] - self.t[0])
 
     def theta_of(self, finger: int) -> np.ndarray:
-        """The angle trace of config finger ``finger`` (rad)."""
+        """Return the angle trace of one config finger.
+
+        Parameters
+        ----------
+        finger : int
+            The config finger; it must be logged.
+
+        Returns
+        -------
+        ndarray
+            Angles, rad, shape (T,).
+        """
         return self.theta[self.fingers.index(finger)]
 
     def where(self, column: str) -> str:
-        """Where this trial is, for messages: ``file, column 'x', line N``."""
+        """Return where this trial is, for messages: ``file: column 'x', line N``.
+
+        Parameters
+        ----------
+        column : str
+            The column to name.
+
+        Returns
+        -------
+        str
+        """
         return f"{self.source}: column {column!r}, line {self.first_line}"
 
 
 @dataclass(frozen=True)
 class Dataset:
-    """All trials read from a file or a folder, with the warnings raised while reading."""
+    """All trials read from a file or a folder, with the warnings raised while reading.
+
+    Parameters
+    ----------
+    source : str
+        The file or folder read.
+    trials : tuple of Trial
+        The trials, files in name order and trials in file order.
+    warnings : tuple of str, optional
+        What was ignored while reading (unknown columns, files that are not CSV).
+    """
 
     source: str
     trials: tuple[Trial, ...]
@@ -119,7 +172,17 @@ def _warn(messages: list[str], text: str) -> None:
 
 
 def load_data(path: str | Path) -> Dataset:
-    """Read a CSV file or every ``*.csv`` file in a folder.
+    """Read a CSV file or every ``*.csv`` file in a folder (in name order).
+
+    Parameters
+    ----------
+    path : str or Path
+        A CSV file or a folder of them; other files in the folder are ignored with a
+        :class:`DataWarning`.
+
+    Returns
+    -------
+    Dataset
 
     Raises
     ------
@@ -147,7 +210,27 @@ def load_data(path: str | Path) -> Dataset:
 
 
 def read_csv(path: str | Path, notes: list[str] | None = None) -> list[Trial]:
-    """Read and validate one CSV file; returns its trials in file order."""
+    """Read and validate one CSV file.
+
+    Parameters
+    ----------
+    path : str or Path
+        The ``.csv`` file.
+    notes : list of str, optional
+        Collects the warnings raised while reading (each is also issued as a
+        :class:`DataWarning`).
+
+    Returns
+    -------
+    list of Trial
+        The file's trials in file order.
+
+    Raises
+    ------
+    DataError
+        If the file cannot be read or breaks the format; the message names the file, the
+        column and the line.
+    """
     path = Path(path)
     notes = [] if notes is None else notes
     src = str(path)

@@ -60,6 +60,7 @@ __all__ = [
     "fit_percent",
 ]
 
+#: The parameters of a finger fit (the table of the module docstring).
 FINGER_PARAMS = ("wn", "zeta_load", "zeta_unload", "gain_ratio", "delay", "k2", "k3")
 #: Largest output step of the engine while fitting, s (finer than the data when needed).
 SIM_STEP_MAX = 0.01
@@ -70,6 +71,7 @@ DELAY_MAX = 0.5
 #: Smoothing window for a motor speed reconstructed from pressure, s.
 PRESSURE_SMOOTHING = 0.2
 
+#: The unit of each finger parameter.
 UNITS = {
     "wn": "rad/s",
     "zeta_load": "",
@@ -83,11 +85,34 @@ UNITS = {
 
 @dataclass
 class TrialInput:
-    """A trial ready for the engine.
+    """A trial ready for the engine (:func:`prepare_trial`).
 
-    ``w`` is the motor speed on the engine grid (steps of ``dt`` s), ``w_samples`` the motor
-    speed per measured sample (rad/s, held until the next sample), ``t`` the measurement times
-    from the trial start (s).
+    Parameters
+    ----------
+    trial : Trial
+        The logged trial.
+    pump : int
+        The pump it logs.
+    dt : float
+        Step of the engine grid, s (the sample interval or a fraction of it).
+    substeps : int
+        Integration substeps per engine step.
+    w : ndarray
+        Motor speed on the engine grid, rad/s, shape (n_steps,).
+    w_samples : ndarray
+        Motor speed per measured sample, rad/s, held until the next sample, shape (T,).
+    t : ndarray
+        Measurement times from the trial start, s, shape (T,).
+    input_source : str
+        "motor_speed" (logged) or "pressure" (reconstructed from the pressure).
+    speed_load : float
+        Median inflating speed, rad/s (NaN without inflation).
+    speed_unload : float
+        Median magnitude of the deflating speed, rad/s (NaN without deflation).
+    n_inflations, n_deflations : int
+        Inflations and deflations of the pump.
+    deadband : float, optional
+        Motor speeds of this magnitude or less were set to 0, rad/s.
     """
 
     trial: Trial
@@ -97,19 +122,21 @@ class TrialInput:
     w: np.ndarray
     w_samples: np.ndarray
     t: np.ndarray
-    input_source: str  # "motor_speed" or "pressure"
-    speed_load: float  # median inflating speed, rad/s (NaN without inflation)
-    speed_unload: float  # median deflating speed magnitude, rad/s (NaN without deflation)
+    input_source: str
+    speed_load: float
+    speed_unload: float
     n_inflations: int
     n_deflations: int
-    deadband: float = 0.0  # rad/s below which a reconstructed speed was set to 0
+    deadband: float = 0.0
 
     @property
     def has_deflation(self) -> bool:
+        """True when the pump deflates at least once."""
         return self.n_deflations > 0
 
     @property
     def n_steps(self) -> int:
+        """Steps of the engine grid."""
         return int(self.w.shape[0])
 
     @property
@@ -124,7 +151,8 @@ class TrialInput:
         return float(max(phi.max(), 0.0))
 
     def inflation_window(self) -> tuple[int, int] | None:
-        """Sample range [start, stop) of the first inflation up to the first deflation."""
+        """Return the sample range [start, stop) of the first inflation up to the first deflation,
+        or None when it is shorter than 3 samples."""
         up = np.flatnonzero(self.w_samples > 0)
         if not up.size:
             return None
@@ -134,7 +162,8 @@ class TrialInput:
         return (lo, hi) if hi - lo >= 3 else None
 
     def deflation_window(self) -> tuple[int, int] | None:
-        """Sample range [start, stop) of the first deflation up to the next inflation."""
+        """Return the sample range [start, stop) of the first deflation up to the next inflation,
+        or None when it is shorter than 3 samples."""
         win = self.inflation_window()
         if win is None or win[1] >= self.t.size:
             return None
@@ -161,6 +190,26 @@ def prepare_trial(
     set to 0. With only ``pressure`` logged the speed is reconstructed as
     w = (dp/dt + p / tau_leak) / B from the pressure smoothed over
     :data:`PRESSURE_SMOOTHING` s (Savitzky-Golay), dp/dt below a noise-based deadband set to 0.
+
+    Parameters
+    ----------
+    trial : Trial
+        The logged trial.
+    cfg : GripperConfig
+        The prior config (its pump's leak).
+    B : float
+        The pump gain used to reconstruct the speed from the pressure, kPa/rad.
+    deadband : float, optional
+        Logged motor speeds of this magnitude or less are taken as 0, rad/s.
+
+    Returns
+    -------
+    TrialInput
+
+    Raises
+    ------
+    DataError
+        If the trial has no inflation.
     """
     t = trial.t - trial.t[0]
     interval = trial.sample_interval
@@ -237,11 +286,30 @@ def _speed_from_pressure(t, p, B, tau_leak) -> tuple[np.ndarray, float]:
 def pump_arrays(
     cfg: GripperConfig, pump: int, inputs: list[TrialInput], B: float, finger: int | None = None
 ) -> GripperArrays:
-    """Engine arrays of one pump and one template finger, limits widened to cover the data.
+    """Return the engine arrays of one pump and one template finger, limits widened to cover
+    the data.
 
     The stroke, the largest pressure and the largest speed are limits, not dynamics: they are
     raised (never lowered) so the logged motion is not cut off. The softening law is the
     config's; every trial starts on a fresh gripper.
+
+    Parameters
+    ----------
+    cfg : GripperConfig
+        The prior config.
+    pump : int
+        The pump.
+    inputs : list of TrialInput
+        The trials of that pump, whose travel and speed the limits must cover.
+    B : float
+        The pump gain, kPa/rad.
+    finger : int, optional
+        The template finger; default the first finger on ``pump``.
+
+    Returns
+    -------
+    GripperArrays
+        One pump and one finger.
     """
     if finger is None:
         finger = next(i for i, f in enumerate(cfg.fingers) if f.pump == pump)
@@ -273,8 +341,21 @@ def _ro(values, dtype=np.float64) -> np.ndarray:
 
 
 def candidate_arrays(base: GripperArrays, cand: dict[str, np.ndarray]) -> GripperArrays:
-    """``base`` with one finger per candidate: keys wn, zeta_load, zeta_unload, gain (rad/kPa),
-    k2, k3 (arrays of equal length); theta_max is the template finger's."""
+    """Return ``base`` with one finger per candidate.
+
+    Parameters
+    ----------
+    base : GripperArrays
+        One pump and a template finger (:func:`pump_arrays`).
+    cand : dict of str to ndarray
+        Arrays of equal length: ``wn`` (rad/s), ``zeta_load``, ``zeta_unload``, ``gain``
+        (rad/kPa), ``k2`` (1/rad), ``k3`` (1/rad^2).
+
+    Returns
+    -------
+    GripperArrays
+        The candidates as fingers on pump 0; theta_max is the template finger's.
+    """
     n = int(np.asarray(cand["wn"]).shape[0])
     return replace(
         base,
@@ -293,8 +374,26 @@ def candidate_arrays(base: GripperArrays, cand: dict[str, np.ndarray]) -> Grippe
 def simulate_candidates(
     inp: TrialInput, base: GripperArrays, cand: dict[str, np.ndarray], n_eff0: float = 0.0
 ):
-    """Nominal engine run of every candidate finger: angles (candidates, n_steps + 1), rad, at
-    :attr:`TrialInput.grid`, and the final state."""
+    """Run every candidate finger through the engine (nominal, from rest) on a trial's input.
+
+    Parameters
+    ----------
+    inp : TrialInput
+        The trial.
+    base : GripperArrays
+        One pump and a template finger (:func:`pump_arrays`).
+    cand : dict of str to ndarray
+        The candidates (see :func:`candidate_arrays`).
+    n_eff0 : float, optional
+        Effective cycle count of the softening law at the start.
+
+    Returns
+    -------
+    theta : ndarray
+        Angles, rad, shape (candidates, n_steps + 1), at :attr:`TrialInput.grid`.
+    state : GripperState
+        The engine state at the end.
+    """
     arrays = candidate_arrays(base, cand)
     n = arrays.n_fingers
     w, goal = profile_inputs(arrays, inp.w[None, :])
@@ -306,14 +405,44 @@ def simulate_candidates(
 
 
 def delayed(inp: TrialInput, grid_theta: np.ndarray, delay) -> np.ndarray:
-    """Simulated angles seen by a sensor with ``delay`` s at the measured times: (n, T)."""
+    """Return simulated angles as a sensor with a delay sees them at the measured times.
+
+    Parameters
+    ----------
+    inp : TrialInput
+        The trial (its grid and measurement times).
+    grid_theta : ndarray
+        Angles on the engine grid, rad, shape (n, n_steps + 1).
+    delay : float or array_like
+        Sensor delay, s, one for all rows or one per row.
+
+    Returns
+    -------
+    ndarray
+        Angles at ``inp.t - delay``, rad, shape (n, T).
+    """
     grid = inp.grid
     delay = np.broadcast_to(np.asarray(delay, dtype=float), (grid_theta.shape[0],))
     return np.stack([np.interp(inp.t - d, grid, row) for d, row in zip(delay, grid_theta)])
 
 
 def predict(inp: TrialInput, base: GripperArrays, cand: dict[str, np.ndarray]) -> np.ndarray:
-    """Predicted measured angles of every candidate (candidates, T), rad."""
+    """Return the measured angles each candidate predicts.
+
+    Parameters
+    ----------
+    inp : TrialInput
+        The trial.
+    base : GripperArrays
+        One pump and a template finger (:func:`pump_arrays`).
+    cand : dict of str to ndarray
+        The candidates (see :func:`candidate_arrays`) and their ``delay`` (s).
+
+    Returns
+    -------
+    ndarray
+        Angles at the measured times, rad, shape (candidates, T).
+    """
     grid_theta, _ = simulate_candidates(inp, base, cand)
     return delayed(inp, grid_theta, cand["delay"])
 
@@ -322,8 +451,37 @@ def predict(inp: TrialInput, base: GripperArrays, cand: dict[str, np.ndarray]) -
 class LsqResult:
     """A bounded least-squares fit with a Jacobian-based 95% interval per parameter.
 
-    ``se`` is inf for a parameter the Jacobian cannot inform (a null direction of J^T J);
-    ``normal`` is J^T J at the solution (unscaled), ``s2`` the residual variance.
+    Parameters
+    ----------
+    names : list of str
+        The parameters, in the order of ``x``.
+    x : ndarray
+        The solution.
+    se : ndarray
+        Standard errors; inf for a parameter the Jacobian cannot inform (a null direction of
+        J^T J).
+    low, high : ndarray
+        The 95% interval, x -+ t(0.975, m - p) se.
+    cov : ndarray
+        Covariance of the parameters, s^2 (J^T J)^-1, shape (p, p).
+    rms : float
+        Root mean square of the residuals (the data's unit).
+    n_obs : int
+        Residuals fitted, m.
+    success : bool
+        Whether the optimiser reports convergence.
+    message : str
+        The optimiser's message.
+    nfev : int
+        Model evaluations.
+    residuals : ndarray, optional
+        The residuals at the solution.
+    normal : ndarray, optional
+        J^T J at the solution, unscaled.
+    s2 : float, optional
+        Residual variance.
+    quantile : float, optional
+        The Student t quantile of the 95% interval.
     """
 
     names: list[str]
@@ -343,21 +501,26 @@ class LsqResult:
     quantile: float = 1.96
 
     def value(self, name: str) -> float:
+        """Return the fitted value of parameter ``name``."""
         return float(self.x[self.names.index(name)])
 
     def interval(self, name: str) -> tuple[float, float]:
+        """Return the 95% interval (low, high) of parameter ``name``."""
         k = self.names.index(name)
         return float(self.low[k]), float(self.high[k])
 
     def stderr(self, name: str) -> float:
+        """Return the standard error of parameter ``name``."""
         return float(self.se[self.names.index(name)])
 
     def conditional_cov(self, idx) -> np.ndarray:
-        """Covariance of the parameters ``idx`` with every other parameter held fixed."""
+        """Return the covariance of the parameters at indices ``idx`` with every other
+        parameter held fixed."""
         idx = np.asarray(idx)
         return self.s2 * np.linalg.pinv(self.normal[np.ix_(idx, idx)])
 
 
+#: A residual block ``(cols, model, y)`` of :func:`block_least_squares`.
 Block = tuple[np.ndarray, Callable[[np.ndarray], np.ndarray], np.ndarray]
 
 #: Largest dense Jacobian (elements); larger problems use a sparse one and LSMR.
@@ -376,13 +539,35 @@ def block_least_squares(
     loss: str = "soft_l1",
     max_nfev: int = 200,
 ) -> LsqResult:
-    """:func:`scipy.optimize.least_squares` over residual blocks with forward-difference
-    Jacobians run as batches.
+    """Fit with :func:`scipy.optimize.least_squares` over residual blocks, with
+    forward-difference Jacobians run as batches.
 
-    Each block is ``(cols, model, y)``: ``model(X)`` maps candidate rows of the parameters
-    ``x[cols]`` (n, len(cols)) to predictions (n, y.size). A block's Jacobian costs one model
-    call with 1 + len(cols) candidates. The 95% interval is x +- t(0.975, m - p) se with se from
-    s^2 (J^T J)^-1, s^2 the residual variance.
+    A block's Jacobian costs one model call with 1 + len(cols) candidates. The 95% interval is
+    x +- t(0.975, m - p) se with se from s^2 (J^T J)^-1, s^2 the residual variance.
+
+    Parameters
+    ----------
+    blocks : list of Block
+        Each ``(cols, model, y)``: ``model(X)`` maps candidate rows of the parameters
+        ``x[cols]`` (n, len(cols)) to predictions (n, y.size) of the data ``y``.
+    x0 : ndarray
+        Start, clipped into the bounds.
+    lb, ub : ndarray
+        Lower and upper bounds.
+    names : list of str
+        The parameters' names.
+    x_scale : ndarray
+        Typical size of each parameter.
+    f_scale : float
+        Residual size at which the robust loss starts to flatten (the data's unit).
+    loss : str, optional
+        The loss of :func:`scipy.optimize.least_squares`.
+    max_nfev : int, optional
+        Most model evaluations.
+
+    Returns
+    -------
+    LsqResult
     """
     from scipy.optimize import least_squares
     from scipy.sparse import csr_matrix
@@ -485,7 +670,21 @@ def batched_least_squares(
     loss: str = "soft_l1",
     max_nfev: int = 200,
 ) -> LsqResult:
-    """:func:`block_least_squares` with one block holding every parameter."""
+    """Fit with :func:`block_least_squares`, one block holding every parameter.
+
+    Parameters
+    ----------
+    model : callable
+        ``model(X)`` maps candidate rows of the parameters (n, p) to predictions (n, y.size).
+    y : ndarray
+        The data.
+    x0, lb, ub, names, x_scale, f_scale, loss, max_nfev
+        As in :func:`block_least_squares`.
+
+    Returns
+    -------
+    LsqResult
+    """
     cols = np.arange(np.asarray(x0).size)
     return block_least_squares(
         [(cols, model, y)],
@@ -501,8 +700,19 @@ def batched_least_squares(
 
 
 def noise_level(y: np.ndarray) -> float:
-    """Robust estimate of white sensor noise in a trace (same unit as ``y``), from the median
-    absolute second difference."""
+    """Return a robust estimate of the white sensor noise in a trace.
+
+    Parameters
+    ----------
+    y : ndarray
+        The trace.
+
+    Returns
+    -------
+    float
+        Standard deviation of the noise, in the unit of ``y``, from the median absolute second
+        difference; 0 for fewer than 5 samples.
+    """
     if y.size < 5:
         return 0.0
     d2 = y[2:] - 2 * y[1:-1] + y[:-2]
@@ -510,7 +720,20 @@ def noise_level(y: np.ndarray) -> float:
 
 
 def fit_percent(y: np.ndarray, yhat: np.ndarray) -> float:
-    """Normalised RMSE fit, percent: 100 (1 - ||y - yhat|| / ||y - mean(y)||); 100 is perfect."""
+    """Return the normalised RMSE fit, 100 (1 - ||y - yhat|| / ||y - mean(y)||).
+
+    Parameters
+    ----------
+    y : ndarray
+        The measured trace.
+    yhat : ndarray
+        The predicted trace, same shape and unit.
+
+    Returns
+    -------
+    float
+        Percent; 100 is perfect, NaN for a constant ``y``.
+    """
     den = float(np.linalg.norm(y - np.mean(y)))
     if den == 0.0:
         return float("nan")
@@ -518,8 +741,20 @@ def fit_percent(y: np.ndarray, yhat: np.ndarray) -> float:
 
 
 def segment_metrics(inp: TrialInput, y: np.ndarray) -> dict[str, StepInfo]:
-    """Step metrics of the inflation and deflation responses of ``y`` (measured or simulated,
-    at the measured times): keys "load" and "unload" when present."""
+    """Return the step metrics of the inflation and deflation responses of a trace.
+
+    Parameters
+    ----------
+    inp : TrialInput
+        The trial, whose motor speed decides the segments.
+    y : ndarray
+        Angles at the measured times, rad (measured or simulated alike).
+
+    Returns
+    -------
+    dict of str to StepInfo
+        Keys "load" and "unload", each when the trial has that segment.
+    """
     out = {}
     for key, win in (("load", inp.inflation_window()), ("unload", inp.deflation_window())):
         if win is not None:
@@ -532,10 +767,22 @@ def segment_metrics(inp: TrialInput, y: np.ndarray) -> dict[str, StepInfo]:
 
 
 def fit_pump_gain(inputs: list[TrialInput], base: GripperArrays) -> LsqResult | None:
-    """B (kPa/rad) from the trials that log both motor speed and pressure, or None.
+    """Fit the pump gain B from the trials that log both motor speed and pressure.
 
     The engine's pressure for B = 1 (travel, or travel with the leak) is linear in B, so
     B = <p, q> / <q, q>; se from the residual variance.
+
+    Parameters
+    ----------
+    inputs : list of TrialInput
+        The pump's trials; those without both columns are skipped.
+    base : GripperArrays
+        One pump and a template finger (:func:`pump_arrays`).
+
+    Returns
+    -------
+    LsqResult or None
+        ``B`` in kPa/rad; None without a trial logging both, or with zero travel.
     """
     from scipy.stats import t as student_t
 
@@ -605,24 +852,57 @@ def _template(base: GripperArrays) -> dict[str, np.ndarray]:
 
 @dataclass
 class TrialParams:
-    """One trial's own parameters of a finger and their standard errors (conditional on the
-    shared parameters)."""
+    """One trial's own parameters of a finger and their standard errors.
+
+    Parameters
+    ----------
+    label : str
+        The trial's name.
+    speed : float
+        Median inflation speed, rad/s.
+    values : dict of str to float
+        ``wn`` (rad/s), ``zeta_load`` and, when the trial deflates, ``zeta_unload``.
+    se : dict of str to float
+        Their standard errors, conditional on the shared parameters.
+    fit_percent : float, optional
+        Fit of the trial's own parameters, percent (see :func:`fit_percent`).
+    """
 
     label: str
-    speed: float  # inflation speed, rad/s
+    speed: float
     values: dict[str, float]
     se: dict[str, float]
-    fit_percent: float = float("nan")  # of this trial's own fitted parameters
+    fit_percent: float = float("nan")
 
 
 @dataclass
 class FingerFit:
-    """Joint fit of one finger over its trials.
+    """Joint fit of one finger over its trials (:func:`fit_finger`).
 
-    ``values`` are the nominal parameters (names of :data:`FINGER_PARAMS`): wn and the damping
-    ratios are the means of the trials' own values, ``gain_ratio`` is G / G_prior with
-    G = a0 / wn^2. ``intervals`` and ``se`` hold the 95% interval and standard error of each
-    informed parameter (names in ``free``).
+    Parameters
+    ----------
+    finger : int
+        The config finger.
+    values : dict of str to float
+        The nominal parameters (names of :data:`FINGER_PARAMS`, units of :data:`UNITS`): wn
+        and the damping ratios are the means of the trials' own values, ``gain_ratio`` is
+        G / G_prior with G = a0 / wn^2.
+    intervals : dict of str to tuple of float
+        The 95% interval of each informed parameter.
+    se : dict of str to float
+        The standard error of each informed parameter.
+    free : list of str
+        The informed parameters.
+    lsq : LsqResult
+        The joint least-squares fit.
+    trials : list of TrialParams
+        Each trial's own parameters.
+    noise : float
+        Estimated sensor noise of the angle, rad.
+    g_prior : float
+        The prior's G, rad/kPa.
+    a0 : float
+        The fitted input gain wn_nom^2 G, (rad/s^2)/kPa.
     """
 
     finger: int
@@ -634,7 +914,7 @@ class FingerFit:
     trials: list[TrialParams]
     noise: float
     g_prior: float
-    a0: float  # wn_nom^2 G, (rad/s^2)/kPa
+    a0: float
 
     @property
     def gain(self) -> float:
@@ -697,11 +977,33 @@ class _FingerModel:
 def initial_guess(
     inputs, bases, finger, start: dict[str, float], g_prior: float, bounds, iterations: int = 3
 ) -> dict[str, float]:
-    """Initial values from step metrics, on the trial with the fastest inflation.
+    """Return initial values from step metrics, on the trial with the fastest inflation.
 
     The metrics of the measured trace and of the model's trace at the current guess are
     computed by the same function and the guess is moved until they agree: the static gain
     from the steady change, wn from the rise time, the damping ratios from the overshoot.
+
+    Parameters
+    ----------
+    inputs : list of TrialInput
+        The finger's trials.
+    bases : list of GripperArrays
+        The engine arrays of each trial's pump (:func:`pump_arrays`).
+    finger : int
+        The config finger.
+    start : dict of str to float
+        The start, every name of :data:`FINGER_PARAMS`.
+    g_prior : float
+        The prior's G, rad/kPa.
+    bounds : dict of str to tuple of float
+        (lower, upper, scale) of the parameters moved; each result is clipped into them.
+    iterations : int, optional
+        Rounds of moving the guess.
+
+    Returns
+    -------
+    dict of str to float
+        The guess; ``start`` unchanged when the trial has no inflation.
     """
     x = dict(start)
     k = max(range(len(inputs)), key=lambda j: np.nan_to_num(inputs[j].speed_load))
@@ -751,9 +1053,30 @@ def fit_finger(
     Jacobian (the mean's covariance) and the one from the trial-to-trial scatter (Student t over
     the trials, when there are at least 3).
 
-    ``prior`` holds every name of :data:`FINGER_PARAMS` (``gain_ratio`` 1, ``delay`` 0);
-    ``bases`` are the engine arrays of each trial's pump. The loss is robust (soft L1) with a
-    scale of three times the estimated sensor noise.
+    The loss is robust (soft L1) with a scale of three times the estimated sensor noise.
+
+    Parameters
+    ----------
+    inputs : list of TrialInput
+        The finger's training trials.
+    bases : list of GripperArrays
+        The engine arrays of each trial's pump (:func:`pump_arrays`).
+    finger : int
+        The config finger.
+    prior : dict of str to float
+        Every name of :data:`FINGER_PARAMS` (``gain_ratio`` 1, ``delay`` 0), units of
+        :data:`UNITS`.
+    shared : list of str
+        Which of ``delay``, ``k2``, ``k3`` are fitted (shared by the trials); the others keep
+        ``prior``.
+    g_prior : float
+        The prior's G, rad/kPa.
+    theta_max : float
+        The finger's largest angle, rad (bounds k2 so the restoring curve stays monotonic).
+
+    Returns
+    -------
+    FingerFit
     """
     from scipy.stats import t as student_t
 

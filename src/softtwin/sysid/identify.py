@@ -32,6 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
+from softtwin.checks import finite, non_negative, whole_number
 from softtwin.config import ConfigError, GripperConfig, load_config
 from softtwin.engine.threads import serial
 from softtwin.sim import simulate
@@ -70,10 +71,24 @@ ProgressFn = Callable[[int, int], None]
 class ParameterEstimate:
     """One identified number.
 
-    ``path`` is the config path (``fingers.0.wn``) or, for a quantity outside the config, a
-    path-like name (``fingers.0.delay``, ``fingers.0.GB``). ``value`` is what the config holds
-    (the prior for an undetermined parameter); ``low``/``high`` the 95% interval (None when
-    undetermined). ``status``: "fitted", "undetermined", "derived" or "nuisance".
+    Parameters
+    ----------
+    path : str
+        The config path (``fingers.0.wn``) or, for a quantity outside the config, a path-like
+        name (``fingers.0.delay``, ``fingers.0.GB``).
+    value : float
+        What the config holds: the fitted value, or the prior for an undetermined parameter.
+    low, high : float or None
+        The 95% interval, in the unit of ``value``; None when undetermined.
+    unit : str
+        The unit of ``value`` ("rad/s", "rad/kPa", "kPa/rad", "s", "" for a ratio).
+    status : str
+        "fitted", "undetermined", "derived" (computed from fitted ones) or "nuisance" (fitted
+        but not part of the config).
+    prior : float or None, optional
+        The prior config's value; None for a quantity the prior has no value of.
+    note : str, optional
+        How the value was found, or why it was not.
     """
 
     path: str
@@ -86,6 +101,7 @@ class ParameterEstimate:
     note: str = ""
 
     def to_dict(self) -> dict:
+        """Return the estimate as a JSON-ready dict (a non-finite number becomes None)."""
         return {
             k: _finite(getattr(self, k))
             for k in ("path", "value", "low", "high", "unit", "status", "prior", "note")
@@ -94,22 +110,51 @@ class ParameterEstimate:
 
 @dataclass
 class TrialFit:
-    """The fitted config re-run on one trial: measured and simulated angles (fingers, T)."""
+    """The fitted config re-run on one trial, against the measured angles.
+
+    Parameters
+    ----------
+    label : str
+        The trial's name (file, and trial number when the file holds several).
+    role : str
+        "train", "holdout" or "cyclic".
+    pump : int
+        The pump the trial logs.
+    fingers : tuple of int
+        The config fingers logged, in the order of the rows of ``measured``.
+    speed : float
+        Median inflation speed of the motor, rad/s.
+    t : ndarray
+        Measurement times from the trial start, s, shape (T,).
+    measured, simulated : ndarray
+        Measured and simulated angles at ``t``, rad, shape (fingers, T).
+    fit_percent : dict of int to float
+        Per finger, 100 (1 - ||y - y_sim|| / ||y - mean(y)||), percent (100 is perfect).
+    rmse : dict of int to float
+        Per finger, the root mean square of the residual, rad.
+    metrics : dict
+        Per finger, per segment ("load", "unload"), the step metrics of the "measured" and
+        the "simulated" trace (:meth:`StepInfo.to_dict`); empty for a cyclic run.
+    fit_percent_own : dict of int to float, optional
+        Per finger, the fit of the trial's own wn and damping ratios from the joint fit
+        (training trials only).
+    """
 
     label: str
-    role: str  # "train", "holdout" or "cyclic"
+    role: str
     pump: int
     fingers: tuple[int, ...]
-    speed: float  # inflation speed, rad/s
-    t: np.ndarray  # (T,) s from the trial start
+    speed: float
+    t: np.ndarray
     measured: np.ndarray
     simulated: np.ndarray
     fit_percent: dict[int, float]
-    rmse: dict[int, float]  # rad
-    metrics: dict[int, dict[str, dict[str, dict]]]  # finger -> load/unload -> measured/simulated
-    fit_percent_own: dict[int, float] = field(default_factory=dict)  # trial's own draw (train)
+    rmse: dict[int, float]
+    metrics: dict[int, dict[str, dict[str, dict]]]
+    fit_percent_own: dict[int, float] = field(default_factory=dict)
 
     def to_dict(self) -> dict:
+        """Return the fit as a JSON-ready dict, without the traces."""
         return {
             "label": self.label,
             "role": self.role,
@@ -125,8 +170,35 @@ class TrialFit:
 
 @dataclass
 class IdentificationResult:
-    """What :func:`identify` found: the config, every parameter with its interval, the fit of
-    every trial, the spread table and the softening fit (None when not determined)."""
+    """What :func:`identify` found.
+
+    Parameters
+    ----------
+    config : GripperConfig
+        The identified config: the prior with every determined parameter replaced.
+    prior : GripperConfig
+        The prior config.
+    parameters : list of ParameterEstimate
+        Every parameter, with its interval and status.
+    trial_fits, holdout_fits, cyclic_fits : list of TrialFit
+        ``config`` re-run on each training, held-out and cyclic trial.
+    trial_estimates : list of TrialEstimate
+        Each training trial's own fitted parameters per finger (the spread table's input).
+    spread : SpreadTable or None
+        The speed-to-spread table; None without repeated trials.
+    softening : SofteningFit or None
+        The softening fit; None without a cyclic run.
+    notes : list of str
+        What the identification decided and why.
+    warnings : list of str
+        What was ignored while reading the data.
+    source : str
+        The data's file or folder.
+    synthetic : bool
+        True when the data are labelled synthetic.
+    finger_fits : dict of int to FingerFit, optional
+        The joint fit of each fitted finger.
+    """
 
     config: GripperConfig
     prior: GripperConfig
@@ -144,7 +216,22 @@ class IdentificationResult:
     finger_fits: dict[int, FingerFit] = field(default_factory=dict, repr=False)
 
     def parameter(self, path: str) -> ParameterEstimate:
-        """The estimate of one parameter by path, e.g. ``fingers.0.wn``."""
+        """Return the estimate of one parameter.
+
+        Parameters
+        ----------
+        path : str
+            Its path, e.g. ``fingers.0.wn``.
+
+        Returns
+        -------
+        ParameterEstimate
+
+        Raises
+        ------
+        KeyError
+            If no parameter has that path; the message lists the known ones.
+        """
         for p in self.parameters:
             if p.path == path:
                 return p
@@ -152,7 +239,19 @@ class IdentificationResult:
         raise KeyError(f"{path}: no such parameter; known: {known}")
 
     def fit_summary(self, role: str = "train") -> dict[str, float]:
-        """Mean, min of the fit percentages of the trials of one role."""
+        """Return the mean and the worst fit percentage of the trials of one role.
+
+        Parameters
+        ----------
+        role : str, optional
+            "train", "holdout" or "cyclic".
+
+        Returns
+        -------
+        dict
+            ``mean`` and ``min`` (percent) and ``n``, the finger traces counted; empty when
+            the role has no trial.
+        """
         fits = {"train": self.trial_fits, "holdout": self.holdout_fits, "cyclic": self.cyclic_fits}[
             role
         ]
@@ -162,7 +261,7 @@ class IdentificationResult:
         return {"mean": float(np.mean(vals)), "min": float(np.min(vals)), "n": len(vals)}
 
     def to_dict(self) -> dict:
-        """JSON-ready summary (no traces); non-finite numbers become None."""
+        """Return a JSON-ready summary, without traces; a non-finite number becomes None."""
         return _jsonable(
             {
                 "source": self.source,
@@ -192,7 +291,17 @@ class IdentificationResult:
         )
 
     def write_config(self, path: str | Path) -> Path:
-        """Write the config as TOML (atomically), with each fitted value's interval as a comment."""
+        """Write the config as TOML, atomically, with each fitted value's interval as a comment.
+
+        Parameters
+        ----------
+        path : str or Path
+            The file to write (``.toml``).
+
+        Returns
+        -------
+        Path
+        """
         from softtwin.sysid.report import config_comments, config_header
         from softtwin.sysid.toml_writer import write_config
 
@@ -201,7 +310,18 @@ class IdentificationResult:
         )
 
     def write_report(self, folder: str | Path) -> list[Path]:
-        """Write report.md, report.json and PNG plots into ``folder`` (created if missing)."""
+        """Write report.md, report.json and PNG plots (:func:`.report.write_report`).
+
+        Parameters
+        ----------
+        folder : str or Path
+            The report's folder, created if missing; its parent must exist.
+
+        Returns
+        -------
+        list of Path
+            The files written.
+        """
         from softtwin.sysid.report import write_report
 
         return write_report(self, folder)
@@ -242,8 +362,8 @@ def _check_structure(ds: Dataset, cfg: GripperConfig) -> None:
                 raise DataError(
                     f"{tr.where(f'theta_{f}')}: finger {f} is not in the prior config "
                     f"{cfg.name!r} ({cfg.n_fingers} fingers, theta_0.."
-                    f"theta_{cfg.n_fingers - 1}); give a prior with the gripper's "
-                    f"structure (--preset or --config)"
+                    f"theta_{cfg.n_fingers - 1}); give a prior config with the gripper's "
+                    f"structure"
                 )
             if cfg.fingers[f].pump != tr.pump:
                 raise DataError(
@@ -254,13 +374,10 @@ def _check_structure(ds: Dataset, cfg: GripperConfig) -> None:
 
 
 def _check_holdout(holdout) -> float:
-    if (
-        isinstance(holdout, bool)
-        or not isinstance(holdout, (int, float))
-        or not (0.0 <= float(holdout) < 1.0)
-    ):
+    value = finite(holdout, "holdout")
+    if not 0.0 <= value < 1.0:
         raise ConfigError(f"holdout = {holdout!r}: allowed a fraction 0 <= holdout < 1")
-    return float(holdout)
+    return value
 
 
 def identify(
@@ -277,23 +394,28 @@ def identify(
 
     Parameters
     ----------
-    data
+    data : str, Path or Dataset
         A CSV file, a folder of CSV files (format: :mod:`softtwin.sysid.data`) or a
         :class:`~softtwin.sysid.data.Dataset`.
-    prior
+    prior : str, Path or GripperConfig, optional
         The config whose structure (pumps, fingers, wiring) the data follow and whose values
         are kept where the data cannot determine them: a preset name, a .toml path or a config.
-    holdout
-        Fraction of the step trials set aside (never fitted) and reported separately.
-    seed
-        Seed of the hold-out choice and of the spread table's bootstrap.
-    nonlinear
-        Fit k2, k3: None (default) when a training trial reaches :data:`LARGE_AMPLITUDE`.
-    deadband
+    holdout : float, optional
+        Fraction of the step trials set aside (never fitted) and reported separately,
+        0 <= holdout < 1.
+    seed : int, optional
+        Seed of the hold-out choice and of the spread table's bootstrap, a whole number >= 0.
+    nonlinear : bool, optional
+        Fit k2, k3: None (default) when a training trial reaches :data:`LARGE_AMPLITUDE` rad.
+    deadband : float, optional
         Logged motor speeds of magnitude <= deadband (rad/s) are taken as 0 (encoder noise at
         standstill would otherwise flip the loading/unloading direction). Default 0: as logged.
-    progress
-        ``progress(done, total)`` after each fit, or None.
+    progress : callable, optional
+        ``progress(done, total)`` after each fit.
+
+    Returns
+    -------
+    IdentificationResult
 
     Raises
     ------
@@ -304,8 +426,8 @@ def identify(
     """
     cfg = load_config(prior)
     holdout = _check_holdout(holdout)
-    if not math.isfinite(deadband) or deadband < 0:
-        raise ConfigError(f"deadband = {deadband!r}: allowed >= 0 rad/s")
+    seed = whole_number(seed, "seed")
+    deadband = non_negative(deadband, "deadband", "rad/s")
     ds = data if isinstance(data, Dataset) else load_data(data)
     _check_structure(ds, cfg)
     with serial():

@@ -21,19 +21,36 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-__all__ = ["StepInfo", "step_info", "damping_from_overshoot"]
+__all__ = ["StepInfo", "damping_from_overshoot", "step_info"]
 
 
 @dataclass(frozen=True)
 class StepInfo:
-    """Step metrics of one response; times in s from the first sample, angles in rad.
+    """Step metrics of one response; undefined ones (no change, never reaching 90%) are NaN.
 
-    Undefined metrics (no change, never reaching 90%) are NaN.
+    Parameters
+    ----------
+    rise_time : float
+        From the first crossing of 10% to the first crossing of 90% of the change, s.
+    settling_time : float
+        Time from the first sample after which the response stays within 2% of the change
+        around its steady value, s.
+    overshoot : float
+        How far the response passes its steady value, percent of the change.
+    peak : float
+        The extreme value in the direction of the change (the response's unit, rad for an
+        angle).
+    peak_time : float
+        Time of the first peak from the first sample, s.
+    steady_state : float
+        The steady value (the response's unit).
+    initial : float
+        The value the response starts from (the response's unit).
     """
 
     rise_time: float
     settling_time: float
-    overshoot: float  # percent of the change
+    overshoot: float
     peak: float
     peak_time: float
     steady_state: float
@@ -61,15 +78,27 @@ def step_info(
 
     Parameters
     ----------
-    t, y
-        Equal-length 1-D arrays; ``t`` increasing. Times are reported from ``t[0]``.
-    final_value
+    t, y : array_like
+        Equal-length 1-D arrays; ``t`` increasing, s. Times are reported from ``t[0]``.
+    final_value : float, optional
         Steady value; default: the mean of the last ``final_fraction`` of the samples (the last
         sample when that is a single one), which averages out sensor noise.
-    initial_value
+    initial_value : float, optional
         Value the response starts from; default ``y[0]``.
-    settling_threshold, rise_limits
-        As in :func:`control.step_info`.
+    final_fraction : float, optional
+        The fraction of the samples, at the end, averaged for the default ``final_value``.
+    settling_threshold, rise_limits : float, tuple of float, optional
+        As in :func:`control.step_info`: the settling band and the rise's start and end, as
+        fractions of the change.
+
+    Returns
+    -------
+    StepInfo
+
+    Raises
+    ------
+    ValueError
+        If ``t`` and ``y`` are not 1-D arrays of one length of at least 2.
 
     Examples
     --------
@@ -117,9 +146,19 @@ def step_info(
 
 
 def damping_from_overshoot(overshoot: float) -> float:
-    """Damping ratio of a second-order step with this overshoot (percent); NaN if none.
+    """Return the damping ratio of a second-order step response with this overshoot.
 
     zeta = -ln(OS) / sqrt(pi^2 + ln(OS)^2), OS as a fraction.
+
+    Parameters
+    ----------
+    overshoot : float
+        The overshoot, percent of the change.
+
+    Returns
+    -------
+    float
+        The damping ratio; NaN without an overshoot.
     """
     if not math.isfinite(overshoot) or overshoot <= 0.0:
         return float("nan")

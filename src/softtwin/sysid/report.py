@@ -8,7 +8,7 @@
 - ``trial_<n>.png``: measured against simulated angles and the residuals, one per trial;
 - ``softening.png`` and ``spread.png`` when those were fitted.
 
-Plotting uses matplotlib's object API (no pyplot, never ``show``).
+The figures are drawn by :mod:`softtwin.plotting.sysid`; this module only writes them.
 """
 
 from __future__ import annotations
@@ -17,19 +17,12 @@ import math
 import re
 from pathlib import Path
 
+from softtwin.checks import output_folder
 from softtwin.io import atomic_write, write_json_atomic
-from softtwin.plotting.sysid import _png, plot_softening, plot_spread, plot_trial
+from softtwin.plotting.runs import png_bytes
+from softtwin.plotting.sysid import plot_fitted_softening, plot_spread, plot_trial
 
-__all__ = [
-    "write_report",
-    "markdown",
-    "parameter_rows",
-    "config_comments",
-    "config_header",
-    "plot_trial",
-    "plot_softening",
-    "plot_spread",
-]
+__all__ = ["config_comments", "config_header", "markdown", "parameter_rows", "write_report"]
 
 
 def _fmt(v, digits: int = 5) -> str:
@@ -39,7 +32,18 @@ def _fmt(v, digits: int = 5) -> str:
 
 
 def parameter_rows(result) -> list[list[str]]:
-    """Rows of the parameter table: path, value, 95% interval, unit, status, prior, note."""
+    """Return the rows of the parameter table, as text.
+
+    Parameters
+    ----------
+    result : IdentificationResult
+        What :func:`softtwin.sysid.identify` found.
+
+    Returns
+    -------
+    list of list of str
+        Per parameter: path, value, 95% interval, unit, status, prior, note.
+    """
     rows = []
     for p in result.parameters:
         ci = "-" if p.low is None or p.high is None else f"[{_fmt(p.low)}, {_fmt(p.high)}]"
@@ -54,7 +58,19 @@ def _table(head: list[str], rows: list[list[str]]) -> list[str]:
 
 
 def markdown(result) -> str:
-    """The report as markdown text."""
+    """Return the report as markdown text.
+
+    Parameters
+    ----------
+    result : IdentificationResult
+        What :func:`softtwin.sysid.identify` found.
+
+    Returns
+    -------
+    str
+        The parameter table, the fit of every trial, the step metrics measured against
+        simulated, the per-cycle stiffness of a softening fit, and the notes.
+    """
     lines = [f"# Identification report: {result.config.name}", ""]
     if result.synthetic:
         lines += [
@@ -169,7 +185,18 @@ def markdown(result) -> str:
 
 
 def config_header(result) -> str:
-    """Leading comment of the written config."""
+    """Return the leading comment of the written config.
+
+    Parameters
+    ----------
+    result : IdentificationResult
+        What :func:`softtwin.sysid.identify` found.
+
+    Returns
+    -------
+    str
+        Lines naming the data and the prior, and saying so when the data are synthetic.
+    """
     text = (
         f"Identified by `softtwin identify` from {result.source} "
         f"(prior: {result.prior.name}).\n"
@@ -182,7 +209,19 @@ def config_header(result) -> str:
 
 
 def config_comments(result) -> dict[str, str]:
-    """End-of-line comments of the written config: interval or 'prior', per path."""
+    """Return the end-of-line comments of the written config.
+
+    Parameters
+    ----------
+    result : IdentificationResult
+        What :func:`softtwin.sysid.identify` found.
+
+    Returns
+    -------
+    dict of str to str
+        Per config path: the fitted value's 95% interval, "prior" for an undetermined one, or
+        the status.
+    """
     out: dict[str, str] = {}
     lists: dict[str, list[str]] = {}
     for p in result.parameters:
@@ -203,24 +242,40 @@ def config_comments(result) -> dict[str, str]:
 
 
 def write_report(result, folder: str | Path) -> list[Path]:
-    """Write the report into ``folder`` (created if missing; its parent must exist).
+    """Write the report into ``folder`` and return the paths written.
 
+    Parameters
+    ----------
+    result : IdentificationResult
+        What :func:`softtwin.sysid.identify` found.
+    folder : str or Path
+        The report's folder, created if missing; its parent must exist. Only the report's
+        files are written there, each atomically.
+
+    Returns
+    -------
+    list of Path
+        The PNG files, ``report.md`` and ``report.json``.
+
+    Raises
+    ------
+    ConfigError
+        If ``folder`` is a file or its parent folder does not exist.
+
+    Notes
+    -----
     Every figure is rendered before the first file is written, so a plotting error leaves the
     folder untouched.
     """
-    folder = Path(folder)
-    if folder.exists() and not folder.is_dir():
-        raise ValueError(f"{folder}: exists and is not a folder")
-    if not folder.parent.exists():
-        raise ValueError(f"{folder}: parent folder {folder.parent} does not exist")
+    folder = output_folder(folder, "folder")
     images: dict[str, bytes] = {}
     fits = result.trial_fits + result.holdout_fits + result.cyclic_fits
     for n, tf in enumerate(fits):
-        images[f"trial_{n:02d}_{tf.role}.png"] = _png(plot_trial(tf))
+        images[f"trial_{n:02d}_{tf.role}.png"] = png_bytes(plot_trial(tf), dpi=90)
     if result.softening is not None:
-        images["softening.png"] = _png(plot_softening(result.softening))
+        images["softening.png"] = png_bytes(plot_fitted_softening(result.softening), dpi=90)
     if result.spread is not None:
-        images["spread.png"] = _png(plot_spread(result.spread))
+        images["spread.png"] = png_bytes(plot_spread(result.spread), dpi=90)
     text = markdown(result)
     folder.mkdir(exist_ok=True)
     written = []

@@ -51,13 +51,37 @@ HOLD_TAIL = 0.4
 
 @dataclass
 class SofteningFit:
-    """Fitted softening law, the per-cycle stiffness and the engine fit's predictions."""
+    """Fitted softening law, the per-cycle stiffness and the engine fit's predictions.
 
-    lsq: LsqResult  # engine fit: d_inf, N_c[, recovery_rate (1/s)], wn_run_<f>..., dzeta_run_<f>...
-    static: LsqResult | None  # per-cycle fit: K_<finger>..., d_inf, N_c
+    Parameters
+    ----------
+    lsq : LsqResult
+        The engine fit: ``d_inf``, ``N_c`` (cycles), ``recovery_rate`` (1/s, when fitted), then
+        each finger's ``wn_run_<f>`` (rad/s) and ``dzeta_run_<f>``.
+    static : LsqResult or None
+        The per-cycle fit: ``K_<f>`` per finger, ``d_inf``, ``N_c``; None with fewer than 5
+        holds.
+    cycles : list of dict
+        Per hold and finger: ``trial``, ``finger``, ``cycle`` (cycles done), ``t`` (s),
+        ``theta_hold`` (rad), ``pressure_hold`` (kPa), ``stiffness`` (relative) and its
+        ``stiffness_se``, ``settled``, and from the engine fit ``n_eff``, ``model`` (the law's
+        s(N_eff)) and ``model_run`` (times (wn_run / wn)^2).
+    recovery_fitted : bool
+        Whether the recovery rate was fitted (a rest of at least :data:`REST_MIN` s).
+    longest_rest : float
+        Longest stretch with the pump idle, s.
+    predictions : list of tuple, optional
+        Per cyclic run: its :class:`TrialInput`, the fingers fitted and their predicted
+        angles (rad, shape (fingers, T)).
+    notes : list of str, optional
+        What the fit noticed (holds that had not settled).
+    """
+
+    lsq: LsqResult
+    static: LsqResult | None
     cycles: list[dict]
     recovery_fitted: bool
-    longest_rest: float  # s
+    longest_rest: float
     predictions: list[tuple[TrialInput, tuple[int, ...], np.ndarray]] = field(
         repr=False, default_factory=list
     )
@@ -65,10 +89,12 @@ class SofteningFit:
 
     @property
     def d_inf(self) -> float:
+        """Fitted stiffness lost after many cycles, a fraction."""
         return self.lsq.value("d_inf")
 
     @property
     def n_c(self) -> float:
+        """Fitted cycle constant of the softening, cycles."""
         return self.lsq.value("N_c")
 
     @property
@@ -89,6 +115,7 @@ class SofteningFit:
         return float(d * (1.0 - e)), float(np.sqrt(max(var, 0.0)))
 
     def to_dict(self) -> dict:
+        """Return the fit as a JSON-ready dict (names, values, 95% intervals, cycles)."""
         out = {
             "names": self.lsq.names,
             "values": self.lsq.x.tolist(),
@@ -107,7 +134,18 @@ class SofteningFit:
 
 
 def longest_rest(inp: TrialInput) -> float:
-    """Longest stretch with the pump idle, s."""
+    """Return the longest stretch with the pump idle.
+
+    Parameters
+    ----------
+    inp : TrialInput
+        The trial.
+
+    Returns
+    -------
+    float
+        Seconds.
+    """
     idle = inp.w_samples == 0
     best = run = 0
     for flag in idle:
@@ -211,9 +249,26 @@ def fit_softening(
     finger_values: dict[int, dict],
     prior_law: tuple[float, float, float],
 ) -> SofteningFit | None:
-    """Fit the softening law to cyclic runs; ``finger_values[f]`` holds the fitted wn,
-    zeta_load, zeta_unload, G (rad/kPa, for the B of ``bases``), k2, k3 and delay of finger f.
-    Returns None when no logged finger has fitted values."""
+    """Fit the softening law to cyclic runs (the steps of the module docstring).
+
+    Parameters
+    ----------
+    inputs : list of TrialInput
+        The cyclic runs, each starting on a fresh gripper.
+    bases : list of GripperArrays
+        The engine arrays of each run's pump (:func:`.fit.pump_arrays`).
+    finger_values : dict of int to dict
+        Per fitted finger: ``wn`` (rad/s), ``zeta_load``, ``zeta_unload``, ``G`` (rad/kPa, for
+        the B of ``bases``), ``k2`` (1/rad), ``k3`` (1/rad^2) and ``delay`` (s).
+    prior_law : tuple of float
+        The prior's (d_inf, N_c in cycles, 1 / tau_rec in 1/s): the start, and the law of the
+        runs that find the cycle counts.
+
+    Returns
+    -------
+    SofteningFit or None
+        None when no logged finger has fitted values.
+    """
     runs = []
     for inp, base in zip(inputs, bases):
         fingers = tuple(f for f in inp.trial.fingers if f in finger_values)

@@ -5,13 +5,13 @@ draws xi_zeta, xi_wn once per finger, and
 
     zeta_dir = zeta_dir_nom + sigma_zeta(v) c_i xi_zeta,   wn = wn_nom + sigma_wn(v) c_i xi_wn.
 
-So repeated trials at one motor speed v, each fitted on its own (:func:`.fit.fit_finger_trial`),
-scatter with standard deviation sigma(v) c_i. Per finger and speed the scatter is measured
-with the estimation noise removed, var = var(estimates) - mean(se^2) (floored at 0);
-zeta_load and zeta_unload share one draw, so their two corrected variances are averaged.
-The table sigma(v) and the per-finger scales c_i (normalised to mean 1 over the fingers seen)
-then come from a rank-one fit S_iv = c_i sigma(v) of both spreads jointly (alternating least
-squares on the entries present).
+So the repeated trials at one motor speed v, each with its own fitted wn and damping ratios
+(:func:`.fit.fit_finger`), scatter with standard deviation sigma(v) c_i. Per finger and speed
+the scatter is measured with the estimation noise removed, var = var(estimates) - mean(se^2)
+(floored at 0); zeta_load and zeta_unload share one draw, so their two corrected variances are
+averaged. The table sigma(v) and the per-finger scales c_i (normalised to mean 1 over the
+fingers seen) then come from a rank-one fit S_iv = c_i sigma(v) of both spreads jointly
+(alternating least squares on the entries present).
 
 Intervals (95%): for sigma(v), the chi-square interval of a standard deviation with
 sum_i (n_iv - 1) degrees of freedom (the trials of every finger at that speed; it leaves out the
@@ -25,7 +25,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["TrialEstimate", "SpreadTable", "group_speeds", "spread_table", "MIN_TRIALS"]
+__all__ = [
+    "MIN_TRIALS",
+    "SPEED_TOLERANCE",
+    "SpreadTable",
+    "TrialEstimate",
+    "group_speeds",
+    "spread_table",
+]
 
 #: Fewest repeated trials at one speed for a row of the table.
 MIN_TRIALS = 3
@@ -35,31 +42,69 @@ SPEED_TOLERANCE = 0.02
 
 @dataclass(frozen=True)
 class TrialEstimate:
-    """Parameters of one finger fitted on one trial; ``se`` the standard errors."""
+    """Parameters of one finger fitted on one trial.
+
+    Parameters
+    ----------
+    label : str
+        The trial's name.
+    finger : int
+        The config finger.
+    speed : float
+        Median inflation speed, rad/s.
+    values : dict of str to float
+        ``wn`` (rad/s), ``zeta_load`` and, when the trial deflates, ``zeta_unload``.
+    se : dict of str to float
+        Their standard errors.
+    """
 
     label: str
     finger: int
-    speed: float  # rad/s, inflation speed
+    speed: float
     values: dict[str, float]
     se: dict[str, float]
 
 
 @dataclass
 class SpreadTable:
-    """A fitted speed-to-spread table; intervals are 95% (low, high) pairs."""
+    """A fitted speed-to-spread table; intervals are 95% (low, high) pairs.
 
-    speeds: np.ndarray  # (K,) rad/s
-    n_trials: np.ndarray  # (K,) trials at each speed
-    sigma_zeta: np.ndarray  # (K,)
-    sigma_wn: np.ndarray  # (K,) rad/s
-    sigma_zeta_ci: np.ndarray  # (K, 2)
-    sigma_wn_ci: np.ndarray  # (K, 2)
+    Parameters
+    ----------
+    speeds : ndarray
+        The table's speeds, rad/s, shape (K,), increasing.
+    n_trials : ndarray
+        Trials at each speed, shape (K,).
+    sigma_zeta : ndarray
+        Spread of the damping ratios at each speed, shape (K,).
+    sigma_wn : ndarray
+        Spread of wn at each speed, rad/s, shape (K,).
+    sigma_zeta_ci, sigma_wn_ci : ndarray
+        Their 95% intervals, shape (K, 2).
+    spread_scale : dict of int to float
+        Per finger, its scale c_i of the table (mean 1 over the fingers seen).
+    spread_scale_ci : dict of int to tuple of float
+        Their 95% intervals (bootstrap).
+    raw : list of dict, optional
+        Per finger and speed, the noise-corrected spreads (``spread_zeta``, ``spread_wn`` in
+        rad/s) and ``n_trials``.
+    notes : list of str, optional
+        Speeds left out and other remarks.
+    """
+
+    speeds: np.ndarray
+    n_trials: np.ndarray
+    sigma_zeta: np.ndarray
+    sigma_wn: np.ndarray
+    sigma_zeta_ci: np.ndarray
+    sigma_wn_ci: np.ndarray
     spread_scale: dict[int, float]
     spread_scale_ci: dict[int, tuple[float, float]]
-    raw: list[dict] = field(default_factory=list)  # per finger and speed, noise-corrected
+    raw: list[dict] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
 
     def to_dict(self) -> dict:
+        """Return the table as a JSON-ready dict."""
         return {
             "speeds": self.speeds.tolist(),
             "n_trials": self.n_trials.tolist(),
@@ -75,7 +120,20 @@ class SpreadTable:
 
 
 def group_speeds(estimates: list[TrialEstimate], tol: float = SPEED_TOLERANCE):
-    """Group trials by speed: [(mean speed, [labels])], speeds increasing."""
+    """Group the trials by speed.
+
+    Parameters
+    ----------
+    estimates : list of TrialEstimate
+        The per-trial fits.
+    tol : float, optional
+        Trials within this fraction of the slowest speed of a group are repeats of it.
+
+    Returns
+    -------
+    list of tuple
+        ``(mean speed in rad/s, [trial labels])``, speeds increasing.
+    """
     speeds = {}
     for e in estimates:
         speeds.setdefault(e.label, e.speed)
@@ -160,7 +218,22 @@ def spread_table(
     seed=0,
     n_boot: int = 500,
 ) -> SpreadTable | None:
-    """The speed-to-spread table, or None when no speed has :data:`MIN_TRIALS` repeats."""
+    """Fit the speed-to-spread table (the method of the module docstring).
+
+    Parameters
+    ----------
+    estimates : list of TrialEstimate
+        The per-trial fits.
+    seed : int or SeedSequence, optional
+        Seed of the bootstrap of the spread scales.
+    n_boot : int, optional
+        Bootstrap resamples.
+
+    Returns
+    -------
+    SpreadTable or None
+        None when no speed has :data:`MIN_TRIALS` repeats.
+    """
     if not estimates:
         return None
     fingers = sorted({e.finger for e in estimates})

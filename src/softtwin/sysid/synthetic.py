@@ -19,15 +19,17 @@ from softtwin.io import atomic_write
 from softtwin.sim import simulate
 
 __all__ = [
+    "FINE_STEP",
+    "SYNTHETIC_LABEL",
     "SensorModel",
-    "step_profile",
     "cyclic_profile",
+    "step_profile",
     "synthesize",
     "trials_table",
     "write_csv",
-    "SYNTHETIC_LABEL",
 ]
 
+#: The first line of every file :func:`write_csv` writes.
 SYNTHETIC_LABEL = (
     "# SYNTHETIC DATA: generated from the softtwin twin with known parameters "
     "(examples/make_sysid_data.py); not measurements of a real gripper"
@@ -39,20 +41,30 @@ FINE_STEP = 0.002
 
 @dataclass(frozen=True)
 class SensorModel:
-    """Sensor model of a synthetic log."""
+    """Sensor model of a synthetic log.
+
+    Parameters
+    ----------
+    angle_noise : float, optional
+        Standard deviation of white noise on each angle, rad.
+    angle_quantum : float, optional
+        Angle resolution, rad (default a 12-bit encoder); 0 for none.
+    angle_delay : float, optional
+        Delay of the angle sensor, s: the log at time t holds the angle at t - delay.
+    pressure_noise : float, optional
+        Standard deviation of white noise on the pressure, kPa.
+    pressure_quantum : float, optional
+        Pressure resolution, kPa; 0 for none.
+    speed_quantum : float, optional
+        Resolution of the logged motor speed, rad/s; 0 for none.
+    """
 
     angle_noise: float = 0.004
-    """Standard deviation of white noise on each angle, rad."""
     angle_quantum: float = 2 * math.pi / 4096
-    """Angle resolution, rad (a 12-bit encoder); 0 for none."""
     angle_delay: float = 0.03
-    """Delay of the angle sensor, s: the log at time t holds the angle at t - delay."""
     pressure_noise: float = 0.3
-    """Standard deviation of white noise on the pressure, kPa."""
     pressure_quantum: float = 0.1
-    """Pressure resolution, kPa; 0 for none."""
     speed_quantum: float = 0.001
-    """Resolution of the logged motor speed, rad/s; 0 for none."""
 
 
 def step_profile(
@@ -65,9 +77,34 @@ def step_profile(
     lead: float = 0.5,
     deflate: bool = True,
 ) -> np.ndarray:
-    """Motor speed per logged sample (rad/s): rest ``lead`` s, inflate at ``speed`` for about
-    ``travel`` rad (a whole number of samples), hold ``hold`` s, deflate at ``-speed`` back
-    to zero travel, rest ``rest`` s. Without ``deflate`` the hold lasts to the end."""
+    """Return the motor speed of one grasp-release trial per logged sample.
+
+    The trial rests ``lead`` s, inflates at ``speed`` for about ``travel`` rad (a whole number
+    of samples), holds ``hold`` s, deflates at ``-speed`` back to zero travel and rests
+    ``rest`` s.
+
+    Parameters
+    ----------
+    speed : float
+        Motor speed of the inflation and deflation, rad/s.
+    travel : float
+        Motor travel of the inflation, rad.
+    dt : float
+        Logging interval, s.
+    hold : float
+        Hold between inflation and deflation, s.
+    rest : float
+        Rest after the deflation, s.
+    lead : float, optional
+        Rest before the inflation, s.
+    deflate : bool, optional
+        False: no deflation, the hold lasts to the end (and ``rest`` is not used).
+
+    Returns
+    -------
+    ndarray
+        Motor speed, rad/s, one per sample.
+    """
     n_ramp = max(1, int(round(travel / (speed * dt))))
     parts = [
         np.zeros(int(round(lead / dt))),
@@ -89,8 +126,23 @@ def cyclic_profile(
     rest: float,
     pauses: dict[int, float] | None = None,
 ) -> np.ndarray:
-    """``cycles`` grasp-release cycles (see :func:`step_profile`); ``pauses`` maps a cycle
-    index to an extra rest (s) before that cycle."""
+    """Return the motor speed of repeated grasp-release cycles per logged sample.
+
+    Parameters
+    ----------
+    speed, travel, dt, hold, rest : float
+        As in :func:`step_profile` (rad/s, rad, s, s, s); only the first cycle has the lead
+        rest of 0.5 s.
+    cycles : int
+        Grasp-release cycles.
+    pauses : dict of int to float, optional
+        Cycle index to an extra rest before that cycle, s.
+
+    Returns
+    -------
+    ndarray
+        Motor speed, rad/s, one per sample.
+    """
     pauses = pauses or {}
     parts = []
     for n in range(cycles):
@@ -117,13 +169,35 @@ def synthesize(
     log_motor_speed: bool = True,
     log_pressure: bool = True,
 ) -> dict[str, np.ndarray]:
-    """One synthetic trial: columns ``t``, ``motor_speed``, ``pressure``, ``theta_<i>``.
+    """Return one synthetic trial: columns ``t``, ``motor_speed``, ``pressure``, ``theta_<i>``.
 
-    ``motor_speed`` (T,) is the speed of ``pump`` per logged sample of ``dt`` s (the other
-    pumps stay idle); the fingers on that pump are logged. ``seed`` (an int or
-    SeedSequence; None for fresh entropy) runs one sampled trial, ``nominal=True`` the nominal
-    twin, as :func:`softtwin.simulate` does.
-    ``noise_seed`` seeds the sensor noise.
+    Parameters
+    ----------
+    cfg : str or GripperConfig
+        The true gripper: a preset name, a path or a config.
+    motor_speed : ndarray
+        Speed of ``pump`` per logged sample, rad/s, shape (T,); the other pumps stay idle.
+    dt : float
+        Logging interval, s.
+    pump : int, optional
+        The pump driven; the fingers on it are logged.
+    seed : int or SeedSequence, optional
+        Seed of the trial's parameter draw, as in :func:`softtwin.simulate`; None for fresh
+        entropy.
+    nominal : bool, optional
+        True: run the nominal twin (no draw) instead.
+    noise_seed : int or SeedSequence, optional
+        Seed of the sensor noise.
+    sensor : SensorModel, optional
+        The sensors.
+    log_motor_speed, log_pressure : bool, optional
+        Whether the log has a ``motor_speed`` and a ``pressure`` column.
+
+    Returns
+    -------
+    dict of str to ndarray
+        ``t`` (s), ``motor_speed`` (rad/s), ``pressure`` (kPa), ``theta_<i>`` (rad) per
+        logged finger, each of shape (T,).
     """
     cfg = load_config(cfg)
     w = np.asarray(motor_speed, dtype=float)
@@ -153,7 +227,25 @@ def synthesize(
 
 
 def trials_table(trials: list[dict[str, np.ndarray]], *, pump: int | None = None) -> dict:
-    """Stack trials (of equal length) into one table with a ``trial`` column."""
+    """Stack trials into one table with a ``trial`` column.
+
+    Parameters
+    ----------
+    trials : list of dict
+        Trials of :func:`synthesize`, of equal length and columns.
+    pump : int, optional
+        Adds a ``pump`` column of this value.
+
+    Returns
+    -------
+    dict of str to ndarray
+        The columns, the trials one after the other.
+
+    Raises
+    ------
+    ValueError
+        If ``trials`` is empty.
+    """
     if not trials:
         raise ValueError("no trials to stack")
     keys = list(trials[0])
@@ -174,7 +266,21 @@ _FORMATS = {
 
 
 def write_csv(path: str | Path, table: dict[str, np.ndarray], comments: list[str] = ()) -> Path:
-    """Write a table as CSV, atomically, with :data:`SYNTHETIC_LABEL` as its first line."""
+    """Write a table as CSV, atomically, with :data:`SYNTHETIC_LABEL` as its first line.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file to write.
+    table : dict of str to ndarray
+        The columns (:func:`synthesize`, :func:`trials_table`).
+    comments : list of str, optional
+        Further comment lines after the label ("# " is added where missing).
+
+    Returns
+    -------
+    Path
+    """
     keys = list(table)
     fmts = [_FORMATS.get(k, "{:.5f}") for k in keys]
     cols = [table[k].astype(int) if k in ("trial", "pump") else table[k] for k in keys]

@@ -98,8 +98,28 @@ def _table_body(table: dict, prefix: str, comments: dict[str, str]) -> list[str]
 
 
 def dumps(data: dict, comments: dict[str, str] | None = None, header: str = "") -> str:
-    """TOML text of ``data``; ``comments`` maps dotted paths (``fingers.0.wn``) to end-of-line
-    comments, ``header`` becomes leading comment lines. ``None`` values are left out."""
+    """Return the TOML text of a dict (scalars, lists of scalars, tables one level deep).
+
+    Parameters
+    ----------
+    data : dict
+        The values; None values are left out.
+    comments : dict of str to str, optional
+        Dotted paths (``fingers.0.wn``) to end-of-line comments.
+    header : str, optional
+        Leading comment lines.
+
+    Returns
+    -------
+    str
+
+    Raises
+    ------
+    ValueError
+        If a float is not finite.
+    TypeError
+        If a value cannot be written (nested lists, tables deeper than one level).
+    """
     comments = comments or {}
     lines = [f"# {_comment_text(line)}".rstrip() for line in header.splitlines()] if header else []
     top = {k: v for k, v in data.items() if not (isinstance(v, dict) or _is_table_array(v))}
@@ -116,7 +136,20 @@ def dumps(data: dict, comments: dict[str, str] | None = None, header: str = "") 
 def dumps_config(
     cfg: GripperConfig, comments: dict[str, str] | None = None, header: str = ""
 ) -> str:
-    """TOML text of a config, in the presets' layout (scalars, pumps, fingers, tables)."""
+    """Return the TOML text of a config, in the presets' layout (scalars, pumps, fingers,
+    tables).
+
+    Parameters
+    ----------
+    cfg : GripperConfig
+        The config.
+    comments, header
+        As in :func:`dumps`.
+
+    Returns
+    -------
+    str
+    """
     data = cfg.model_dump()
     order = [
         "name",
@@ -137,7 +170,26 @@ def dumps_config(
 def write_config(
     path: str | Path, cfg: GripperConfig, comments: dict[str, str] | None = None, header: str = ""
 ) -> Path:
-    """Write ``cfg`` as TOML atomically, after checking the text loads back to ``cfg``."""
+    """Write a config as TOML, atomically, after checking the text loads back to it.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file to write.
+    cfg : GripperConfig
+        The config.
+    comments, header
+        As in :func:`dumps`.
+
+    Returns
+    -------
+    Path
+
+    Raises
+    ------
+    ValueError
+        If the text does not load back to ``cfg``; nothing is written then.
+    """
     path = Path(path)
     text = dumps_config(cfg, comments, header)
     back = GripperConfig.model_validate(tomllib.loads(text))
