@@ -13,7 +13,16 @@ import pytest
 import softtwin as st
 from softtwin.agents import train_speed_selection
 from softtwin.cli import main
-from softtwin.reproduce import LOW_SPEED, OUTPUT_FILES, format_headline, reproduce
+from softtwin.reproduce import (
+    LOW_SPEED,
+    OUTPUT_FILES,
+    format_headline,
+    reproduce,
+    run_coordination,
+    run_hysteresis,
+    run_monte_carlo,
+    run_softening,
+)
 
 PNG = b"\x89PNG\r\n\x1a\n"
 SMALL = {
@@ -119,7 +128,17 @@ def test_grasp_success_is_the_library_sweep(small_run):
 
 
 def test_the_grasp_experiment_can_be_skipped(tmp_path):
-    summary = reproduce("paper", tmp_path, **{**SMALL, "grasp_samples": 0})
+    ticks = []
+    summary = reproduce(
+        "paper",
+        tmp_path,
+        **{**SMALL, "grasp_samples": 0},
+        progress=lambda d, n: ticks.append((d, n)),
+    )
+    # 2 one-unit experiments, 7 sweep speeds, 2 episodes, coordination, softening, summary
+    total = 2 + 7 + 2 + 1 + 1 + 1
+    assert {n for _, n in ticks} == {total} and ticks[-1] == (total, total)
+    assert [d for d, _ in ticks] == sorted(d for d, _ in ticks)  # never goes back
     assert summary["grasp"] is None
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted(
         f for f in OUTPUT_FILES if not f.startswith("grasp")
@@ -146,9 +165,56 @@ def test_headline_table(small_run):
 def test_refuses_an_out_path_that_is_a_file(tmp_path):
     f = tmp_path / "taken"
     f.write_text("keep")
-    with pytest.raises(st.ConfigError, match="existing file"):
+    with pytest.raises(st.ConfigError, match=r"^out .*taken: is .*file, expected a folder"):
         reproduce("paper", f, **SMALL)
     assert f.read_text() == "keep"
+
+
+def test_a_missing_output_folder_is_made_with_its_parents(tmp_path):
+    out = tmp_path / "a" / "b"
+    reproduce("paper", out, **{**SMALL, "grasp_samples": 0, "samples": 2, "fan_samples": 2})
+    assert (out / "summary.json").is_file()
+
+
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        ({"samples": 1}, "samples = 1: allowed a whole number >= 2"),
+        ({"seed": -1}, "seed = -1: allowed a whole number >= 0"),
+        ({"episodes": 1.5}, "episodes = 1.5: allowed a whole number >= 1"),
+        ({"grasps": True}, "grasps = True: allowed a whole number >= 1"),
+        ({"grasp_samples": -1}, "grasp_samples = -1: allowed a whole number >= 0"),
+    ],
+)
+def test_bad_arguments_are_named_by_their_parameter(tmp_path, change, message):
+    out = tmp_path / "o"
+    with pytest.raises(st.ConfigError) as err:
+        reproduce("paper", out, **{**SMALL, **change})
+    assert str(err.value) == message  # the parameter's name, never a command-line flag
+    assert not out.exists()
+
+
+def test_each_experiment_is_one_call_giving_its_summary_entry(small_run):
+    _, summary = small_run
+    cfg = st.load_config("paper")
+    speeds = summary["search_speeds"]
+    assert run_hysteresis(cfg, speeds=speeds).numbers == summary["hysteresis"]
+    fan = run_monte_carlo(cfg, speeds=speeds, samples=12, seed=3)
+    assert fan.numbers == summary["monte_carlo"] and set(fan.figures) == {"monte_carlo.png"}
+    v_high = summary["high_speed"]
+    high, low = (st.monte_carlo(cfg, speed=v, samples=40, seed=3) for v in (v_high, LOW_SPEED))
+    coord = run_coordination(
+        cfg,
+        high_speed=v_high,
+        low_speed=LOW_SPEED,
+        seed=3,
+        spread_high=high.max_spread,
+        spread_low=low.max_spread,
+    )
+    assert coord.numbers == summary["coordination"]
+    learned = summary["q_learning"]["best_speed"]
+    soft = run_softening(cfg, speed=learned, grasps=6, seed=3)
+    assert soft.to_dict() == summary["softening"] and set(soft.figures) == {"softening.png"}
 
 
 # --- the command line ----------------------------------------------------------------------
