@@ -1,8 +1,16 @@
 """The ``softtwin`` command line: parse, validate, one library call, print.
 
 Each command group lives in its own module and registers on :data:`softtwin.cli.common.app`
-when imported here. Bad input prints one line to stderr and exits with status 2, without a
-traceback.
+when imported here:
+
+- :mod:`.simulate`: ``presets``, ``simulate``, ``montecarlo``;
+- :mod:`.grasp`: ``grasp``;
+- :mod:`.reproduce`: ``train-q``, ``reproduce``;
+- :mod:`.animate`: ``animate``;
+- :mod:`.sweep`: ``sweep``, ``sweep-plot``;
+- :mod:`.sysid`: ``identify``.
+
+Bad input prints one line to stderr and exits with status 2, without a traceback.
 """
 
 from __future__ import annotations
@@ -19,7 +27,21 @@ __all__ = ["app", "main", "run"]
 
 
 def main(argv: Optional[list[str]] = None) -> int:
-    """Console entry point: usage errors become one line and exit status 2 too."""
+    """Run the command line on ``argv`` and return its exit status.
+
+    Usage errors (an unknown option, a missing argument) become one line on stderr and exit
+    status 2, as input errors do.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The arguments after ``softtwin``; ``sys.argv[1:]`` when None.
+
+    Returns
+    -------
+    int
+        0 on success, 2 for bad input, 1 when aborted.
+    """
     command = typer.main.get_command(app)
     try:
         rv = command.main(args=argv, prog_name="softtwin", standalone_mode=False)
@@ -38,4 +60,5 @@ def main(argv: Optional[list[str]] = None) -> int:
 
 
 def run() -> None:  # pragma: no cover - console script
+    """The ``softtwin`` console script: :func:`main` on ``sys.argv``, its status as the exit."""
     sys.exit(main())

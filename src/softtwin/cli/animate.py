@@ -1,4 +1,4 @@
-"""CLI commands of the learning environments: ``animate``.
+"""Command of the learning environments: ``animate``.
 
 ``softtwin animate --preset paper --speed 2pi --out grasp.gif`` draws a grasp command of the twin
 (the fingers as constant-curvature arcs, targets dashed) as a GIF; ``--policy FILE.zip`` draws an
@@ -19,15 +19,8 @@ from typing import Optional
 import numpy as np
 import typer
 
-from softtwin.cli.common import (
-    ConfigOpt,
-    PresetOpt,
-    QuietOpt,
-    app,
-    resolve_config,
-    speed_value,
-    user_errors,
-)
+from softtwin.checks import output_file, parse_speed
+from softtwin.cli.common import ConfigOpt, PresetOpt, QuietOpt, app, resolve_config, user_errors
 from softtwin.config import ConfigError
 from softtwin.policies import SIDECAR_ENV_KEYS, PolicyRunner, policy_sidecar
 
@@ -51,31 +44,22 @@ def animate(
 ) -> None:
     """Write a GIF of the fingers over a grasp command or over a policy's episode."""
     with user_errors():
-        _check_gif_path(out)
+        output_file(out, "--out", (".gif",))
         if not (math.isfinite(fps) and 0 < fps <= 50):
-            raise ConfigError(f"fps = {fps}: allowed 0 < fps <= 50")
+            raise ConfigError(f"--fps = {fps}: allowed 0 < fps <= 50")
         cfg = resolve_config(preset, config)
         if policy is not None:
             if speed is not None:
                 raise ConfigError("--speed: not used with --policy (the policy sets the speed)")
             frames, fps_used, summary = _policy_frames(cfg, policy, target, seed, duration, fps)
         else:
-            v = speed_value(speed if speed is not None else "2pi")
+            v = parse_speed(speed if speed is not None else "2pi", "--speed")
             frames, fps_used, summary = _grasp_frames(cfg, v, target, seed, duration, fps)
         from softtwin.plotting.drawing import write_gif
 
         write_gif(out, frames, fps_used)
     if not quiet:
         typer.echo(f"{summary}; {len(frames)} frames at {fps_used:g} fps -> {out}")
-
-
-def _check_gif_path(path: Path) -> None:
-    if path.suffix.lower() != ".gif":
-        raise ConfigError(f"--out {path}: must end in .gif")
-    if path.is_dir():
-        raise ConfigError(f"--out {path}: is a folder, expected a file path")
-    if not path.parent.exists():
-        raise ConfigError(f"--out {path}: folder {path.parent} does not exist")
 
 
 def _grasp_frames(cfg, speed, target, seed, duration, fps):

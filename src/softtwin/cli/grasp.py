@@ -1,4 +1,4 @@
-"""CLI command of the contact model: ``grasp`` (Monte Carlo prediction of grasp success)."""
+"""Command of grasp prediction: ``grasp`` (Monte Carlo prediction of grasp success)."""
 
 from __future__ import annotations
 
@@ -7,21 +7,22 @@ from typing import Optional
 
 import typer
 
+from softtwin.checks import output_file, parse_speed
 from softtwin.cli.common import (
     ConfigOpt,
     JsonOpt,
     PresetOpt,
     QuietOpt,
-    _check_out_file,
     app,
     progress_bar,
     resolve_config,
     show_progress,
-    speed_value,
     user_errors,
     write_json,
 )
 from softtwin.config import ConfigError
+
+__all__ = ["grasp"]
 
 
 def _position(text: Optional[str]):
@@ -69,7 +70,7 @@ def grasp(
 
     with user_errors():
         cfg = resolve_config(preset, config)
-        v = speed_value(speed)
+        v = parse_speed(speed, "--speed")
         fields = dict(
             kind=object_kind,
             mass=mass,
@@ -88,7 +89,7 @@ def grasp(
         obj = make_object({k: val for k, val in fields.items() if val is not None})
         task = make_task(target=target, lift_height=lift_height, hold_time=hold)
         if plot is not None:
-            _check_out_file(plot, ".png")
+            output_file(plot, "--plot", (".png",))
         chunk = max(1, min(4096, samples // 20 or 1))
         with progress_bar("grasp", show_progress(quiet)) as update:
             res = grasp_success(
@@ -106,7 +107,7 @@ def grasp(
 
             save_figure(grasp_run(cfg, obj=obj, speed=v, task=task, nominal=True).plot(), plot)
     if as_json:
-        write_json(res.summary())
+        write_json(res.to_dict())
         return
     lo, hi = res.ci
     typer.echo(
@@ -118,6 +119,6 @@ def grasp(
     )
     for mode, count in res.failures.items():
         typer.echo(f"  {mode:8s} {count:6d}  ({count / samples:.1%})")
-    typer.echo(f"  median peak normal force: {res.summary()['force_max_median']:.3f} N")
+    typer.echo(f"  median peak normal force: {res.to_dict()['force_max_median']:.3f} N")
     if plot is not None:
         typer.echo(f"  plot: {plot}")

@@ -1,4 +1,5 @@
-"""CLI commands of the paper's speed search: ``train-q`` and ``reproduce``."""
+"""Commands of the paper's speed search: ``train-q`` (Q-learning of the motor speed) and
+``reproduce`` (every experiment of the paper, figures and ``summary.json``)."""
 
 from __future__ import annotations
 
@@ -8,6 +9,7 @@ from typing import Optional
 import numpy as np
 import typer
 
+from softtwin.checks import output_file, output_folder, parse_speed, whole_number
 from softtwin.cli.common import (
     ConfigOpt,
     JsonOpt,
@@ -17,11 +19,12 @@ from softtwin.cli.common import (
     progress_bar,
     resolve_config,
     show_progress,
-    speed_value,
     user_errors,
     write_json,
 )
 from softtwin.config import ConfigError
+
+__all__ = ["reproduce", "train_q"]
 
 SpeedsOpt = typer.Option(
     None,
@@ -37,7 +40,7 @@ def _speeds(text: Optional[str]):
     parts = [p for p in text.split(",") if p.strip()]
     if not parts:
         raise ConfigError(f"--speeds {text!r}: give at least one speed")
-    return [speed_value(p, "--speeds") for p in parts]
+    return [parse_speed(p, "--speeds") for p in parts]
 
 
 @app.command("train-q")
@@ -55,21 +58,14 @@ def train_q(
 ) -> None:
     """Learn the motor speed of least uncertainty with Q-learning (paper Sec. III-B)."""
     from softtwin.agents.qlearning import train_speed_selection
-    from softtwin.plotting.paper import speed_label
+    from softtwin.plotting.style import speed_label
 
     with user_errors():
         cfg = resolve_config(preset, config)
-        if episodes < 1:
-            raise ConfigError(f"--episodes {episodes}: allowed >= 1")
-        if seed < 0:
-            raise ConfigError(f"--seed {seed}: allowed >= 0")
+        whole_number(episodes, "--episodes", low=1)
+        whole_number(seed, "--seed")
         if save is not None:
-            if save.suffix.lower() not in (".npz", ".json"):
-                raise ConfigError(f"--save {save}: must end in .npz or .json")
-            if save.is_dir():
-                raise ConfigError(f"--save {save}: is a folder, expected a file path")
-            if not save.parent.exists():
-                raise ConfigError(f"--save {save}: folder {save.parent} does not exist")
+            output_file(save, "--save", (".npz", ".json"))
         with progress_bar("Q-learning episodes", show_progress(quiet)) as update:
             result = train_speed_selection(
                 cfg,
@@ -137,8 +133,7 @@ def reproduce(
 
     with user_errors():
         cfg = resolve_config(preset, config)
-        if out.exists() and not out.is_dir():
-            raise ConfigError(f"--out {out}: is an existing file, expected a folder")
+        output_folder(out, "--out", parents=True)
         with progress_bar("reproduce", show_progress(quiet)) as update:
             summary = run_reproduce(
                 cfg,

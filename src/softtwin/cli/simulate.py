@@ -1,4 +1,5 @@
-"""TODO-DOC"""
+"""Commands of the twin itself: ``presets``, ``simulate`` (one grasp command) and
+``montecarlo`` (a batch of sampled grippers)."""
 
 from __future__ import annotations
 
@@ -8,28 +9,27 @@ from typing import Optional
 import numpy as np
 import typer
 
+from softtwin.checks import output_file, parse_speed
 from softtwin.cli.common import (
     ConfigOpt,
     JsonOpt,
     PresetOpt,
     QuietOpt,
-    _check_out_file,
     app,
     progress_bar,
     resolve_config,
     show_progress,
-    speed_value,
     user_errors,
     write_json,
 )
-from softtwin.config import load_config
+from softtwin.config import list_presets, load_config
+
+__all__ = ["montecarlo", "presets", "simulate"]
 
 
 @app.command()
 def presets() -> None:
     """List the presets shipped with softtwin."""
-    from softtwin.config import list_presets
-
     for name in list_presets():
         cfg = load_config(name)
         typer.echo(f"{name:24s} {cfg.n_fingers} fingers, {cfg.n_pumps} pump(s): {cfg.description}")
@@ -53,9 +53,9 @@ def simulate(
 
     with user_errors():
         cfg = resolve_config(preset, config)
-        v = speed_value(speed)
+        v = parse_speed(speed, "--speed")
         if plot is not None:
-            _check_out_file(plot, ".png")
+            output_file(plot, "--plot", (".png",))
         run = sim.simulate(
             cfg,
             target=target,
@@ -113,7 +113,7 @@ def montecarlo(
 
     with user_errors():
         cfg = resolve_config(preset, config)
-        v = speed_value(speed)
+        v = parse_speed(speed, "--speed")
         chunk = max(1, min(65536, samples // 20 or 1))
         with progress_bar("Monte Carlo", show_progress(quiet)) as update:
             mc = sim.monte_carlo(
@@ -126,7 +126,7 @@ def montecarlo(
                 chunk_size=chunk,
                 progress=update,
             )
-    summary = mc.summary()
+    summary = mc.to_dict()
     if as_json:
         write_json(summary)
         return

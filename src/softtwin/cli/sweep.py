@@ -1,4 +1,5 @@
-"""CLI commands of sweeps: ``sweep`` and ``sweep-plot``."""
+"""Commands of sweeps: ``sweep`` (a grid of points, run locally or on Dask) and
+``sweep-plot``."""
 
 from __future__ import annotations
 
@@ -7,8 +8,11 @@ from typing import Optional
 
 import typer
 
-from softtwin.cli.common import app, progress_bar, show_progress, user_errors
+from softtwin.checks import output_file
+from softtwin.cli.common import QuietOpt, app, progress_bar, show_progress, user_errors
 from softtwin.config import ConfigError
+
+__all__ = ["sweep", "sweep_plot"]
 
 
 @app.command()
@@ -19,17 +23,16 @@ def sweep(
         None, help="local worker processes (0: in-process; default: 2, or in-process if tiny)"
     ),
     scheduler: Optional[str] = typer.Option(None, help="address of a running Dask scheduler"),
-    quiet: bool = typer.Option(False, "--quiet", "-q", help="no progress output"),
+    quiet: bool = QuietOpt,
 ) -> None:
     """Run a design, speed or grasp sweep; resumes an interrupted one with the same output."""
     from softtwin.sweep import load_spec, run_sweep
-    from softtwin.sweep.store import ResultStore
 
     with user_errors():
         if not spec.is_file():
             raise ConfigError(f"sweep spec {spec}: no such file")
         sw = load_spec(spec)
-        ResultStore(out)  # refuse a bad output path before any work
+        output_file(out, "--out", (".parquet",))
         with progress_bar("sweep points", show_progress(quiet)) as bar:
             df = run_sweep(
                 sw,
@@ -62,8 +65,7 @@ def sweep_plot(
 
         if not results.is_file():
             raise ConfigError(f"{results}: no such file")
-        if out.suffix.lower() != ".png" or not out.parent.exists():
-            raise ConfigError(f"--out {out}: must be a .png in an existing folder")
+        output_file(out, "--out", (".png",))
         try:
             df = pd.read_parquet(results)
         except Exception as err:  # noqa: BLE001 - pyarrow raises several kinds

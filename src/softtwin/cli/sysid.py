@@ -1,4 +1,4 @@
-"""CLI command of system identification: ``identify``."""
+"""Command of system identification: ``identify`` (a gripper config from logged trials)."""
 
 from __future__ import annotations
 
@@ -8,33 +8,20 @@ from typing import Optional
 
 import typer
 
+from softtwin.checks import output_file, output_folder
 from softtwin.cli.common import (
     ConfigOpt,
     JsonOpt,
     QuietOpt,
     app,
     progress_bar,
+    resolve_config,
     show_progress,
     user_errors,
     write_json,
 )
-from softtwin.config import ConfigError
 
-
-def _check_out(path: Path) -> None:
-    if path.suffix.lower() != ".toml":
-        raise ConfigError(f"--out {path}: the fitted config must end in .toml")
-    if path.is_dir():
-        raise ConfigError(f"--out {path}: is a folder, expected a file path")
-    if not path.parent.exists():
-        raise ConfigError(f"--out {path}: folder {path.parent} does not exist")
-
-
-def _check_report(path: Path) -> None:
-    if path.exists() and not path.is_dir():
-        raise ConfigError(f"--report {path}: exists and is not a folder")
-    if not path.parent.exists():
-        raise ConfigError(f"--report {path}: parent folder {path.parent} does not exist")
+__all__ = ["identify"]
 
 
 @app.command()
@@ -58,13 +45,12 @@ def identify(
     quiet: bool = QuietOpt,
 ) -> None:
     """Identify a gripper config from logged trials (damping, gains, spreads, softening)."""
-    from softtwin.cli.common import resolve_config
     from softtwin.sysid import identify as run_identify
 
     with user_errors():
-        _check_out(out)
+        output_file(out, "--out", (".toml",))
         if report is not None:
-            _check_report(report)
+            output_folder(report, "--report")
         prior = resolve_config(preset, config)
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
