@@ -33,3 +33,21 @@ def test_failed_write_leaves_the_old_file(tmp_path):
         atomic_write(path, boom, mode="w")
     assert path.read_text() == "old"
     assert [p.name for p in tmp_path.iterdir()] == ["b.txt"]
+
+
+def test_json_refuses_nan_before_writing(tmp_path):
+    path = tmp_path / "c.json"
+    path.write_text("old")
+    with pytest.raises(ValueError):
+        write_json_atomic(path, {"x": float("nan")})
+    assert path.read_text() == "old"
+    assert [p.name for p in tmp_path.iterdir()] == ["c.json"]
+
+
+def test_bytes_and_a_missing_folder(tmp_path):
+    assert atomic_write(tmp_path / "d.bin", lambda fh: fh.write(b"\x00\x01")).read_bytes() == (
+        b"\x00\x01"
+    )
+    with pytest.raises(FileNotFoundError):
+        atomic_write(tmp_path / "missing" / "e.bin", lambda fh: fh.write(b""))
+    assert [p.name for p in tmp_path.iterdir()] == ["d.bin"]

@@ -255,14 +255,32 @@ class GripperConfig(_Model):
 
     @property
     def n_fingers(self) -> int:
+        """Number of fingers."""
         return len(self.fingers)
 
     @property
     def n_pumps(self) -> int:
+        """Number of pumps."""
         return len(self.pumps)
 
     def with_updates(self, updates: dict[str, Any]) -> GripperConfig:
-        """A new validated config with dotted-path updates, e.g. ``{"fingers.0.wn": 2.0}``."""
+        """Return a new validated config with some values changed.
+
+        Parameters
+        ----------
+        updates : dict of str to object
+            New values by dotted path, list items by index: ``{"fingers.0.wn": 2.0}`` (in the
+            field's unit, here rad/s).
+
+        Returns
+        -------
+        GripperConfig
+
+        Raises
+        ------
+        ConfigError
+            If a path names no field, an index is out of range, or a new value is invalid.
+        """
         data = self.model_dump()
         for path, value in updates.items():
             _set_path(data, path, value)
@@ -318,7 +336,13 @@ def _validate(data: dict[str, Any], source: str) -> GripperConfig:
 
 
 def list_presets() -> list[str]:
-    """Names of the presets shipped with the package."""
+    """Return the names of the presets shipped with the package, sorted.
+
+    Returns
+    -------
+    list of str
+        Names that :func:`load_config` takes, such as ``"paper"``.
+    """
     files = resources.files("softtwin.presets").iterdir()
     return sorted(p.name[:-5] for p in files if p.name.endswith(".toml"))
 
@@ -328,14 +352,24 @@ def load_config(source: str | Path | GripperConfig) -> GripperConfig:
 
     Parameters
     ----------
-    source
+    source : str, Path or GripperConfig
         A preset name (see :func:`list_presets`), a path to a ``.toml`` file, or an already
         validated :class:`GripperConfig` (returned as is).
+
+    Returns
+    -------
+    GripperConfig
 
     Raises
     ------
     ConfigError
-        If the preset is unknown, the file cannot be read or parsed, or a value is invalid.
+        If the preset is unknown, the file cannot be read or parsed, or a value is invalid;
+        the message names the source, the field (``fingers.0.zeta_load``) and what is allowed.
+
+    Examples
+    --------
+    >>> load_config("paper").n_fingers
+    2
     """
     if isinstance(source, GripperConfig):
         return source
