@@ -1,4 +1,13 @@
-"""TODO-DOC"""
+"""Policies for the control environments: the open-loop baseline, evaluation and saved PPO.
+
+This module owns what acts on ``softtwin/GripperControl-v0`` from outside: the paper's
+constant-speed grasp command as a policy (:class:`OpenLoopGrasp`), the evaluation of any policy
+over seeded episodes (:func:`evaluate_policy`, :class:`EpisodeStats`), and the pickle-free
+loading of a Stable-Baselines3 PPO policy with its JSON sidecar (:func:`policy_sidecar`,
+:func:`load_ppo_policy`, :class:`PolicyRunner`), which ``softtwin animate`` and the examples use.
+It sits above the environments and uses them only through their public interface (settings,
+``reset``, ``step``); Stable-Baselines3 and torch are imported only when a policy file is read.
+"""
 
 from __future__ import annotations
 
@@ -11,6 +20,17 @@ import numpy as np
 
 from softtwin.config import ConfigError
 from softtwin.envs.settings import ControlSettings
+from softtwin.model.command import check_speed
+
+__all__ = [
+    "OpenLoopGrasp",
+    "EpisodeStats",
+    "evaluate_policy",
+    "SIDECAR_ENV_KEYS",
+    "policy_sidecar",
+    "load_ppo_policy",
+    "PolicyRunner",
+]
 
 
 class OpenLoopGrasp:
@@ -24,6 +44,13 @@ class OpenLoopGrasp:
     ``speed * dt / 2``); it never runs below ``speed``, which keeps the uncertainty of the fast
     motion. It ignores the observations: an open-loop baseline for learned policies.
 
+    Parameters
+    ----------
+    settings : ControlSettings
+        The environment's settings (``env.unwrapped.settings``).
+    speed : float
+        Motor speed of the grasp, rad/s, in (0, max_speed] and outside the action deadband.
+
     >>> import gymnasium as gym, softtwin
     >>> env = gym.make("softtwin/GripperControl-v0")
     >>> obs, info = env.reset(seed=0)
@@ -35,26 +62,28 @@ class OpenLoopGrasp:
 
     def __init__(self, settings: ControlSettings, speed: float):
         a = settings.arrays
-        vmax = a.max_speed
-        if not math.isfinite(speed) or speed <= 0 or np.any(speed > vmax * (1 + 1e-12)):
-            raise ConfigError(
-                f"speed = {speed!r} rad/s: allowed 0 < speed <= max_speed = {float(vmax.min()):.6g}"
-            )
-        frac = float(speed) / vmax
+        speed = check_speed(a, speed)
+        frac = speed / a.max_speed
         if np.any(frac < settings.action_deadband):
             raise ConfigError(
                 f"speed = {speed!r} rad/s: inside the action deadband "
                 f"({settings.action_deadband} of max_speed), the motor would not move"
             )
         self.settings = settings
-        self.speed = float(speed)
+        self.speed = speed
         self._action = frac.astype(np.float32)
         self._zero = np.zeros(a.n_pumps, dtype=np.float32)
         self.steps = np.zeros(a.n_pumps, dtype=np.int64)
         self._k = 0
 
     def reset(self, target) -> None:
-        """Plan the episode for ``target`` (one angle or one per finger, rad)."""
+        """Plan the episode for ``target``.
+
+        Parameters
+        ----------
+        target : float or array_like
+            The episode's target angle, rad: one, or one per finger (``info["target"]``).
+        """
         from softtwin.model.pump import travel_for_target
 
         travel = travel_for_target(self.settings.arrays, target)
@@ -62,7 +91,18 @@ class OpenLoopGrasp:
         self._k = 0
 
     def __call__(self, obs=None) -> np.ndarray:
-        """The action of the next step (the observation is not used)."""
+        """The action of the next step (the observation is not used).
+
+        Parameters
+        ----------
+        obs : numpy.ndarray, optional
+            The observation (ignored).
+
+        Returns
+        -------
+        numpy.ndarray
+            (P,) float32 normalised motor speeds.
+        """
         out = np.where(self._k < self.steps, self._action, self._zero)
         self._k += 1
         return out
@@ -70,13 +110,27 @@ class OpenLoopGrasp:
 
 @dataclass
 class EpisodeStats:
-    """Per-episode results of :func:`evaluate_policy`, arrays (episodes,)."""
+    """Per-episode results of :func:`evaluate_policy`.
+
+    Attributes
+    ----------
+    seeds : numpy.ndarray
+        (episodes,) the reset seed of each episode.
+    episode_return : numpy.ndarray
+        (episodes,) sum of rewards.
+    final_tracking_error : numpy.ndarray
+        (episodes,) rad, mean over fingers and over the last ``tail`` steps.
+    max_spread_deg : numpy.ndarray
+        (episodes,) largest finger spread (max minus min angle) of the episode, degrees.
+    cycles : numpy.ndarray
+        (episodes, F) completed cycles at the start of each episode.
+    """
 
     seeds: np.ndarray
-    episode_return: np.ndarray  # sum of rewards
-    final_tracking_error: np.ndarray  # rad, mean over fingers and over the last ``tail`` steps
-    max_spread_deg: np.ndarray  # largest finger spread (max minus min angle) of the episode
-    cycles: np.ndarray  # (episodes, F) completed cycles at the start of each episode
+    episode_return: np.ndarray
+    final_tracking_error: np.ndarray
+    max_spread_deg: np.ndarray
+    cycles: np.ndarray
 
     def summary(self) -> dict[str, float]:
         """Means over the episodes (and the standard error of the mean return)."""
@@ -113,6 +167,10 @@ def evaluate_policy(
         default behaviour.
     tail
         Steps at the end of an episode over which the final tracking error is averaged.
+
+    Returns
+    -------
+    EpisodeStats
     """
     seeds = [int(s) for s in seeds]
     n_f = env.unwrapped.settings.n_fingers
@@ -139,7 +197,7 @@ def evaluate_policy(
     return EpisodeStats(np.array(seeds), ret, err, spread, cycles)
 
 
-#: Environment arguments a sidecar may set (the rest come from the command line).
+#: Environment arguments a sidecar may set (the rest come from the caller).
 SIDECAR_ENV_KEYS = (
     "control_period",
     "substeps",
@@ -154,7 +212,23 @@ SIDECAR_ENV_KEYS = (
 
 
 def policy_sidecar(policy_path: Path) -> dict:
-    """The JSON sidecar of a policy file (``FILE.softtwin.json``), or {} when there is none."""
+    """The JSON sidecar of a policy file (``FILE.softtwin.json``), or {} when there is none.
+
+    Parameters
+    ----------
+    policy_path : Path
+        The policy file (``model.zip``); the sidecar is ``model.softtwin.json`` beside it.
+
+    Returns
+    -------
+    dict
+        ``env_kwargs``, ``obs_norm``, ``action_mode`` and what else the writer put there.
+
+    Raises
+    ------
+    ConfigError
+        If the sidecar exists but is not a JSON object.
+    """
     side = policy_path.with_suffix(".softtwin.json")
     if not side.exists():
         return {}
@@ -174,6 +248,18 @@ def load_ppo_policy(path: Path, observation_space, action_space):
     arguments (which must be plain JSON) and loads ``policy.pth`` with
     ``torch.load(weights_only=True)``.
 
+    Parameters
+    ----------
+    path : Path
+        The zip written by ``PPO.save``.
+    observation_space, action_space : gymnasium.spaces.Space
+        The spaces of the environment the policy acts on.
+
+    Returns
+    -------
+    stable_baselines3.common.policies.ActorCriticPolicy
+        The network, in evaluation mode.
+
     Raises
     ------
     ConfigError
@@ -189,7 +275,8 @@ def load_ppo_policy(path: Path, observation_space, action_space):
         from stable_baselines3.common.policies import ActorCriticPolicy
     except ImportError as err:
         raise ImportError(
-            f"--policy needs Stable-Baselines3 and torch: pip install 'softtwin[rl]' ({err})"
+            f"a PPO policy file needs Stable-Baselines3 and torch: pip install 'softtwin[rl]' "
+            f"({err})"
         ) from None
     path = Path(path)
     if not path.is_file():
@@ -238,6 +325,17 @@ class PolicyRunner:
     Stable-Baselines3's ``VecNormalize``; observations are normalised the same way first.
     ``action_mode`` (from the sidecar): "continuous", or "full-speed" for a policy trained
     through :class:`softtwin.envs.wrappers.FullSpeedActions` (its choices are mapped back).
+
+    Parameters
+    ----------
+    path : Path
+        The PPO zip (see :func:`load_ppo_policy`).
+    observation_space, action_space : gymnasium.spaces.Space
+        The spaces of the environment (continuous actions, also for a full-speed policy).
+    obs_norm : dict, optional
+        The sidecar's observation normalisation; None for raw observations.
+    action_mode : str, optional
+        One of :data:`softtwin.envs.wrappers.ACTION_MODES`.
     """
 
     def __init__(
@@ -273,6 +371,7 @@ class PolicyRunner:
             self.norm = (mean, np.sqrt(var + eps), clip)
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
+        """The deterministic action for ``obs`` (the environment's continuous action)."""
         x = np.asarray(obs, dtype=np.float64)
         if self.norm is not None:
             mean, scale, clip = self.norm

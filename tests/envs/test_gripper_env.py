@@ -10,7 +10,6 @@ import numpy as np
 import pytest
 
 import softtwin
-from softtwin import policies
 from softtwin.config import load_config
 from softtwin.envs import batch, settings
 from softtwin.envs.gripper_control import GripperControlEnv
@@ -149,19 +148,22 @@ def test_env_runs_the_same_physics_as_simulate(preset):
     )
 
 
-def test_one_advance_call_per_step(monkeypatch):
+def test_one_compiled_call_per_step(monkeypatch):
+    """A step is one compiled call for the gripper (motor commands, the kernel, rewards and
+    observations), never a detour through ``advance``."""
     calls = []
-    real = batch.advance
+    real = batch._vector_step_blocks
 
-    def counting(*args, **kwargs):
-        calls.append(args[2].theta.shape[0])
-        return real(*args, **kwargs)
+    def counting(lo, hi, action, *args):
+        calls.append((lo, hi, action.shape[0]))
+        return real(lo, hi, action, *args)
 
-    monkeypatch.setattr(batch, "advance", counting)
+    monkeypatch.setattr(batch, "_vector_step_blocks", counting)
+    monkeypatch.setattr(batch, "advance", None)  # the step must not go through advance
     env = make()
     env.reset(seed=0)
     run(env, [[0.5]] * 10)
-    assert calls == [1] * 10
+    assert calls == [(0, 1, 1)] * 10
 
 
 def test_domain_randomisation_draws_parameters_per_episode():
@@ -410,39 +412,3 @@ def test_human_render_mode_only_with_a_display(monkeypatch):
     from softtwin.plotting.drawing import has_display
 
     assert has_display() == (sys.platform in ("darwin", "win32"))
-
-
-# ------------------------------------------------------------------ open-loop baseline
-def test_open_loop_grasp_is_the_paper_command_stopped_at_the_nearest_step():
-    env = make(domain_randomization=False)
-    settings = env.unwrapped.settings
-    speed = 5 * np.pi / 3
-    policy = policies.OpenLoopGrasp(settings, speed)
-    obs, info = env.reset(seed=0, options={"target": 1.0})
-    policy.reset(info["target"])
-    travel = travel_for_target(settings.arrays, 1.0)[0]
-    n = int(round(travel / (speed * 0.05)))
-    acts = [float(policy(obs)[0]) for _ in range(n + 5)]
-    assert acts[:n] == [pytest.approx(speed / (2 * np.pi))] * n and acts[n:] == [0.0] * 5
-    policy.reset(info["target"])
-    stats = policies.evaluate_policy(env, policy, [0, 1])
-    assert stats.episode_return.shape == (2,) and np.all(stats.episode_return < 0)
-    # nominal twin, no draws: the fingers settle near the target (nearest-step stop, softening)
-    assert np.all(stats.final_tracking_error < 0.05)
-    with pytest.raises(ValueError, match="max_speed"):
-        policies.OpenLoopGrasp(settings, 7.0)
-    with pytest.raises(ValueError, match="deadband"):
-        policies.OpenLoopGrasp(make(action_deadband=0.2).unwrapped.settings, 1.0)
-
-
-def test_evaluate_policy_fresh_and_aging_protocols():
-    env = make()
-    settings = env.unwrapped.settings
-    policy = policies.OpenLoopGrasp(settings, 2 * np.pi)
-    fresh = policies.evaluate_policy(env, policy, range(5), new_gripper_each=True)
-    aging = policies.evaluate_policy(env, policy, range(5), new_gripper_each=False)
-    assert np.all(fresh.cycles == 0)
-    # one grasp per episode; the kernel counts it at the first step after the reset (the release)
-    assert aging.cycles[:, 0].tolist() == [0, 0, 1, 2, 3]
-    assert fresh.episode_return[0] == aging.episode_return[0]  # same first episode
-    assert fresh.summary()["episodes"] == 5

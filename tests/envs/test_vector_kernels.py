@@ -72,7 +72,7 @@ def test_vector_step_matches_numpy_reference(config, noise):
         resetting,
     )
     el, ps = elapsed.copy(), pos.copy()
-    obs, values, flags, motor, cyc = kernels.vector_step_arrays(n, s.obs_size, p, f)
+    obs, values, flags, motor, cyc = kernels.StepArrays.empty(n, s.obs_size, p, f)
     done = np.empty(n, bool)
     n_done = _vector_step(
         *args,
@@ -104,7 +104,8 @@ def test_vector_step_matches_numpy_reference(config, noise):
     np.testing.assert_array_equal(cyc, r_cyc)
     np.testing.assert_array_equal(done, r_done)
     assert n_done == int(r_done.sum())
-    assert flags[0].any() and flags[1].any() and resetting.any()  # every branch was taken
+    assert flags[kernels.F_TERMINATED].any() and flags[kernels.F_TRUNCATED].any()
+    assert resetting.any()  # every branch was taken
 
 
 def test_prepare_inputs_matches_numpy_reference():

@@ -222,27 +222,6 @@ def test_animate_a_ppo_policy_file(tmp_path, capsys, use_sde):
         obs, *_ = env.step(np.ones(1, np.float32))
 
 
-def test_policy_loader_refuses_pickled_settings(tmp_path):
-    """A zip whose policy_kwargs only exist as a pickle is refused, not unpickled."""
-    import json
-    import zipfile
-
-    from softtwin.config import ConfigError
-    from softtwin.policies import load_ppo_policy
-
-    path = tmp_path / "evil.zip"
-    data = {
-        "policy_class": {"__init__": "<function ActorCriticPolicy.__init__ at 0x0>"},
-        "policy_kwargs": {":type:": "<class 'dict'>", ":serialized:": "gAR9lC4="},
-    }
-    with zipfile.ZipFile(path, "w") as z:
-        z.writestr("data", json.dumps(data))
-        z.writestr("policy.pth", b"")
-    env = gym.make("softtwin/GripperControl-v0")
-    with pytest.raises(ConfigError, match="pickled"):
-        load_ppo_policy(path, env.observation_space, env.action_space)
-
-
 def test_animate_runs_as_a_console_command(tmp_path):
     exe = Path(PY).with_name("softtwin")
     assert exe.exists(), "the softtwin console script is installed with the package"

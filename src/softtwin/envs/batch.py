@@ -1,8 +1,31 @@
-"""TODO-DOC"""
+"""The batch of N grippers that both control environments step: its arrays, resets and steps.
+
+:class:`GripperBatch` owns the episode state of N grippers of one config (the kernel's
+:class:`~softtwin.engine.rollout.GripperState`, parameter draws, targets, step counts, sensor
+noise) and every array a step needs, allocated once. It draws from the generators it is given
+and never from a global one; :class:`RowGenerators` hands N of them to compiled code. The single
+environment is a batch of one, the vector environment a batch of N; neither integrates anything
+itself.
+
+The path of a step. ``GripperControlEnv.step`` and ``GripperControlVectorEnv.step`` check the
+shape of the actions (:func:`~softtwin.envs.settings.check_actions`) and call
+:meth:`GripperBatch.step`, which refuses a NaN action before anything moves, refills the sensor
+noise of rows that used up their block, packs the kernel's arrays
+(:func:`softtwin.engine.rollout.kernel_arguments`) and hands the batch to the engine once:
+:func:`softtwin.engine.threads.run_blocks` runs :func:`~softtwin.envs.kernels._vector_step_blocks`
+on one thread, on several (a numba parallel region or the engine's pool), each call doing the
+motor commands, one control period of the kernel (compiled into it), the rewards and the
+observations of its rows, into a :class:`~softtwin.envs.kernels.StepArrays`. Only the vector
+environment's step after some grippers ended takes :meth:`GripperBatch.step_resetting`: there the
+kernel must run before the draws of the new episodes and the observations after them, so it is
+three compiled calls (actions and kernel through :func:`softtwin.engine.rollout.advance`,
+rewards, then the resets and the observations). Both paths give the same numbers for the rows
+they share.
+"""
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -13,19 +36,430 @@ from softtwin.engine.threads import run_blocks
 from softtwin.envs.kernels import (
     _NO_NOISE,
     _NO_POS,
-    _NO_ROWS,
-    FLAG_COLUMNS,
-    VALUE_COLUMNS,
+    StepArrays,
     _first_nan,
     _observe,
     _prepare_inputs,
-    _reward,
-    _reward_and_observe,
+    _vector_observe,
+    _vector_rewards,
     _vector_step_blocks,
     _vector_step_parallel,
 )
 from softtwin.envs.settings import NOISE_BLOCK, REWARD_TERMS, ControlSettings
 from softtwin.model.softening import softening_factor
+
+__all__ = ["GripperBatch", "RowGenerators", "NO_TIME_LIMIT"]
+
+#: ``max_steps`` of a step that never truncates (the single environment is truncated by
+#: Gymnasium's ``TimeLimit``).
+NO_TIME_LIMIT = int(np.iinfo(np.int64).max)
+
+#: ``rngs_of_rows(rows)``: the generators of the grippers ``rows``, in that order.
+RowsRngs = Callable[[np.ndarray], Sequence[np.random.Generator]]
+
+
+class GripperBatch:
+    """N grippers of one config, their episode state and the arrays the kernel reads and writes.
+
+    Shapes: N grippers, F fingers, P pumps, D = 3 F + P observation entries. Everything the hot
+    path needs is allocated here once; see the module docstring for the path of a step.
+
+    Parameters
+    ----------
+    settings : ControlSettings
+        The frozen settings of the environment (:func:`~softtwin.envs.settings.make_settings`).
+    n : int
+        Number of grippers, >= 1.
+
+    Attributes
+    ----------
+    state : GripperState
+        The kernel's state of the N grippers (angles rad, velocities rad/s, pressures kPa, ...).
+    xi : numpy.ndarray
+        (N, F, 2) standard normal draws of each finger's damping ratio and natural frequency.
+    target : numpy.ndarray
+        (N, F) target angles of the current episodes, rad.
+    elapsed : numpy.ndarray
+        (N,) int64 steps since each gripper's reset.
+    action : numpy.ndarray
+        (N, P) actions of the last step as applied (clipped, deadband zeroed).
+    w_cmd, goal : numpy.ndarray
+        (N, P, 1) commanded motor speeds (rad/s) and travel goals (rad) of the last step.
+    weights : numpy.ndarray
+        (5,) reward weights in :data:`~softtwin.envs.settings.REWARD_TERMS` order.
+    """
+
+    def __init__(self, settings: ControlSettings, n: int):
+        self.settings = s = settings
+        self.n = n
+        a = s.arrays
+        f, p = a.n_fingers, a.n_pumps
+        self.state = GripperState.initial(n, a)
+        self.xi = np.zeros((n, f, 2))
+        self.target = np.zeros((n, f))
+        self.elapsed = np.zeros(n, dtype=np.int64)
+        self.action = np.zeros((n, p))
+        self.w_cmd = np.zeros((n, p, 1))
+        self.goal = np.zeros((n, p, 1))
+        self.weights = np.array([s.reward_weights[t] for t in REWARD_TERMS])
+        self._spread = np.zeros(0)  # the kernel's running max spread: not tracked (unused here)
+        self._obs = np.zeros((n, s.obs_size), dtype=np.float32)
+        self._no_reset = np.zeros(n, dtype=bool)
+        self._target_map = np.asarray(
+            a.pump_of if s.target_per == "pump" else np.arange(f), dtype=np.int64
+        )
+        self._n_target_draws = p if s.target_per == "pump" else f
+        self._u = np.zeros(max(f, p))  # scratch of the compiled target draws
+        if s.has_noise:
+            self._noise = np.zeros((n, NOISE_BLOCK, 2 * f + p))
+            self._noise_pos = np.zeros(n, dtype=np.int64)
+        else:
+            self._noise = None
+            self._noise_pos = None
+
+    # ------------------------------------------------------------------ reset
+    def reset(
+        self,
+        rows: np.ndarray,
+        rngs: Sequence[np.random.Generator],
+        targets: np.ndarray | None = None,
+        new_gripper: bool = False,
+    ) -> None:
+        """Start new episodes for ``rows``.
+
+        Per row, in this order: parameter draws xi (F, 2) (standard normal, when domain
+        randomisation is on), targets (``low + (high - low) * u`` with P or F uniform draws u in
+        [0, 1), unless ``targets`` is given), the first block of sensor noise (standard normal,
+        when noise is on). Softening (effective and completed cycles, the armed flags) carries
+        over unless ``new_gripper``.
+
+        Parameters
+        ----------
+        rows : array_like of int
+            Indices of the grippers to reset.
+        rngs : sequence of numpy.random.Generator or RowGenerators
+            One generator per row of ``rows``, or a :class:`RowGenerators` of all N grippers
+            (the same draws, in one compiled call).
+        targets : numpy.ndarray, optional
+            (len(rows), F) target angles, rad, instead of drawn ones.
+        new_gripper : bool, optional
+            Start the rows with fresh fingers (no softening).
+        """
+        s = self.settings
+        f = s.n_fingers
+        lo, hi = s.target_range
+        rows = np.asarray(rows, dtype=np.int64)
+        if isinstance(rngs, RowGenerators):  # all rows' draws in one compiled call
+            if targets is not None:
+                self.target[rows] = targets
+            noise = self._noise if self._noise is not None else _NO_NOISE
+            pos = self._noise_pos if self._noise is not None else _NO_POS
+            _draw_episodes(
+                rngs.typed,
+                rows,
+                self.xi,
+                self.target,
+                lo,
+                hi,
+                self._target_map,
+                self._n_target_draws,
+                s.domain_randomization,
+                targets is None,
+                noise,
+                pos,
+                self._u,
+            )
+            self._restart(rows, new_gripper)
+            return
+        rngs = list(rngs)
+        # one generator call per row and quantity, gathered into one assignment each
+        if s.domain_randomization:
+            self.xi[rows] = np.stack([rng.standard_normal((f, 2)) for rng in rngs])
+        if targets is None:
+            u = np.stack([rng.random(self._n_target_draws) for rng in rngs])
+            self.target[rows] = (lo + (hi - lo) * u)[:, self._target_map]
+        else:
+            self.target[rows] = targets
+        if self._noise is not None:
+            shape = self._noise.shape[1:]
+            self._noise[rows] = np.stack([rng.standard_normal(shape) for rng in rngs])
+            self._noise_pos[rows] = 0
+        self._restart(rows, new_gripper)
+
+    def _restart(self, rows: np.ndarray, new_gripper: bool) -> None:
+        mask = np.zeros(self.n, dtype=bool)
+        mask[rows] = True
+        st = self.state
+        if new_gripper:
+            st.reset_where(mask)
+        else:
+            st.reset_where(mask, n_eff=st.n_eff[mask], cycles=st.cycles[mask], armed=st.armed[mask])
+        self.elapsed[mask] = 0
+
+    # ------------------------------------------------------------------- step
+    def step(
+        self,
+        action: np.ndarray,
+        rngs_of_rows: RowsRngs,
+        out: StepArrays,
+        done: np.ndarray,
+        max_steps: int = NO_TIME_LIMIT,
+    ) -> int:
+        """Advance every gripper by one control period under ``action``, none being reset.
+
+        Actions are clipped to [-1, 1] component by component and zeroed inside the deadband; a
+        NaN raises ValueError before anything moves. The motor commands, the kernel, the rewards
+        and the observations run in one compiled call per thread slice, the batch split into
+        block ranges by :func:`softtwin.engine.threads.run_blocks` (a numba parallel region
+        where it allows one, else the engine's pool); the numbers are the same, bit for bit,
+        whatever the split.
+
+        Parameters
+        ----------
+        action : numpy.ndarray
+            (N, P) float actions in [-1, 1] (larger ones are clipped).
+        rngs_of_rows : callable
+            ``rngs_of_rows(rows)`` gives the generators of ``rows``; called only when sensor
+            noise is on and a row has used up its block of noise (the next block is drawn then).
+        out : StepArrays
+            Where the step's observations, values, flags, motor speeds and cycles go.
+        done : numpy.ndarray
+            (N,) bool, set to terminated or truncated per gripper.
+        max_steps : int, optional
+            Steps after which a gripper is truncated (default: never).
+
+        Returns
+        -------
+        int
+            How many grippers are done.
+        """
+        action = np.ascontiguousarray(action)
+        self._raise_nan(_first_nan(action))
+        noise, pos = self._noise_for(rngs_of_rows)
+        s = self.settings
+        a = s.arrays
+        kargs = kernel_arguments(
+            a,
+            self.xi,
+            self.state,
+            self.w_cmd,
+            self.goal,
+            s.control_period,
+            s.substeps,
+            self._spread,
+        )
+        tail = (
+            a.max_speed,
+            a.stroke,
+            s.action_deadband,
+            self.action,
+            *kargs,
+            self.target,
+            a.max_pressure,
+            s.omega_limit,
+            self.weights,
+            s.control_period,
+            noise,
+            pos,
+            s.noise_std,
+            s.obs_low,
+            s.obs_high,
+            self.elapsed,
+            max_steps,
+            self._no_reset,
+            *out,
+            done,
+        )
+        done_rows = run_blocks(
+            self.n,
+            1,
+            lambda lo, hi: _vector_step_blocks(lo, hi, action, *tail),
+            region=lambda bounds: _vector_step_parallel(bounds, action, *tail),
+        )
+        return int(sum(done_rows))
+
+    def step_resetting(
+        self,
+        action: np.ndarray,
+        resetting: np.ndarray,
+        rngs: RowGenerators,
+        rngs_of_rows: RowsRngs,
+        out: StepArrays,
+        done: np.ndarray,
+        max_steps: int = NO_TIME_LIMIT,
+    ) -> int:
+        """A step that starts new episodes for the ``resetting`` grippers (autoreset).
+
+        The other grippers step as in :meth:`step`. The resetting ones ignore their action (0,
+        NaN included), their step is discarded (their softening restored, their values 0 and
+        flags False) and they are reset with draws from ``rngs``; every gripper is then
+        observed.
+
+        Parameters
+        ----------
+        action : numpy.ndarray
+            (N, P) float actions in [-1, 1] (larger ones are clipped).
+        resetting : numpy.ndarray
+            (N,) bool, the grippers to reset.
+        rngs : RowGenerators
+            The generators of all N grippers.
+        rngs_of_rows : callable
+            As in :meth:`step`.
+        out : StepArrays
+            Where the step's observations, values, flags, motor speeds and cycles go.
+        done : numpy.ndarray
+            (N,) bool, set to terminated or truncated per gripper (False where reset).
+        max_steps : int, optional
+            Steps after which a gripper is truncated (default: never).
+
+        Returns
+        -------
+        int
+            How many grippers are done.
+        """
+        s, st = self.settings, self.state
+        a = s.arrays
+        rows = np.flatnonzero(resetting)
+        bad = _prepare_inputs(
+            action,
+            resetting,
+            a.max_speed,
+            a.stroke,
+            s.action_deadband,
+            self.action,
+            self.w_cmd,
+            self.goal,
+        )
+        self._raise_nan(bad)
+        saved = st.n_eff[rows].copy(), st.cycles[rows].copy(), st.armed[rows].copy()
+        advance(
+            a,
+            self.xi,
+            st,
+            self.w_cmd,
+            self.goal,
+            s.control_period,
+            s.substeps,
+            max_spread=self._spread,
+        )
+        _vector_rewards(
+            st.theta,
+            st.omega,
+            st.pressure,
+            self.target,
+            self.action,
+            a.max_pressure,
+            s.omega_limit,
+            self.weights,
+            s.control_period,
+            self.elapsed,
+            resetting,
+            out.values,
+            out.flags,
+        )
+        st.n_eff[rows], st.cycles[rows], st.armed[rows] = saved
+        self.reset(rows, rngs)
+        noise, pos = self._noise_for(rngs_of_rows)
+        return _vector_observe(
+            st.theta,
+            st.omega,
+            st.pressure,
+            self.target,
+            noise,
+            pos,
+            s.noise_std,
+            s.obs_low,
+            s.obs_high,
+            self.w_cmd,
+            st.cycles,
+            self.elapsed,
+            max_steps,
+            s.control_period,
+            resetting,
+            out.obs,
+            out.values,
+            out.flags,
+            out.motor,
+            out.cycles,
+            done,
+        )
+
+    def _raise_nan(self, bad: int) -> None:
+        if bad >= 0:
+            r, j = divmod(bad, self.settings.n_pumps)
+            where = f"action[{j}]" if self.n == 1 else f"action[{r}, {j}]"
+            raise ValueError(
+                f"{where} is NaN: allowed a value in [-1, 1] (larger ones are clipped)"
+            )
+
+    # ------------------------------------------------------------ observation
+    def observe(self, rngs_of_rows: RowsRngs) -> np.ndarray:
+        """Observations of the current state: sensor noise added, clipped to the bounds, NaN
+        as 0.
+
+        Parameters
+        ----------
+        rngs_of_rows : callable
+            As in :meth:`step`.
+
+        Returns
+        -------
+        numpy.ndarray
+            (N, D) float32, a view of an internal buffer: copy it before handing it out.
+        """
+        s, st = self.settings, self.state
+        noise, pos = self._noise_for(rngs_of_rows)
+        _observe(
+            st.theta,
+            st.omega,
+            st.pressure,
+            self.target,
+            noise,
+            pos,
+            s.noise_std,
+            s.obs_low,
+            s.obs_high,
+            self._obs,
+        )
+        return self._obs
+
+    def _noise_for(self, rngs_of_rows: RowsRngs):
+        """(noise, cursors) of the next observation, refilling used-up blocks; empty arrays
+        without sensor noise."""
+        if self._noise is None:
+            return _NO_NOISE, _NO_POS
+        used_up = np.flatnonzero(self._noise_pos >= NOISE_BLOCK)
+        if used_up.size:
+            for i, rng in zip(used_up, rngs_of_rows(used_up)):
+                self._noise[i] = rng.standard_normal(self._noise.shape[1:])
+            self._noise_pos[used_up] = 0
+        return self._noise, self._noise_pos
+
+    # ------------------------------------------------------------------- info
+    def softening(self) -> np.ndarray:
+        """Stiffness factor s(N) per gripper and finger.
+
+        Returns
+        -------
+        numpy.ndarray
+            (N, F), 1 for a fresh finger, falling towards ``d_inf`` as it completes cycles.
+        """
+        a = self.settings.arrays
+        return softening_factor(self.state.n_eff, a.d_inf, a.n_c)
+
+    def reset_info(self) -> dict[str, Any]:
+        """What a reset reports per gripper.
+
+        Returns
+        -------
+        dict
+            ``target`` (N, F) rad, ``cycles`` (N, F) completed and ``softening`` (N, F).
+        """
+        return {
+            "target": self.target.copy(),
+            "cycles": self.state.cycles.copy(),
+            "softening": self.softening(),
+        }
 
 
 class RowGenerators:
@@ -37,6 +471,11 @@ class RowGenerators:
     under :meth:`GripperBatch.reset`'s per-row numpy calls. Making the typed list unboxes every
     generator (about 20 us each); it is made once per set of generators and again after
     unpickling (a typed list does not pickle).
+
+    Parameters
+    ----------
+    rngs : sequence of numpy.random.Generator
+        One generator per gripper, in row order.
     """
 
     def __init__(self, rngs: Sequence[np.random.Generator]):
@@ -51,6 +490,7 @@ class RowGenerators:
 
     @property
     def typed(self):
+        """The generators as a numba typed list (made on first use)."""
         if self._typed is None:
             self._typed = _typed_generators(self.rngs)
         return self._typed
@@ -115,375 +555,3 @@ def _draw_episodes(
                 for c in range(noise.shape[2]):
                     noise[r, q, c] = g.standard_normal()
             noise_pos[r] = 0
-
-
-class GripperBatch:
-    """N grippers of one config, their episode state and the arrays the kernel reads and writes.
-
-    Shapes: N grippers, F fingers, P pumps. Everything the hot path needs is allocated here
-    once; a step is one :func:`advance` call between two small compiled loops (action checks
-    before, rewards after) that read the kernel's state and never integrate it, or, for the
-    vector environment, all three in one compiled call per thread (:meth:`vector_step`).
-    """
-
-    def __init__(self, settings: ControlSettings, n: int):
-        self.settings = s = settings
-        self.n = n
-        a = s.arrays
-        f, p = a.n_fingers, a.n_pumps
-        self.state = GripperState.initial(n, a)
-        self.xi = np.zeros((n, f, 2))
-        self.target = np.zeros((n, f))
-        self.elapsed = np.zeros(n, dtype=np.int64)
-        self.w_cmd = np.zeros((n, p, 1))
-        self.goal = np.zeros((n, p, 1))
-        self._spread = np.zeros(0)  # advance's running max spread: not tracked (unused here)
-        self._obs = np.zeros((n, s.obs_size), dtype=np.float32)
-        self._rows = np.arange(n)
-        self._target_map = a.pump_of if s.target_per == "pump" else np.arange(f)
-        self._n_target_draws = p if s.target_per == "pump" else f
-        n_noise = 2 * f + p
-        if s.has_noise:
-            self._noise = np.zeros((n, NOISE_BLOCK, n_noise))
-            self._noise_pos = np.zeros(n, dtype=np.int64)
-        else:
-            self._noise = None
-            self._noise_pos = None
-        self._weights = np.array([s.reward_weights[t] for t in REWARD_TERMS])
-        self._u = np.zeros(max(f, p))  # scratch of the target draws
-        self.action = np.zeros((n, p))
-        # packed results of a step, and named views of them
-        self.values = np.zeros((n, len(VALUE_COLUMNS)))
-        self.flags = np.zeros((n, len(FLAG_COLUMNS)), dtype=bool)
-        self._bind_views()
-
-    _VIEWS = (
-        "terms",
-        "reward",
-        "tracking_error",
-        "spread",
-        "over_pressure",
-        "unstable",
-        "terminated",
-    )
-
-    def _bind_views(self) -> None:
-        k = len(REWARD_TERMS)
-        self.terms = self.values[:, :k]
-        self.reward = self.values[:, k]
-        self.tracking_error = self.values[:, k + 1]
-        self.spread = self.values[:, k + 2]
-        self.over_pressure = self.flags[:, 0]
-        self.unstable = self.flags[:, 1]
-        self.terminated = self.flags[:, 2]
-
-    def __getstate__(self):
-        # views do not survive pickling as views; they are bound again on loading
-        return {k: v for k, v in self.__dict__.items() if k not in self._VIEWS}
-
-    def __setstate__(self, state):
-        self.__dict__.update(state)
-        self._bind_views()
-
-    # ------------------------------------------------------------------ reset
-    def reset(
-        self,
-        rows: np.ndarray,
-        rngs: Sequence[np.random.Generator],
-        targets: np.ndarray | None = None,
-        new_gripper: bool = False,
-    ) -> None:
-        """Start new episodes for ``rows`` (indices), drawing from ``rngs`` (one per row, or a
-        :class:`RowGenerators` of all N grippers: the same draws, in one compiled call).
-
-        Per row, in this order: parameter draws xi (F, 2) (standard normal, when domain
-        randomisation is on), targets (``low + (high - low) * u`` with P or F uniform draws u in
-        [0, 1), unless ``targets`` (len(rows), F) is given), the first block of sensor noise
-        (standard normal, when noise is on). Softening (effective and completed cycles, the
-        armed flags) carries over unless ``new_gripper``.
-        """
-        s = self.settings
-        f = s.n_fingers
-        lo, hi = s.target_range
-        rows = np.asarray(rows, dtype=np.int64)
-        if isinstance(rngs, RowGenerators):  # all rows' draws in one compiled call
-            if targets is not None:
-                self.target[rows] = targets
-            noise = self._noise if self._noise is not None else _NO_NOISE
-            pos = self._noise_pos if self._noise is not None else _NO_POS
-            _draw_episodes(
-                rngs.typed,
-                rows,
-                self.xi,
-                self.target,
-                lo,
-                hi,
-                np.asarray(self._target_map, dtype=np.int64),
-                self._n_target_draws,
-                s.domain_randomization,
-                targets is None,
-                noise,
-                pos,
-                self._u,
-            )
-            self._restart(rows, new_gripper)
-            return
-        rngs = list(rngs)
-        # one generator call per row and quantity, gathered into one assignment each
-        if s.domain_randomization:
-            self.xi[rows] = np.stack([rng.standard_normal((f, 2)) for rng in rngs])
-        if targets is None:
-            u = np.stack([rng.random(self._n_target_draws) for rng in rngs])
-            self.target[rows] = (lo + (hi - lo) * u)[:, self._target_map]
-        else:
-            self.target[rows] = targets
-        if self._noise is not None:
-            shape = self._noise.shape[1:]
-            self._noise[rows] = np.stack([rng.standard_normal(shape) for rng in rngs])
-            self._noise_pos[rows] = 0
-        self._restart(rows, new_gripper)
-
-    def _restart(self, rows: np.ndarray, new_gripper: bool) -> None:
-        mask = np.zeros(self.n, dtype=bool)
-        mask[rows] = True
-        st = self.state
-        if new_gripper:
-            st.reset_where(mask)
-        else:
-            st.reset_where(mask, n_eff=st.n_eff[mask], cycles=st.cycles[mask], armed=st.armed[mask])
-        self.elapsed[mask] = 0
-
-    # ------------------------------------------------------------------- step
-    def step(self, action: np.ndarray, rngs_of_rows=None) -> np.ndarray | None:
-        """Advance every gripper by one control period under ``action`` (N, P).
-
-        Actions are clipped to [-1, 1] component by component and zeroed inside the deadband; a
-        NaN raises ValueError before anything moves. The step's quantities are left in
-        :attr:`values` (N, 8; columns :data:`VALUE_COLUMNS`) and :attr:`flags` (N, 3; columns
-        :data:`FLAG_COLUMNS`), with named views :attr:`terms` (N, 5), :attr:`reward`,
-        :attr:`tracking_error` (rad, mean over fingers), :attr:`spread` (rad),
-        :attr:`over_pressure`, :attr:`unstable`, :attr:`terminated`; :attr:`action` holds the
-        applied actions and ``w_cmd[:, :, 0]`` the commanded motor speeds (rad/s).
-
-        With ``rngs_of_rows`` (see :meth:`observe`) the observations of the new state are made in
-        the same compiled call and returned (a view of an internal buffer); without, None.
-        """
-        s, st = self.settings, self.state
-        a = s.arrays
-        self.apply_actions(action)
-        self.advance_period()
-        if rngs_of_rows is None:
-            _reward(
-                st.theta,
-                st.omega,
-                st.pressure,
-                self.target,
-                self.action,
-                a.max_pressure,
-                s.omega_limit,
-                self._weights,
-                s.control_period,
-                self.values,
-                self.flags,
-                self.elapsed,
-            )
-            return None
-        noise, pos = self._noise_for(rngs_of_rows)
-        _reward_and_observe(
-            st.theta,
-            st.omega,
-            st.pressure,
-            self.target,
-            self.action,
-            a.max_pressure,
-            s.omega_limit,
-            self._weights,
-            s.control_period,
-            self.values,
-            self.flags,
-            self.elapsed,
-            noise,
-            pos,
-            s.noise_std,
-            s.obs_low,
-            s.obs_high,
-            self._obs,
-        )
-        return self._obs
-
-    def apply_actions(self, action: np.ndarray, skip: np.ndarray = _NO_ROWS) -> None:
-        """Clip ``action`` (N, P), apply the deadband and set the motor commands of the next
-        :meth:`advance_period`; rows with ``skip[r]`` ((N,) bool) get action 0. A NaN raises
-        ValueError naming it."""
-        s = self.settings
-        a = s.arrays
-        bad = _prepare_inputs(
-            action,
-            skip,
-            a.max_speed,
-            a.stroke,
-            s.action_deadband,
-            self.action,
-            self.w_cmd,
-            self.goal,
-        )
-        self._raise_nan(bad)
-
-    def _raise_nan(self, bad: int) -> None:
-        if bad >= 0:
-            r, j = divmod(bad, self.settings.n_pumps)
-            where = f"action[{j}]" if self.n == 1 else f"action[{r}, {j}]"
-            raise ValueError(
-                f"{where} is NaN: allowed a value in [-1, 1] (larger ones are clipped)"
-            )
-
-    def vector_step(
-        self,
-        action,
-        noise,
-        noise_pos,
-        max_steps,
-        resetting,
-        obs,
-        values,
-        flags,
-        motor,
-        cycles_out,
-        done,
-    ) -> int:
-        """One step of every gripper, none being reset: :meth:`apply_actions`,
-        :meth:`advance_period` and :func:`_vector_step` in one compiled call per thread, the
-        batch split into block ranges as :func:`advance` splits it. The ranges run in a numba
-        parallel region (a hand-over of microseconds) when
-        :func:`softtwin.engine.rollout.parallel_region_begin` allows it, else on the engine's
-        thread pool (tens of microseconds); a NaN action raises before anything changes. The
-        results are the same, bit for bit, as those three calls in turn whatever the path;
-        returns the number of rows done."""
-        action = np.ascontiguousarray(action)
-        self._raise_nan(_first_nan(action))
-        s = self.settings
-        a = s.arrays
-        kargs = kernel_arguments(
-            a,
-            self.xi,
-            self.state,
-            self.w_cmd,
-            self.goal,
-            s.control_period,
-            s.substeps,
-            self._spread,
-        )
-        tail = (
-            a.max_speed,
-            a.stroke,
-            s.action_deadband,
-            self.action,
-            *kargs,
-            self.target,
-            a.max_pressure,
-            s.omega_limit,
-            self._weights,
-            s.control_period,
-            noise,
-            noise_pos,
-            s.noise_std,
-            s.obs_low,
-            s.obs_high,
-            self.elapsed,
-            max_steps,
-            resetting,
-            obs,
-            values,
-            flags,
-            motor,
-            cycles_out,
-            done,
-        )
-        done_rows = run_blocks(
-            self.n,
-            1,
-            lambda lo, hi: _vector_step_blocks(lo, hi, action, *tail),
-            region=lambda bounds: _vector_step_parallel(bounds, action, *tail),
-        )
-        return int(sum(done_rows))
-
-    def advance_period(self) -> None:
-        """Advance every gripper by one control period under the commands set by
-        :meth:`apply_actions` (one kernel call)."""
-        s = self.settings
-        advance(
-            s.arrays,
-            self.xi,
-            self.state,
-            self.w_cmd,
-            self.goal,
-            s.control_period,
-            s.substeps,
-            max_spread=self._spread,
-        )
-
-    # ------------------------------------------------------------ observation
-    def observe(self, rngs_of_rows) -> np.ndarray:
-        """Observations (N, D) float32, sensor noise added, clipped to the bounds, NaN as 0.
-
-        Returns a view of an internal buffer: copy it before handing it out. ``rngs_of_rows(rows)``
-        gives the generators of ``rows``; it is called only when sensor noise is on and a row has
-        used up its block of noise (the next block is drawn then).
-        """
-        s, st = self.settings, self.state
-        noise, pos = self._noise_for(rngs_of_rows)
-        _observe(
-            st.theta,
-            st.omega,
-            st.pressure,
-            self.target,
-            noise,
-            pos,
-            s.noise_std,
-            s.obs_low,
-            s.obs_high,
-            self._obs,
-        )
-        return self._obs
-
-    def noise_for(self, rngs_of_rows):
-        """(noise, cursors) of the next observation, refilling used-up blocks (see
-        :meth:`observe`); empty arrays without sensor noise."""
-        return self._noise_for(rngs_of_rows)
-
-    def _noise_for(self, rngs_of_rows):
-        if self._noise is None:
-            return _NO_NOISE, _NO_POS
-        self._refill_noise(rngs_of_rows)
-        return self._noise, self._noise_pos
-
-    def _refill_noise(self, rngs_of_rows) -> None:
-        done = np.flatnonzero(self._noise_pos >= NOISE_BLOCK)
-        if done.size == 0:
-            return
-        for i, rng in zip(done, rngs_of_rows(done)):
-            self._noise[i] = rng.standard_normal(self._noise.shape[1:])
-        self._noise_pos[done] = 0
-
-    # ------------------------------------------------------------------- info
-    def softening(self) -> np.ndarray:
-        """Stiffness factor s(N) per gripper and finger (N, F)."""
-        a = self.settings.arrays
-        return softening_factor(self.state.n_eff, a.d_inf, a.n_c)
-
-    def reset_info(self) -> dict[str, Any]:
-        """What a reset reports per gripper: targets, completed cycles, softening factor."""
-        return {
-            "target": self.target.copy(),
-            "cycles": self.state.cycles.copy(),
-            "softening": self.softening(),
-        }
-
-    def softening_state(self, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Copies of (n_eff, cycles, armed) of ``rows``."""
-        st = self.state
-        return st.n_eff[rows].copy(), st.cycles[rows].copy(), st.armed[rows].copy()
-
-    def restore_softening(self, rows: np.ndarray, saved) -> None:
-        st = self.state
-        st.n_eff[rows], st.cycles[rows], st.armed[rows] = saved

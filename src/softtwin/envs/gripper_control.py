@@ -11,6 +11,7 @@ from gymnasium import spaces
 
 from softtwin.config import GripperConfig
 from softtwin.envs.batch import GripperBatch
+from softtwin.envs.kernels import F_TERMINATED, V_REWARD, StepArrays, step_info
 from softtwin.envs.settings import check_actions, make_settings, reset_options
 from softtwin.plotting.drawing import has_display
 
@@ -111,21 +112,21 @@ class GripperControlEnv(gym.Env):
                    omega_limit=None, action_deadband=0.0, render_mode=None)
     ```
 
-    | Argument             | Meaning                                                          |
-    |----------------------|------------------------------------------------------------------|
-    | config               | preset name, path to a .toml, or a ``GripperConfig``             |
-    | control_period       | s per step, in (0, 10] (default 0.05 s, 20 Hz)                   |
-    | substeps             | integrator substeps per step, 1..1000 (default 2: 25 ms RK4 steps)|
-    | target_range         | (low, high) rad inside [0, theta_max] and reachable; default     |
-    |                      | 0.5 to 1.5 times the config's default_target                     |
-    | target_per           | "pump" (one target per pump, its fingers share it) or "finger"   |
-    | domain_randomization | draw the fingers' parameters per episode (default True)          |
-    | sensor_noise         | dict of std devs: "angle" rad, "velocity" rad/s, "pressure" kPa  |
-    | reward_weights       | dict of weights of the reward terms above (missing keep defaults)|
-    | omega_limit          | rad/s, velocity bound and instability threshold; default         |
-    |                      | 4 max(wn) max(theta_max)                                        |
-    | action_deadband      | in [0, 1): actions with abs(a) below it stop the motor (default 0)|
-    | render_mode          | None, "rgb_array" or (where a display exists) "human"            |
+    | Argument               | Meaning                                                          |
+    |------------------------|------------------------------------------------------------------|
+    | `config`               | preset name, path to a .toml, or a ``GripperConfig``             |
+    | `control_period`       | s per step, in (0, 10] (default 0.05 s, 20 Hz)                   |
+    | `substeps`             | integrator substeps per step, 1..1000 (default 2: 25 ms RK4)     |
+    | `target_range`         | (low, high) rad inside [0, theta_max] and reachable; default     |
+    |                        | 0.5 to 1.5 times the config's default_target                     |
+    | `target_per`           | "pump" (one target per pump, its fingers share it) or "finger"   |
+    | `domain_randomization` | draw the fingers' parameters per episode (default True)          |
+    | `sensor_noise`         | dict of std devs: "angle" rad, "velocity" rad/s, "pressure" kPa  |
+    | `reward_weights`       | dict of weights of the reward terms above (missing keep defaults)|
+    | `omega_limit`          | rad/s, velocity bound and instability threshold; default         |
+    |                        | 4 max(wn) max(theta_max)                                         |
+    | `action_deadband`      | in [0, 1): actions with abs(a) below it stop the motor (default 0)|
+    | `render_mode`          | None, "rgb_array" or (where a display exists) "human"            |
 
     Invalid arguments raise ``ValueError`` (``softtwin.ConfigError``) naming the argument, its
     value and what is allowed.
@@ -176,7 +177,8 @@ class GripperControlEnv(gym.Env):
         self._batch = GripperBatch(s, 1)
         self._row = np.zeros(1, dtype=np.int64)
         self._action_shape = (1, s.n_pumps)
-        self._period = s.control_period
+        self._out = StepArrays.empty(1, s.obs_size, s.n_pumps, s.n_fingers)
+        self._done = np.zeros(1, dtype=bool)
         self._started = False
         self._drawing = None
 
@@ -196,27 +198,15 @@ class GripperControlEnv(gym.Env):
     def step(self, action):
         if not self._started:
             raise RuntimeError("GripperControlEnv: call reset() before step()")
-        b = self._batch
-        obs = b.step(check_actions(action, self._action_shape), self._rngs)[0].copy()
-        v = b.values[0].tolist()
-        over, unstable, terminated = b.flags[0].tolist()
-        info = {
-            "reward_tracking": v[0],
-            "reward_spread": v[1],
-            "reward_effort": v[2],
-            "reward_over_pressure": v[3],
-            "reward_unstable": v[4],
-            "tracking_error": v[6],
-            "spread": v[7],
-            "over_pressure": over,
-            "unstable": unstable,
-            "motor_speed": b.w_cmd[0, :, 0].copy(),
-            "time": int(b.elapsed[0]) * self._period,
-            "cycles": b.state.cycles[0].copy(),
-        }
+        out = self._out
+        self._batch.step(check_actions(action, self._action_shape), self._rngs, out, self._done)
+        obs, values, flags, motor, cycles = out
+        values = values[:, 0].tolist()
+        flags = flags[:, 0].tolist()
+        info = step_info(values, flags, motor[0].copy(), cycles[0].copy())
         if self.render_mode == "human":
             self.render()
-        return obs, v[5], terminated, False, info
+        return obs[0].copy(), values[V_REWARD], flags[F_TERMINATED], False, info
 
     def render(self):
         if self.render_mode is None:
@@ -255,7 +245,13 @@ class GripperControlEnv(gym.Env):
     def __getstate__(self):
         state = self.__dict__.copy()
         state["_drawing"] = None
+        del state["_out"]  # an output buffer: made again, with the layout the kernels expect
         return state
+
+    def __setstate__(self, state):
+        self.__dict__.update(state)
+        s = self.settings
+        self._out = StepArrays.empty(1, s.obs_size, s.n_pumps, s.n_fingers)
 
 
 def check_render_mode(render_mode, allowed) -> str | None:

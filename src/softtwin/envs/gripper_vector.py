@@ -12,11 +12,19 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from softtwin.config import ConfigError, GripperConfig
+from softtwin.checks import whole_number
+from softtwin.config import GripperConfig
 from softtwin.envs.batch import GripperBatch, RowGenerators
 from softtwin.envs.gripper_control import RENDER_FPS, check_render_mode, new_drawing
-from softtwin.envs.kernels import _vector_observe, _vector_rewards, vector_step_arrays
-from softtwin.envs.settings import REWARD_TERMS, check_actions, make_settings, reset_options
+from softtwin.envs.kernels import (
+    F_TERMINATED,
+    F_TRUNCATED,
+    STEP_INFO_KEYS,
+    V_REWARD,
+    StepArrays,
+    step_info,
+)
+from softtwin.envs.settings import check_actions, make_settings, reset_options
 
 __all__ = ["GripperControlVectorEnv"]
 
@@ -63,14 +71,18 @@ class GripperControlVectorEnv(VectorEnv):
 
     Parameters
     ----------
-    num_envs
+    num_envs : int
         Number of grippers, >= 1.
-    max_episode_steps
-        Steps per episode before truncation, >= 1.
-    **kwargs
-        The single environment's arguments (``config``, ``control_period``, ``substeps``,
-        ``target_range``, ``target_per``, ``domain_randomization``, ``sensor_noise``,
-        ``reward_weights``, ``omega_limit``, ``action_deadband``, ``render_mode``).
+    max_episode_steps : int
+        Steps per episode before truncation, >= 1 (200 at registration: 10 s at the default
+        control period).
+    config, control_period, substeps, target_range, target_per
+        As in the single environment (its ``## Arguments``): preset, s per step, RK4 substeps,
+        (low, high) rad, "pump" or "finger".
+    domain_randomization, sensor_noise, reward_weights, omega_limit, action_deadband
+        As in the single environment: bool, std devs (rad, rad/s, kPa), weights, rad/s, [0, 1).
+    render_mode : str, optional
+        None or "rgb_array".
     """
 
     metadata = {
@@ -95,8 +107,8 @@ class GripperControlVectorEnv(VectorEnv):
         action_deadband: float = 0.0,
         render_mode: str | None = None,
     ):
-        self.num_envs = _whole(num_envs, "num_envs")
-        self.max_episode_steps = _whole(max_episode_steps, "max_episode_steps")
+        self.num_envs = whole_number(num_envs, "num_envs", low=1)
+        self.max_episode_steps = whole_number(max_episode_steps, "max_episode_steps", low=1)
         self.settings = make_settings(
             config,
             control_period,
@@ -121,7 +133,7 @@ class GripperControlVectorEnv(VectorEnv):
         self._all = np.arange(n)
         self._ones = np.ones(n, dtype=bool)
         self._ones.setflags(write=False)  # the one "_key" mask of every info key
-        self._masks = {f"_{k}": self._ones for k in _STEP_INFO_KEYS}
+        self._masks = {f"_{k}": self._ones for k in STEP_INFO_KEYS}
         self._autoreset = np.zeros(n, dtype=bool)  # rows the next step resets
         self._done = np.zeros(n, dtype=bool)  # written by a step, then swapped with _autoreset
         self._n_autoreset = 0
@@ -163,87 +175,29 @@ class GripperControlVectorEnv(VectorEnv):
     def step(self, actions):
         if not self._started:
             raise RuntimeError("GripperControlVectorEnv: call reset() before step()")
-        b, s = self._batch, self.settings
-        st = b.state
         acts = check_actions(actions, self._action_shape)
-        resetting = self._autoreset
-        # fresh arrays every step (a caller may keep them): one float and one bool block whose
-        # rows are the per-env scalars, then observations, motor speeds and cycles
-        obs, values, flags, motor, cycles = vector_step_arrays(*self._out_shape)
-        a = s.arrays
+        # fresh arrays every step (a caller may keep them)
+        out = StepArrays.empty(*self._out_shape)
         if self._n_autoreset == 0:
-            noise, pos = b.noise_for(self._rows_rngs)
-            n_done = b.vector_step(
-                acts,
-                noise,
-                pos,
-                self.max_episode_steps,
-                resetting,
-                obs,
-                values,
-                flags,
-                motor,
-                cycles,
-                self._done,
+            n_done = self._batch.step(
+                acts, self._rows_rngs, out, self._done, self.max_episode_steps
             )
         else:
-            # the rows done at the last step are reset now: their action is ignored (0), their
-            # step is discarded (softening restored) and they report their first observation
-            rows = np.flatnonzero(resetting)
-            b.apply_actions(acts, resetting)
-            saved = b.softening_state(rows)
-            b.advance_period()
-            _vector_rewards(
-                st.theta,
-                st.omega,
-                st.pressure,
-                b.target,
-                b.action,
-                a.max_pressure,
-                s.omega_limit,
-                b._weights,
-                s.control_period,
-                b.elapsed,
-                resetting,
-                values,
-                flags,
-            )
-            b.restore_softening(rows, saved)
-            b.reset(rows, self._rngs)
-            noise, pos = b.noise_for(self._rows_rngs)
-            n_done = _vector_observe(
-                st.theta,
-                st.omega,
-                st.pressure,
-                b.target,
-                noise,
-                pos,
-                s.noise_std,
-                s.obs_low,
-                s.obs_high,
-                b.w_cmd,
-                st.cycles,
-                b.elapsed,
-                self.max_episode_steps,
-                s.control_period,
-                resetting,
-                obs,
-                values,
-                flags,
-                motor,
-                cycles,
+            # the rows done at the last step start new episodes now
+            n_done = self._batch.step_resetting(
+                acts,
+                self._autoreset,
+                self._rngs,
+                self._rows_rngs,
+                out,
                 self._done,
+                self.max_episode_steps,
             )
         self._autoreset, self._done = self._done, self._autoreset
         self._n_autoreset = n_done
-        info = dict(
-            zip(
-                _STEP_INFO_KEYS,
-                (*values[:5], values[6], values[7], flags[2], flags[3], motor, values[8], cycles),
-            )
-        )
+        info = step_info(out.values, out.flags, out.motor, out.cycles)
         info.update(self._masks)
-        return obs, values[5], flags[0], flags[1], info
+        return out.obs, out.values[V_REWARD], out.flags[F_TERMINATED], out.flags[F_TRUNCATED], info
 
     def render(self):
         if self.render_mode is None:
@@ -286,21 +240,3 @@ class GripperControlVectorEnv(VectorEnv):
         state = self.__dict__.copy()
         state["_drawings"] = []
         return state
-
-
-#: Keys of the info of a step, in order (each also with its "_key" mask).
-_STEP_INFO_KEYS = tuple(f"reward_{t}" for t in REWARD_TERMS) + (
-    "tracking_error",
-    "spread",
-    "over_pressure",
-    "unstable",
-    "motor_speed",
-    "time",
-    "cycles",
-)
-
-
-def _whole(value, name: str) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-        raise ConfigError(f"{name} = {value!r}: allowed a whole number >= 1")
-    return int(value)

@@ -1,6 +1,23 @@
-"""TODO-DOC"""
+"""The compiled loops of a control environment's step, around the engine's kernel.
+
+This module owns what a step of ``softtwin/GripperControl-v0`` computes besides the physics:
+checking, clipping and scaling the actions into motor commands, the reward terms and the
+terminations, the observations with their sensor noise, and the layout of a step's outputs
+(:data:`VALUE_ROWS`, :data:`FLAG_ROWS` and their indices, :class:`StepArrays`). The loops read
+the kernel's state and never integrate it; the one call into the physics is
+:func:`softtwin.engine.kernel.rollout_blocks`, compiled into :func:`_vector_step_blocks`. Each
+compiled loop has a plain numpy form (``*_reference``) that the tests compare it with.
+
+The single and the vector environment write the same layout: a float block ``values`` and a bool
+block ``flags`` of shape (K, N), one row per named quantity and one column per gripper, so that
+each quantity of N grippers is one contiguous row (the vector environment hands the rows out in
+its ``info``). Compiled code indexes them through the module constants below, which numba
+freezes into the compiled loops.
+"""
 
 from __future__ import annotations
+
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit, prange
@@ -8,12 +25,142 @@ from numba import njit, prange
 from softtwin.engine.kernel import BLOCK, rollout_blocks
 from softtwin.envs.settings import REWARD_TERMS
 
+__all__ = [
+    "VALUE_ROWS",
+    "FLAG_ROWS",
+    "STEP_INFO_KEYS",
+    "StepArrays",
+    "step_info",
+]
+
+# ----------------------------------------------------------------- layout of a step's outputs
+
+#: Rows of a step's float block ``values``: the weighted reward terms (in
+#: :data:`~softtwin.envs.settings.REWARD_TERMS` order), their sum, the tracking error (rad, mean
+#: over fingers), the finger spread (rad) and the time since the reset (s).
+VALUE_ROWS = tuple(f"reward_{t}" for t in REWARD_TERMS) + (
+    "reward",
+    "tracking_error",
+    "spread",
+    "time",
+)
+
+#: Rows of a step's bool block ``flags``: terminated (over_pressure or unstable), truncated (the
+#: vector environment's own time limit), and the two terminal events.
+FLAG_ROWS = ("terminated", "truncated", "over_pressure", "unstable")
+
+# Indices of the reward terms, both in the reward weights and in VALUE_ROWS.
+R_TRACKING = REWARD_TERMS.index("tracking")
+R_SPREAD = REWARD_TERMS.index("spread")
+R_EFFORT = REWARD_TERMS.index("effort")
+R_OVER_PRESSURE = REWARD_TERMS.index("over_pressure")
+R_UNSTABLE = REWARD_TERMS.index("unstable")
+N_TERMS = len(REWARD_TERMS)
+
+# Indices of the other rows of ``values`` and of the rows of ``flags``.
+V_REWARD = VALUE_ROWS.index("reward")
+V_TRACKING_ERROR = VALUE_ROWS.index("tracking_error")
+V_SPREAD = VALUE_ROWS.index("spread")
+V_TIME = VALUE_ROWS.index("time")
+N_VALUES = len(VALUE_ROWS)
+F_TERMINATED = FLAG_ROWS.index("terminated")
+F_TRUNCATED = FLAG_ROWS.index("truncated")
+F_OVER_PRESSURE = FLAG_ROWS.index("over_pressure")
+F_UNSTABLE = FLAG_ROWS.index("unstable")
+N_FLAGS = len(FLAG_ROWS)
+
+#: Keys of the ``info`` of a step, in the order both environments write them.
+STEP_INFO_KEYS = tuple(f"reward_{t}" for t in REWARD_TERMS) + (
+    "tracking_error",
+    "spread",
+    "over_pressure",
+    "unstable",
+    "motor_speed",
+    "time",
+    "cycles",
+)
+
+
+class StepArrays(NamedTuple):
+    """The output arrays of one step of N grippers (D observation entries, P pumps, F fingers).
+
+    Attributes
+    ----------
+    obs : numpy.ndarray
+        (N, D) float32 observations.
+    values : numpy.ndarray
+        (K, N) float64, rows :data:`VALUE_ROWS` (rad s for the rate terms, rad, s).
+    flags : numpy.ndarray
+        (K, N) bool, rows :data:`FLAG_ROWS`.
+    motor : numpy.ndarray
+        (N, P) commanded motor speeds, rad/s (0 for a gripper being reset).
+    cycles : numpy.ndarray
+        (N, F) int64 completed cycles of each finger.
+    """
+
+    obs: np.ndarray
+    values: np.ndarray
+    flags: np.ndarray
+    motor: np.ndarray
+    cycles: np.ndarray
+
+    @classmethod
+    def empty(cls, n: int, d: int, p: int, f: int) -> StepArrays:
+        """Fresh (uninitialised) arrays for N grippers, D observation entries, P pumps and F
+        fingers.
+
+        The rows of ``values`` and ``flags`` are padded by 8 entries: rows exactly 32 KiB apart
+        (N = 4096) put the stores of one gripper into the same L1 cache set and made the
+        compiled loop 1.5 times slower.
+
+        Parameters
+        ----------
+        n, d, p, f : int
+            Grippers, observation entries, pumps and fingers.
+        """
+        m = n + 8
+        return cls(
+            np.empty((n, d), dtype=np.float32),
+            np.empty((N_VALUES, m))[:, :n],
+            np.empty((N_FLAGS, m), dtype=bool)[:, :n],
+            np.empty((n, p)),
+            np.empty((n, f), dtype=np.int64),
+        )
+
+
+def step_info(values, flags, motor, cycles) -> dict:
+    """The ``info`` of a step from its outputs, keys in :data:`STEP_INFO_KEYS` order.
+
+    Parameters
+    ----------
+    values, flags : sequence
+        Indexed by row of :data:`VALUE_ROWS` and :data:`FLAG_ROWS`: the blocks of
+        :class:`StepArrays` (each entry then an (N,) row) or one gripper's column as a list.
+    motor, cycles
+        Commanded motor speeds (rad/s) and completed cycles, as they go into ``info``.
+    """
+    # a literal, not a loop over REWARD_TERMS: this runs at every step of the single environment
+    return {
+        "reward_tracking": values[R_TRACKING],
+        "reward_spread": values[R_SPREAD],
+        "reward_effort": values[R_EFFORT],
+        "reward_over_pressure": values[R_OVER_PRESSURE],
+        "reward_unstable": values[R_UNSTABLE],
+        "tracking_error": values[V_TRACKING_ERROR],
+        "spread": values[V_SPREAD],
+        "over_pressure": flags[F_OVER_PRESSURE],
+        "unstable": flags[F_UNSTABLE],
+        "motor_speed": motor,
+        "time": values[V_TIME],
+        "cycles": cycles,
+    }
+
+
+# ------------------------------------------------------------------------ compiled loops
+
+# Empty stand-ins for "no sensor noise" and "no rows skipped" (one compiled signature).
 _NO_NOISE = np.zeros((0, 1, 1))
-
-
 _NO_POS = np.zeros(0, dtype=np.int64)
-
-
 _NO_ROWS = np.zeros(0, dtype=bool)
 
 
@@ -24,7 +171,7 @@ def _prepare_inputs(
     """Clip actions (N, P) to [-1, 1], zero them inside the deadband, into ``clipped``; scale
     them to motor speeds and travel goals (N, P, 1); return the flat index of the first NaN
     action, or -1. Rows with ``skip[r]`` (``skip`` (N,) bool, or empty for none) get action 0
-    whatever was given (NaN included): the vector environment's rows that are being reset."""
+    whatever was given (NaN included): the rows of a step that resets them."""
     n, p = action.shape
     with_skip = skip.shape[0] > 0
     for r in range(n):
@@ -56,14 +203,6 @@ def _prepare_inputs_reference(action, skip, max_speed, stroke, deadband):
     w = a * max_speed
     goal = np.where(w > 0.0, stroke, 0.0)
     return (int(nan[0]) if nan.size else -1), a, w[:, :, None], goal[:, :, None]
-
-
-#: Columns of :attr:`GripperBatch.values`: the five weighted reward terms, then these.
-VALUE_COLUMNS = tuple(f"reward_{t}" for t in REWARD_TERMS) + ("reward", "tracking_error", "spread")
-
-
-#: Columns of :attr:`GripperBatch.flags`.
-FLAG_COLUMNS = ("over_pressure", "unstable", "terminated")
 
 
 @njit(cache=True)
@@ -104,49 +243,12 @@ def _reward_row(
         e = 0.0
         lo = hi = 0.0
     bad = fast or not finite
-    t0 = -weights[0] * dt * e
-    t1 = -weights[1] * dt * (hi - lo)
-    t2 = -weights[2] * dt * u
-    t3 = -weights[3] if o else 0.0
-    t4 = -weights[4] if bad else 0.0
+    t0 = -weights[R_TRACKING] * dt * e
+    t1 = -weights[R_SPREAD] * dt * (hi - lo)
+    t2 = -weights[R_EFFORT] * dt * u
+    t3 = -weights[R_OVER_PRESSURE] if o else 0.0
+    t4 = -weights[R_UNSTABLE] if bad else 0.0
     return t0, t1, t2, t3, t4, e, hi - lo, o, bad
-
-
-@njit(cache=True, inline="always")
-def _reward_rows(
-    theta,
-    omega,
-    pressure,
-    target,
-    action,
-    max_pressure,
-    omega_limit,
-    weights,
-    dt,
-    values,
-    flags,
-    elapsed,
-):  # pragma: no cover - numba
-    """Per gripper: the five weighted reward terms, their sum, the tracking error and finger
-    spread (rad) into ``values`` (N, 8); the two terminal events and their union into ``flags``
-    (N, 3); count the step in ``elapsed``."""
-    n = theta.shape[0]
-    for r in range(n):
-        t0, t1, t2, t3, t4, e, spread, o, bad = _reward_row(
-            theta, omega, pressure, target, action, r, max_pressure, omega_limit, weights, dt
-        )
-        values[r, 0] = t0
-        values[r, 1] = t1
-        values[r, 2] = t2
-        values[r, 3] = t3
-        values[r, 4] = t4
-        values[r, 5] = t0 + t1 + t2 + t3 + t4
-        values[r, 6] = e
-        values[r, 7] = spread
-        flags[r, 0] = o
-        flags[r, 1] = bad
-        flags[r, 2] = o or bad
-        elapsed[r] += 1
 
 
 @njit(cache=True, inline="always")
@@ -187,114 +289,10 @@ def _observe_rows(
 
 
 @njit(cache=True)
-def _reward(
-    theta,
-    omega,
-    pressure,
-    target,
-    action,
-    max_pressure,
-    omega_limit,
-    weights,
-    dt,
-    values,
-    flags,
-    elapsed,
-):  # pragma: no cover - numba
-    _reward_rows(
-        theta,
-        omega,
-        pressure,
-        target,
-        action,
-        max_pressure,
-        omega_limit,
-        weights,
-        dt,
-        values,
-        flags,
-        elapsed,
-    )
-
-
-@njit(cache=True)
 def _observe(
     theta, omega, pressure, target, noise, noise_pos, noise_std, low, high, obs
 ):  # pragma: no cover - numba
     _observe_rows(theta, omega, pressure, target, noise, noise_pos, noise_std, low, high, obs)
-
-
-@njit(cache=True)
-def _reward_and_observe(
-    theta,
-    omega,
-    pressure,
-    target,
-    action,
-    max_pressure,
-    omega_limit,
-    weights,
-    dt,
-    values,
-    flags,
-    elapsed,
-    noise,
-    noise_pos,
-    noise_std,
-    low,
-    high,
-    obs,
-):  # pragma: no cover - numba
-    """:func:`_reward_rows` then :func:`_observe_rows` in one call (one dispatch per step)."""
-    _reward_rows(
-        theta,
-        omega,
-        pressure,
-        target,
-        action,
-        max_pressure,
-        omega_limit,
-        weights,
-        dt,
-        values,
-        flags,
-        elapsed,
-    )
-    _observe_rows(theta, omega, pressure, target, noise, noise_pos, noise_std, low, high, obs)
-
-
-#: Rows of the float block of a vector step (:func:`_vector_step`): the five weighted reward
-#: terms, then these.
-VECTOR_VALUE_ROWS = tuple(f"reward_{t}" for t in REWARD_TERMS) + (
-    "reward",
-    "tracking_error",
-    "spread",
-    "time",
-)
-
-
-#: Rows of the bool block of a vector step.
-VECTOR_FLAG_ROWS = ("terminated", "truncated", "over_pressure", "unstable")
-
-
-def vector_step_arrays(n: int, d: int, p: int, f: int):
-    """Fresh output arrays of one vector step of N grippers with D observation entries, P pumps
-    and F fingers: (obs (N, D) float32, values (9, N), flags (4, N) bool, motor (N, P), cycles
-    (N, F) int64); rows of ``values`` and ``flags`` as in
-    :data:`VECTOR_VALUE_ROWS` and :data:`VECTOR_FLAG_ROWS`, each row contiguous.
-
-    The rows of the two blocks are padded by 8 entries: rows exactly 32 KiB apart (N = 4096) put
-    the stores of one gripper into the same L1 cache set and made the compiled loop 1.5 times
-    slower.
-    """
-    m = n + 8
-    return (
-        np.empty((n, d), dtype=np.float32),
-        np.empty((len(VECTOR_VALUE_ROWS), m))[:, :n],
-        np.empty((len(VECTOR_FLAG_ROWS), m), dtype=bool)[:, :n],
-        np.empty((n, p)),
-        np.empty((n, f), dtype=np.int64),
-    )
 
 
 @njit(cache=True, inline="always")
@@ -313,33 +311,34 @@ def _vector_reward_rows(
     values,
     flags,
 ):  # pragma: no cover - numba
-    """Phase 1 of a vector step (after the kernel): per gripper the reward terms, their sum,
-    tracking error and spread into rows 0-7 of ``values`` (9, N), terminated, over_pressure and
-    unstable into rows 0, 2, 3 of ``flags`` (4, N); count the step in ``elapsed``. Grippers with
-    ``resetting[r]`` report zeros and False (their step is discarded)."""
+    """Phase 1 of a step (after the kernel): per gripper the reward terms, their sum, the
+    tracking error and the spread into ``values`` (every row of :data:`VALUE_ROWS` but time),
+    terminated, over_pressure and unstable into ``flags``; count the step in ``elapsed``.
+    Grippers with ``resetting[r]`` report zeros and False (their step is discarded)."""
     for r in range(theta.shape[0]):
         t0, t1, t2, t3, t4, e, spread, o, bad = _reward_row(
             theta, omega, pressure, target, action, r, max_pressure, omega_limit, weights, dt
         )
         elapsed[r] += 1
         if resetting[r]:
-            for k in range(8):
-                values[k, r] = 0.0
-            flags[0, r] = False
-            flags[2, r] = False
-            flags[3, r] = False
+            for k in range(N_VALUES):
+                if k != V_TIME:
+                    values[k, r] = 0.0
+            flags[F_TERMINATED, r] = False
+            flags[F_OVER_PRESSURE, r] = False
+            flags[F_UNSTABLE, r] = False
         else:
-            values[0, r] = t0
-            values[1, r] = t1
-            values[2, r] = t2
-            values[3, r] = t3
-            values[4, r] = t4
-            values[5, r] = t0 + t1 + t2 + t3 + t4
-            values[6, r] = e
-            values[7, r] = spread
-            flags[0, r] = o or bad
-            flags[2, r] = o
-            flags[3, r] = bad
+            values[R_TRACKING, r] = t0
+            values[R_SPREAD, r] = t1
+            values[R_EFFORT, r] = t2
+            values[R_OVER_PRESSURE, r] = t3
+            values[R_UNSTABLE, r] = t4
+            values[V_REWARD, r] = t0 + t1 + t2 + t3 + t4
+            values[V_TRACKING_ERROR, r] = e
+            values[V_SPREAD, r] = spread
+            flags[F_TERMINATED, r] = o or bad
+            flags[F_OVER_PRESSURE, r] = o
+            flags[F_UNSTABLE, r] = bad
 
 
 @njit(cache=True, inline="always")
@@ -366,8 +365,8 @@ def _vector_observe_rows(
     cycles_out,
     done,
 ):  # pragma: no cover - numba
-    """Phase 2 of a vector step (after any resets): observations into ``obs`` (N, D), time
-    (s) into row 8 of ``values``, truncation into row 1 of ``flags``, the commanded motor speeds
+    """Phase 2 of a step (after any resets): observations into ``obs`` (N, D), the time (s)
+    and truncation rows of ``values`` and ``flags``, the commanded motor speeds
     (N, P; 0 for ``resetting`` rows) and completed cycles (N, F); ``done[r]`` = terminated or
     truncated (the rows the next step resets). Returns how many are done."""
     n, f = theta.shape
@@ -376,10 +375,10 @@ def _vector_observe_rows(
     n_done = 0
     for r in range(n):
         t = elapsed[r]
-        values[8, r] = t * dt
+        values[V_TIME, r] = t * dt
         trunc = t >= max_steps
-        flags[1, r] = trunc
-        d = flags[0, r] or trunc
+        flags[F_TRUNCATED, r] = trunc
+        d = flags[F_TERMINATED, r] or trunc
         done[r] = d
         n_done += 1 if d else 0
     for j in range(p):
@@ -502,8 +501,8 @@ def _vector_step(
     cycles_out,
     done,
 ):  # pragma: no cover - numba
-    """Both phases of a vector step in one call (a step without resets): returns the number of
-    rows done."""
+    """Both phases of a step in one call (a step without resets): returns the number of rows
+    done."""
     _vector_reward_rows(
         theta,
         omega,
@@ -616,7 +615,7 @@ def _vector_step_blocks(
     cycles_out,
     done,
 ):  # pragma: no cover - numba
-    """A whole vector step (no resets) for the grippers of kernel blocks ``blk_lo`` ..
+    """A whole step (no resets) for the grippers of kernel blocks ``blk_lo`` ..
     ``blk_hi - 1``: :func:`_prepare_inputs` (the actions were checked for NaN before), one
     control period of the kernel (:func:`softtwin.engine.kernel.rollout_blocks`; its arguments,
     ``pump_of`` to ``soft``, as :func:`softtwin.engine.rollout.kernel_arguments` makes them),
@@ -843,20 +842,24 @@ def _vector_step_reference(
         fast = (np.abs(omega) > omega_limit).any(1)
     u = (action * action).sum(1) / p
     bad = fast | ~finite
-    terms = np.stack(
-        [
-            -weights[0] * dt * e,
-            -weights[1] * dt * spread,
-            -weights[2] * dt * u,
-            np.where(over, -weights[3], 0.0),
-            np.where(bad, -weights[4], 0.0),
-        ]
-    )
-    reward = terms[0] + terms[1] + terms[2] + terms[3] + terms[4]
-    values = np.vstack([terms, reward, e, spread, np.zeros_like(e)])
-    flags = np.stack([over | bad, np.zeros_like(over), over, bad])
-    values[:8, resetting] = 0.0
-    flags[0, resetting] = flags[2, resetting] = flags[3, resetting] = False
+    terms = [None] * N_TERMS
+    terms[R_TRACKING] = -weights[R_TRACKING] * dt * e
+    terms[R_SPREAD] = -weights[R_SPREAD] * dt * spread
+    terms[R_EFFORT] = -weights[R_EFFORT] * dt * u
+    terms[R_OVER_PRESSURE] = np.where(over, -weights[R_OVER_PRESSURE], 0.0)
+    terms[R_UNSTABLE] = np.where(bad, -weights[R_UNSTABLE], 0.0)
+    n = theta.shape[0]
+    values = np.zeros((N_VALUES, n))
+    values[:N_TERMS] = terms
+    values[V_REWARD] = terms[0] + terms[1] + terms[2] + terms[3] + terms[4]
+    values[V_TRACKING_ERROR] = e
+    values[V_SPREAD] = spread
+    flags = np.zeros((N_FLAGS, n), dtype=bool)
+    flags[F_TERMINATED] = over | bad
+    flags[F_OVER_PRESSURE] = over
+    flags[F_UNSTABLE] = bad
+    values[:, resetting] = 0.0
+    flags[:, resetting] = False
     elapsed = elapsed + 1
     raw = np.hstack([theta, omega, pressure, target])
     pos = np.array(noise_pos, copy=True)
@@ -866,8 +869,8 @@ def _vector_step_reference(
         pos += 1
     raw[np.isnan(raw)] = 0.0
     obs = np.minimum(np.maximum(raw.astype(np.float32), low), high)
-    values[8] = elapsed * dt
-    flags[1] = elapsed >= max_steps
-    done = flags[0] | flags[1]
+    values[V_TIME] = elapsed * dt
+    flags[F_TRUNCATED] = elapsed >= max_steps
+    done = flags[F_TERMINATED] | flags[F_TRUNCATED]
     motor = np.where(resetting[:, None], 0.0, w_cmd[:, :, 0])
     return elapsed, pos, obs, values, flags, motor, np.array(cycles), done

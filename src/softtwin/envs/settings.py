@@ -1,4 +1,14 @@
-"""TODO-DOC"""
+"""The settings of a control environment: checked once at ``make``, frozen for the hot path.
+
+This module owns the boundary of ``softtwin/GripperControl-v0`` and its vector form: the
+keyword arguments (:func:`make_settings` turns them into a frozen :class:`ControlSettings`), the
+reward terms and their default weights, the sensor noise channels, the observation layout
+(:func:`observation_labels`) and the checks of what ``step`` and ``reset`` receive
+(:func:`check_actions`, :func:`reset_options`). It reads configs and the model's arrays and
+imports nothing of the environments, so every other module of ``softtwin.envs`` may use it.
+Invalid input raises :class:`softtwin.config.ConfigError` (a ``ValueError``) naming the
+argument, its value and what is allowed.
+"""
 
 from __future__ import annotations
 
@@ -8,9 +18,23 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from softtwin.checks import finite, non_negative, positive, whole_number
 from softtwin.config import ConfigError, GripperConfig, load_config
 from softtwin.model.command import check_target
 from softtwin.model.params import GripperArrays
+
+__all__ = [
+    "REWARD_TERMS",
+    "DEFAULT_REWARD_WEIGHTS",
+    "NOISE_CHANNELS",
+    "NOISE_BLOCK",
+    "TARGET_MODES",
+    "ControlSettings",
+    "make_settings",
+    "observation_labels",
+    "check_actions",
+    "reset_options",
+]
 
 #: Named reward terms, in the order they are summed and logged.
 REWARD_TERMS = ("tracking", "spread", "effort", "over_pressure", "unstable")
@@ -34,6 +58,7 @@ NOISE_CHANNELS = {"angle": "rad", "velocity": "rad/s", "pressure": "kPa"}
 NOISE_BLOCK = 64
 
 
+#: How targets are drawn: one per pump (its fingers share it) or one per finger.
 TARGET_MODES = ("pump", "finger")
 
 
@@ -41,37 +66,70 @@ TARGET_MODES = ("pump", "finger")
 class ControlSettings:
     """Validated, frozen settings of a control environment (the hot path reads only these).
 
-    Shapes: F fingers, P pumps, D = 3 F + P observation entries.
+    Shapes: F fingers, P pumps, D = 3 F + P observation entries. Made by
+    :func:`make_settings`, whose parameters these are, checked.
+
+    Attributes
+    ----------
+    config : GripperConfig
+        The gripper's config.
+    arrays : GripperArrays
+        The config's frozen arrays, as the kernel reads them.
+    control_period : float
+        Duration of one environment step, s.
+    substeps : int
+        Integrator (RK4) substeps per control period.
+    target_range : tuple of float
+        (low, high) of the drawn targets, rad.
+    target_per : str
+        "pump" or "finger" (see :data:`TARGET_MODES`).
+    domain_randomization : bool
+        Whether the fingers' parameters are drawn per episode.
+    noise_std : numpy.ndarray
+        (2F + P,) standard deviations of the angle (rad), velocity (rad/s) and pressure (kPa)
+        noise, in observation order.
+    reward_weights : dict
+        Weight of each term of :data:`REWARD_TERMS`.
+    omega_limit : float
+        Velocity bound of the observation and instability threshold, rad/s.
+    action_deadband : float
+        Actions with ``abs(a)`` below this stop the motor, in [0, 1).
+    obs_low, obs_high : numpy.ndarray
+        (D,) float32 bounds of the observation.
     """
 
     config: GripperConfig
     arrays: GripperArrays
-    control_period: float  # s per environment step
-    substeps: int  # integrator substeps per control period
-    target_range: tuple[float, float]  # rad
-    target_per: str  # "pump" or "finger"
+    control_period: float
+    substeps: int
+    target_range: tuple[float, float]
+    target_per: str
     domain_randomization: bool
-    noise_std: np.ndarray  # (2F + P,) std of angle, velocity and pressure noise
+    noise_std: np.ndarray
     reward_weights: dict[str, float]
-    omega_limit: float  # rad/s
-    action_deadband: float  # actions with abs(a) below this stop the motor
-    obs_low: np.ndarray  # (D,) float32
-    obs_high: np.ndarray  # (D,) float32
+    omega_limit: float
+    action_deadband: float
+    obs_low: np.ndarray
+    obs_high: np.ndarray
 
     @property
     def n_fingers(self) -> int:
+        """Number of fingers F."""
         return self.arrays.n_fingers
 
     @property
     def n_pumps(self) -> int:
+        """Number of pumps P."""
         return self.arrays.n_pumps
 
     @property
     def obs_size(self) -> int:
+        """Number of observation entries D = 3 F + P."""
         return 3 * self.n_fingers + self.n_pumps
 
     @property
     def has_noise(self) -> bool:
+        """Whether any sensor noise channel is on."""
         return bool(np.any(self.noise_std > 0))
 
 
@@ -89,6 +147,35 @@ def make_settings(
 ) -> ControlSettings:
     """Check the keyword arguments of a control environment and freeze them.
 
+    Parameters
+    ----------
+    config : str or GripperConfig, optional
+        Preset name, path to a .toml file, or a config.
+    control_period : float, optional
+        Duration of one environment step, s, in (0, 10].
+    substeps : int, optional
+        Integrator (RK4) substeps per control period, 1..1000.
+    target_range : sequence of two floats, optional
+        (low, high) of the drawn targets, rad, with 0 <= low <= high <= theta_max and high
+        reachable; default 0.5 to 1.5 times the config's ``default_target``.
+    target_per : str, optional
+        "pump" (one target per pump, shared by its fingers) or "finger".
+    domain_randomization : bool, optional
+        Draw the fingers' damping and natural frequency per episode.
+    sensor_noise : mapping, optional
+        Standard deviations >= 0 by channel: "angle" rad, "velocity" rad/s, "pressure" kPa.
+    reward_weights : mapping, optional
+        Weights >= 0 of the terms of :data:`REWARD_TERMS`; missing ones keep their defaults.
+    omega_limit : float, optional
+        Velocity bound and instability threshold, rad/s; default
+        ``4 max(wn_nom) max(theta_max)``.
+    action_deadband : float, optional
+        In [0, 1): actions with ``abs(a)`` below it stop the motor.
+
+    Returns
+    -------
+    ControlSettings
+
     Raises
     ------
     ConfigError
@@ -96,11 +183,12 @@ def make_settings(
     """
     cfg = load_config(config)
     arrays = GripperArrays.from_config(cfg)
-    control_period = _positive_float(control_period, "control_period", "s", upper=10.0)
-    if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)):
-        raise ConfigError(f"substeps = {substeps!r}: allowed a whole number 1..1000")
-    if not 1 <= substeps <= 1000:
-        raise ConfigError(f"substeps = {substeps}: allowed a whole number 1..1000")
+    control_period = positive(control_period, "control_period", "s")
+    if control_period > 10.0:
+        raise ConfigError(
+            f"control_period = {control_period!r}: allowed 0 < control_period <= 10 s"
+        )
+    substeps = whole_number(substeps, "substeps", low=1, high=1000)
     if target_per not in TARGET_MODES:
         raise ConfigError(
             f"target_per = {target_per!r}: allowed {', '.join(map(repr, TARGET_MODES))}"
@@ -112,11 +200,8 @@ def make_settings(
     weights = _reward_weights(reward_weights)
     if omega_limit is None:
         omega_limit = 4.0 * float(arrays.wn_nom.max()) * float(arrays.theta_max.max())
-    omega_limit = _positive_float(omega_limit, "omega_limit", "rad/s")
-    try:
-        deadband = float(action_deadband)
-    except (TypeError, ValueError):
-        deadband = float("nan")
+    omega_limit = positive(omega_limit, "omega_limit", "rad/s")
+    deadband = finite(action_deadband, "action_deadband")
     if not 0.0 <= deadband < 1.0:
         raise ConfigError(
             f"action_deadband = {action_deadband!r}: allowed 0 <= action_deadband < 1"
@@ -131,7 +216,7 @@ def make_settings(
         config=cfg,
         arrays=arrays,
         control_period=control_period,
-        substeps=int(substeps),
+        substeps=substeps,
         target_range=(lo, hi),
         target_per=target_per,
         domain_randomization=bool(domain_randomization),
@@ -142,17 +227,6 @@ def make_settings(
         obs_low=low.astype(np.float32),
         obs_high=high.astype(np.float32),
     )
-
-
-def _positive_float(value, name: str, unit: str, upper: float | None = None) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ConfigError(f"{name} = {value!r}: not a number ({unit})") from None
-    if not math.isfinite(v) or v <= 0 or (upper is not None and v > upper):
-        allowed = f"0 < {name} <= {upper} {unit}" if upper is not None else f"{name} > 0 {unit}"
-        raise ConfigError(f"{name} = {value!r}: allowed {allowed}")
-    return v
 
 
 def _target_range(arrays: GripperArrays, cfg: GripperConfig, target_range):
@@ -179,15 +253,6 @@ def _target_range(arrays: GripperArrays, cfg: GripperConfig, target_range):
     return lo, hi
 
 
-def _nonnegative(value) -> float | None:
-    """``value`` as a finite float >= 0, or None when it is not one."""
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        return None
-    return v if math.isfinite(v) and v >= 0 else None
-
-
 def _sensor_noise(arrays: GripperArrays, sensor_noise) -> np.ndarray:
     f, p = arrays.n_fingers, arrays.n_pumps
     std = {k: 0.0 for k in NOISE_CHANNELS}
@@ -202,13 +267,7 @@ def _sensor_noise(arrays: GripperArrays, sensor_noise) -> np.ndarray:
                 raise ConfigError(
                     f"sensor_noise: unknown channel {key!r}; allowed: {', '.join(NOISE_CHANNELS)}"
                 )
-            v = _nonnegative(value)
-            if v is None:
-                raise ConfigError(
-                    f"sensor_noise[{key!r}] = {value!r}: allowed a standard deviation >= 0 "
-                    f"({NOISE_CHANNELS[key]})"
-                )
-            std[key] = v
+            std[key] = non_negative(value, f"sensor_noise[{key!r}]", NOISE_CHANNELS[key])
     return np.concatenate(
         [np.full(f, std["angle"]), np.full(f, std["velocity"]), np.full(p, std["pressure"])]
     )
@@ -227,15 +286,23 @@ def _reward_weights(reward_weights) -> dict[str, float]:
             raise ConfigError(
                 f"reward_weights: unknown reward term {key!r}; allowed: {', '.join(REWARD_TERMS)}"
             )
-        v = _nonnegative(value)
-        if v is None:
-            raise ConfigError(f"reward_weights[{key!r}] = {value!r}: allowed a weight >= 0")
-        weights[key] = v
+        weights[key] = non_negative(value, f"reward_weights[{key!r}]")
     return weights
 
 
 def observation_labels(settings: ControlSettings) -> list[str]:
-    """Name and unit of each observation entry, in order."""
+    """Name and unit of each observation entry, in order.
+
+    Parameters
+    ----------
+    settings : ControlSettings
+        The environment's settings.
+
+    Returns
+    -------
+    list of str
+        D labels such as ``"theta_0 (rad)"`` and ``"pressure_0 (kPa)"``.
+    """
     f, p = settings.n_fingers, settings.n_pumps
     return (
         [f"theta_{i} (rad)" for i in range(f)]
@@ -248,7 +315,25 @@ def observation_labels(settings: ControlSettings) -> list[str]:
 def check_actions(action, shape: tuple[int, ...]) -> np.ndarray:
     """Actions as a float array of ``shape`` (a flat array of the right size is reshaped).
 
-    Clipping, the deadband and the NaN check happen in :meth:`GripperBatch.step`.
+    Clipping, the deadband and the NaN check happen in the step itself
+    (:meth:`softtwin.envs.batch.GripperBatch.step`).
+
+    Parameters
+    ----------
+    action : array_like
+        The actions given to ``step``, normalised motor speeds.
+    shape : tuple of int
+        (N, P): grippers and pumps.
+
+    Returns
+    -------
+    numpy.ndarray
+        Float actions of ``shape`` (``action`` itself when it already is one).
+
+    Raises
+    ------
+    ValueError
+        If ``action`` does not have N P entries.
     """
     a = action if isinstance(action, np.ndarray) else np.asarray(action, dtype=np.float64)
     if a.dtype.kind != "f":
@@ -264,8 +349,27 @@ def check_actions(action, shape: tuple[int, ...]) -> np.ndarray:
 
 
 def reset_options(options, settings: ControlSettings, n: int) -> tuple[np.ndarray | None, bool]:
-    """Parse reset ``options``: ``"target"`` (rad; one angle, one per finger or, for a batch, one
-    row per gripper) and ``"new_gripper"`` (bool). Returns (targets (n, F) or None, new_gripper).
+    """Parse the ``options`` of a reset.
+
+    Parameters
+    ----------
+    options : mapping or None
+        ``"target"``: rad, one angle, one per finger or, for a batch, one row per gripper;
+        ``"new_gripper"``: bool, start with fresh fingers.
+    settings : ControlSettings
+        The environment's settings (the targets are checked against its gripper).
+    n : int
+        Number of grippers.
+
+    Returns
+    -------
+    tuple
+        (targets (n, F) rad or None, new_gripper).
+
+    Raises
+    ------
+    ValueError
+        On an unknown key, a target out of reach or of the wrong shape.
     """
     if options is None:
         return None, False
