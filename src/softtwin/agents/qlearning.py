@@ -52,6 +52,7 @@ from pathlib import Path
 
 import numpy as np
 
+from softtwin.checks import whole_number
 from softtwin.config import ConfigError
 from softtwin.io import atomic_write
 
@@ -71,7 +72,14 @@ ProgressFn = Callable[[int, int], None]
 class EpsilonSchedule:
     """Exploration rate per episode: linear from ``start`` to ``end``, then constant.
 
-    ``decay_episodes`` None means the decay ends at the last episode of the run.
+    Parameters
+    ----------
+    start : float
+        epsilon of the first episode, in [0, 1].
+    end : float
+        epsilon once the decay has ended, in [0, 1].
+    decay_episodes : int or None
+        Episodes over which epsilon falls, >= 1; None: until the last episode of the run.
     """
 
     start: float = 1.0
@@ -83,8 +91,8 @@ class EpsilonSchedule:
             v = getattr(self, name)
             if not np.isfinite(v) or not 0.0 <= v <= 1.0:
                 raise ConfigError(f"epsilon {name} = {v!r}: allowed [0, 1]")
-        if self.decay_episodes is not None and self.decay_episodes < 1:
-            raise ConfigError(f"epsilon decay_episodes = {self.decay_episodes!r}: allowed >= 1")
+        if self.decay_episodes is not None:
+            whole_number(self.decay_episodes, "epsilon decay_episodes", low=1)
 
     def __call__(self, episode: int, episodes: int) -> float:
         n = self.decay_episodes if self.decay_episodes is not None else episodes
@@ -131,8 +139,7 @@ class QLearningAgent:
         nvec = np.asarray(nvec, dtype=np.int64).reshape(-1)
         if nvec.size < 1 or np.any(nvec < 1):
             raise ConfigError(f"nvec = {nvec.tolist()}: every component needs >= 1 value")
-        if isinstance(n_actions, bool) or int(n_actions) != n_actions or n_actions < 1:
-            raise ConfigError(f"n_actions = {n_actions!r}: allowed a whole number >= 1")
+        n_actions = whole_number(n_actions, "n_actions", low=1)
         if not (np.isfinite(alpha) and 0.0 < alpha <= 1.0):
             raise ConfigError(f"alpha = {alpha!r}: allowed 0 < alpha <= 1")
         if not (np.isfinite(gamma) and 0.0 <= gamma <= 1.0):
@@ -274,21 +281,59 @@ def _read_table(path: Path) -> dict:
 
 
 def load_q_table(path: str | Path, rng: np.random.Generator | None = None):
-    """Read a saved Q-table: ``(QLearningAgent, speeds or None)``."""
+    """Read a saved Q-table (written by :meth:`QLearningAgent.save`).
+
+    Parameters
+    ----------
+    path : str or Path
+        A ``.npz`` or ``.json`` file.
+    rng : numpy.random.Generator, optional
+        The generator of the agent's exploration and tie-breaking draws.
+
+    Returns
+    -------
+    tuple
+        (QLearningAgent, speeds (A,) rad/s or None).
+
+    Raises
+    ------
+    ConfigError
+        If the file is not a softtwin Q-table.
+    """
     return QLearningAgent.load(path, rng)
 
 
 @dataclass
 class QLearningResult:
-    """Outcome of :func:`train_q_learning`. E episodes, A actions, S states."""
+    """Outcome of :func:`train_q_learning`. E episodes, A actions, S states.
+
+    Attributes
+    ----------
+    agent : QLearningAgent
+        The trained agent (its table (S, A) and visit counts).
+    speeds : numpy.ndarray
+        (A,) rad/s, the speed of each action (or the action indices).
+    episode_reward : numpy.ndarray
+        (E,) mean reward per step in each episode (rad, negative).
+    episode_return : numpy.ndarray
+        (E,) undiscounted sum of rewards of each episode.
+    greedy_per_episode : numpy.ndarray
+        (E,) int, the learned action after each episode.
+    epsilon_per_episode : numpy.ndarray
+        (E,) the exploration rate of each episode.
+    steps : int
+        Environment steps taken.
+    extra : dict
+        Further entries for :meth:`to_dict`.
+    """
 
     agent: QLearningAgent
-    speeds: np.ndarray  # (A,) rad/s, the speed of each action (or the action indices)
-    episode_reward: np.ndarray  # (E,) mean reward per step in each episode (rad, negative)
-    episode_return: np.ndarray  # (E,) undiscounted sum of rewards of each episode
-    greedy_per_episode: np.ndarray  # (E,) int, the learned action after each episode
-    epsilon_per_episode: np.ndarray  # (E,)
-    steps: int  # environment steps taken
+    speeds: np.ndarray
+    episode_reward: np.ndarray
+    episode_return: np.ndarray
+    greedy_per_episode: np.ndarray
+    epsilon_per_episode: np.ndarray
+    steps: int
     extra: dict = field(default_factory=dict)
 
     @property
@@ -389,9 +434,7 @@ def train_q_learning(
     """
     from gymnasium import spaces
 
-    if isinstance(episodes, bool) or int(episodes) != episodes or episodes < 1:
-        raise ConfigError(f"episodes = {episodes!r}: allowed a whole number >= 1")
-    episodes = int(episodes)
+    episodes = whole_number(episodes, "episodes", low=1)
     if not isinstance(env.action_space, spaces.Discrete):
         raise ConfigError("env: Q-learning needs a Discrete action space")
     if not isinstance(env.observation_space, spaces.MultiDiscrete):
@@ -471,9 +514,25 @@ def train_speed_selection(
 ) -> QLearningResult:
     """The paper's speed search: Q-learning on ``softtwin/SpeedSelection-v0``.
 
-    ``seed`` goes through :class:`numpy.random.SeedSequence` and spawns two streams: the first
-    seeds the environment (its Monte Carlo batches), the second the agent's exploration. The
-    other arguments are those of the environment and of :func:`train_q_learning`.
+    Parameters
+    ----------
+    config : str, Path or GripperConfig, optional
+        The gripper (preset name, .toml path or config).
+    episodes : int, optional
+        Number of episodes (>= 1); the paper uses 10.
+    seed : int or None, optional
+        Goes through :class:`numpy.random.SeedSequence` and spawns two streams: the first seeds
+        the environment (its Monte Carlo batches), the second the agent's exploration. None:
+        fresh entropy.
+    speeds, samples, sigma_edges, combine
+        The environment's arguments: motor speeds of the actions (rad/s), Monte Carlo trials
+        per step, bin edges of sigma(e_ss) (rad), "mean" or "max" over fingers.
+    alpha, gamma, epsilon, q_init, progress
+        As in :func:`train_q_learning`.
+
+    Returns
+    -------
+    QLearningResult
 
     >>> result = train_speed_selection("paper", episodes=10, seed=0)  # doctest: +SKIP
     >>> result.best_speed  # doctest: +SKIP

@@ -8,6 +8,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from softtwin.checks import whole_number
 from softtwin.config import ConfigError, GripperConfig
 from softtwin.model.command import check_speed, check_target
 from softtwin.sim import Gripper
@@ -24,7 +25,25 @@ COMBINE = {"mean": np.mean, "max": np.max}
 
 
 def sigma_levels(sigma, edges) -> np.ndarray:
-    """Uncertainty level of each finger: the number of ``edges`` at or below its sigma."""
+    """Uncertainty level of each finger: the number of ``edges`` at or below its sigma.
+
+    Parameters
+    ----------
+    sigma : array_like
+        sigma(e_ss) per finger, rad.
+    edges : array_like
+        Strictly increasing bin edges, rad.
+
+    Returns
+    -------
+    numpy.ndarray
+        int64 levels, 0 .. len(edges).
+
+    Examples
+    --------
+    >>> sigma_levels([0.05, 0.1], (0.07, 0.09, 0.11)).tolist()
+    [0, 2]
+    """
     return np.searchsorted(
         np.asarray(edges, dtype=float), np.asarray(sigma, dtype=float), side="right"
     ).astype(np.int64)
@@ -73,14 +92,14 @@ class SpeedSelectionEnv(gym.Env):
     ``gymnasium.make("softtwin/SpeedSelection-v0", config="paper", speeds=None, samples=128,
     target=None, sigma_edges=None, combine="mean")``
 
-    | argument     | meaning                                                                |
-    |--------------|------------------------------------------------------------------------|
-    | config       | preset name, path to a .toml, a ``GripperConfig`` or a ``Gripper``     |
-    | speeds       | motor speeds of the actions, rad/s, each in (0, max_speed]             |
-    | samples      | Monte Carlo trials per step (>= 2; default 128)                        |
-    | target       | grasp target, rad (default: the config's ``default_target``)           |
-    | sigma_edges  | strictly increasing bin edges of sigma, rad (default: 0.07, 0.09, 0.11)|
-    | combine      | "mean" or "max" over fingers                                           |
+    | argument      | meaning                                                                 |
+    |---------------|-------------------------------------------------------------------------|
+    | `config`      | preset name, path to a .toml, a ``GripperConfig`` or a ``Gripper``      |
+    | `speeds`      | motor speeds of the actions, rad/s, each in (0, max_speed]              |
+    | `samples`     | Monte Carlo trials per step (>= 2; default 128)                         |
+    | `target`      | grasp target, rad (default: the config's ``default_target``)            |
+    | `sigma_edges` | strictly increasing bin edges of sigma, rad (default: 0.07, 0.09, 0.11) |
+    | `combine`     | "mean" or "max" over fingers                                            |
 
     Seeding: ``reset(seed=...)`` seeds ``self.np_random``; each step draws the seed of its
     Monte Carlo batch from it, so a seed fixes the whole trajectory for a given action sequence.
@@ -116,8 +135,7 @@ class SpeedSelectionEnv(gym.Env):
             raise ConfigError("speeds: give a non-empty list of speeds, rad/s")
         for k, v in enumerate(speeds):
             check_speed(arrays, float(v), name=f"speeds[{k}]")
-        if isinstance(samples, bool) or int(samples) != samples or samples < 2:
-            raise ConfigError(f"samples = {samples!r}: allowed a whole number >= 2")
+        samples = whole_number(samples, "samples", low=2)
         edges = np.asarray(DEFAULT_SIGMA_EDGES if sigma_edges is None else sigma_edges, float)
         if edges.ndim != 1 or edges.size < 1 or not np.all(np.isfinite(edges)):
             raise ConfigError("sigma_edges: give a non-empty list of finite edges, rad")
@@ -128,7 +146,7 @@ class SpeedSelectionEnv(gym.Env):
         if combine not in COMBINE:
             raise ConfigError(f"combine = {combine!r}: allowed {', '.join(COMBINE)}")
         self.speeds = speeds
-        self.samples = int(samples)
+        self.samples = samples
         self.target = target
         self.sigma_edges = edges
         self.combine = combine

@@ -23,6 +23,21 @@ ACTION_MODES = ("continuous", "full-speed")
 def full_speed_action(choice) -> np.ndarray:
     """The environment's action (float32, one per motor) for choices in {0, 1, 2}.
 
+    Parameters
+    ----------
+    choice : array_like of int
+        Per motor 0 (stop), 1 (full speed forward) or 2 (full speed back).
+
+    Returns
+    -------
+    numpy.ndarray
+        float32 normalised motor speeds: 0, +1 or -1.
+
+    Raises
+    ------
+    ValueError
+        If a choice is not 0, 1 or 2.
+
     >>> full_speed_action([0, 1, 2]).tolist()
     [0.0, 1.0, -1.0]
     """
@@ -36,7 +51,14 @@ def full_speed_action(choice) -> np.ndarray:
 
 class FullSpeedActions(gym.ActionWrapper):
     """``MultiDiscrete([3] * n_pumps)`` actions: per motor 0 stop, 1 full speed forward, 2 full
-    speed back (the wrapped environment's actions 0, +1 and -1)."""
+    speed back (the wrapped environment's actions 0, +1 and -1).
+
+    Parameters
+    ----------
+    env : gymnasium.Env
+        An environment with a one-axis ``Box`` action space in [-1, 1], such as
+        ``softtwin/GripperControl-v0`` (a motor's full speed is its ``max_speed``, rad/s).
+    """
 
     def __init__(self, env: gym.Env):
         super().__init__(env)
@@ -48,4 +70,5 @@ class FullSpeedActions(gym.ActionWrapper):
         self.action_space = gym.spaces.MultiDiscrete([3] * space.shape[0])
 
     def action(self, action):
+        """The wrapped environment's action for the choices ``action``."""
         return full_speed_action(action)
