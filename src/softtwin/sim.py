@@ -625,7 +625,7 @@ def simulate(
     Examples
     --------
     >>> run = simulate("paper", target=1.0, speed=6.283185307179586, nominal=True)
-    >>> run.theta.shape[0], run.t[0]
+    >>> run.theta.shape[0], float(run.t[0])
     (2, 0.0)
     """
     return _gripper(cfg).simulate(
