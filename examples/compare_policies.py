@@ -88,10 +88,10 @@ def main(args: Args) -> dict:
     results = {"args": dataclasses.asdict(args), "q_best_speed": speed, "protocols": {}}
     for protocol, fresh in (("fresh", True), ("aging", False)):
         rows = {
-            "ppo": evaluate_policy(env, ppo, seeds, new_gripper_each=fresh).summary(),
+            "ppo": evaluate_policy(env, ppo, seeds, new_gripper_each=fresh).to_dict(),
             "q-learning speed": evaluate_policy(
                 env, grasp, seeds, new_gripper_each=fresh
-            ).summary(),
+            ).to_dict(),
         }
         results["protocols"][protocol] = rows
         print(f"\n{protocol} gripper, {args.eval_episodes} held-out episodes:")

@@ -232,7 +232,7 @@ def main(args: Args) -> dict:
             stats[f"constant {v / math.pi:.3f}pi"] = evaluate_policy(
                 env, grasp, seeds, new_gripper_each=fresh
             )
-        rows = {name: st.summary() for name, st in stats.items()}
+        rows = {name: st.to_dict() for name, st in stats.items()}
         best = max((k for k in rows if k != "ppo"), key=lambda k: rows[k]["mean_return"])
         # same episodes for both: the paired difference of returns and its standard error
         diff = stats["ppo"].episode_return - stats[best].episode_return

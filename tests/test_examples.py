@@ -102,7 +102,7 @@ def test_saved_policy_reloads_safely_and_reproduces_the_evaluation(ppo_run):
     seed0 = results["args"]["eval_seed"]
     stats = evaluate_policy(env, runner, range(seed0, seed0 + 2))
     expected = results["protocols"]["fresh"]["rows"]["ppo"]["mean_return"]
-    assert stats.summary()["mean_return"] == pytest.approx(expected, rel=1e-5)
+    assert stats.to_dict()["mean_return"] == pytest.approx(expected, rel=1e-5)
 
 
 def test_full_speed_policy_trains_reloads_and_reproduces_its_evaluation(tmp_path):
@@ -149,7 +149,7 @@ def test_full_speed_policy_trains_reloads_and_reproduces_its_evaluation(tmp_path
     seed0 = results["args"]["eval_seed"]
     stats = evaluate_policy(env, runner, range(seed0, seed0 + 2))
     expected = results["protocols"]["fresh"]["rows"]["ppo"]["mean_return"]
-    assert stats.summary()["mean_return"] == pytest.approx(expected, rel=1e-5)
+    assert stats.to_dict()["mean_return"] == pytest.approx(expected, rel=1e-5)
 
 
 def test_an_unknown_action_mode_is_refused(tmp_path):

@@ -60,7 +60,7 @@ def test_evaluate_policy_fresh_and_aging_protocols():
     # one grasp per episode; the kernel counts it at the first step after the reset (the release)
     assert aging.cycles[:, 0].tolist() == [0, 0, 1, 2, 3]
     assert fresh.episode_return[0] == aging.episode_return[0]  # same first episode
-    assert fresh.summary()["episodes"] == 5
+    assert fresh.to_dict()["episodes"] == 5
 
 
 # ------------------------------------------------------------------ pickle-free loader

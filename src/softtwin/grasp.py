@@ -297,18 +297,9 @@ class GraspResult:
         -------
         matplotlib.figure.Figure
         """
-        from softtwin.plotting.runs import new_axes
+        from softtwin.plotting.grasp import plot_outcomes
 
-        fig, ax = new_axes(ax)
-        counts = [int(np.sum(self.outcome == k)) for k in range(len(OUTCOMES))]
-        ax.bar(OUTCOMES, counts, color=["C2"] + ["C3"] * len(FAILURE_MODES))
-        ax.set_ylabel("samples")
-        lo, hi = self.ci
-        ax.set_title(
-            f"{self.config_name}: success {self.success_rate:.1%} "
-            f"[{lo:.1%}, {hi:.1%}] at {self.speed:.3g} rad/s, {self.samples} samples"
-        )
-        return fig
+        return plot_outcomes(self, ax=ax)
 
     def to_dict(self) -> dict:
         """The headline numbers, JSON-ready (the per-sample arrays are left out).

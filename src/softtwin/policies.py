@@ -132,7 +132,7 @@ class EpisodeStats:
     max_spread_deg: np.ndarray
     cycles: np.ndarray
 
-    def summary(self) -> dict[str, float]:
+    def to_dict(self) -> dict[str, float]:
         """Means over the episodes (and the standard error of the mean return)."""
         n = self.episode_return.size
         sem = float(self.episode_return.std(ddof=1) / math.sqrt(n)) if n > 1 else float("nan")

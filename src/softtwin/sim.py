@@ -489,23 +489,9 @@ class MonteCarloResult:
         -------
         matplotlib.figure.Figure
         """
-        from softtwin.plotting.runs import new_axes
+        from softtwin.plotting.runs import plot_steady_state_errors
 
-        fig, ax = new_axes(ax)
-        for i in range(self.steady_state_error.shape[1]):
-            ax.hist(
-                self.steady_state_error[:, i],
-                bins=40,
-                alpha=0.5,
-                label=f"finger {i}: sigma = {self.sigma_ess[i]:.3g} rad"
-                if self.samples > 1
-                else f"finger {i}",
-            )
-        ax.set_xlabel("steady-state error (rad)")
-        ax.set_ylabel("trials")
-        ax.set_title(f"{self.config_name}: {self.samples} trials at {self.speed:.3g} rad/s")
-        ax.legend(fontsize=8)
-        return fig
+        return plot_steady_state_errors(self, ax=ax)
 
     def to_dict(self) -> dict:
         """The headline numbers, JSON-ready (the per-trial arrays are left out).

@@ -17,6 +17,7 @@ from softtwin.plotting.runs import new_axes
 from softtwin.plotting.style import merge_legends, speed_label
 
 __all__ = [
+    "plot_outcomes",
     "plot_grasp",
     "plot_grasp_traces",
     "plot_success_vs_speed",
@@ -181,4 +182,34 @@ def plot_grasp_traces(run, ax=None):
     ax2.set_ylabel("force (N), height (cm)")
     merge_legends(ax, ax2, loc="center right", fontsize=7)
     ax.set_title(f"{run.config_name}: grasp at {run.speed:.3f} rad/s: {run.outcome}")
+    return fig
+
+
+def plot_outcomes(result, ax=None):
+    """Bar chart of how many sampled grasps ended in each outcome (held or a failure mode).
+
+    Parameters
+    ----------
+    result : softtwin.grasp.GraspResult
+        The prediction: its ``successes`` and its ``failures``, a count per failure mode.
+    ax : matplotlib.axes.Axes, optional
+        Draw into these axes; default a new figure.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    fig, ax = new_axes(ax)
+    modes = list(result.failures)
+    ax.bar(
+        ["success", *modes],
+        [result.successes, *(result.failures[m] for m in modes)],
+        color=["C2"] + ["C3"] * len(modes),
+    )
+    ax.set_ylabel("samples")
+    lo, hi = result.ci
+    ax.set_title(
+        f"{result.config_name}: success {result.success_rate:.1%} "
+        f"[{lo:.1%}, {hi:.1%}] at {result.speed:.3g} rad/s, {result.samples} samples"
+    )
     return fig

@@ -14,7 +14,15 @@ import numpy as np
 from softtwin.io import atomic_write
 from softtwin.plotting.style import MOTOR_STYLE, merge_legends
 
-__all__ = ["new_axes", "new_figure", "new_panels", "plot_run", "png_bytes", "save_figure"]
+__all__ = [
+    "new_axes",
+    "new_figure",
+    "new_panels",
+    "plot_run",
+    "plot_steady_state_errors",
+    "png_bytes",
+    "save_figure",
+]
 
 
 def new_figure(figsize=(7.0, 4.0)):
@@ -151,3 +159,34 @@ def save_figure(fig, path: str | Path, dpi: int = 120) -> Path:
         ``path``.
     """
     return atomic_write(path, lambda fh: fig.savefig(fh, format="png", dpi=dpi))
+
+
+def plot_steady_state_errors(mc, ax=None):
+    """Histogram of each finger's steady-state error over the trials of a Monte Carlo batch.
+
+    Parameters
+    ----------
+    mc : softtwin.MonteCarloResult
+        The batch; its ``steady_state_error`` is (samples, fingers) in rad.
+    ax : matplotlib.axes.Axes, optional
+        Draw into these axes; default a new figure.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    fig, ax = new_axes(ax)
+    for i in range(mc.steady_state_error.shape[1]):
+        ax.hist(
+            mc.steady_state_error[:, i],
+            bins=40,
+            alpha=0.5,
+            label=f"finger {i}: sigma = {mc.sigma_ess[i]:.3g} rad"
+            if mc.samples > 1
+            else f"finger {i}",
+        )
+    ax.set_xlabel("steady-state error (rad)")
+    ax.set_ylabel("trials")
+    ax.set_title(f"{mc.config_name}: {mc.samples} trials at {mc.speed:.3g} rad/s")
+    ax.legend(fontsize=8)
+    return fig
