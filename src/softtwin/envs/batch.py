@@ -105,6 +105,7 @@ class GripperBatch:
         self._spread = np.zeros(0)  # the kernel's running max spread: not tracked (unused here)
         self._obs = np.zeros((n, s.obs_size), dtype=np.float32)
         self._no_reset = np.zeros(n, dtype=bool)
+        self._step_args = None  # see _step_arguments
         self._target_map = np.asarray(
             a.pump_of if s.target_per == "pump" else np.arange(f), dtype=np.int64
         )
@@ -236,40 +237,8 @@ class GripperBatch:
         action = np.ascontiguousarray(action)
         self._raise_nan(_first_nan(action))
         noise, pos = self._noise_for(rngs_of_rows)
-        s = self.settings
-        a = s.arrays
-        kargs = kernel_arguments(
-            a,
-            self.xi,
-            self.state,
-            self.w_cmd,
-            self.goal,
-            s.control_period,
-            s.substeps,
-            self._spread,
-        )
-        tail = (
-            a.max_speed,
-            a.stroke,
-            s.action_deadband,
-            self.action,
-            *kargs,
-            self.target,
-            a.max_pressure,
-            s.omega_limit,
-            self.weights,
-            s.control_period,
-            noise,
-            pos,
-            s.noise_std,
-            s.obs_low,
-            s.obs_high,
-            self.elapsed,
-            max_steps,
-            self._no_reset,
-            *out,
-            done,
-        )
+        head, rest = self._step_arguments(out, done, max_steps)
+        tail = (*head, noise, pos, *rest)
         done_rows = run_blocks(
             self.n,
             1,
@@ -277,6 +246,53 @@ class GripperBatch:
             region=lambda bounds: _vector_step_parallel(bounds, action, *tail),
         )
         return int(sum(done_rows))
+
+    def _step_arguments(self, out: StepArrays, done: np.ndarray, max_steps: int) -> tuple:
+        """The compiled step's arguments before and after the noise block, made once.
+
+        Every array in them is the batch's own (or the caller's ``out`` and ``done``) and is
+        updated in place, so the tuples stay valid from step to step; they are made again when
+        the caller passes other output arrays or the state's softening cache is remade.
+        Building them takes longer than a single gripper's step, which is why they are kept.
+        """
+        key = (id(out), id(done), max_steps, id(self.state.soft), id(self.state.soft_key))
+        if self._step_args is None or self._step_args[0] != key:
+            s = self.settings
+            a = s.arrays
+            kargs = kernel_arguments(
+                a,
+                self.xi,
+                self.state,
+                self.w_cmd,
+                self.goal,
+                s.control_period,
+                s.substeps,
+                self._spread,
+            )
+            head = (
+                a.max_speed,
+                a.stroke,
+                s.action_deadband,
+                self.action,
+                *kargs,
+                self.target,
+                a.max_pressure,
+                s.omega_limit,
+                self.weights,
+                s.control_period,
+            )
+            rest = (
+                s.noise_std,
+                s.obs_low,
+                s.obs_high,
+                self.elapsed,
+                max_steps,
+                self._no_reset,
+                *out,
+                done,
+            )
+            self._step_args = (key, head, rest)
+        return self._step_args[1], self._step_args[2]
 
     def step_resetting(
         self,
