@@ -237,8 +237,8 @@ class GripperBatch:
         action = np.ascontiguousarray(action)
         self._raise_nan(_first_nan(action))
         noise, pos = self._noise_for(rngs_of_rows)
-        head, rest = self._step_arguments(out, done, max_steps)
-        tail = (*head, noise, pos, *rest)
+        head, rest = self._step_arguments(max_steps)
+        tail = (*head, noise, pos, *rest, *out, done)
         done_rows = run_blocks(
             self.n,
             1,
@@ -247,15 +247,15 @@ class GripperBatch:
         )
         return int(sum(done_rows))
 
-    def _step_arguments(self, out: StepArrays, done: np.ndarray, max_steps: int) -> tuple:
+    def _step_arguments(self, max_steps: int) -> tuple:
         """The compiled step's arguments before and after the noise block, made once.
 
-        Every array in them is the batch's own (or the caller's ``out`` and ``done``) and is
-        updated in place, so the tuples stay valid from step to step; they are made again when
-        the caller passes other output arrays or the state's softening cache is remade.
-        Building them takes longer than a single gripper's step, which is why they are kept.
+        Every array in them is the batch's own and is updated in place, so the tuples stay
+        valid from step to step; they are made again for another ``max_steps`` or when the
+        state's softening cache is remade. Building them takes longer than a single gripper's
+        step, which is why they are kept.
         """
-        key = (id(out), id(done), max_steps, id(self.state.soft), id(self.state.soft_key))
+        key = (max_steps, id(self.state.soft), id(self.state.soft_key))
         if self._step_args is None or self._step_args[0] != key:
             s = self.settings
             a = s.arrays
@@ -288,8 +288,6 @@ class GripperBatch:
                 self.elapsed,
                 max_steps,
                 self._no_reset,
-                *out,
-                done,
             )
             self._step_args = (key, head, rest)
         return self._step_args[1], self._step_args[2]
