@@ -20,7 +20,7 @@ def test_wilson_interval_matches_scipy(n):
     for k in sorted({0, 1, n // 3, n // 2, n - 1, n} - {-1}):
         if 0 <= k <= n:
             ci = binomtest(k, n).proportion_ci(confidence_level=0.95, method="wilson")
-            assert gr.wilson_interval(k, n) == pytest.approx((ci.low, ci.high), abs=1e-12)
+            assert gr.wilson_interval(k, n) == (ci.low, ci.high)
 
 
 def test_wilson_interval_refuses_nonsense():

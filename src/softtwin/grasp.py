@@ -41,14 +41,14 @@ __all__ = [
 OUTCOMES = ("success", "missed", "crushed", "ejected", "slipped")
 #: The failure modes (every outcome but success).
 FAILURE_MODES = OUTCOMES[1:]
-#: Two-sided 95% standard normal quantile.
-Z95 = 1.959963984540054
-
 ProgressFn = Callable[[int, int], None]
 
 
-def wilson_interval(successes: int, n: int, z: float = Z95) -> tuple[float, float]:
+def wilson_interval(successes: int, n: int, confidence_level: float = 0.95) -> tuple[float, float]:
     """Wilson score interval of a binomial proportion (E. B. Wilson, JASA 22, 1927).
+
+    The interval of :func:`scipy.stats.binomtest` (``proportion_ci(method="wilson")``), as
+    plain floats.
 
     Parameters
     ----------
@@ -56,8 +56,8 @@ def wilson_interval(successes: int, n: int, z: float = Z95) -> tuple[float, floa
         Number of successes, 0 .. n.
     n : int
         Number of trials, >= 1.
-    z : float, optional
-        Standard normal quantile of the interval (default: two-sided 95%).
+    confidence_level : float, optional
+        Confidence level of the two-sided interval, in (0, 1) (default 0.95).
 
     Returns
     -------
@@ -67,7 +67,7 @@ def wilson_interval(successes: int, n: int, z: float = Z95) -> tuple[float, floa
     Raises
     ------
     ValueError
-        If ``successes`` or ``n`` is out of range.
+        If ``successes``, ``n`` or ``confidence_level`` is out of range.
 
     Examples
     --------
@@ -76,13 +76,14 @@ def wilson_interval(successes: int, n: int, z: float = Z95) -> tuple[float, floa
     """
     if n < 1 or not 0 <= successes <= n:
         raise ValueError(f"successes = {successes}, n = {n}: allowed 0 <= successes <= n, n >= 1")
-    p = successes / n
-    z2 = z * z
-    centre = (p + z2 / (2 * n)) / (1 + z2 / n)
-    half = z * math.sqrt(p * (1 - p) / n + z2 / (4 * n * n)) / (1 + z2 / n)
-    lo = 0.0 if successes == 0 else max(0.0, centre - half)  # exact ends, not rounding noise
-    hi = 1.0 if successes == n else min(1.0, centre + half)
-    return lo, hi
+    if not 0 < confidence_level < 1:
+        raise ValueError(f"confidence_level = {confidence_level}: allowed 0 < confidence_level < 1")
+    from scipy.stats import binomtest  # scipy.stats is slow to import; only this needs it
+
+    ci = binomtest(int(successes), int(n)).proportion_ci(
+        confidence_level=confidence_level, method="wilson"
+    )
+    return float(ci.low), float(ci.high)
 
 
 def lift_profile(task: GraspTask, dt: float) -> np.ndarray:
