@@ -1,8 +1,10 @@
-"""A small TOML writer for gripper configs (the presets' schema), with comments.
+"""The TOML writer of gripper configs (the presets' schema), with comments, through tomlkit.
 
-The standard library reads TOML (``tomllib``) but does not write it. This writer covers what
-a config holds: strings, booleans, integers, finite floats, lists of scalars, tables and
-arrays of tables, one level deep. Floats are written with ``repr``, which round-trips exactly.
+tomlkit writes TOML and edits a parsed document in place: given a ``base`` text (a preset, the
+config a fit started from) the written file keeps its comments, order and layout, and only the
+values change; without one, the presets' layout is written from scratch. What a config holds
+is covered: strings, booleans, integers, finite floats (written with ``repr``, which
+round-trips exactly), lists of scalars, tables and arrays of tables, one level deep.
 :func:`write_config` parses its own text back and checks it equals the config before the file
 is (atomically) written, so a config that would not load is never written.
 """
@@ -10,62 +12,43 @@ is (atomically) written, so a config that would not load is never written.
 from __future__ import annotations
 
 import math
-import re
 from pathlib import Path
 
-import tomllib
+import tomlkit
+from tomlkit.items import AoT, Table
 
 from softtwin.config import GripperConfig
 from softtwin.io import atomic_write
 
 __all__ = ["dumps", "dumps_config", "write_config"]
 
-_BARE = re.compile(r"^[A-Za-z0-9_-]+$")
-_ESCAPES = {
-    "\\": "\\\\",
-    '"': '\\"',
-    "\b": "\\b",
-    "\t": "\\t",
-    "\n": "\\n",
-    "\f": "\\f",
-    "\r": "\\r",
-}
+#: Order of a config's top-level keys in a file written from scratch (the presets' layout).
+CONFIG_ORDER = (
+    "name",
+    "description",
+    "default_target",
+    "dt",
+    "substeps",
+    "pumps",
+    "fingers",
+    "uncertainty",
+    "softening",
+)
 
 
-def _key(k: str) -> str:
-    if not isinstance(k, str):
-        raise TypeError(f"TOML keys must be strings; got {k!r}")
-    return k if _BARE.match(k) else _string(k)
-
-
-def _string(s: str) -> str:
-    out = []
-    for ch in s:
-        if ch in _ESCAPES:
-            out.append(_ESCAPES[ch])
-        elif ord(ch) < 0x20 or ord(ch) == 0x7F:
-            out.append(f"\\u{ord(ch):04X}")
-        else:
-            out.append(ch)
-    return '"' + "".join(out) + '"'
-
-
-def _scalar(v, where: str) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, int):
-        return str(v)
+def _check_scalar(v, where: str) -> None:
+    if isinstance(v, bool | int | str):
+        return
     if isinstance(v, float):
         if not math.isfinite(v):
             raise ValueError(f"{where} = {v}: a config value must be a finite number")
-        text = repr(v)
-        return text if any(c in text for c in ".en") else text + ".0"
-    if isinstance(v, str):
-        return _string(v)
+        return
     if isinstance(v, list):
-        if any(isinstance(x, (dict, list)) for x in v):
+        if any(isinstance(x, dict | list) for x in v):
             raise TypeError(f"{where}: nested lists are not supported")
-        return "[" + ", ".join(_scalar(x, where) for x in v) + "]"
+        for x in v:
+            _check_scalar(x, where)
+        return
     raise TypeError(f"{where}: cannot write a {type(v).__name__} as TOML")
 
 
@@ -75,29 +58,50 @@ def _comment_text(text: str) -> str:
     return " ".join(clean.split())
 
 
-def _comment(text: str | None) -> str:
-    if not text:
-        return ""
-    return "  # " + _comment_text(str(text))
-
-
 def _is_table_array(v) -> bool:
     return isinstance(v, list) and bool(v) and all(isinstance(x, dict) for x in v)
 
 
-def _table_body(table: dict, prefix: str, comments: dict[str, str]) -> list[str]:
-    lines = []
+def _set(container, key: str, v, path: str, comments: dict[str, str]) -> None:
+    """Set one scalar (or list of scalars), keeping the comment it had unless given one."""
+    _check_scalar(v, path)
+    container[key] = v
+    text = _comment_text(str(comments.get(path) or ""))
+    if text:
+        item = container.item(key)
+        item.comment(text)
+        item.trivia.comment_ws = "  "
+
+
+def _fill(container, table: dict, prefix: str, comments: dict[str, str]) -> None:
+    """Make a tomlkit table hold exactly a dict's scalars, keeping what it says about them."""
+    for k in [k for k in container if table.get(k) is None]:
+        del container[k]
     for k, v in table.items():
         if v is None:
             continue
-        if isinstance(v, dict) or _is_table_array(v):
-            raise TypeError(f"{prefix}{k}: tables nested deeper than one level are not supported")
         path = f"{prefix}{k}"
-        lines.append(f"{_key(k)} = {_scalar(v, path)}{_comment(comments.get(path))}")
-    return lines
+        if isinstance(v, dict) or _is_table_array(v):
+            raise TypeError(f"{path}: tables nested deeper than one level are not supported")
+        _set(container, k, v, path, comments)
 
 
-def dumps(data: dict, comments: dict[str, str] | None = None, header: str = "") -> str:
+def _table_array(container, key: str, items: list[dict], comments: dict[str, str]) -> None:
+    old = container.item(key) if key in container else None
+    aot = old if isinstance(old, AoT) else AoT([])
+    while len(aot) > len(items):
+        del aot[len(aot) - 1]
+    for n, item in enumerate(items):
+        if n == len(aot):
+            aot.append(tomlkit.table())
+        _fill(aot[n], item, f"{key}.{n}.", comments)
+    if aot is not old:
+        container[key] = aot
+
+
+def dumps(
+    data: dict, comments: dict[str, str] | None = None, header: str = "", base: str | None = None
+) -> str:
     """Return the TOML text of a dict (scalars, lists of scalars, tables one level deep).
 
     Parameters
@@ -105,9 +109,13 @@ def dumps(data: dict, comments: dict[str, str] | None = None, header: str = "") 
     data : dict
         The values; None values are left out.
     comments : dict of str to str, optional
-        Dotted paths (``fingers.0.wn``) to end-of-line comments.
+        Dotted paths (``fingers.0.wn``) to end-of-line comments; a path with a comment in
+        ``base`` keeps that one unless given here.
     header : str, optional
-        Leading comment lines.
+        Leading comment lines, written above everything else.
+    base : str, optional
+        TOML text to update: its comments, order and layout are kept, its values replaced by
+        ``data``'s, keys missing from ``data`` (or None there) removed, new ones appended.
 
     Returns
     -------
@@ -121,29 +129,42 @@ def dumps(data: dict, comments: dict[str, str] | None = None, header: str = "") 
         If a value cannot be written (nested lists, tables deeper than one level).
     """
     comments = comments or {}
-    lines = [f"# {_comment_text(line)}".rstrip() for line in header.splitlines()] if header else []
-    top = {k: v for k, v in data.items() if not (isinstance(v, dict) or _is_table_array(v))}
-    lines += _table_body(top, "", comments)
+    doc = tomlkit.parse(base) if base is not None else tomlkit.document()
+    for k in [k for k in doc if data.get(k) is None]:
+        del doc[k]
+    for k, v in data.items():
+        if v is not None and not (isinstance(v, dict) or _is_table_array(v)):
+            _set(doc, k, v, k, comments)
     for k, v in data.items():
         if isinstance(v, dict):
-            lines += ["", f"[{_key(k)}]"] + _table_body(v, f"{k}.", comments)
+            old = doc.item(k) if k in doc else None
+            table = old if isinstance(old, Table) else tomlkit.table()
+            _fill(table, v, f"{k}.", comments)
+            if table is not old:
+                doc[k] = table
         elif _is_table_array(v):
-            for n, item in enumerate(v):
-                lines += ["", f"[[{_key(k)}]]"] + _table_body(item, f"{k}.{n}.", comments)
-    return "\n".join(lines) + "\n"
+            _table_array(doc, k, v, comments)
+    text = tomlkit.dumps(doc)
+    if header:
+        lines = [f"# {_comment_text(line)}".rstrip() for line in header.splitlines()]
+        text = "\n".join(lines) + "\n" + text
+    return text
 
 
 def dumps_config(
-    cfg: GripperConfig, comments: dict[str, str] | None = None, header: str = ""
+    cfg: GripperConfig,
+    comments: dict[str, str] | None = None,
+    header: str = "",
+    base: str | None = None,
 ) -> str:
-    """Return the TOML text of a config, in the presets' layout (scalars, pumps, fingers,
-    tables).
+    """Return the TOML text of a config: in the presets' layout (scalars, pumps, fingers,
+    tables), or in the layout and with the comments of ``base``.
 
     Parameters
     ----------
     cfg : GripperConfig
         The config.
-    comments, header
+    comments, header, base
         As in :func:`dumps`.
 
     Returns
@@ -151,24 +172,17 @@ def dumps_config(
     str
     """
     data = cfg.model_dump()
-    order = [
-        "name",
-        "description",
-        "default_target",
-        "dt",
-        "substeps",
-        "pumps",
-        "fingers",
-        "uncertainty",
-        "softening",
-    ]
-    ordered = {k: data[k] for k in order if k in data}
+    ordered = {k: data[k] for k in CONFIG_ORDER if k in data}
     ordered.update({k: v for k, v in data.items() if k not in ordered})
-    return dumps(ordered, comments, header)
+    return dumps(ordered, comments, header, base)
 
 
 def write_config(
-    path: str | Path, cfg: GripperConfig, comments: dict[str, str] | None = None, header: str = ""
+    path: str | Path,
+    cfg: GripperConfig,
+    comments: dict[str, str] | None = None,
+    header: str = "",
+    base: str | Path | None = None,
 ) -> Path:
     """Write a config as TOML, atomically, after checking the text loads back to it.
 
@@ -180,6 +194,9 @@ def write_config(
         The config.
     comments, header
         As in :func:`dumps`.
+    base : Path or str, optional
+        A TOML file (a Path) or TOML text (a str) whose comments, order and layout the written
+        file keeps (:func:`dumps`).
 
     Returns
     -------
@@ -191,8 +208,10 @@ def write_config(
         If the text does not load back to ``cfg``; nothing is written then.
     """
     path = Path(path)
-    text = dumps_config(cfg, comments, header)
-    back = GripperConfig.model_validate(tomllib.loads(text))
+    if isinstance(base, Path):
+        base = base.read_text(encoding="utf-8")
+    text = dumps_config(cfg, comments, header, base)
+    back = GripperConfig.model_validate(tomlkit.parse(text).unwrap())
     if back != cfg:
         raise ValueError(
             f"{path}: the TOML text does not load back to the same config "
