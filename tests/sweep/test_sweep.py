@@ -10,8 +10,10 @@ import socket
 import subprocess
 import sys
 import time
+import warnings
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 import pytest
 
@@ -20,6 +22,7 @@ pytest.importorskip("distributed", reason="the sweep extra is installed by `make
 from softtwin.cli import main  # noqa: E402
 from softtwin.config import ConfigError  # noqa: E402
 from softtwin.sweep import load_spec, run_sweep  # noqa: E402
+from softtwin.sweep.spec import spec_from_dict  # noqa: E402
 from softtwin.sweep.store import ResultStore  # noqa: E402
 
 BIN = Path(sys.executable).parent
@@ -254,6 +257,11 @@ def test_a_failing_point_is_recorded_and_the_rest_complete(tmp_path):
             '"fingers.0.wn" = [1.5, 2.0]\n',
             "random.seed = -1: allowed a whole number >= 0",
         ),
+        (
+            'job = "montecarlo"\n[command]\nspeed = 1.0\n[random]\ndraws = 2\nmethod = "halton"\n'
+            '"fingers.0.wn" = [1.5, 2.0]\n',
+            "random.method = 'halton': allowed 'uniform', 'lhs', 'sobol'",
+        ),
     ],
 )
 def test_bad_specs_are_refused_before_work(tmp_path, capsys, body, fragment):
@@ -396,3 +404,76 @@ def test_bad_grasp_specs_are_refused_before_work(tmp_path, change, fragment):
     path.write_text(body, encoding="utf-8")
     with pytest.raises(ConfigError, match=fragment or "wider than the opening"):
         load_spec(path)
+
+
+RANGES = {"fingers.0.wn": [1.5, 2.3], "fingers.1.zeta_load": [0.6, 0.8], "fingers.1.wn": [1.6, 2.0]}
+
+
+def random_spec(method=None, draws=16, seed=3):
+    section = {"draws": draws, "seed": seed, **RANGES}
+    if method is not None:
+        section["method"] = method
+    data = {"job": "montecarlo", "command": {"samples": 10, "speed": 2.0}, "random": section}
+    return spec_from_dict(data)
+
+
+def draw_matrix(spec) -> np.ndarray:
+    return np.array([[p.values[k] for k in RANGES] for p in spec.points])
+
+
+def strata(spec) -> np.ndarray:
+    """The stratum, 0 .. n-1, of every draw in each dimension, (draws, dims)."""
+    lo = np.array([b[0] for b in RANGES.values()])
+    hi = np.array([b[1] for b in RANGES.values()])
+    n = len(spec.points)
+    return np.floor((draw_matrix(spec) - lo) / (hi - lo) * n).astype(int)
+
+
+def test_uniform_is_the_default_and_numpy_s_draws():
+    spec = random_spec(None, draws=5, seed=7)
+    assert draw_matrix(spec).tolist() == draw_matrix(random_spec("uniform", 5, 7)).tolist()
+    rng = np.random.default_rng(np.random.SeedSequence(7))
+    expected = [[rng.uniform(lo, hi) for lo, hi in RANGES.values()] for _ in range(5)]
+    assert draw_matrix(spec).tolist() == expected
+
+
+@pytest.mark.parametrize("method", ["lhs", "sobol"])
+@pytest.mark.parametrize("draws", [8, 16, 64])
+def test_lhs_and_sobol_put_one_draw_in_each_stratum(method, draws):
+    """Latin hypercube by construction, scrambled Sobol' at a power of 2 draws (a (0, m, 1)-net
+    in every dimension): each of the n equal strata of every range holds exactly one draw."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # a power of 2 gives Sobol' no reason to warn
+        spec = random_spec(method, draws)
+    for d in range(len(RANGES)):
+        assert sorted(strata(spec)[:, d]) == list(range(draws))
+    # uniform draws at the same count do not (a check that the test can fail)
+    if draws == 64:
+        assert any(
+            sorted(strata(random_spec("uniform", draws))[:, d]) != list(range(draws))
+            for d in range(len(RANGES))
+        )
+
+
+def test_sobol_warns_when_the_draws_are_not_a_power_of_2():
+    with pytest.warns(UserWarning, match=r"random\.draws = 10: .*power of 2.*16"):
+        spec = random_spec("sobol", draws=10)
+    assert len(spec.points) == 10
+
+
+@pytest.mark.parametrize("method", ["uniform", "lhs", "sobol"])
+def test_the_same_spec_gives_the_same_points(tmp_path, method):
+    body = (
+        f'base = "paper"\njob = "montecarlo"\n[command]\nsamples = 10\nspeed = "pi"\n'
+        f'[random]\ndraws = 8\nseed = 5\nmethod = "{method}"\n'
+        f'"fingers.0.wn" = [1.5, 2.3]\n"fingers.1.G" = [0.01, 0.02]\n'
+    )
+    path = tmp_path / "spec.toml"
+    path.write_text(body, encoding="utf-8")
+    first, second = load_spec(path), load_spec(path)
+    assert first.points == second.points
+    assert first.varied == ("fingers.0.wn", "fingers.1.G")
+    path.write_text(body.replace("seed = 5", "seed = 6"), encoding="utf-8")
+    assert load_spec(path).points != first.points
+    values = np.array([[p.values["fingers.0.wn"], p.values["fingers.1.G"]] for p in first.points])
+    assert np.all((values >= [1.5, 0.01]) & (values <= [2.3, 0.02]))

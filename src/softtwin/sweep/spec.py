@@ -15,10 +15,14 @@ A spec is a TOML file::
     "fingers.0.wn" = [1.5, 1.9, 2.3]
     speed = ["pi/3", "2pi"]
 
-    [random]                       # seeded uniform draws, added to every grid point
+    [random]                       # seeded draws, added to every grid point
     draws = 8
     seed = 1
+    method = "lhs"                 # uniform (default) | lhs | sobol
     "fingers.1.wn" = [1.5, 2.0]    # low, high
+
+``method`` chooses the design of the random draws: independent uniform draws, a Latin
+hypercube or a scrambled Sobol' sequence (:mod:`scipy.stats.qmc`), each seeded from ``seed``.
 
 Every point gets an id that hashes the base config, the job, the command and the point's own
 values and seed, so a rerun recognises the points it already has.
@@ -29,6 +33,7 @@ from __future__ import annotations
 import hashlib
 import itertools
 import json
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -43,6 +48,7 @@ from softtwin.config import ConfigError, GripperConfig, load_config
 __all__ = [
     "COMMAND_FIELDS",
     "JOBS",
+    "RANDOM_METHODS",
     "OBJECT_FIELDS",
     "Point",
     "SweepSpec",
@@ -54,6 +60,10 @@ __all__ = [
 
 #: The jobs a spec may run at each point.
 JOBS = ("montecarlo", "grasp", "train-q")
+
+#: The designs of a spec's random draws: independent uniform draws, a Latin hypercube and a
+#: scrambled Sobol' sequence.
+RANDOM_METHODS = ("uniform", "lhs", "sobol")
 
 #: Command fields a spec may fix or vary, with what each job accepts.
 COMMAND_FIELDS = {
@@ -367,6 +377,12 @@ def _random_draws(section: dict, base: GripperConfig, job: str, source: str) -> 
     n = section.pop("draws", None)
     seed = whole_number(section.pop("seed", 0), f"{source}: random.seed")
     n = whole_number(n, f"{source}: random.draws", low=1)
+    method = section.pop("method", "uniform")
+    if method not in RANDOM_METHODS:
+        raise ConfigError(
+            f"{source}: random.method = {method!r}: allowed "
+            + ", ".join(repr(m) for m in RANDOM_METHODS)
+        )
     if not section:
         raise ConfigError(f"{source}: random: name at least one field with [low, high]")
     ranges = {}
@@ -381,10 +397,42 @@ def _random_draws(section: dict, base: GripperConfig, job: str, source: str) -> 
         _check_field(base, job, key, float(bounds[0]), f"{source}: random.{key}")
         ranges[key] = (float(bounds[0]), float(bounds[1]))
     rng = np.random.default_rng(np.random.SeedSequence(seed))
+    if method == "uniform":
+        rows = [{k: float(rng.uniform(lo, hi)) for k, (lo, hi) in ranges.items()} for _ in range(n)]
+    else:
+        unit = _qmc_unit(method, n, len(ranges), rng, source)
+        lo = np.array([b[0] for b in ranges.values()])
+        hi = np.array([b[1] for b in ranges.values()])
+        values = lo + (hi - lo) * unit
+        rows = [{k: float(v) for k, v in zip(ranges, row)} for row in values]
     draws = []
-    for _ in range(n):
-        d = {k: float(rng.uniform(lo, hi)) for k, (lo, hi) in ranges.items()}
+    for d in rows:
         for k, v in d.items():
             _check_field(base, job, k, v, f"{source}: random.{k}")
         draws.append(d)
     return draws
+
+
+def _qmc_unit(method: str, n: int, dims: int, rng: np.random.Generator, source: str) -> np.ndarray:
+    """n points of a quasi-Monte Carlo design in [0, 1)^dims, (n, dims)."""
+    from scipy.stats import qmc  # scipy.stats is slow to import; only these designs need it
+
+    cls = qmc.LatinHypercube if method == "lhs" else qmc.Sobol
+    try:
+        engine = cls(dims, rng=rng)
+    except TypeError:  # scipy < 1.15 calls the generator argument seed
+        engine = cls(dims, seed=rng)
+    if method == "lhs":
+        return engine.random(n)
+    if n & (n - 1):
+        warnings.warn(
+            f"{source}: random.draws = {n}: Sobol' points keep their balance properties only "
+            f"for a power of 2 draws (e.g. {1 << (n - 1).bit_length()})",
+            UserWarning,
+            stacklevel=4,
+        )
+    with warnings.catch_warnings():
+        warnings.filterwarnings(
+            "ignore", message=".*balance properties of Sobol", category=UserWarning
+        )
+        return engine.random(n)
