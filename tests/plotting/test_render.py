@@ -15,7 +15,13 @@ from scipy.integrate import quad
 
 import softtwin  # noqa: F401
 from softtwin.cli import main
-from softtwin.plotting.drawing import GripperDrawing, arc_points, finger_layout, write_gif
+from softtwin.plotting.drawing import (
+    PUMP_COLOURS,
+    GripperDrawing,
+    arc_points,
+    finger_layout,
+    write_gif,
+)
 
 PY = sys.executable
 
@@ -61,7 +67,7 @@ def test_two_fingers_face_each_other_more_stand_in_a_row_without_crossing():
 
 # ---------------------------------------------------------------------------- drawing
 def test_drawing_gives_rgb_frames_that_follow_the_angles():
-    d = GripperDrawing(2, [0, 0], [2.79, 2.79], [150.0], size_px=200)
+    d = GripperDrawing(2, [0, 0], [2.79, 2.79], [150.0], width=200, height=200)
     a = d.draw([0.0, 0.0], [1.0, 1.0], [0.0], 0.0)
     b = d.draw([1.0, 1.0], [1.0, 1.0], [80.0], 1.0)
     c = d.draw([0.0, 0.0], [1.0, 1.0], [0.0], 0.0)
@@ -70,6 +76,38 @@ def test_drawing_gives_rgb_frames_that_follow_the_angles():
     assert np.array_equal(a, c)  # the figure is reused without leftovers
     d.close()
     d.close()
+
+
+def test_drawing_size_dtype_and_every_finger_shows_its_angle():
+    d = GripperDrawing(3, [0, 0, 1], 2.79, [150.0, 150.0], width=300, height=200)
+    base = d.draw([0.2, 0.2, 0.2])
+    assert base.shape == (200, 300, 3) and base.dtype == np.uint8
+    for i in range(3):
+        theta = [0.2, 0.2, 0.2]
+        theta[i] = 1.5
+        assert not np.array_equal(d.draw(theta), base)
+    # the fingers in their pumps' colours (matplotlib's C0 and C1), as the figures draw them
+    pixels = {tuple(px) for px in base.reshape(-1, 3)}
+    assert PUMP_COLOURS[0] in pixels and PUMP_COLOURS[1] in pixels
+
+
+def test_pressure_bars_fill_with_the_pressure():
+    d = GripperDrawing(2, [0, 0], 2.79, [100.0], width=200, height=200)
+    blue = np.array(PUMP_COLOURS[0])
+    below = slice(180, 200)  # the bars along the bottom edge, below the fingers
+
+    def filled(p):
+        return int(np.all(d.draw([0.0, 0.0], pressure=[p])[below] == blue, axis=2).sum())
+
+    # full at max_pressure, and no fuller above it
+    assert filled(0.0) == 0 < filled(30.0) < filled(90.0) < filled(100.0) == filled(500.0)
+
+
+@pytest.mark.parametrize("kwargs", [{"width": 0}, {"height": 2.5}, {"width": True}])
+def test_drawing_refuses_bad_sizes(kwargs):
+    name = next(iter(kwargs))
+    with pytest.raises(ValueError, match=f"{name} = "):
+        GripperDrawing(2, [0, 0], 2.79, [150.0], **kwargs)
 
 
 def test_env_rgb_array_render_and_no_mode_warns():

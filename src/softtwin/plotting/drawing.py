@@ -2,9 +2,10 @@
 
 A soft bending finger of length L bent by theta (rad) is drawn as a circular arc of curvature
 kappa = theta / L: the tangent turns by theta from base to tip. The fingers hang from a palm
-and bend towards its middle; dashed arcs mark the targets. Matplotlib is imported only when a
-:class:`GripperDrawing` is made, and only its Agg canvas is used (no global backend change) unless
-a window is asked for.
+and bend towards its middle; dashed arcs mark the targets. A :class:`GripperDrawing` draws its
+frames with Pillow straight into an RGB image (hundreds of frames per second, so that recording
+an environment's episodes costs little); matplotlib is imported only to show them in a window
+and to write a GIF.
 """
 
 from __future__ import annotations
@@ -16,12 +17,17 @@ from pathlib import Path
 
 import numpy as np
 
+from softtwin.checks import whole_number
+
 __all__ = [
     "ARC_POINTS",
     "GripperDrawing",
+    "PALM_COLOUR",
+    "PUMP_COLOURS",
     "arc_points",
     "finger_layout",
     "has_display",
+    "monospace_font",
     "write_gif",
 ]
 
@@ -103,8 +109,74 @@ def finger_layout(n_fingers: int, length: float = 1.0) -> tuple[np.ndarray, np.n
     return x, np.ones(n_fingers)
 
 
+#: Matplotlib's default colour cycle ("C0" .. "C9"), RGB: the colour of each pump's fingers.
+PUMP_COLOURS = (
+    (31, 119, 180),
+    (255, 127, 14),
+    (44, 160, 44),
+    (214, 39, 40),
+    (148, 103, 189),
+    (140, 86, 75),
+    (227, 119, 194),
+    (127, 127, 127),
+    (188, 189, 34),
+    (23, 190, 207),
+)
+#: Palm colour (matplotlib's grey "0.25"), RGB.
+PALM_COLOUR = (64, 64, 64)
+#: Line widths at 400 px, in pixels (matplotlib's 8, 7 and 1.2 pt at 100 dpi); they scale with
+#: the smaller side of the frame.
+PALM_PX, FINGER_PX, TARGET_PX = 11.0, 9.7, 1.7
+#: Text height at 400 px, pixels (8 pt at 100 dpi).
+TEXT_PX = 11.0
+
+
+def monospace_font(size: int):
+    """A monospace font of ``size`` px: matplotlib's DejaVu Sans Mono when it can be found (by
+    path, without importing matplotlib), else Pillow's default font.
+
+    Parameters
+    ----------
+    size : int
+        Font size, pixels.
+
+    Returns
+    -------
+    PIL.ImageFont.FreeTypeFont or PIL.ImageFont.ImageFont
+    """
+    import importlib.util
+
+    from PIL import ImageFont
+
+    spec = importlib.util.find_spec("matplotlib")
+    for folder in (spec.submodule_search_locations or []) if spec else []:
+        path = Path(folder) / "mpl-data" / "fonts" / "ttf" / "DejaVuSansMono.ttf"
+        if path.is_file():
+            return ImageFont.truetype(str(path), size)
+    try:
+        return ImageFont.load_default(size)
+    except TypeError:  # pragma: no cover - Pillow < 10.1 has one bitmap size
+        return ImageFont.load_default()
+
+
+def _band(pts: np.ndarray, half_width: float) -> list[tuple[float, float]]:
+    """Outline of a thick line along ``pts`` (pixels), ``half_width`` each side: one polygon
+    without the notches that Pillow's wide polylines leave at their joints."""
+    d = np.gradient(pts, axis=0)
+    d /= np.maximum(np.hypot(d[:, 0], d[:, 1]), 1e-12)[:, None]
+    off = np.stack([-d[:, 1], d[:, 0]], axis=1) * half_width
+    return list(map(tuple, np.concatenate([pts + off, (pts - off)[::-1]]).tolist()))
+
+
 class GripperDrawing:
-    """A reusable figure of one gripper; :meth:`draw` returns an RGB frame (H, W, 3) uint8.
+    """A reusable drawing of one gripper; :meth:`draw` returns an RGB frame (H, W, 3) uint8.
+
+    The frame is drawn with Pillow's ``ImageDraw`` straight into an image (no matplotlib
+    figure), so that recording every step of an episode costs little beside stepping it: the
+    palm, each finger as its arc in its pump's colour, the targets dashed with a cross at their
+    tips, the title, time, pressures and angles as text above the fingers, and one bar per pump
+    along the bottom, filled to its share of ``max_pressure``. With
+    ``window=True`` the frame is shown in a pyplot window instead.
 
     Parameters
     ----------
@@ -116,10 +188,12 @@ class GripperDrawing:
         Upper stop of each finger, rad (angles are drawn clipped to [0, theta_max]).
     max_pressure : float or array_like
         Largest pressure of each pump, kPa.
-    size_px : int, optional
-        Width and height of the frame, pixels.
+    width : int, optional
+        Width of the frame, pixels (default 400).
+    height : int, optional
+        Height of the frame, pixels (default 400).
     window : bool, optional
-        Draw in a pyplot window (render mode "human") instead of an off-screen canvas.
+        Show the frames in a pyplot window (render mode "human") instead of returning them.
     title : str, optional
         Text above the fingers, such as the gripper's name.
     """
@@ -130,71 +204,65 @@ class GripperDrawing:
         pump_of,
         theta_max,
         max_pressure,
-        size_px: int = 400,
+        width: int = 400,
+        height: int = 400,
         window: bool = False,
         title: str = "",
     ):
         try:
-            import matplotlib
-        except ImportError as err:  # pragma: no cover - matplotlib is a core dependency
-            raise ImportError("rendering needs matplotlib: pip install matplotlib") from err
+            from PIL import Image, ImageDraw
+        except ImportError as err:  # pragma: no cover - Pillow comes with matplotlib
+            raise ImportError("rendering needs Pillow: pip install pillow") from err
+        self._image_module, self._draw_module = Image, ImageDraw
         self.n_fingers = int(n_fingers)
         self.pump_of = np.asarray(pump_of, dtype=int)
         self.theta_max = np.broadcast_to(np.asarray(theta_max, dtype=float), (self.n_fingers,))
         self.max_pressure = np.atleast_1d(np.asarray(max_pressure, dtype=float))
         self.title = title
+        self.width = whole_number(width, "width", low=1)
+        self.height = whole_number(height, "height", low=1)
         self.window = bool(window)
-        dpi = 100
-        inches = size_px / dpi
-        if self.window:
-            import matplotlib.pyplot as plt
-
-            plt.ion()
-            self.fig = plt.figure(figsize=(inches, inches), dpi=dpi)
-            self._plt = plt
-        else:
-            from matplotlib.backends.backend_agg import FigureCanvasAgg
-            from matplotlib.figure import Figure
-
-            self.fig = Figure(figsize=(inches, inches), dpi=dpi)
-            FigureCanvasAgg(self.fig)
-            self._plt = None
-        del matplotlib
+        self._plt = None
+        self._shown = None
         self._build()
 
     def _build(self) -> None:
-        ax = self.fig.add_axes((0.02, 0.02, 0.96, 0.84))
-        self.ax = ax
+        w, h = self.width, self.height
         base_x, self.direction = finger_layout(self.n_fingers)
         self.base_x = base_x
         reach = np.where(self.direction > 0, 0.75, -0.75)  # widest tip offset drawn, L
         lo = min(float((base_x + np.minimum(reach, 0)).min()), -0.6) - 0.15
         hi = max(float((base_x + np.maximum(reach, 0)).max()), 0.6) + 0.15
         half = max(hi - lo, 1.35) / 2
-        mid = (hi + lo) / 2
-        ax.set_xlim(mid - half, mid + half)
-        ax.set_ylim(-0.5 - half, -0.5 + half)
-        ax.set_aspect("equal")
-        ax.axis("off")
-        ax.plot(
-            [base_x.min() - 0.15, base_x.max() + 0.15],
-            [0.0, 0.0],
-            color="0.25",
-            lw=8,
-            solid_capstyle="butt",
+        # the square of side 2 half around (mid, -0.5) fills the box below the text, centred
+        self._scale = min(0.96 * w, 0.84 * h) / (2 * half)
+        self._origin = (0.5 * w - (hi + lo) / 2 * self._scale, 0.56 * h - 0.5 * self._scale)
+        k = min(w, h) / 400.0
+        self._finger_px = max(1, round(FINGER_PX * k))
+        self._target_px = max(1, round(TARGET_PX * k))
+        self._tip_px = max(2, round(4.0 * k))
+        self._font = monospace_font(max(6, round(TEXT_PX * k)))
+        self._line_px = max(1, round(TEXT_PX * k * 1.2))
+        self._glyphs: dict[str, np.ndarray] = {}
+        self._colours = [PUMP_COLOURS[j % len(PUMP_COLOURS)] for j in self.pump_of]
+        # dashes at 80 % opacity over the white background
+        self._faded = [tuple(round(0.8 * c + 0.2 * 255) for c in rgb) for rgb in self._colours]
+        background = self._image_module.new("RGB", (w, h), (255, 255, 255))
+        palm = self._pixels(np.array([[base_x.min() - 0.15, 0.0], [base_x.max() + 0.15, 0.0]]))
+        self._draw_module.Draw(background).line(
+            [tuple(q) for q in palm], fill=PALM_COLOUR, width=max(1, round(PALM_PX * k))
         )
-        colors = [f"C{j % 10}" for j in self.pump_of]
-        self._fingers = [ax.plot([], [], color=c, lw=7, solid_capstyle="round")[0] for c in colors]
-        self._targets = [ax.plot([], [], color=c, lw=1.2, ls="--", alpha=0.8)[0] for c in colors]
-        self._tips = [ax.plot([], [], marker="x", color="k", ms=7, ls="")[0] for _ in colors]
-        self._text = self.fig.text(
-            0.5, 0.98, "", ha="center", va="top", fontsize=8, family="monospace"
-        )
+        self._background = background
+
+    def _pixels(self, pts: np.ndarray) -> np.ndarray:
+        """Pixel coordinates (x right, y down) of drawing coordinates (x right, y up)."""
+        x0, y0 = self._origin
+        return np.stack([x0 + pts[:, 0] * self._scale, y0 - pts[:, 1] * self._scale], axis=1)
 
     def _place(self, i: int, theta: float) -> np.ndarray:
         pts = arc_points(float(np.clip(theta, 0.0, self.theta_max[i])))
         pts[:, 0] = self.base_x[i] + self.direction[i] * pts[:, 0]
-        return pts
+        return self._pixels(pts)
 
     def draw(self, theta, target=None, pressure=None, time: float | None = None):
         """Draw the fingers at ``theta`` with ``target`` marked.
@@ -216,13 +284,30 @@ class GripperDrawing:
             The RGB frame (H, W, 3) uint8, or None when drawing in a window.
         """
         theta = np.asarray(theta, dtype=float)
+        image = self._background.copy()
+        pen = self._draw_module.Draw(image)
+        r = self._finger_px / 2
         for i in range(self.n_fingers):
             pts = self._place(i, theta[i])
-            self._fingers[i].set_data(pts[:, 0], pts[:, 1])
-            if target is not None:
-                tp = self._place(i, float(np.asarray(target)[i]))
-                self._targets[i].set_data(tp[:, 0], tp[:, 1])
-                self._tips[i].set_data([tp[-1, 0]], [tp[-1, 1]])
+            pen.polygon(_band(pts, r), fill=self._colours[i])
+            for x, y in (pts[0], pts[-1]):  # round caps
+                pen.ellipse((x - r, y - r, x + r, y + r), fill=self._colours[i])
+        if target is not None:
+            target = np.asarray(target, dtype=float)
+            t = self._tip_px
+            for i in range(self.n_fingers):
+                tp = self._place(i, float(target[i]))
+                for k in range(0, len(tp) - 1, 4):  # dashes: two segments drawn, two left out
+                    pen.line(
+                        [tuple(q) for q in tp[k : k + 3]],
+                        fill=self._faded[i],
+                        width=self._target_px,
+                    )
+                x, y = tp[-1]
+                pen.line((x - t, y - t, x + t, y + t), fill=(0, 0, 0), width=self._target_px)
+                pen.line((x - t, y + t, x + t, y - t), fill=(0, 0, 0), width=self._target_px)
+        if pressure is not None:
+            self._pressure_bars(pen, np.atleast_1d(np.asarray(pressure, dtype=float)))
         head = [self.title] if self.title else []
         if time is not None:
             head.append(f"t = {time:5.2f} s")
@@ -232,20 +317,71 @@ class GripperDrawing:
                 "  ".join(f"p{j} {p:5.1f} kPa" for j, p in enumerate(np.atleast_1d(pressure)))
             )
         lines.append("deg  " + " ".join(f"{np.degrees(t):5.1f}" for t in theta))
-        self._text.set_text("\n".join(lines))
+        y = round(0.02 * self.height)
+        for line in lines:
+            mask = self._text_mask(line)
+            x = (self.width - mask.shape[1]) // 2
+            image.paste((0, 0, 0), (x, y), self._image_module.fromarray(mask, "L"))
+            y += self._line_px
+        frame = np.array(image)
         if self.window:
-            self.fig.canvas.draw_idle()
-            self._plt.pause(0.001)
+            self._show(frame)
             return None
-        self.fig.canvas.draw()
-        buf = np.asarray(self.fig.canvas.buffer_rgba())
-        return np.array(buf[:, :, :3])
+        return frame
+
+    def _pressure_bars(self, pen, pressure: np.ndarray) -> None:
+        """One bar per pump along the bottom edge, filled to pressure / max_pressure in the
+        colour of the pump's fingers."""
+        w, h = self.width, self.height
+        thick = max(2, round(0.015 * h))
+        left, right = 0.2 * w, 0.8 * w
+        for j, p in enumerate(pressure):
+            y = h - (j + 1) * (thick + 2) - 2
+            top = self.max_pressure[j % self.max_pressure.size]
+            share = float(np.clip(p / top, 0.0, 1.0)) if top > 0 else 0.0
+            colour = PUMP_COLOURS[j % len(PUMP_COLOURS)]
+            pen.rectangle((left, y, right, y + thick), outline=(160, 160, 160))
+            if share > 0:
+                pen.rectangle((left, y, left + share * (right - left), y + thick), fill=colour)
+
+    def _text_mask(self, line: str) -> np.ndarray:
+        """Coverage (0..255) of ``line`` in the monospace font, glued from glyphs drawn once
+        each: drawing the same few characters anew for every frame would cost more than the
+        fingers."""
+        cells = []
+        for char in line:
+            cell = self._glyphs.get(char)
+            if cell is None:
+                advance = max(1, round(self._font.getlength(char)))
+                glyph = self._image_module.new("L", (advance, self._line_px), 0)
+                self._draw_module.Draw(glyph).text((0, 0), char, fill=255, font=self._font)
+                cell = self._glyphs[char] = np.asarray(glyph)
+            cells.append(cell)
+        if not cells:
+            return np.zeros((self._line_px, 1), dtype=np.uint8)
+        return np.ascontiguousarray(np.concatenate(cells, axis=1))
+
+    def _show(self, frame: np.ndarray) -> None:
+        if self._plt is None:
+            import matplotlib.pyplot as plt
+
+            plt.ion()
+            dpi = 100
+            fig = plt.figure(figsize=(self.width / dpi, self.height / dpi), dpi=dpi)
+            ax = fig.add_axes((0, 0, 1, 1))
+            ax.axis("off")
+            self._shown = ax.imshow(frame, interpolation="nearest")
+            self._plt = plt
+        else:
+            self._shown.set_data(frame)
+        self._shown.figure.canvas.draw_idle()
+        self._plt.pause(0.001)
 
     def close(self) -> None:
-        """Release the figure (safe to call twice)."""
-        if self.fig is not None and self._plt is not None:
-            self._plt.close(self.fig)
-        self.fig = None
+        """Release the window, if one was opened (safe to call twice)."""
+        if self._shown is not None and self._plt is not None:
+            self._plt.close(self._shown.figure)
+        self._shown = None
 
 
 def write_gif(path: str | Path, frames: Iterable[np.ndarray], fps: float) -> Path:
