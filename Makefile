@@ -5,7 +5,7 @@ VENV   ?= .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: run test lint venv clean clean-cache figures bench
+.PHONY: run test test-lowest lint venv clean clean-cache figures bench
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -36,6 +36,15 @@ lint: $(STAMP)
 
 test: lint
 	$(BIN)/python -m pytest
+
+# The environments on the lowest Gymnasium that pyproject.toml admits (1.1 brought the
+# autoreset modes the native vector env needs), in a venv of their own; CI runs it after `test`.
+LOWEST ?= .venv-lowest
+test-lowest:
+	$(PYTHON) -m venv $(LOWEST)
+	$(LOWEST)/bin/python -m pip install --quiet --upgrade pip
+	$(LOWEST)/bin/python -m pip install --quiet "gymnasium==1.1.1" -e ".[test]"
+	$(LOWEST)/bin/python -m pytest -m "not slow" tests/envs tests/test_policies.py
 
 # The benchmark suite (a few minutes); ratios against baselines measured in the same run.
 bench: $(STAMP)

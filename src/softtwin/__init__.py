@@ -36,6 +36,7 @@ _LAZY = {
     "simulate": "sim",
     "transfer_function": "sim",
     "identify": "sysid",
+    "to_control": "control",
     "grasp_success": "grasp",
     "Cylinder": "contact.objects",
     "Box": "contact.objects",
@@ -46,6 +47,7 @@ __all__ = [*_LAZY, "__version__"]
 if TYPE_CHECKING:  # for type checkers and IDEs; at run time the names load lazily
     from softtwin.checks import parse_speed
     from softtwin.config import ConfigError, GripperConfig, list_presets, load_config
+    from softtwin.control import to_control
     from softtwin.contact.objects import Box, Cylinder
     from softtwin.engine.threads import set_num_threads
     from softtwin.grasp import grasp_success
