@@ -4,6 +4,13 @@
 point and episode length of each. Entry points are strings, so registering imports nothing
 heavy; each environment module is imported when it is first made.
 
+Without ``import softtwin``, an id with the module prefix, such as
+``gymnasium.make("softtwin:softtwin/GripperControl-v0")``, makes Gymnasium import softtwin
+(which registers the ids) before it makes the environment; rl-zoo's ``--gym-packages softtwin``
+does the same. Every environment takes ``render_mode`` ("rgb_array"), ``render_width`` and
+``render_height`` (pixels, default 400), has ``env.unwrapped.dt`` (s per step) and sets
+``metadata["render_fps"]`` to 1 / dt.
+
 The modules of this package, lowest first: ``settings`` (arguments, checked and frozen),
 ``kernels`` (the compiled loops of a step and the layout of its outputs), ``batch`` (the N
 grippers a step advances), then the environments ``gripper_control``, ``gripper_vector``,

@@ -1,4 +1,9 @@
-"""``softtwin/Grasp-v0``: close the soft fingers on an object, lift it and hold it."""
+"""``softtwin/Grasp-v0``: close the soft fingers on an object, lift it and hold it.
+
+The id is registered on ``import softtwin``. Without that import, the module prefix form
+``gymnasium.make("softtwin:softtwin/Grasp-v0")`` imports softtwin first and then makes the
+environment (Gymnasium's ``module:id`` form).
+"""
 
 from __future__ import annotations
 
@@ -23,6 +28,7 @@ from softtwin.contact.state import (
     ContactState,
 )
 from softtwin.engine.rollout import GripperState, advance
+from softtwin.envs.gripper_control import check_render_mode, check_render_size
 from softtwin.model.params import GripperArrays
 
 __all__ = ["GraspEnv", "GRASP_REWARD_TERMS", "DEFAULT_GRASP_WEIGHTS"]
@@ -217,7 +223,7 @@ class GraspEnv(gym.Env):
     gymnasium.make("softtwin/Grasp-v0", config="paper", object=None, task=None,
                    control_period=0.05, lift_speed=None, position_noise=0.0,
                    domain_randomization=True, reward_weights=None, omega_limit=None,
-                   render_mode=None)
+                   render_mode=None, render_width=400, render_height=400)
     ```
 
     - ``config``: a preset name, a path or a :class:`~softtwin.config.GripperConfig`; its
@@ -234,9 +240,16 @@ class GraspEnv(gym.Env):
     - ``reward_weights``: weights of the named terms, merged into the defaults.
     - ``omega_limit``: bound of the bending-speed observations, rad/s (default
       4 max(wn_nom) max(theta_max)).
-    - ``render_mode``: None or ``"rgb_array"``.
+    - ``render_mode``: None or ``"rgb_array"`` (the fingers, palm and object of
+      :func:`softtwin.plotting.grasp.plot_grasp`, drawn with matplotlib).
+    - ``render_width``, ``render_height``: size of a rendered frame, pixels, 1..4096 (default
+      400 x 400).
 
     Invalid arguments raise ``ValueError`` (``softtwin.ConfigError``) naming the argument.
+
+    ``env.unwrapped.dt`` is the control period, s per step, and ``metadata["render_fps"]`` is
+    1 / dt (per instance), so that a recorded video plays at the twin's speed. Without
+    ``import softtwin``, ``gymnasium.make("softtwin:softtwin/Grasp-v0")`` imports the package.
 
     ``info`` of a step: the seven ``reward_<term>`` values, ``object_height``,
     ``gripper_height`` (m), ``forces`` (F,) N, ``held_time`` (s), ``success`` (bool),
@@ -261,6 +274,8 @@ class GraspEnv(gym.Env):
         reward_weights: Mapping[str, float] | None = None,
         omega_limit: float | None = None,
         render_mode: str | None = None,
+        render_width: int = 400,
+        render_height: int = 400,
     ):
         self.settings = s = _settings(
             config,
@@ -273,9 +288,9 @@ class GraspEnv(gym.Env):
             reward_weights,
             omega_limit,
         )
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode = {render_mode!r}: allowed None, 'rgb_array'")
-        self.render_mode = render_mode
+        self.render_mode = check_render_mode(render_mode, self.metadata["render_modes"])
+        self.render_size = check_render_size(render_width, render_height)
+        self.metadata = {**type(self).metadata, "render_fps": 1.0 / s.control_period}
         p = s.arrays.n_pumps
         self.action_space = spaces.Box(-1.0, 1.0, (p + 1,), dtype=np.float32)
         self.observation_space = spaces.Box(s.low, s.high, dtype=np.float32)
@@ -382,20 +397,30 @@ class GraspEnv(gym.Env):
         if self.render_mode is None:
             gym.logger.warn("GraspEnv.render() without a render_mode; give one to make()")
             return None
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.figure import Figure
+
         from softtwin.plotting.grasp import plot_grasp
 
-        fig = plot_grasp(self._snapshot())
-        fig.set_size_inches(4.0, 4.0)
-        fig.set_dpi(80)
-        canvas = fig.canvas
-        if not hasattr(canvas, "buffer_rgba"):  # pragma: no cover - other canvases
-            from matplotlib.backends.backend_agg import FigureCanvasAgg
-
-            canvas = FigureCanvasAgg(fig)
+        width, height = self.render_size
+        dpi = 80
+        fig = Figure(figsize=(width / dpi, height / dpi), dpi=dpi)
+        canvas = FigureCanvasAgg(fig)
+        plot_grasp(self._snapshot(), ax=fig.add_subplot())
         canvas.draw()
-        return np.asarray(canvas.buffer_rgba())[..., :3].copy()
+        frame = np.asarray(canvas.buffer_rgba())[..., :3]
+        if frame.shape[:2] != (height, width):  # inches * dpi rounded down a pixel
+            from PIL import Image
+
+            frame = np.asarray(Image.fromarray(frame).resize((width, height)))
+        return frame.copy()
 
     # --------------------------------------------------------------- helpers
+    @property
+    def dt(self) -> float:
+        """Simulated time of one step, s (the control period)."""
+        return self.settings.control_period
+
     def _observe(self) -> np.ndarray:
         g, c, s = self._gripper, self._contact, self.settings
         o = c.obj[0]

@@ -1,4 +1,10 @@
-"""``softtwin/GripperControl-v0``: continuous motor-speed control of a soft gripper."""
+"""``softtwin/GripperControl-v0``: continuous motor-speed control of a soft gripper.
+
+The id is registered on ``import softtwin``. Without that import, the module prefix form
+``gymnasium.make("softtwin:softtwin/GripperControl-v0")`` imports softtwin first and then makes
+the environment (Gymnasium's ``module:id`` form; rl-zoo's ``--gym-packages softtwin`` does the
+same).
+"""
 
 from __future__ import annotations
 
@@ -9,18 +15,30 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from softtwin.checks import whole_number
 from softtwin.config import GripperConfig
 from softtwin.envs.batch import GripperBatch
 from softtwin.envs.kernels import F_TERMINATED, V_REWARD, StepArrays, step_info
 from softtwin.envs.settings import check_actions, make_settings, reset_options
 from softtwin.plotting.drawing import has_display
 
-__all__ = ["GripperControlEnv", "RENDER_MODES", "RENDER_FPS"]
+__all__ = [
+    "GripperControlEnv",
+    "RENDER_MODES",
+    "RENDER_FPS",
+    "MAX_RENDER_PX",
+    "check_render_mode",
+    "check_render_size",
+    "new_drawing",
+]
 
 #: Render modes of this machine: "human" only where a window can be opened.
 RENDER_MODES = ["rgb_array", "human"] if has_display() else ["rgb_array"]
-#: Frames per second of "human" rendering and of the default control period.
+#: Frames per second at the default control period (0.05 s); an instance's
+#: ``metadata["render_fps"]`` is 1 / its control period, so that videos play at real speed.
 RENDER_FPS = 20
+#: Largest width or height of a rendered frame, pixels.
+MAX_RENDER_PX = 4096
 
 
 class GripperControlEnv(gym.Env):
@@ -109,7 +127,8 @@ class GripperControlEnv(gym.Env):
     gymnasium.make("softtwin/GripperControl-v0", config="paper", control_period=0.05,
                    substeps=2, target_range=None, target_per="pump",
                    domain_randomization=True, sensor_noise=None, reward_weights=None,
-                   omega_limit=None, action_deadband=0.0, render_mode=None)
+                   omega_limit=None, action_deadband=0.0, render_mode=None,
+                   render_width=400, render_height=400)
     ```
 
     | Argument               | Meaning                                                          |
@@ -127,9 +146,20 @@ class GripperControlEnv(gym.Env):
     |                        | 4 max(wn) max(theta_max)                                         |
     | `action_deadband`      | in [0, 1): actions with abs(a) below it stop the motor (default 0)|
     | `render_mode`          | None, "rgb_array" or (where a display exists) "human"            |
+    | `render_width`         | width of a rendered frame, pixels, 1..4096 (default 400)         |
+    | `render_height`        | height of a rendered frame, pixels, 1..4096 (default 400)        |
 
     Invalid arguments raise ``ValueError`` (``softtwin.ConfigError``) naming the argument, its
     value and what is allowed.
+
+    ``env.unwrapped.dt`` is the control period, s per step, and ``metadata["render_fps"]`` is
+    1 / dt (per instance), so a ``gymnasium.wrappers.RecordVideo`` of the episode plays at the
+    twin's speed. A frame (``render_mode="rgb_array"``) is drawn with Pillow, not matplotlib:
+    the palm, each finger's arc in its pump's colour, the targets dashed, and the time,
+    pressures and angles as text.
+
+    Without ``import softtwin``, ``gymnasium.make("softtwin:softtwin/GripperControl-v0")``
+    imports the package and makes the environment.
 
     ``info`` of a step holds the five ``reward_<term>`` values, ``tracking_error`` (rad, mean
     over fingers), ``spread`` (rad), ``over_pressure`` and ``unstable`` (bool), ``motor_speed``
@@ -157,6 +187,8 @@ class GripperControlEnv(gym.Env):
         omega_limit: float | None = None,
         action_deadband: float = 0.0,
         render_mode: str | None = None,
+        render_width: int = 400,
+        render_height: int = 400,
     ):
         self.settings = make_settings(
             config,
@@ -171,7 +203,9 @@ class GripperControlEnv(gym.Env):
             action_deadband,
         )
         self.render_mode = check_render_mode(render_mode, self.metadata["render_modes"])
+        self.render_size = check_render_size(render_width, render_height)
         s = self.settings
+        self.metadata = {**type(self).metadata, "render_fps": 1.0 / s.control_period}
         self.action_space = spaces.Box(-1.0, 1.0, (s.n_pumps,), dtype=np.float32)
         self.observation_space = spaces.Box(s.obs_low, s.obs_high, dtype=np.float32)
         self._batch = GripperBatch(s, 1)
@@ -213,7 +247,9 @@ class GripperControlEnv(gym.Env):
             gym.logger.warn("GripperControlEnv.render() without a render_mode; give one to make()")
             return None
         if self._drawing is None:
-            self._drawing = new_drawing(self.settings, window=self.render_mode == "human")
+            self._drawing = new_drawing(
+                self.settings, *self.render_size, window=self.render_mode == "human"
+            )
         b = self._batch
         frame = self._drawing.draw(
             b.state.theta[0],
@@ -229,6 +265,11 @@ class GripperControlEnv(gym.Env):
             self._drawing = None
 
     # --------------------------------------------------------------- helpers
+    @property
+    def dt(self) -> float:
+        """Simulated time of one step, s (the control period)."""
+        return self.settings.control_period
+
     def _rngs(self, rows):
         return [self.np_random for _ in rows]
 
@@ -255,7 +296,20 @@ class GripperControlEnv(gym.Env):
 
 
 def check_render_mode(render_mode, allowed) -> str | None:
-    """Refuse a render mode this machine cannot serve, naming the allowed ones."""
+    """Refuse a render mode this machine cannot serve, naming the allowed ones.
+
+    Parameters
+    ----------
+    render_mode : str or None
+        The mode asked for.
+    allowed : sequence of str
+        The modes of the environment (its ``metadata["render_modes"]``).
+
+    Returns
+    -------
+    str or None
+        ``render_mode``.
+    """
     if render_mode is None or render_mode in allowed:
         return render_mode
     why = " (no display found)" if render_mode == "human" else ""
@@ -264,8 +318,45 @@ def check_render_mode(render_mode, allowed) -> str | None:
     )
 
 
-def new_drawing(settings, window: bool = False):
-    """A :class:`~softtwin.plotting.drawing.GripperDrawing` of the gripper in ``settings``."""
+def check_render_size(render_width, render_height) -> tuple[int, int]:
+    """The frame size (width, height), each a whole number of pixels in 1..``MAX_RENDER_PX``.
+
+    Parameters
+    ----------
+    render_width : int
+        Width of a frame, pixels.
+    render_height : int
+        Height of a frame, pixels.
+
+    Returns
+    -------
+    tuple of int
+        (width, height), pixels.
+    """
+    return (
+        whole_number(render_width, "render_width", low=1, high=MAX_RENDER_PX),
+        whole_number(render_height, "render_height", low=1, high=MAX_RENDER_PX),
+    )
+
+
+def new_drawing(settings, width: int = 400, height: int = 400, window: bool = False):
+    """A :class:`~softtwin.plotting.drawing.GripperDrawing` of the gripper in ``settings``.
+
+    Parameters
+    ----------
+    settings : softtwin.envs.settings.ControlSettings
+        The environment's checked arguments (its gripper's arrays and config name).
+    width : int, optional
+        Frame width, pixels.
+    height : int, optional
+        Frame height, pixels.
+    window : bool, optional
+        Show the frames in a window (render mode "human").
+
+    Returns
+    -------
+    softtwin.plotting.drawing.GripperDrawing
+    """
     from softtwin.plotting.drawing import GripperDrawing
 
     a = settings.arrays
@@ -274,6 +365,8 @@ def new_drawing(settings, window: bool = False):
         a.pump_of,
         a.theta_max,
         a.max_pressure,
+        width=width,
+        height=height,
         window=window,
         title=settings.config.name,
     )

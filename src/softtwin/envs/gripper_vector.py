@@ -1,5 +1,10 @@
 """Native vector form of ``softtwin/GripperControl-v0``: N grippers in one compiled call per step
-(one per thread)."""
+(one per thread).
+
+Made through ``gymnasium.make_vec("softtwin/GripperControl-v0", num_envs=N,
+vectorization_mode="vector_entry_point")`` after ``import softtwin``, or with the module prefix
+``"softtwin:softtwin/GripperControl-v0"``, which imports softtwin first.
+"""
 
 from __future__ import annotations
 
@@ -15,7 +20,12 @@ from gymnasium.vector.utils import batch_space
 from softtwin.checks import whole_number
 from softtwin.config import GripperConfig
 from softtwin.envs.batch import GripperBatch, RowGenerators
-from softtwin.envs.gripper_control import RENDER_FPS, check_render_mode, new_drawing
+from softtwin.envs.gripper_control import (
+    RENDER_FPS,
+    check_render_mode,
+    check_render_size,
+    new_drawing,
+)
 from softtwin.envs.kernels import (
     F_TERMINATED,
     F_TRUNCATED,
@@ -67,7 +77,8 @@ class GripperControlVectorEnv(VectorEnv):
       step returns is new (none is reused by a later step); the per-env scalars of a step
       (rewards, their terms, errors, time; the bool flags) are rows of one fresh 2-D block each.
     - **render** (``render_mode="rgb_array"``) returns a tuple of frames of the first
-      ``RENDER_MAX_ENVS`` (4) sub-environments.
+      ``RENDER_MAX_ENVS`` (4) sub-environments, each ``render_height`` x ``render_width``.
+    - ``dt`` is the control period, s per step; ``metadata["render_fps"]`` is 1 / dt.
 
     Parameters
     ----------
@@ -83,6 +94,10 @@ class GripperControlVectorEnv(VectorEnv):
         As in the single environment: bool, std devs (rad, rad/s, kPa), weights, rad/s, [0, 1).
     render_mode : str, optional
         None or "rgb_array".
+    render_width : int, optional
+        Width of each frame, pixels, 1..4096 (default 400).
+    render_height : int, optional
+        Height of each frame, pixels, 1..4096 (default 400).
     """
 
     metadata = {
@@ -106,6 +121,8 @@ class GripperControlVectorEnv(VectorEnv):
         omega_limit: float | None = None,
         action_deadband: float = 0.0,
         render_mode: str | None = None,
+        render_width: int = 400,
+        render_height: int = 400,
     ):
         self.num_envs = whole_number(num_envs, "num_envs", low=1)
         self.max_episode_steps = whole_number(max_episode_steps, "max_episode_steps", low=1)
@@ -122,7 +139,9 @@ class GripperControlVectorEnv(VectorEnv):
             action_deadband,
         )
         self.render_mode = check_render_mode(render_mode, self.metadata["render_modes"])
+        self.render_size = check_render_size(render_width, render_height)
         s = self.settings
+        self.metadata = {**type(self).metadata, "render_fps": 1.0 / s.control_period}
         n = self.num_envs
         self.single_action_space = spaces.Box(-1.0, 1.0, (s.n_pumps,), dtype=np.float32)
         self.single_observation_space = spaces.Box(s.obs_low, s.obs_high, dtype=np.float32)
@@ -205,7 +224,7 @@ class GripperControlVectorEnv(VectorEnv):
         b = self._batch
         k = min(self.num_envs, RENDER_MAX_ENVS)
         while len(self._drawings) < k:
-            self._drawings.append(new_drawing(self.settings))
+            self._drawings.append(new_drawing(self.settings, *self.render_size))
         t = b.elapsed * self.settings.control_period
         return tuple(
             d.draw(b.state.theta[i], b.target[i], b.state.pressure[i], float(t[i]))
@@ -218,6 +237,11 @@ class GripperControlVectorEnv(VectorEnv):
         self._drawings = []
 
     # --------------------------------------------------------------- helpers
+    @property
+    def dt(self) -> float:
+        """Simulated time of one step, s (the control period)."""
+        return self.settings.control_period
+
     def _rows_rngs(self, rows):
         return [self._rngs[i] for i in rows]
 
