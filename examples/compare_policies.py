@@ -15,13 +15,13 @@ Run (after the PPO example)::
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import math
 from dataclasses import dataclass
 from pathlib import Path
 
 import gymnasium as gym
+import tyro
 
 import softtwin  # noqa: F401  (registers the environments)
 from softtwin.agents import train_speed_selection
@@ -50,13 +50,11 @@ class Args:
 
 
 def parse_args() -> Args:
-    """Command-line flags from the fields of :class:`Args`."""
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    for f in dataclasses.fields(Args):
-        parser.add_argument(
-            "--" + f.name.replace("_", "-"), type=type(f.default), default=f.default
-        )
-    return Args(**vars(parser.parse_args()))
+    """Command-line flags from the fields of :class:`Args`, each field's docstring its
+    help."""
+    return tyro.cli(
+        Args, description=__doc__.splitlines()[0], config=(tyro.conf.FlagConversionOff,)
+    )
 
 
 def main(args: Args) -> dict:

@@ -14,7 +14,6 @@ Run::
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import math
 import time
@@ -23,6 +22,7 @@ from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
+import tyro
 
 import softtwin  # noqa: F401  (registers the environments)
 from softtwin.io import write_json_atomic
@@ -63,16 +63,11 @@ class Args:
 
 
 def parse_args() -> Args:
-    """Command-line flags from the fields of :class:`Args` (``--total-timesteps 500``)."""
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    for f in dataclasses.fields(Args):
-        flag = "--" + f.name.replace("_", "-")
-        default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
-        if isinstance(default, list):
-            parser.add_argument(flag, type=int, nargs="+", default=default)
-        else:
-            parser.add_argument(flag, type=type(default), default=default)
-    return Args(**vars(parser.parse_args()))
+    """Command-line flags from the fields of :class:`Args` (``--total-timesteps 500``), each
+    field's docstring its help."""
+    return tyro.cli(
+        Args, description=__doc__.splitlines()[0], config=(tyro.conf.FlagConversionOff,)
+    )
 
 
 def main(args: Args) -> dict:

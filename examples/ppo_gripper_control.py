@@ -28,7 +28,6 @@ Outputs in ``--out`` (default ``runs/ppo_gripper``): ``model.zip`` (Stable-Basel
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import math
 import time
@@ -37,6 +36,7 @@ from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
+import tyro
 
 import softtwin  # noqa: F401  (registers the environments)
 from softtwin.envs.wrappers import ACTION_MODES, FullSpeedActions, full_speed_action
@@ -44,6 +44,7 @@ from softtwin.io import write_json_atomic
 from softtwin.policies import OpenLoopGrasp, evaluate_policy
 
 ENV_ID = "softtwin/GripperControl-v0"
+VEC_KINDS = ("native", "dummy")
 
 
 @dataclass
@@ -53,7 +54,10 @@ class Args:
     total_timesteps: int = 300_000
     """environment steps of training (about two to three minutes on this 2-core machine)"""
     num_envs: int = 8
-    """parallel environments (Stable-Baselines3 DummyVecEnv)"""
+    """parallel environments"""
+    vec: str = "native"
+    """native: the grippers step in one compiled call (softtwin.envs.sb3.make_vec_env); dummy:
+    Stable-Baselines3's DummyVecEnv of single environments, stepped one by one"""
     n_steps: int = 128
     """steps per environment per PPO rollout"""
     batch_size: int = 256
@@ -89,23 +93,11 @@ class Args:
 
 
 def parse_args() -> Args:
-    """Command-line flags from the fields of :class:`Args` (``--total-timesteps 5000``)."""
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    for f in dataclasses.fields(Args):
-        flag = "--" + f.name.replace("_", "-")
-        default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
-        if isinstance(default, bool):
-            parser.add_argument(
-                flag,
-                type=lambda s: s.lower() in ("1", "true", "yes"),
-                default=default,
-                metavar="BOOL",
-            )
-        elif isinstance(default, list):
-            parser.add_argument(flag, type=int, nargs="+", default=default)
-        else:
-            parser.add_argument(flag, type=type(default), default=default)
-    return Args(**vars(parser.parse_args()))
+    """Command-line flags from the fields of :class:`Args` (``--total-timesteps 5000``), each
+    field's docstring its help; booleans as ``--use-sde True`` or ``False``."""
+    return tyro.cli(
+        Args, description=__doc__.splitlines()[0], config=(tyro.conf.FlagConversionOff,)
+    )
 
 
 class FreshGripperEvery(gym.Wrapper):
@@ -144,6 +136,8 @@ def main(args: Args) -> dict:
     from stable_baselines3.common.utils import set_random_seed
     from stable_baselines3.common.vec_env import VecNormalize
 
+    from softtwin.envs.sb3 import make_vec_env as make_native_vec_env
+
     # Python's, numpy's global and torch's generators (SB3 draws minibatch orders and network
     # weights from them); the environments draw from their own seeded generators.
     set_random_seed(args.seed)
@@ -154,12 +148,23 @@ def main(args: Args) -> dict:
 
     if args.action_mode not in ACTION_MODES:
         raise SystemExit(f"--action-mode {args.action_mode!r}: allowed {', '.join(ACTION_MODES)}")
+    if args.vec not in VEC_KINDS:
+        raise SystemExit(f"--vec {args.vec!r}: allowed {', '.join(VEC_KINDS)}")
 
     def make_env():
         env = FreshGripperEvery(gym.make(ENV_ID, **env_kwargs), args.new_gripper_every)
         return FullSpeedActions(env) if args.action_mode == "full-speed" else env
 
-    venv = make_vec_env(make_env, n_envs=args.num_envs, seed=args.seed)
+    if args.vec == "native":
+        venv = make_native_vec_env(
+            args.num_envs,
+            seed=args.seed,
+            action_mode=args.action_mode,
+            new_gripper_every=args.new_gripper_every,
+            **env_kwargs,
+        )
+    else:
+        venv = make_vec_env(make_env, n_envs=args.num_envs, seed=args.seed)
     venv = VecNormalize(venv, norm_obs=True, norm_reward=True, gamma=args.gamma)
 
     class Log(BaseCallback):
@@ -199,6 +204,12 @@ def main(args: Args) -> dict:
     t0 = time.perf_counter()
     model.learn(args.total_timesteps, callback=Log())
     train_s = time.perf_counter() - t0
+    print(
+        f"trained {args.total_timesteps} steps in {train_s:.1f} s: "
+        f"{args.total_timesteps / train_s:.0f} training steps/s ({args.vec} vector env, "
+        f"{args.num_envs} envs)",
+        flush=True,
+    )
     model.save(out / "model.zip")
     rms = venv.obs_rms
     sidecar = {
@@ -223,6 +234,7 @@ def main(args: Args) -> dict:
     results = {
         "train_seconds": train_s,
         "train_sps": args.total_timesteps / train_s,
+        "vec": args.vec,
         "protocols": {},
     }
     for protocol, fresh in (("fresh", True), ("aging", False)):

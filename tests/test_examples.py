@@ -13,6 +13,7 @@ import sys
 from pathlib import Path
 
 import gymnasium as gym
+import numpy as np
 import pytest
 
 pytestmark = pytest.mark.slow
@@ -20,6 +21,7 @@ pytestmark = pytest.mark.slow
 pytest.importorskip("stable_baselines3")
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+ENV_ID = "softtwin/GripperControl-v0"
 ENV = {**os.environ, "MPLBACKEND": "Agg", "PYTHONWARNINGS": "ignore::DeprecationWarning"}
 
 
@@ -35,38 +37,40 @@ def run_example(name: str, *args: str, timeout: float = 600) -> subprocess.Compl
     return proc
 
 
+#: A tiny PPO run of the example (continuous actions, aging training grippers).
+PPO_TINY = (
+    "--total-timesteps",
+    "512",
+    "--num-envs",
+    "2",
+    "--n-steps",
+    "128",
+    "--batch-size",
+    "64",
+    "--n-epochs",
+    "2",
+    "--eval-episodes",
+    "2",
+    "--seed",
+    "3",
+    "--action-mode",
+    "continuous",
+    "--new-gripper-every",
+    "0",
+)
+
+
 @pytest.fixture(scope="module")
 def ppo_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("ppo")
-    proc = run_example(
-        "ppo_gripper_control.py",
-        "--total-timesteps",
-        "512",
-        "--num-envs",
-        "2",
-        "--n-steps",
-        "128",
-        "--batch-size",
-        "64",
-        "--n-epochs",
-        "2",
-        "--eval-episodes",
-        "2",
-        "--seed",
-        "3",
-        "--action-mode",
-        "continuous",
-        "--new-gripper-every",
-        "0",
-        "--out",
-        str(out),
-    )
+    proc = run_example("ppo_gripper_control.py", *PPO_TINY, "--out", str(out))
     return out, proc.stdout
 
 
 def test_ppo_example_trains_logs_and_compares(ppo_run):
     out, stdout = ppo_run
     assert "SPS" in stdout and "mean return" in stdout
+    assert "training steps/s (native vector env, 2 envs)" in stdout
     for protocol in ("fresh", "aging"):
         assert f"{protocol} gripper, 2 held-out episodes" in stdout
     assert "best constant" in stdout and "paired difference" in stdout
@@ -82,6 +86,29 @@ def test_ppo_example_trains_logs_and_compares(ppo_run):
     side = json.loads((out / "model.softtwin.json").read_text())
     assert side["env_kwargs"] == {"action_deadband": 0.1}
     assert len(side["obs_norm"]["mean"]) == 7
+
+
+def test_ppo_example_trains_the_same_policy_on_dummy_vec_env(ppo_run, tmp_path):
+    """The native adapter (the default) and SB3's DummyVecEnv feed PPO the same numbers, so
+    the same seed trains the same policy and scores it the same."""
+    out, _ = ppo_run
+    args = json.loads((out / "results.json").read_text())["args"]
+    proc = run_example(
+        "ppo_gripper_control.py",
+        *PPO_TINY,
+        "--vec",
+        "dummy",
+        "--out",
+        str(tmp_path),
+    )
+    assert "training steps/s (dummy vector env, 2 envs)" in proc.stdout
+    native = json.loads((out / "results.json").read_text())
+    dummy = json.loads((tmp_path / "results.json").read_text())
+    assert dummy["vec"] == "dummy" and native["vec"] == args["vec"] == "native"
+    for protocol in ("fresh", "aging"):
+        assert dummy["protocols"][protocol]["rows"]["ppo"] == pytest.approx(
+            native["protocols"][protocol]["rows"]["ppo"], rel=1e-6
+        )
 
 
 def test_saved_policy_reloads_safely_and_reproduces_the_evaluation(ppo_run):
@@ -232,3 +259,94 @@ def test_dqn_example_learns_q_values_for_every_speed(tmp_path):
     assert results["greedy_speed"] in results["speeds"]
     assert len(results["episode_returns"]) == 6  # 60 steps of 10-step episodes
     assert (tmp_path / "model.zip").exists()
+
+
+def test_cleanrl_ppo_logs_each_episode_return_once_under_next_step_autoreset(tmp_path):
+    """Replaying the actions the script sent on single environments (reset by hand at each
+    episode end, so no step belongs to two episodes) gives back every logged return and length;
+    counting a reset step into the next episode, or missing the NEXT_STEP ends, fails here."""
+    n, steps, horizon, seed = 3, 32, 20, 7
+    run_example(
+        "cleanrl_ppo_gripper.py",
+        "--num-envs",
+        str(n),
+        "--num-steps",
+        str(steps),
+        "--total-timesteps",
+        str(2 * n * steps),
+        "--max-episode-steps",
+        str(horizon),
+        "--update-epochs",
+        "1",
+        "--seed",
+        str(seed),
+        "--save-actions",
+        "True",
+        "--out",
+        str(tmp_path),
+    )
+    sent = np.load(tmp_path / "actions.npy")
+    assert sent.shape == (2 * steps, n, 1)
+    logged = [json.loads(line) for line in (tmp_path / "episodes.jsonl").read_text().splitlines()]
+    expected, reset_steps = [], 0
+    for i in range(n):
+        env = gym.make(ENV_ID, action_deadband=0.1, max_episode_steps=horizon)
+        env.reset(seed=seed + i)
+        ret, length, resetting = 0.0, 0, False
+        for t in range(sent.shape[0]):
+            if resetting:  # the vector env ignored this action: it started the next episode
+                env.reset()
+                reset_steps += 1
+                resetting = False
+                continue
+            _, reward, terminated, truncated, _ = env.step(sent[t, i])
+            ret += reward
+            length += 1
+            if terminated or truncated:
+                expected.append(((t + 1) * n, i, ret, length))
+                ret, length, resetting = 0.0, 0, True
+    got = sorted((e["global_step"], e["env"], e["return"], e["length"]) for e in logged)
+    expected.sort()
+    assert len(got) == len(expected) >= 2 * n
+    for g, e in zip(got, expected):
+        assert g[:2] == e[:2] and g[3] == e[3]
+        assert g[2] == pytest.approx(e[2], rel=1e-6, abs=1e-9)
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    # the reset steps are not trained on
+    assert summary["trained_transitions"] == 2 * n * steps - reset_steps
+
+
+def test_the_rl_zoo_hyperparameters_build_the_env_and_the_model():
+    """What rl_zoo3 reads from examples/hyperparams/ppo.yml: env_kwargs into gym.make, each
+    env_wrapper around the env, normalize into VecNormalize, the rest into PPO."""
+    import importlib
+
+    yaml = pytest.importorskip("yaml")
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    hp = yaml.safe_load((EXAMPLES / "hyperparams" / "ppo.yml").read_text())[ENV_ID]
+    hp = dict(hp)
+    env_kwargs = hp.pop("env_kwargs")
+    wrappers = hp.pop("env_wrapper")
+
+    def wrap(env):
+        for entry in wrappers:
+            name, kwargs = (entry, {}) if isinstance(entry, str) else next(iter(entry.items()))
+            module, cls = name.rsplit(".", 1)
+            env = getattr(importlib.import_module(module), cls)(env, **(kwargs or {}))
+        return env
+
+    env = wrap(gym.make(ENV_ID, **env_kwargs))
+    assert isinstance(env.action_space, gym.spaces.MultiDiscrete)
+    assert env.unwrapped.settings.action_deadband == env_kwargs["action_deadband"] == 0.1
+    n_envs, n_timesteps = hp.pop("n_envs"), hp.pop("n_timesteps")
+    assert n_envs >= 1 and n_timesteps > 0
+    normalize = eval(hp.pop("normalize"))  # as rl_zoo3 reads a string
+    venv = make_vec_env(ENV_ID, n_envs=2, wrapper_class=wrap, env_kwargs=env_kwargs, seed=0)
+    venv = VecNormalize(venv, gamma=hp["gamma"], **normalize)
+    hp["policy_kwargs"] = eval(hp["policy_kwargs"])
+    model = PPO(env=venv, device="cpu", **hp)
+    assert model.n_steps == 128 and model.policy.net_arch == [64, 64]
+    venv.close()
