@@ -25,6 +25,10 @@ repeats.
    memory of a 1,000,000-sample Monte Carlo with summaries only (in a subprocess).
 6. Start-up: ``import softtwin`` (subprocess), the first call with a cold numba cache
    (subprocess with an empty cache folder), ``softtwin reproduce`` end to end with a warm cache.
+7. Grasp prediction: ``softtwin.grasp_success`` of 500 sampled grippers at two speeds.
+8. Rendering: ``render()`` of ``softtwin/GripperControl-v0`` at 400 x 400 in frames per second,
+   alone and with a step per frame (an evaluation recorded frame by frame), against stepping
+   alone; ``softtwin/Grasp-v0``'s frames (matplotlib) for comparison.
 
 Nothing outside a temporary folder is written unless ``--output`` is given.
 """
@@ -70,6 +74,7 @@ class Sizes:
     cold_cache: bool  # workload 6
     reproduce_args: tuple[str, ...]
     grasp_samples: int  # workload 7
+    render_frames: int  # workload 8
 
 
 FULL = Sizes(
@@ -87,6 +92,7 @@ FULL = Sizes(
     cold_cache=True,
     reproduce_args=(),
     grasp_samples=500,
+    render_frames=2000,
 )
 QUICK = Sizes(
     repeat=1,
@@ -112,6 +118,7 @@ QUICK = Sizes(
         "10",
     ),
     grasp_samples=20,
+    render_frames=100,
 )
 
 TARGETS = {
@@ -122,6 +129,7 @@ TARGETS = {
     "import_s": 0.5,
     "memory_peak_mb": 1000.0,
     "grasp_500_s": 10.0,
+    "render_frames_per_s": 200.0,
 }
 
 
@@ -654,6 +662,61 @@ def workload_grasp(sz: Sizes) -> dict:
     return out
 
 
+# --------------------------------------------------------------------------- workload 8
+def _render_rates(env_id: str, frames: int, repeat: int) -> dict:
+    """Frames per second of ``render()`` alone, of a step and a render per frame, and steps per
+    second without rendering, at 400 x 400, the same random actions in each."""
+    import gymnasium as gym
+
+    env = gym.make(env_id, render_mode="rgb_array", render_width=400, render_height=400)
+    try:
+        env.action_space.seed(0)
+        actions = [env.action_space.sample() for _ in range(frames)]
+        env.reset(seed=0)
+        first = env.render()  # warm up (fonts, compiled helpers)
+
+        def renders():
+            for _ in range(frames):
+                env.render()
+
+        def episode(draw: bool):
+            env.reset(seed=1)
+            for act in actions:
+                _, _, terminated, truncated, _ = env.step(act)
+                if draw:
+                    env.render()
+                if terminated or truncated:
+                    env.reset()
+
+        t_render, _ = best_time(renders, repeat)
+        t_both, _ = best_time(lambda: episode(True), repeat)
+        t_steps, _ = best_time(lambda: episode(False), repeat)
+    finally:
+        env.close()
+    return {
+        "frames": frames,
+        "frame_shape": list(first.shape),
+        "render_frames_per_s": frames / t_render,
+        "step_and_render_frames_per_s": frames / t_both,
+        "steps_per_s_without_render": frames / t_steps,
+        "render_share_of_recorded_step": 1.0 - t_steps / t_both,
+    }
+
+
+def workload_render(sz: Sizes) -> dict:
+    """Rendering (issue 16): GripperControl's Pillow frames at 400 x 400, and Grasp's
+    matplotlib frames on a tenth of the frames for comparison."""
+    reason = _env_available()
+    if reason:
+        return {"available": False, "reason": reason}
+    out = {"available": True, "width": 400, "height": 400}
+    out["gripper_control"] = _render_rates(
+        "softtwin/GripperControl-v0", sz.render_frames, sz.repeat
+    )
+    out["grasp"] = _render_rates("softtwin/Grasp-v0", max(10, sz.render_frames // 10), 1)
+    return out
+
+
 def _fmt(x: float) -> str:
     if x is None or (isinstance(x, float) and not math.isfinite(x)):
         return "-"
@@ -795,6 +858,33 @@ def table_rows(results: dict) -> list[dict]:
                 target=target,
                 higher=False,
             )
+    w = results.get("8")
+    if w:
+        if w["available"]:
+            g = w["gripper_control"]
+            row(
+                8,
+                "GripperControl render() at 400 x 400",
+                g["render_frames_per_s"],
+                "frames/s",
+                target=TARGETS["render_frames_per_s"],
+            )
+            row(
+                8,
+                "  step + render per frame, against steps alone",
+                g["step_and_render_frames_per_s"],
+                "frames/s",
+                g["steps_per_s_without_render"],
+                g["step_and_render_frames_per_s"] / g["steps_per_s_without_render"],
+            )
+            row(
+                8,
+                "Grasp render() at 400 x 400 (matplotlib)",
+                w["grasp"]["render_frames_per_s"],
+                "frames/s",
+            )
+        else:
+            row(8, f"rendering: not available ({w['reason'][:60]})", None, "")
     return rows
 
 
@@ -824,6 +914,7 @@ WORKLOADS = {
     "5": ("scaling and memory", workload_scaling),
     "6": ("start-up", workload_startup),
     "7": ("grasp prediction", workload_grasp),
+    "8": ("rendering", workload_render),
 }
 
 
@@ -846,7 +937,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     only = [w.strip() for w in args.only.split(",") if w.strip()]
     bad = [w for w in only if w not in WORKLOADS]
     if bad:
-        p.error(f"--only {args.only!r}: unknown workload(s) {', '.join(bad)}; allowed 1..7")
+        p.error(f"--only {args.only!r}: unknown workload(s) {', '.join(bad)}; allowed 1..8")
     args.only = only or list(WORKLOADS)
     if args.output is not None and not args.output.parent.is_dir():
         p.error(f"--output {args.output}: folder {args.output.parent} does not exist")

@@ -44,7 +44,7 @@ def test_every_workload_reports(quick):
     doc, saved, folder = quick
     assert saved == doc  # --output writes what --json prints
     assert doc["mode"] == "quick"
-    assert set(doc["workloads"]) == {"1", "2", "3", "4", "5", "6", "7"}
+    assert set(doc["workloads"]) == {"1", "2", "3", "4", "5", "6", "7", "8"}
     m = doc["machine"]
     for key in ("cpu", "usable_cpus", "python", "numpy", "numba"):
         assert m[key]
@@ -108,7 +108,7 @@ def test_environment_and_scaling_workloads(quick):
 def test_table_rows_match_the_figures(quick):
     doc = quick[0]
     rows = doc["table"]
-    assert {r["workload"] for r in rows} == {1, 2, 3, 4, 5, 6, 7}
+    assert {r["workload"] for r in rows} == {1, 2, 3, 4, 5, 6, 7, 8}
     for r in rows:
         assert r["met"] in (None, True, False)
         if r["met"] is not None:
