@@ -197,7 +197,7 @@ def test_train_q_json_and_save(tmp_path, capsys):
             "--samples",
             "16",
             "--json",
-            "--save",
+            "--out",
             str(path),
         ]
     )
@@ -225,7 +225,7 @@ def test_train_q_table_output(capsys):
         (["--speeds", "fast"], "not a number"),
         (["--episodes", "0"], "episodes"),
         (["--episodes", "-3"], "episodes"),
-        (["--save", "q.txt"], ".npz or .json"),
+        (["--out", "q.txt"], ".npz or .json"),
     ],
 )
 def test_train_q_bad_input(args, match, capsys, tmp_path, monkeypatch):

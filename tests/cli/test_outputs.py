@@ -28,7 +28,7 @@ SPEC = 'base = "paper"\njob = "montecarlo"\n[command]\nspeed = "2pi"\nsamples = 
             "--plot",
             "must end in .png",
         ),
-        (["train-q", "--save", "{tmp}/q.txt"], "--save", "must end in .npz or .json"),
+        (["train-q", "--out", "{tmp}/q.txt"], "--out", "must end in .npz or .json"),
         (["reproduce", "--out", "{tmp}/taken"], "--out", "is an existing file"),
         (["animate", "--out", "{tmp}/missing/a.gif"], "--out", "does not exist"),
         (["sweep", "{tmp}/spec.toml", "--out", "{tmp}/r.csv"], "--out", "must end in .parquet"),

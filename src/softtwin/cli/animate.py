@@ -20,7 +20,17 @@ import numpy as np
 import typer
 
 from softtwin.checks import output_file, parse_speed
-from softtwin.cli.common import ConfigOpt, PresetOpt, QuietOpt, app, resolve_config, user_errors
+from softtwin.cli.common import (
+    ConfigOpt,
+    PresetOpt,
+    QuietOpt,
+    TargetOpt,
+    app,
+    parse_angles,
+    progress,
+    resolve_config,
+    user_errors,
+)
 from softtwin.config import ConfigError
 from softtwin.policies import SIDECAR_ENV_KEYS, PolicyRunner, policy_sidecar
 
@@ -33,7 +43,7 @@ def animate(
     preset: str = PresetOpt,
     config: Optional[Path] = ConfigOpt,
     speed: Optional[str] = typer.Option(None, help="grasp motor speed, rad/s (default 2pi)"),
-    target: Optional[float] = typer.Option(None, help="target angle, rad (default: config's)"),
+    target: Optional[str] = TargetOpt,
     seed: Optional[int] = typer.Option(
         None, help="grasp: sample one trial (default nominal); policy: episode seed (default 0)"
     ),
@@ -48,21 +58,25 @@ def animate(
         if not (math.isfinite(fps) and 0 < fps <= 50):
             raise ConfigError(f"--fps = {fps}: allowed 0 < fps <= 50")
         cfg = resolve_config(preset, config)
-        if policy is not None:
-            if speed is not None:
-                raise ConfigError("--speed: not used with --policy (the policy sets the speed)")
-            frames, fps_used, summary = _policy_frames(cfg, policy, target, seed, duration, fps)
-        else:
-            v = parse_speed(speed if speed is not None else "2pi", "--speed")
-            frames, fps_used, summary = _grasp_frames(cfg, v, target, seed, duration, fps)
+        tgt = parse_angles(target, "--target")
         from softtwin.plotting.drawing import write_gif
 
+        with progress("frames", quiet) as update:
+            if policy is not None:
+                if speed is not None:
+                    raise ConfigError("--speed: not used with --policy (the policy sets the speed)")
+                frames, fps_used, summary = _policy_frames(
+                    cfg, policy, tgt, seed, duration, fps, update
+                )
+            else:
+                v = parse_speed(speed if speed is not None else "2pi", "--speed")
+                frames, fps_used, summary = _grasp_frames(cfg, v, tgt, seed, duration, fps, update)
         write_gif(out, frames, fps_used)
     if not quiet:
         typer.echo(f"{summary}; {len(frames)} frames at {fps_used:g} fps -> {out}")
 
 
-def _grasp_frames(cfg, speed, target, seed, duration, fps):
+def _grasp_frames(cfg, speed, target, seed, duration, fps, update):
     from softtwin.plotting.drawing import GripperDrawing
     from softtwin.sim import simulate
 
@@ -79,11 +93,14 @@ def _grasp_frames(cfg, speed, target, seed, duration, fps):
         [p.max_pressure for p in cfg.pumps],
         title=cfg.name,
     )
+    steps = range(0, run.t.size, stride)
+    frames = []
     try:
-        frames = [
-            drawing.draw(run.theta[:, k], run.target, run.pressure[:, k], float(run.t[k]))
-            for k in range(0, run.t.size, stride)
-        ]
+        for k in steps:
+            frames.append(
+                drawing.draw(run.theta[:, k], run.target, run.pressure[:, k], float(run.t[k]))
+            )
+            update(len(frames), len(steps))
     finally:
         drawing.close()
     what = "nominal" if seed is None else f"trial seed {seed}"
@@ -94,7 +111,7 @@ def _grasp_frames(cfg, speed, target, seed, duration, fps):
     return frames, 1.0 / (stride * dt), summary
 
 
-def _policy_frames(cfg, policy_path, target, seed, duration, fps):
+def _policy_frames(cfg, policy_path, target, seed, duration, fps, update):
     from softtwin.envs.gripper_control import GripperControlEnv
 
     sidecar = policy_sidecar(policy_path)
@@ -124,7 +141,9 @@ def _policy_frames(cfg, policy_path, target, seed, duration, fps):
             ret += reward
             if k % stride == 0:
                 frames.append(env.render())
+            update(k, n_steps)
             if terminated:
+                update(n_steps, n_steps)
                 break
     finally:
         env.close()

@@ -16,9 +16,8 @@ from softtwin.cli.common import (
     PresetOpt,
     QuietOpt,
     app,
-    progress_bar,
+    progress,
     resolve_config,
-    show_progress,
     user_errors,
     write_json,
 )
@@ -52,7 +51,7 @@ def train_q(
     speeds: Optional[str] = SpeedsOpt,
     samples: int = typer.Option(128, help="Monte Carlo trials per step"),
     combine: str = typer.Option("mean", help="combine the fingers' sigma: mean or max"),
-    save: Optional[Path] = typer.Option(None, "--save", help="write the Q-table (.npz or .json)"),
+    out: Optional[Path] = typer.Option(None, "--out", help="write the Q-table (.npz or .json)"),
     as_json: bool = JsonOpt,
     quiet: bool = QuietOpt,
 ) -> None:
@@ -64,9 +63,9 @@ def train_q(
         cfg = resolve_config(preset, config)
         whole_number(episodes, "--episodes", low=1)
         whole_number(seed, "--seed")
-        if save is not None:
-            output_file(save, "--save", (".npz", ".json"))
-        with progress_bar("Q-learning episodes", show_progress(quiet)) as update:
+        if out is not None:
+            output_file(out, "--out", (".npz", ".json"))
+        with progress("Q-learning episodes", quiet) as update:
             result = train_speed_selection(
                 cfg,
                 episodes,
@@ -76,14 +75,14 @@ def train_q(
                 combine=combine,
                 progress=update,
             )
-        if save is not None:
-            result.save(save)
+        if out is not None:
+            result.save(out)
     if as_json:
-        out = result.to_dict()
-        out.update({"config": cfg.name, "seed": seed, "samples_per_step": samples})
-        if save is not None:
-            out["saved"] = str(save)
-        write_json(out)
+        data = result.to_dict()
+        data.update({"config": cfg.name, "seed": seed, "samples_per_step": samples})
+        if out is not None:
+            data["saved"] = str(out)
+        write_json(data)
         return
     typer.echo(
         f"{cfg.name}: Q-learning, {episodes} episodes ({result.steps} steps), seed {seed}, "
@@ -107,8 +106,8 @@ def train_q(
         levels = np.unravel_index(s, tuple(result.agent.nvec))
         row = " ".join(f"{x:8.4f}" for x in result.q_table[s])
         typer.echo(f"  levels {tuple(int(x) for x in levels)}: {row}")
-    if save is not None:
-        typer.echo(f"saved: {save}")
+    if out is not None:
+        typer.echo(f"saved: {out}")
 
 
 @app.command()
@@ -134,7 +133,7 @@ def reproduce(
     with user_errors():
         cfg = resolve_config(preset, config)
         output_folder(out, "--out", parents=True)
-        with progress_bar("reproduce", show_progress(quiet)) as update:
+        with progress("reproduce", quiet) as update:
             summary = run_reproduce(
                 cfg,
                 out,

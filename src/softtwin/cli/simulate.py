@@ -12,14 +12,19 @@ import typer
 from softtwin.checks import output_file, parse_speed
 from softtwin.cli.common import (
     ConfigOpt,
+    CsvOpt,
     JsonOpt,
     PresetOpt,
     QuietOpt,
+    TargetOpt,
     app,
-    progress_bar,
+    csv_path,
+    parse_angles,
+    print_table,
+    progress,
     resolve_config,
-    show_progress,
     user_errors,
+    write_csv,
     write_json,
 )
 from softtwin.config import list_presets, load_config
@@ -39,26 +44,33 @@ def presets() -> None:
 def simulate(
     preset: str = PresetOpt,
     config: Optional[Path] = ConfigOpt,
-    target: Optional[float] = typer.Option(None, help="grasp target angle, rad"),
+    target: Optional[str] = TargetOpt,
     speed: str = typer.Option("2pi", help="motor speed, rad/s: 3.1, 2pi, 5pi/3, pi/12"),
     duration: Optional[float] = typer.Option(None, help="simulated time, s (default: settled)"),
     dt: Optional[float] = typer.Option(None, help="output step, s"),
     seed: Optional[int] = typer.Option(None, help="sample one trial (default: nominal twin)"),
     release: bool = typer.Option(False, help="release after the grasp settles"),
     plot: Optional[Path] = typer.Option(None, help="write a PNG of the run"),
+    csv: Optional[Path] = CsvOpt,
     as_json: bool = JsonOpt,
 ) -> None:
-    """Simulate one grasp command on the nominal (or one sampled) gripper."""
+    """Simulate one grasp command on the nominal (or one sampled) gripper.
+
+    ``--csv`` writes the trajectory: columns t (s), theta_i (rad), pressure_j (kPa) and
+    motor_speed_j (rad/s, the mean over [t, t + dt)), one row per output step.
+    """
     from softtwin import sim
 
     with user_errors():
         cfg = resolve_config(preset, config)
         v = parse_speed(speed, "--speed")
+        tgt = parse_angles(target, "--target")
         if plot is not None:
             output_file(plot, "--plot", (".png",))
+        csv_path(csv)
         run = sim.simulate(
             cfg,
-            target=target,
+            target=tgt,
             speed=v,
             duration=duration,
             dt=dt,
@@ -70,6 +82,8 @@ def simulate(
             from softtwin.plotting.runs import save_figure
 
             save_figure(run.plot(), plot)
+        if csv is not None:
+            _trajectory_csv(csv, run)
     ess = run.steady_state_error
     if as_json:
         write_json(
@@ -94,31 +108,56 @@ def simulate(
     typer.echo(f"  max finger spread: {np.degrees(run.max_spread):.3f} deg")
     if plot is not None:
         typer.echo(f"  plot: {plot}")
+    if csv is not None:
+        typer.echo(f"  trajectory: {csv}")
+
+
+def _trajectory_csv(path: Path, run) -> None:
+    n_f, n_p = run.theta.shape[0], run.pressure.shape[0]
+    columns = (
+        ["t"]
+        + [f"theta_{i}" for i in range(n_f)]
+        + [f"pressure_{j}" for j in range(n_p)]
+        + [f"motor_speed_{j}" for j in range(n_p)]
+    )
+    table = np.vstack([run.t[None, :], run.theta, run.pressure, run.motor_speed]).T
+    comment = (
+        f"softtwin simulate {run.config_name}: t s, theta_i rad, pressure_j kPa, "
+        "motor_speed_j rad/s (mean over [t, t + dt))"
+    )
+    write_csv(path, columns, table.tolist(), comment)
 
 
 @app.command()
 def montecarlo(
     preset: str = PresetOpt,
     config: Optional[Path] = ConfigOpt,
-    target: Optional[float] = typer.Option(None, help="grasp target angle, rad"),
+    target: Optional[str] = TargetOpt,
     speed: str = typer.Option("2pi", help="motor speed, rad/s: 3.1, 2pi, 5pi/3, pi/12"),
     samples: int = typer.Option(2000, help="number of sampled trials"),
     seed: int = typer.Option(0, help="seed of the draws"),
     duration: Optional[float] = typer.Option(None, help="simulated time, s (default: settled)"),
+    csv: Optional[Path] = CsvOpt,
     as_json: bool = JsonOpt,
     quiet: bool = QuietOpt,
 ) -> None:
-    """Monte Carlo of a grasp command: spread of the steady-state error and of the fingers."""
+    """Monte Carlo of a grasp command: spread of the steady-state error and of the fingers.
+
+    ``--csv`` writes one row per trial: its sampled zeta_load_i, zeta_unload_i (1) and wn_i
+    (rad/s) and its final_theta_i, steady_state_error_i and max_spread (rad).
+    """
     from softtwin import sim
 
     with user_errors():
         cfg = resolve_config(preset, config)
         v = parse_speed(speed, "--speed")
+        tgt = parse_angles(target, "--target")
+        csv_path(csv)
         chunk = max(1, min(65536, samples // 20 or 1))
-        with progress_bar("Monte Carlo", show_progress(quiet)) as update:
+        with progress("Monte Carlo", quiet) as update:
             mc = sim.monte_carlo(
                 cfg,
-                target=target,
+                target=tgt,
                 speed=v,
                 samples=samples,
                 seed=seed,
@@ -126,6 +165,8 @@ def montecarlo(
                 chunk_size=chunk,
                 progress=update,
             )
+        if csv is not None:
+            _samples_csv(csv, mc)
     summary = mc.to_dict()
     if as_json:
         write_json(summary)
@@ -137,14 +178,35 @@ def montecarlo(
         title=f"{cfg.name}: {samples} trials at {v:.4f} rad/s, target "
         f"{mc.target.mean():.3f} rad, seed {seed}"
     )
-    table.add_column("finger")
+    table.add_column("finger", no_wrap=True)
     table.add_column("sigma e_ss (rad)", justify="right")
     table.add_column("mean e_ss (rad)", justify="right")
     for i in range(cfg.n_fingers):
         table.add_row(str(i), f"{mc.sigma_ess[i]:.4f}", f"{mc.mean_ess[i]:+.4f}")
-    console = Console()
-    console.print(table)
+    print_table(table)
     s = mc.spread_deg()
+    console = Console()
     console.print(
         f"max finger spread (deg): median {s['median']:.2f}, p90 {s['p90']:.2f}, max {s['max']:.2f}"
     )
+    if csv is not None:
+        console.print(f"samples: {csv}")
+
+
+def _samples_csv(path: Path, mc) -> None:
+    n_f = mc.final_theta.shape[1]
+    blocks = {
+        "zeta_load": mc.zeta_load,
+        "zeta_unload": mc.zeta_unload,
+        "wn": mc.wn,
+        "final_theta": mc.final_theta,
+        "steady_state_error": mc.steady_state_error,
+    }
+    columns = ["sample"] + [f"{name}_{i}" for name in blocks for i in range(n_f)] + ["max_spread"]
+    values = np.hstack([np.broadcast_to(b, (mc.samples, n_f)) for b in blocks.values()])
+    rows = [[k, *values[k].tolist(), float(mc.max_spread[k])] for k in range(mc.samples)]
+    comment = (
+        f"softtwin montecarlo {mc.config_name}: speed {mc.speed!r} rad/s, seed {mc.seed}; "
+        "zeta 1, wn rad/s, final_theta, steady_state_error and max_spread rad"
+    )
+    write_csv(path, columns, rows, comment)

@@ -9,7 +9,7 @@ from typing import Optional
 import typer
 
 from softtwin.checks import output_file
-from softtwin.cli.common import QuietOpt, app, progress_bar, show_progress, user_errors
+from softtwin.cli.common import QuietOpt, app, progress, user_errors
 from softtwin.config import ConfigError
 
 __all__ = ["sweep", "sweep_plot"]
@@ -33,7 +33,7 @@ def sweep(
             raise ConfigError(f"sweep spec {spec}: no such file")
         sw = load_spec(spec)
         output_file(out, "--out", (".parquet",))
-        with progress_bar("sweep points", show_progress(quiet)) as bar:
+        with progress("sweep points", quiet) as bar:
             df = run_sweep(
                 sw,
                 out,

@@ -8,15 +8,15 @@ from typing import Optional
 
 import typer
 
-from softtwin.checks import output_file, output_folder
+from softtwin.checks import output_file, output_folder, parse_speed
 from softtwin.cli.common import (
     ConfigOpt,
     JsonOpt,
     QuietOpt,
     app,
-    progress_bar,
+    print_table,
+    progress,
     resolve_config,
-    show_progress,
     user_errors,
     write_json,
 )
@@ -40,7 +40,9 @@ def identify(
     nonlinear: Optional[bool] = typer.Option(
         None, "--nonlinear/--linear", help="fit k2, k3 (default: when a trial reaches 1.2 rad)"
     ),
-    deadband: float = typer.Option(0.0, help="logged |motor speed| <= this (rad/s) is taken as 0"),
+    deadband: str = typer.Option(
+        "0", help="logged |motor speed| <= this (rad/s: 0.1, pi/60) is taken as 0"
+    ),
     as_json: bool = JsonOpt,
     quiet: bool = QuietOpt,
 ) -> None:
@@ -51,17 +53,18 @@ def identify(
         output_file(out, "--out", (".toml",))
         if report is not None:
             output_folder(report, "--report")
+        band = parse_speed(deadband, "--deadband")
         prior = resolve_config(preset, config)
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
-            with progress_bar("Identifying", show_progress(quiet)) as update:
+            with progress("Identifying", quiet) as update:
                 result = run_identify(
                     data,
                     prior,
                     holdout=holdout,
                     seed=seed,
                     nonlinear=nonlinear,
-                    deadband=deadband,
+                    deadband=band,
                     progress=update,
                 )
         for w in caught:
@@ -83,11 +86,15 @@ def identify(
         console.print("[bold]data labelled SYNTHETIC (simulated, not measured)[/bold]")
     table = Table(title=f"{result.config.name}: identified from {result.source}")
     for col in ("parameter", "value", "95% interval", "unit", "status"):
-        table.add_column(col, justify="right" if col in ("value", "95% interval") else "left")
+        table.add_column(
+            col,
+            justify="right" if col in ("value", "95% interval") else "left",
+            no_wrap=col == "parameter",
+        )
     for row in parameter_rows(result):
         if row[4] != "undetermined" or not row[0].startswith("uncertainty."):
             table.add_row(*row[:5])
-    console.print(table)
+    print_table(table)
     for role, title in (("train", "training"), ("holdout", "held-out"), ("cyclic", "cyclic")):
         s = result.fit_summary(role)
         if s:
