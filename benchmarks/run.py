@@ -975,7 +975,7 @@ def main(argv=None) -> int:
     doc = {
         "suite": "softtwin benchmarks (issue 7): benchmarks/run.py",
         "mode": "quick" if args.quick else "full",
-        "date": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+        "date": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
         "machine": machine(),
         "load_average_at_end": list(os.getloadavg()) if hasattr(os, "getloadavg") else None,
         "elapsed_s": time.perf_counter() - t_start,
