@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from softtwin.plotting.runs import new_axes, new_panels
+from softtwin.plotting.style import speed_label
 
 __all__ = ["plot_fitted_softening", "plot_spread", "plot_trial"]
 
@@ -46,7 +47,7 @@ def plot_trial(tf):
         )
         res.plot(tf.t, np.degrees(tf.measured[a] - tf.simulated[a]), lw=0.8, color=line.get_color())
     ax.set_ylabel("bending angle (deg)")
-    ax.set_title(f"{tf.label} ({tf.role}), inflation at {tf.speed:.3f} rad/s")
+    ax.set_title(f"{tf.label} ({tf.role}), inflation at {speed_label(tf.speed)} rad/s")
     ax.legend(fontsize=7, loc="best")
     res.axhline(0.0, color="k", lw=0.6)
     res.set_ylabel("residual (deg)")
@@ -98,7 +99,9 @@ def plot_fitted_softening(soft):
 
 
 def plot_spread(table):
-    """The fitted speed-to-spread table with its 95% intervals.
+    """The fitted speed-to-spread table with its 95% intervals, one panel per spread.
+
+    sigma_zeta has no unit and sigma_wn is in rad/s, so each has its own panel and axis.
 
     Parameters
     ----------
@@ -110,15 +113,27 @@ def plot_spread(table):
     -------
     matplotlib.figure.Figure
     """
-    fig, ax = new_axes(figsize=(7.0, 4.0))
-    for name, vals, ci in (
-        ("sigma_zeta", table.sigma_zeta, table.sigma_zeta_ci),
-        ("sigma_wn (rad/s)", table.sigma_wn, table.sigma_wn_ci),
+    fig, axes = new_panels(1, 2, figsize=(10.0, 4.0))
+    speeds = np.asarray(table.speeds, float)
+    for ax, name, unit, vals, ci, color in (
+        (axes[0, 0], "sigma_zeta", "", table.sigma_zeta, table.sigma_zeta_ci, "C0"),
+        (axes[0, 1], "sigma_wn", "rad/s", table.sigma_wn, table.sigma_wn_ci, "C1"),
     ):
+        vals, ci = np.asarray(vals, float), np.asarray(ci, float)
         err = np.abs(np.stack([vals - ci[:, 0], ci[:, 1] - vals]))
-        ax.errorbar(table.speeds, vals, yerr=np.nan_to_num(err), marker="o", capsize=3, label=name)
-    ax.set_xlabel("motor speed (rad/s)")
-    ax.set_ylabel("spread (standard deviation)")
-    ax.set_title("speed-to-spread table (95% chi-square intervals)")
-    ax.legend(fontsize=8)
+        ax.errorbar(
+            speeds,
+            vals,
+            yerr=np.nan_to_num(err),
+            marker="o",
+            capsize=3,
+            color=color,
+            label=f"{name}, 95% chi-square interval",
+        )
+        ax.set_xticks(speeds, [speed_label(v) for v in speeds])
+        ax.set_xlabel("motor speed (rad/s)")
+        ax.set_ylabel(f"{name} ({unit})" if unit else f"{name} (no unit)")
+        ax.set_ylim(bottom=0)
+        ax.legend(fontsize=8)
+    fig.suptitle("speed-to-spread table (95% chi-square intervals)")
     return fig
