@@ -200,9 +200,10 @@ def run_monte_carlo(
     Returns
     -------
     Experiment
-        sigma(e_ss) and mean e_ss per finger (rad), finger 0's final angle, its mean and
-        2 sigma (rad); ``monte_carlo.png``; the batches as ``results["fan"]`` (slowest
-        speed) and ``results["fan_high"]`` (fastest).
+        sigma(e_ss) and mean e_ss per finger (rad) of these trials, finger 0's final angle,
+        its mean and 2 sigma (rad); ``monte_carlo.png`` (titled with the sigma(e_ss) of these
+        trials; :func:`reproduce` titles it with the speed sweep's, over ``samples``); the
+        batches as ``results["fan"]`` (slowest speed) and ``results["fan_high"]`` (fastest).
     """
     from softtwin.plotting import paper as figs
 
@@ -660,6 +661,13 @@ def reproduce(
         samples=q_samples,
     )
     batches = sweep.results["batches"]
+    from softtwin.plotting import paper as figs
+
+    # The fan's first trials are the sweep batch's (same seed); its title gives sigma(e_ss) of
+    # the whole batch, the number the headline reports, not the noisier one of the drawn trials.
+    fan.figures["monte_carlo.png"] = figs.plot_monte_carlo_fan(
+        fan.results["fan"], 0, sigma_batch=batches[fan.numbers["speed"]]
+    )
     coord = timed(
         "coordination",
         run_coordination,

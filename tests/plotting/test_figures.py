@@ -79,7 +79,7 @@ def test_the_two_softening_figures_draw_different_things():
     soft = np.linspace(1.0, 0.9, n)[:, None] * np.ones((1, 2))
     fig = plot_softening_over_grasps(grasp, 0.9 + 0.0 * soft, 0.1 * soft, soft, math.pi, "paper")
     assert fig._suptitle.get_text() == (
-        "paper: softening (Mullins effect) over 5 grasps at pi rad/s, one gripper"
+        "softtwin, paper preset: softening (Mullins effect) over 5 grasps at pi rad/s, one gripper"
     )
     assert [ax.get_xlabel() for ax in fig.axes[:2]] == ["grasp number", "grasp number"]
     cycles = [

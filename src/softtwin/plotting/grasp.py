@@ -14,7 +14,7 @@ from softtwin.contact.geometry import arc_point_np, arc_tangent_np
 from softtwin.contact.objects import Cylinder
 from softtwin.contact.params import LAYOUT_COLUMNS
 from softtwin.plotting.runs import new_axes
-from softtwin.plotting.style import merge_legends, speed_label
+from softtwin.plotting.style import merge_legends, source_label, speed_label
 
 __all__ = [
     "plot_outcomes",
@@ -66,7 +66,7 @@ def plot_success_vs_speed(sweep, ax=None):
     if "radius" in obj:
         what += f" r = {1e3 * obj['radius']:.0f} mm"
     what += f", {1e3 * obj.get('mass', 0):.0f} g, mu = {obj.get('mu', 0):.2g}"
-    ax.set_title(f"{sweep.config_name}: {what}, {sweep.samples} samples per speed")
+    ax.set_title(f"{source_label(sweep.config_name)}: {what}, {sweep.samples} samples per speed")
     ax.grid(alpha=0.3)
     ax.legend(loc="lower right", fontsize=8)
     return fig
@@ -141,11 +141,15 @@ def plot_grasp(run, ax=None, time: float | None = None):
         float(np.min(run.layout[:, _BASE_Y])) + 1.3 * reach,
     )
     ax.set_aspect("equal")
+    from matplotlib.ticker import MaxNLocator
+
+    # five ticks at most: the labels of a narrow, equal-aspect axes run into each other
+    ax.xaxis.set_major_locator(MaxNLocator(5))
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.set_title(
-        f"{run.config_name}: t = {run.t[k]:.2f} s, object {1e3 * oz:.1f} mm up "
-        f"(gripper {1e3 * zb:.1f} mm): {run.outcome}",
+        f"{source_label(run.config_name)}: t = {run.t[k]:.2f} s, {run.outcome}\n"
+        f"object {1e3 * oz:.1f} mm up (gripper {1e3 * zb:.1f} mm)",
         fontsize=9,
     )
     ax.legend(loc="upper right", fontsize=7)
@@ -181,7 +185,9 @@ def plot_grasp_traces(run, ax=None):
     ax2.plot(run.t, 1e2 * run.object[3], color="0.5", lw=1, ls="-.", label="gripper height (cm)")
     ax2.set_ylabel("force (N), height (cm)")
     merge_legends(ax, ax2, loc="center right", fontsize=7)
-    ax.set_title(f"{run.config_name}: grasp at {run.speed:.3f} rad/s: {run.outcome}")
+    ax.set_title(
+        f"{source_label(run.config_name)}: grasp at {speed_label(run.speed)} rad/s: {run.outcome}"
+    )
     return fig
 
 
@@ -209,7 +215,7 @@ def plot_outcomes(result, ax=None):
     ax.set_ylabel("samples")
     lo, hi = result.ci
     ax.set_title(
-        f"{result.config_name}: success {result.success_rate:.1%} "
-        f"[{lo:.1%}, {hi:.1%}] at {result.speed:.3g} rad/s, {result.samples} samples"
+        f"{source_label(result.config_name)}: success {result.success_rate:.1%} "
+        f"[{lo:.1%}, {hi:.1%}] at {speed_label(result.speed)} rad/s, {result.samples} samples"
     )
     return fig

@@ -10,9 +10,16 @@ from __future__ import annotations
 import numpy as np
 
 from softtwin.plotting.runs import new_axes, new_figure, new_panels
-from softtwin.plotting.style import MOTOR_STYLE, finger_color, merge_legends, speed_label
+from softtwin.plotting.style import (
+    MOTOR_STYLE,
+    finger_color,
+    merge_legends,
+    source_label,
+    speed_label,
+)
 
 __all__ = [
+    "coordination_bins",
     "plot_coordination",
     "plot_hysteresis",
     "plot_monte_carlo_fan",
@@ -20,6 +27,11 @@ __all__ = [
     "plot_softening_over_grasps",
     "plot_speed_uncertainty",
 ]
+
+
+#: Space between panels (fraction of a panel's width) where a panel has a right-hand twin axis:
+#: the constrained layout leaves too little room between its label and the next panel's.
+_TWIN_WSPACE = 0.08
 
 
 def plot_hysteresis(run, finger: int = 0, zeta_load=None, zeta_unload=None, loops=()):
@@ -44,7 +56,8 @@ def plot_hysteresis(run, finger: int = 0, zeta_load=None, zeta_unload=None, loop
     -------
     matplotlib.figure.Figure
     """
-    fig, axes = new_panels(1, 3, figsize=(15.0, 4.4))
+    fig, axes = new_panels(1, 3, figsize=(15.0, 4.8))
+    fig.get_layout_engine().set(wspace=_TWIN_WSPACE)
     ax_t, ax_n, ax_loop = axes[0]
     j = _run_pump(run, finger)
     t, th, w = run.t, run.theta[finger], run.motor_speed[j]
@@ -94,11 +107,12 @@ def plot_hysteresis(run, finger: int = 0, zeta_load=None, zeta_unload=None, loop
     ax_loop.set_xlabel("pump pressure (kPa)")
     ax_loop.set_ylabel(f"finger {finger} bending angle (rad)")
     ax_loop.set_title("Hysteresis loop: angle against pressure")
-    ax_loop.legend(loc="upper left", fontsize=8)
+    # below the axes: inside, any corner covers a branch of one of the loops
+    ax_loop.legend(loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=2, fontsize=8)
     speed = "" if run.speed is None else f" at {speed_label(run.speed)} rad/s"
     fig.suptitle(
-        f"{run.config_name}: hysteresis, finger {finger} inflated then deflated{speed} "
-        "(paper Fig. 3)"
+        f"{source_label(run.config_name)}: hysteresis, finger {finger} inflated then "
+        f"deflated{speed} (cf. paper Fig. 3)"
     )
     return fig
 
@@ -123,8 +137,12 @@ def _mean_band(ax, t, traj, color, label):
     ax.plot(t, mean, color=color, lw=2.0, label=f"{label}: mean")
 
 
-def plot_monte_carlo_fan(mc, finger: int = 0, n_lines: int = 60):
+def plot_monte_carlo_fan(mc, finger: int = 0, n_lines: int = 60, sigma_batch=None):
     """Fig. 4a: a fan of sampled step responses of one finger, their mean and 2-sigma band.
+
+    The title gives sigma(e_ss) with the number of trials it is estimated from: of ``mc``, or
+    of ``sigma_batch`` when given (a larger batch at the same speed, so the title shows the
+    number a summary reports from that batch rather than the noisier one of the drawn trials).
 
     Parameters
     ----------
@@ -134,11 +152,23 @@ def plot_monte_carlo_fan(mc, finger: int = 0, n_lines: int = 60):
         The finger drawn.
     n_lines : int, optional
         How many sampled trials are drawn as lines.
+    sigma_batch : softtwin.sim.MonteCarloResult, optional
+        A batch at the speed of ``mc`` whose sigma(e_ss) (rad) the title gives.
+
+    Raises
+    ------
+    ValueError
+        If ``sigma_batch`` ran at another speed than ``mc``.
 
     Returns
     -------
     matplotlib.figure.Figure
     """
+    ref = mc if sigma_batch is None else sigma_batch
+    if ref.speed != mc.speed:
+        raise ValueError(
+            f"sigma_batch: ran at {ref.speed} rad/s; allowed only the speed of mc, {mc.speed} rad/s"
+        )
     fig, ax = new_axes(figsize=(7.5, 4.5))
     traj = mc.trajectories[:, finger, :]
     t = mc.dt * np.arange(traj.shape[1])
@@ -147,15 +177,21 @@ def plot_monte_carlo_fan(mc, finger: int = 0, n_lines: int = 60):
         ax.plot(t, tr, color="tab:blue", lw=0.5, alpha=0.3, label=fan_label if k == 0 else None)
     mean, sd = traj.mean(axis=0), traj.std(axis=0, ddof=1)
     ax.fill_between(
-        t, mean - 2 * sd, mean + 2 * sd, color="tab:orange", alpha=0.3, label="mean +/- 2 sigma"
+        t,
+        mean - 2 * sd,
+        mean + 2 * sd,
+        color="tab:orange",
+        alpha=0.3,
+        label=f"mean +/- 2 sigma of {mc.samples} trials",
     )
     ax.plot(t, mean, color="tab:red", lw=2.0, label=f"mean of {mc.samples} trials")
     ax.axhline(mc.target[finger], color="k", ls=":", lw=1.0, label="target")
     ax.set_xlabel("time (s)")
     ax.set_ylabel(f"finger {finger} bending angle (rad)")
     ax.set_title(
-        f"{mc.config_name}: Monte Carlo at {speed_label(mc.speed)} rad/s, "
-        f"sigma(e_ss) = {mc.sigma_ess[finger]:.3f} rad (paper Fig. 4a)"
+        f"{source_label(mc.config_name)}: Monte Carlo at {speed_label(mc.speed)} rad/s\n"
+        f"sigma(e_ss) = {ref.sigma_ess[finger]:.3f} rad over {ref.samples} trials "
+        "(cf. paper Fig. 4a)"
     )
     ax.legend(loc="lower right", fontsize=8)
     return fig
@@ -213,7 +249,7 @@ def plot_speed_uncertainty(
     ax_s.set_ylim(bottom=0)
     ax_s.set_title("Uncertainty against speed")
     ax_s.legend(fontsize=8)
-    fig.suptitle(f"{mc_high.config_name}: speed and uncertainty (paper Fig. 4b)")
+    fig.suptitle(f"{source_label(mc_high.config_name)}: speed and uncertainty (cf. paper Fig. 4b)")
     return fig
 
 
@@ -230,6 +266,7 @@ def plot_q_learning(result):
     matplotlib.figure.Figure
     """
     fig, axes = new_panels(1, 3, figsize=(14.0, 4.2))
+    fig.get_layout_engine().set(wspace=_TWIN_WSPACE)
     ax_r, ax_g, ax_q = axes[0]
     ep = np.arange(1, result.episode_reward.size + 1)
     ax_r.plot(ep, result.episode_reward, "o-", color="tab:blue", label="mean reward per step")
@@ -300,6 +337,7 @@ def plot_coordination(run_high, run_low, spread_high_deg, spread_low_deg, limits
     matplotlib.figure.Figure
     """
     fig = new_figure(figsize=(15.0, 6.5))
+    fig.get_layout_engine().set(wspace=_TWIN_WSPACE)
     grid = fig.add_gridspec(2, 3, height_ratios=(2.0, 1.0))
     for col, run in enumerate((run_high, run_low)):
         ax = fig.add_subplot(grid[0, col])
@@ -309,6 +347,7 @@ def plot_coordination(run_high, run_low, spread_high_deg, spread_low_deg, limits
         ax.axhline(np.degrees(run.target.mean()), color="k", ls=":", lw=0.8, label="target")
         ax.set_ylabel("bending angle (deg)")
         ax.set_title(f"{speed_label(run.speed)} rad/s, seed {run.seed}")
+        ax.tick_params(labelbottom=False)  # the difference panel below gives the time
         ax2 = ax.twinx()
         ax2.step(run.t, run.motor_speed[0], where="post", label="motor command", **MOTOR_STYLE)
         ax2.set_ylabel("motor speed (rad/s)")
@@ -326,8 +365,7 @@ def plot_coordination(run_high, run_low, spread_high_deg, spread_low_deg, limits
         axd.legend(loc="upper right", fontsize=8)
     axh = fig.add_subplot(grid[:, 2])
     hi, lo = np.asarray(spread_high_deg), np.asarray(spread_low_deg)
-    top = float(np.percentile(np.concatenate([hi, lo]), 99.5))
-    bins = np.linspace(0.0, max(top, limits[1] * 1.2), 40)
+    bins = coordination_bins(hi, lo, limits)
     for data, run, color in ((hi, run_high, "tab:blue"), (lo, run_low, "tab:red")):
         axh.hist(
             data,
@@ -349,10 +387,37 @@ def plot_coordination(run_high, run_low, spread_high_deg, spread_low_deg, limits
         )
     axh.set_xlabel("maximum finger difference over the grasp (deg)")
     axh.set_ylabel("Monte Carlo trials")
-    axh.set_title(f"Distribution over {hi.size} trials")
+    axh.set_title(f"Distribution over {hi.size} trials per speed")
     axh.legend(fontsize=8)
-    fig.suptitle(f"{run_high.config_name}: coordination of the fingers on one pump (paper Fig. 5)")
+    fig.suptitle(
+        f"{source_label(run_high.config_name)}: coordination of the fingers on one pump "
+        "(cf. paper Fig. 5)"
+    )
     return fig
+
+
+def coordination_bins(spread_high_deg, spread_low_deg, limits=(5.0, 10.0), n_bins: int = 40):
+    """Edges of the histogram of :func:`plot_coordination`: from 0 to past every trial.
+
+    Parameters
+    ----------
+    spread_high_deg, spread_low_deg : array_like
+        Maximum finger difference of each Monte Carlo trial at the two speeds, deg.
+    limits : tuple of float, optional
+        The paper's bounds, deg; the range reaches 1.2 times the larger one, so both show.
+    n_bins : int, optional
+        Number of bins.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``n_bins + 1`` increasing edges, deg; the last is at least the largest trial (numpy's
+        last bin holds its right edge, so every trial is counted).
+    """
+    data = np.concatenate([np.ravel(spread_high_deg), np.ravel(spread_low_deg)])
+    low = min(0.0, float(data.min())) if data.size else 0.0
+    top = max(float(data.max()) if data.size else 0.0, 1.2 * max(limits))
+    return np.linspace(low, top, n_bins + 1)
 
 
 def plot_softening_over_grasps(
@@ -381,6 +446,7 @@ def plot_softening_over_grasps(
     matplotlib.figure.Figure
     """
     fig, axes = new_panels(1, 2, figsize=(12.0, 4.2))
+    fig.get_layout_engine().set(wspace=_TWIN_WSPACE)
     ax_a, ax_e = axes[0]
     grasp = np.asarray(grasp)
     for i in range(final_angle.shape[1]):
@@ -405,9 +471,8 @@ def plot_softening_over_grasps(
     ax_e.set_ylabel("steady-state error e_ss (rad)")
     ax_e.set_title("Steady-state error = target - angle")
     ax_e.legend(fontsize=8)
-    head = f"{config_name}: " if config_name else ""
     fig.suptitle(
-        f"{head}softening (Mullins effect) over {grasp.size} grasps at "
+        f"{source_label(config_name)}: softening (Mullins effect) over {grasp.size} grasps at "
         f"{speed_label(speed)} rad/s, one gripper"
     )
     return fig

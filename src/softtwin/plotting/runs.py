@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from softtwin.io import atomic_write
-from softtwin.plotting.style import MOTOR_STYLE, merge_legends
+from softtwin.plotting.style import MOTOR_STYLE, merge_legends, source_label, speed_label
 
 __all__ = [
     "new_axes",
@@ -110,10 +110,10 @@ def plot_run(run, ax=None):
             ax.axhline(np.degrees(tgt), color="k", lw=0.8, ls=":", label="target")
     ax.set_xlabel("time (s)")
     ax.set_ylabel("bending angle (deg)")
-    title = f"{run.config_name}: " if run.config_name else ""
+    title = source_label(run.config_name)
     if run.speed is not None:
-        title += f"grasp at {run.speed:.3f} rad/s"
-    ax.set_title(title or "run")
+        title += f": grasp at {speed_label(run.speed)} rad/s"
+    ax.set_title(title)
     ax2 = ax.twinx()
     for j, w in enumerate(run.motor_speed):
         ax2.step(run.t, w, where="post", label="motor command" if j == 0 else None, **MOTOR_STYLE)
@@ -187,6 +187,8 @@ def plot_steady_state_errors(mc, ax=None):
         )
     ax.set_xlabel("steady-state error (rad)")
     ax.set_ylabel("trials")
-    ax.set_title(f"{mc.config_name}: {mc.samples} trials at {mc.speed:.3g} rad/s")
+    ax.set_title(
+        f"{source_label(mc.config_name)}: {mc.samples} trials at {speed_label(mc.speed)} rad/s"
+    )
     ax.legend(fontsize=8)
     return fig

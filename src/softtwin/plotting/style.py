@@ -7,11 +7,15 @@ from __future__ import annotations
 
 import math
 
+from softtwin.config import list_presets
+
 __all__ = [
     "FINGER_COLORS",
     "MOTOR_STYLE",
     "finger_color",
+    "is_speed",
     "merge_legends",
+    "source_label",
     "speed_label",
 ]
 
@@ -52,6 +56,57 @@ def speed_label(v: float) -> str:
             head = "pi" if n == 1 else f"{n}pi"
             return head if den == 1 else f"{head}/{den}"
     return f"{v:.2f}"
+
+
+def source_label(config_name: str) -> str:
+    """Say that a figure shows the twin, and which config it ran, for the head of a title.
+
+    A bare config name ("paper: ...") would read as a result of the paper the preset is taken
+    from; the figures show what softtwin computes with that preset.
+
+    Parameters
+    ----------
+    config_name : str
+        The name of the config (``GripperConfig.name``); empty when unknown.
+
+    Returns
+    -------
+    str
+        ``softtwin, paper preset`` for a shipped preset, ``softtwin, config my-gripper`` for
+        another config, ``softtwin`` for an empty name.
+
+    Examples
+    --------
+    >>> source_label("paper"), source_label("my-gripper"), source_label("")
+    ('softtwin, paper preset', 'softtwin, config my-gripper', 'softtwin')
+    """
+    if not config_name:
+        return "softtwin"
+    if config_name in list_presets():
+        return f"softtwin, {config_name} preset"
+    return f"softtwin, config {config_name}"
+
+
+def is_speed(name: str) -> bool:
+    """Whether a parameter or column named ``name`` holds a motor speed (rad/s).
+
+    Parameters
+    ----------
+    name : str
+        A field (``speed``, ``command.speed``) or a column (``best_speed``).
+
+    Returns
+    -------
+    bool
+        True when its last dotted part is ``speed`` or ends in ``_speed``.
+
+    Examples
+    --------
+    >>> is_speed("speed"), is_speed("best_speed"), is_speed("fingers.0.wn")
+    (True, True, False)
+    """
+    last = name.split(".")[-1]
+    return last == "speed" or last.endswith("_speed")
 
 
 def finger_color(i: int) -> str:
