@@ -238,7 +238,13 @@ def test_target_takes_pi_expressions_and_one_value_per_finger(target, expected):
 @pytest.mark.parametrize(
     "args, message",
     [
-        (["simulate", "--target", "1,0.8,0.7"], "target"),
+        (["simulate", "--target", "1,0.8,0.7"], "--target: give one angle or one per finger"),
+        (["simulate", "--target", "5"], "--target = 5 rad (finger 0): allowed"),
+        (["simulate", "--seed", "-1"], "--seed = -1: allowed a whole number >= 0"),
+        (["montecarlo", "--seed", "-1"], "--seed = -1: allowed a whole number >= 0"),
+        (GRASP + ["--seed", "-1"], "--seed = -1"),
+        (["reproduce", "--seed", "-1", "--out", "{tmp}/r"], "--seed = -1"),
+        (["animate", "--out", "{tmp}/a.gif", "--seed", "-1"], "--seed = -1"),
         (["simulate", "--target", "1,,0.8"], "--target '1,,0.8': give one value or one per finger"),
         (["montecarlo", "--target", "fast"], "--target 'fast': not a number"),
         (GRASP + ["--target", "1.0,0.8"], "--target '1.0,0.8': grasp takes one angle"),

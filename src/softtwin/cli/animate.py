@@ -19,7 +19,7 @@ from typing import Optional
 import numpy as np
 import typer
 
-from softtwin.checks import output_file, parse_speed
+from softtwin.checks import output_file, parse_speed, whole_number
 from softtwin.cli.common import (
     ConfigOpt,
     PresetOpt,
@@ -59,6 +59,8 @@ def animate(
             raise ConfigError(f"--fps = {fps}: allowed 0 < fps <= 50")
         cfg = resolve_config(preset, config)
         tgt = parse_angles(target, "--target")
+        if seed is not None:
+            whole_number(seed, "--seed")
         from softtwin.plotting.drawing import write_gif
 
         with progress("frames", quiet) as update:

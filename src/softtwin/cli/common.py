@@ -98,7 +98,14 @@ PROGRESS_SECONDS = 5.0
 
 #: The flag of each library parameter whose name begins a library message (``out x.parquet:
 #: ...``, ``samples = 0: ...``); every command takes it under that flag.
-FLAGS = {"out": "--out", "samples": "--samples", "workers": "--workers"}
+FLAGS = {
+    "dt": "--dt",
+    "duration": "--duration",
+    "out": "--out",
+    "samples": "--samples",
+    "target": "--target",
+    "workers": "--workers",
+}
 
 
 def fail(message: str) -> None:
@@ -138,7 +145,10 @@ def flag_message(text: str) -> str:
     """
     line = text.splitlines()[0] if text.strip() else ""
     head, space, rest = line.partition(" ")
-    return f"{FLAGS[head]} {rest}" if space and head in FLAGS else line
+    name = head.removesuffix(":")
+    if not space or name not in FLAGS:
+        return line
+    return f"{FLAGS[name]}{head[len(name) :]} {rest}"
 
 
 @contextmanager

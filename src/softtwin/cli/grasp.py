@@ -7,7 +7,7 @@ from typing import Optional
 
 import typer
 
-from softtwin.checks import output_file, parse_speed
+from softtwin.checks import output_file, parse_speed, whole_number
 from softtwin.cli.common import (
     ConfigOpt,
     CsvOpt,
@@ -109,6 +109,7 @@ def grasp(
             tgt = parse_angles(target, "--target")
             if isinstance(tgt, list):
                 raise ConfigError(f"--target {target!r}: grasp takes one angle for every finger")
+            whole_number(seed, "--seed")
             fields = dict(
                 kind=object_kind,
                 mass=mass,

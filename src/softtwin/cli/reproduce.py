@@ -132,6 +132,7 @@ def reproduce(
 
     with user_errors():
         cfg = resolve_config(preset, config)
+        whole_number(seed, "--seed")
         output_folder(out, "--out", parents=True)
         with progress("reproduce", quiet) as update:
             summary = run_reproduce(

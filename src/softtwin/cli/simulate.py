@@ -9,7 +9,7 @@ from typing import Optional
 import numpy as np
 import typer
 
-from softtwin.checks import output_file, parse_speed
+from softtwin.checks import output_file, parse_speed, whole_number
 from softtwin.cli.common import (
     ConfigOpt,
     CsvOpt,
@@ -65,6 +65,8 @@ def simulate(
         cfg = resolve_config(preset, config)
         v = parse_speed(speed, "--speed")
         tgt = parse_angles(target, "--target")
+        if seed is not None:
+            whole_number(seed, "--seed")
         if plot is not None:
             output_file(plot, "--plot", (".png",))
         csv_path(csv)
@@ -152,6 +154,7 @@ def montecarlo(
         cfg = resolve_config(preset, config)
         v = parse_speed(speed, "--speed")
         tgt = parse_angles(target, "--target")
+        whole_number(seed, "--seed")
         csv_path(csv)
         chunk = max(1, min(65536, samples // 20 or 1))
         with progress("Monte Carlo", quiet) as update:
