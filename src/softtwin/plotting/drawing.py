@@ -168,14 +168,28 @@ def _band(pts: np.ndarray, half_width: float) -> list[tuple[float, float]]:
     return list(map(tuple, np.concatenate([pts + off, (pts - off)[::-1]]).tolist()))
 
 
+def _darken(frame: np.ndarray, coverage: np.ndarray, x: int, y: int) -> None:
+    """Black text: scale the pixels under ``coverage`` (0..255, top left at x, y) towards black,
+    clipped to the frame."""
+    h, w = frame.shape[:2]
+    ch, cw = coverage.shape
+    x0, y0, x1, y1 = max(x, 0), max(y, 0), min(x + cw, w), min(y + ch, h)
+    if x1 <= x0 or y1 <= y0:
+        return
+    keep = 1.0 - coverage[y0 - y : y1 - y, x0 - x : x1 - x, None] / 255.0
+    region = frame[y0:y1, x0:x1]
+    region[...] = (region * keep + 0.5).astype(np.uint8)
+
+
 class GripperDrawing:
     """A reusable drawing of one gripper; :meth:`draw` returns an RGB frame (H, W, 3) uint8.
 
-    The frame is drawn with Pillow's ``ImageDraw`` straight into an image (no matplotlib
-    figure), so that recording every step of an episode costs little beside stepping it: the
-    palm, each finger as its arc in its pump's colour, the targets dashed with a cross at their
-    tips, the title, time, pressures and angles as text above the fingers, and one bar per pump
-    along the bottom, filled to its share of ``max_pressure``. With
+    The frame is a numpy array painted directly (no matplotlib figure), with Pillow's
+    ``ImageDraw`` rasterising each finger in a mask of its bounding box, so that recording every
+    step of an episode costs little beside stepping it: the palm, each finger as its arc in its
+    pump's colour, the targets dashed with a cross at their tips (drawn once per target), the
+    title, time, pressures and angles as text above the fingers (from glyphs drawn once), and
+    one bar per pump along the bottom, filled to its share of ``max_pressure``. With
     ``window=True`` the frame is shown in a pyplot window instead.
 
     Parameters
@@ -252,7 +266,9 @@ class GripperDrawing:
         self._draw_module.Draw(background).line(
             [tuple(q) for q in palm], fill=PALM_COLOUR, width=max(1, round(PALM_PX * k))
         )
-        self._background = background
+        self._background = np.array(background)
+        self._target_key: tuple | None = None
+        self._target_layer = (np.zeros(0, dtype=np.intp), np.zeros((0, 3), dtype=np.uint8))
 
     def _pixels(self, pts: np.ndarray) -> np.ndarray:
         """Pixel coordinates (x right, y down) of drawing coordinates (x right, y up)."""
@@ -284,30 +300,18 @@ class GripperDrawing:
             The RGB frame (H, W, 3) uint8, or None when drawing in a window.
         """
         theta = np.asarray(theta, dtype=float)
-        image = self._background.copy()
-        pen = self._draw_module.Draw(image)
+        # the frame is a numpy array: Pillow rasterises each shape in a small mask of its own
+        # bounding box, so no full-frame conversion between Pillow and numpy is made per frame
+        frame = self._background.copy()
         r = self._finger_px / 2
         for i in range(self.n_fingers):
             pts = self._place(i, theta[i])
-            pen.polygon(_band(pts, r), fill=self._colours[i])
-            for x, y in (pts[0], pts[-1]):  # round caps
-                pen.ellipse((x - r, y - r, x + r, y + r), fill=self._colours[i])
+            self._fill(frame, pts, r, self._colours[i])
         if target is not None:
-            target = np.asarray(target, dtype=float)
-            t = self._tip_px
-            for i in range(self.n_fingers):
-                tp = self._place(i, float(target[i]))
-                for k in range(0, len(tp) - 1, 4):  # dashes: two segments drawn, two left out
-                    pen.line(
-                        [tuple(q) for q in tp[k : k + 3]],
-                        fill=self._faded[i],
-                        width=self._target_px,
-                    )
-                x, y = tp[-1]
-                pen.line((x - t, y - t, x + t, y + t), fill=(0, 0, 0), width=self._target_px)
-                pen.line((x - t, y + t, x + t, y - t), fill=(0, 0, 0), width=self._target_px)
+            idx, values = self._targets(np.asarray(target, dtype=float))
+            frame.reshape(-1, 3)[idx] = values
         if pressure is not None:
-            self._pressure_bars(pen, np.atleast_1d(np.asarray(pressure, dtype=float)))
+            self._pressure_bars(frame, np.atleast_1d(np.asarray(pressure, dtype=float)))
         head = [self.title] if self.title else []
         if time is not None:
             head.append(f"t = {time:5.2f} s")
@@ -320,29 +324,73 @@ class GripperDrawing:
         y = round(0.02 * self.height)
         for line in lines:
             mask = self._text_mask(line)
-            x = (self.width - mask.shape[1]) // 2
-            image.paste((0, 0, 0), (x, y), self._image_module.fromarray(mask, "L"))
+            _darken(frame, mask, (self.width - mask.shape[1]) // 2, y)
             y += self._line_px
-        frame = np.array(image)
         if self.window:
             self._show(frame)
             return None
         return frame
 
-    def _pressure_bars(self, pen, pressure: np.ndarray) -> None:
+    def _fill(self, frame: np.ndarray, pts: np.ndarray, r: float, colour) -> None:
+        """Paint a finger (a band of half width ``r`` along ``pts``, round ends) into ``frame``."""
+        h, w = frame.shape[:2]
+        x0 = max(0, int(np.floor(pts[:, 0].min() - r)) - 1)
+        y0 = max(0, int(np.floor(pts[:, 1].min() - r)) - 1)
+        x1 = min(w, int(np.ceil(pts[:, 0].max() + r)) + 2)
+        y1 = min(h, int(np.ceil(pts[:, 1].max() + r)) + 2)
+        if x1 <= x0 or y1 <= y0:
+            return
+        local = pts - (x0, y0)
+        mask = self._image_module.new("L", (x1 - x0, y1 - y0), 0)
+        pen = self._draw_module.Draw(mask)
+        pen.polygon(_band(local, r), fill=255)
+        for x, y in (local[0], local[-1]):  # round caps
+            pen.ellipse((x - r, y - r, x + r, y + r), fill=255)
+        inside = np.asarray(mask) > 0
+        region = frame[y0:y1, x0:x1]
+        for c, value in enumerate(colour):  # one channel at a time: several times faster
+            region[..., c][inside] = value  # than assigning an RGB triple under a mask
+
+    def _targets(self, target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Flat pixel indices and colours of the dashed target arcs and their tip crosses, drawn
+        once per distinct target (a target stays the same over an episode)."""
+        key = tuple(target.tolist())
+        if key == self._target_key:
+            return self._target_layer
+        layer = self._image_module.new("RGB", (self.width, self.height), (255, 255, 255))
+        pen = self._draw_module.Draw(layer)
+        t = self._tip_px
+        for i in range(self.n_fingers):
+            tp = self._place(i, float(target[i]))
+            for k in range(0, len(tp) - 1, 4):  # dashes: two segments drawn, two left out
+                pen.line(
+                    [tuple(q) for q in tp[k : k + 3]], fill=self._faded[i], width=self._target_px
+                )
+            x, y = tp[-1]
+            pen.line((x - t, y - t, x + t, y + t), fill=(0, 0, 0), width=self._target_px)
+            pen.line((x - t, y + t, x + t, y - t), fill=(0, 0, 0), width=self._target_px)
+        pixels = np.asarray(layer).reshape(-1, 3)
+        idx = np.flatnonzero(np.any(pixels != 255, axis=1))
+        self._target_key, self._target_layer = key, (idx, pixels[idx].copy())
+        return self._target_layer
+
+    def _pressure_bars(self, frame: np.ndarray, pressure: np.ndarray) -> None:
         """One bar per pump along the bottom edge, filled to pressure / max_pressure in the
         colour of the pump's fingers."""
         w, h = self.width, self.height
         thick = max(2, round(0.015 * h))
-        left, right = 0.2 * w, 0.8 * w
+        left, right = round(0.2 * w), max(round(0.8 * w) - 1, round(0.2 * w))
         for j, p in enumerate(pressure):
             y = h - (j + 1) * (thick + 2) - 2
+            if y < 0:
+                break
             top = self.max_pressure[j % self.max_pressure.size]
             share = float(np.clip(p / top, 0.0, 1.0)) if top > 0 else 0.0
-            colour = PUMP_COLOURS[j % len(PUMP_COLOURS)]
-            pen.rectangle((left, y, right, y + thick), outline=(160, 160, 160))
+            bar = frame[y : y + thick + 1, left : right + 1]
+            bar[[0, -1], :] = (160, 160, 160)
+            bar[:, [0, -1]] = (160, 160, 160)
             if share > 0:
-                pen.rectangle((left, y, left + share * (right - left), y + thick), fill=colour)
+                bar[:, : round(share * (right - left)) + 1] = PUMP_COLOURS[j % len(PUMP_COLOURS)]
 
     def _text_mask(self, line: str) -> np.ndarray:
         """Coverage (0..255) of ``line`` in the monospace font, glued from glyphs drawn once
