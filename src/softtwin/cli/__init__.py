@@ -10,6 +10,10 @@ when imported here:
 - :mod:`.sweep`: ``sweep``, ``sweep-plot``;
 - :mod:`.sysid`: ``identify``.
 
+``softtwin --version`` prints the installed version, ``--install-completion`` and
+``--show-completion`` give shell completion, and ``python -m softtwin`` runs the same program.
+Flags, CSV columns and progress output are described in docs/cli.md.
+
 Bad input prints one line to stderr and exits with status 2, without a traceback.
 """
 
