@@ -122,7 +122,7 @@ def sweep_lines(df, x: str, y: str) -> list[dict]:
     """
     ok = df[df["status"] == "ok"] if "status" in df.columns else df
     others = [f for f in varied_fields(df) if f != x]
-    groups = ok.groupby(others, sort=True) if others else [((), ok)]
+    groups = ok.groupby(others, sort=True, dropna=False) if others else [((), ok)]
     lines = []
     for key, part in groups:
         key = key if isinstance(key, tuple) else (key,)
