@@ -17,6 +17,11 @@ back (``--action-mode full-speed``): the twin's parameter spread grows when a pu
 so corrections pay only at full speed. ``--action-mode continuous`` gives PPO the environment's
 continuous speeds instead (with gSDE exploration). Training grippers are fresh every episode.
 
+The training grippers step together in the native vector environment, through
+:func:`softtwin.envs.sb3.make_vec_env` (``--vec native``, the default); ``--vec dummy`` steps
+them one by one in Stable-Baselines3's ``DummyVecEnv``, with the same numbers and so the same
+policy. The script prints the training steps per second; docs/envs.md gives the gain measured.
+
 Run (300k steps; two to three minutes on this 2-core machine)::
 
     python examples/ppo_gripper_control.py --seed 0
