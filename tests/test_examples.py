@@ -350,3 +350,35 @@ def test_the_rl_zoo_hyperparameters_build_the_env_and_the_model():
     model = PPO(env=venv, device="cpu", **hp)
     assert model.n_steps == 128 and model.policy.net_arch == [64, 64]
     venv.close()
+
+
+@pytest.mark.parametrize(
+    ("name", "flag", "doc"),
+    [
+        ("ppo_gripper_control.py", "--use-sde", "state-dependent exploration (gSDE)"),
+        ("cleanrl_ppo_gripper.py", "--anneal-lr", "anneal the learning rate linearly"),
+        ("dqn_speed_selection.py", None, "steps between target-network copies"),
+        ("compare_policies.py", None, "Monte Carlo trials per Q-learning step"),
+    ],
+)
+def test_example_flags_show_their_docs_and_refuse_unknown_booleans(name, flag, doc):
+    """tyro reads the dataclass: --help carries each field's docstring, and a boolean flag
+    takes True or False only (a hand-written parser read "maybe" as False)."""
+    wide = {**ENV, "COLUMNS": "400"}  # one line per flag: no wrapped words in the box
+    proc = subprocess.run(
+        [sys.executable, str(EXAMPLES / name), "--help"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env=wide,
+    )
+    assert proc.returncode == 0 and doc in proc.stdout
+    if flag is not None:
+        bad = subprocess.run(
+            [sys.executable, str(EXAMPLES / name), flag, "maybe"],
+            capture_output=True,
+            text=True,
+            timeout=120,
+            env=ENV,
+        )
+        assert bad.returncode != 0 and "maybe" in bad.stderr + bad.stdout
