@@ -28,7 +28,7 @@ repeats.
 7. Grasp prediction: ``softtwin.grasp_success`` of 500 sampled grippers at two speeds.
 8. Rendering: ``render()`` of ``softtwin/GripperControl-v0`` at 400 x 400 in frames per second,
    alone and with a step per frame (an evaluation recorded frame by frame), against stepping
-   alone; ``softtwin/Grasp-v0``'s frames (matplotlib) for comparison.
+   alone; ``softtwin/Grasp-v0``'s frames too.
 
 Nothing outside a temporary folder is written unless ``--output`` is given.
 """
@@ -705,7 +705,7 @@ def _render_rates(env_id: str, frames: int, repeat: int) -> dict:
 
 def workload_render(sz: Sizes) -> dict:
     """Rendering (issue 16): GripperControl's Pillow frames at 400 x 400, and Grasp's
-    matplotlib frames on a tenth of the frames for comparison."""
+    frames on a tenth of the frames."""
     reason = _env_available()
     if reason:
         return {"available": False, "reason": reason}
@@ -879,7 +879,7 @@ def table_rows(results: dict) -> list[dict]:
             )
             row(
                 8,
-                "Grasp render() at 400 x 400 (matplotlib)",
+                "Grasp render() at 400 x 400",
                 w["grasp"]["render_frames_per_s"],
                 "frames/s",
             )

@@ -154,7 +154,7 @@ def test_bad_render_sizes_name_the_argument(env_id, kwargs, name):
         make(env_id, **kwargs)
 
 
-def test_rendering_gripper_control_does_not_import_matplotlib():
+def test_rendering_does_not_import_matplotlib():
     """Frames are drawn with Pillow, not through a matplotlib figure."""
     code = (
         "import sys, numpy as np, gymnasium as gym, softtwin\n"
@@ -165,11 +165,13 @@ def test_rendering_gripper_control_does_not_import_matplotlib():
         "v.reset(seed=0); g = v.render()\n"
         "s = gym.make('softtwin/SpeedSelection-v0', samples=4, render_mode='rgb_array')\n"
         "s.reset(seed=0); s.step(0); h = s.render()\n"
-        "print(f.shape, g[0].shape, h.shape, 'matplotlib' in sys.modules)\n"
+        "q = gym.make('softtwin/Grasp-v0', render_mode='rgb_array'); q.reset(seed=0)\n"
+        "q.step(np.ones(2, np.float32)); k = q.render()\n"
+        "print(f.shape, g[0].shape, h.shape, k.shape, 'matplotlib' in sys.modules)\n"
     )
     out = subprocess.run([PY, "-c", code], capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr
-    assert out.stdout.strip() == "(400, 400, 3) (400, 400, 3) (400, 400, 3) False"
+    assert out.stdout.strip() == "(400, 400, 3) (400, 400, 3) (400, 400, 3) (400, 400, 3) False"
 
 
 @pytest.mark.parametrize("env_id", ENV_IDS)

@@ -17,6 +17,7 @@ import softtwin  # noqa: F401
 from softtwin.cli import main
 from softtwin.plotting.drawing import (
     PUMP_COLOURS,
+    GraspDrawing,
     GripperDrawing,
     arc_points,
     finger_layout,
@@ -108,6 +109,24 @@ def test_drawing_refuses_bad_sizes(kwargs):
     name = next(iter(kwargs))
     with pytest.raises(ValueError, match=f"{name} = "):
         GripperDrawing(2, [0, 0], 2.79, [150.0], **kwargs)
+
+
+def test_grasp_drawing_follows_fingers_and_object():
+    from softtwin.config import load_config
+    from softtwin.contact.objects import make_object
+    from softtwin.contact.params import contact_arrays
+
+    cfg = load_config("paper")
+    obj = make_object(dict(kind="cylinder", radius=0.03, mass=0.05))
+    layout = contact_arrays(cfg, obj, 9.81, 0.5).layout
+    d = GraspDrawing(layout, obj, cfg.contact.palm_y, width=320, height=240, title="paper")
+    xy = [*contact_arrays(cfg, obj, 9.81, 0.5).start, 0.0, 0.0]
+    a = d.draw([0.2, 0.2], xy, [0.0, 0.0], 0.0)
+    assert a.shape == (240, 320, 3) and a.dtype == np.uint8
+    assert not np.array_equal(d.draw([1.0, 0.2], xy, [0.0, 0.0], 0.0), a)
+    moved = [xy[0] + 0.01, *xy[1:]]
+    assert not np.array_equal(d.draw([0.2, 0.2], moved, [0.0, 0.0], 0.0), a)
+    assert np.array_equal(d.draw([0.2, 0.2], xy, [0.0, 0.0], 0.0), a)
 
 
 def test_env_rgb_array_render_and_no_mode_warns():

@@ -241,7 +241,8 @@ class GraspEnv(gym.Env):
     - ``omega_limit``: bound of the bending-speed observations, rad/s (default
       4 max(wn_nom) max(theta_max)).
     - ``render_mode``: None or ``"rgb_array"`` (the fingers, palm and object of
-      :func:`softtwin.plotting.grasp.plot_grasp`, drawn with matplotlib).
+      :func:`softtwin.plotting.grasp.plot_grasp`, drawn with Pillow by
+      :class:`~softtwin.plotting.drawing.GraspDrawing`).
     - ``render_width``, ``render_height``: size of a rendered frame, pixels, 1..4096 (default
       400 x 400).
 
@@ -298,6 +299,7 @@ class GraspEnv(gym.Env):
         self._goal = np.zeros((1, p, 1))
         self._lift = np.zeros((1, 1))
         self._started = False
+        self._drawing = None
 
     # ------------------------------------------------------------------ API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
@@ -397,23 +399,25 @@ class GraspEnv(gym.Env):
         if self.render_mode is None:
             gym.logger.warn("GraspEnv.render() without a render_mode; give one to make()")
             return None
-        from matplotlib.backends.backend_agg import FigureCanvasAgg
-        from matplotlib.figure import Figure
+        if self._drawing is None:
+            from softtwin.plotting.drawing import GraspDrawing
 
-        from softtwin.plotting.grasp import plot_grasp
-
-        width, height = self.render_size
-        dpi = 80
-        fig = Figure(figsize=(width / dpi, height / dpi), dpi=dpi)
-        canvas = FigureCanvasAgg(fig)
-        plot_grasp(self._snapshot(), ax=fig.add_subplot())
-        canvas.draw()
-        frame = np.asarray(canvas.buffer_rgba())[..., :3]
-        if frame.shape[:2] != (height, width):  # inches * dpi rounded down a pixel
-            from PIL import Image
-
-            frame = np.asarray(Image.fromarray(frame).resize((width, height)))
-        return frame.copy()
+            st = self.settings
+            self._drawing = GraspDrawing(
+                st.contact.layout,
+                st.obj,
+                st.config.contact.palm_y,
+                *self.render_size,
+                title=st.config.name,
+            )
+        c = self._contact
+        return self._drawing.draw(
+            self._gripper.theta[0],
+            c.obj[0, list(OBJ_RECORDED)],
+            c.force[0],
+            self._steps * self.settings.control_period,
+            f"held {self._held:.2f} s",
+        )
 
     # --------------------------------------------------------------- helpers
     @property
@@ -436,27 +440,6 @@ class GraspEnv(gym.Env):
         obs = np.nan_to_num(obs, nan=0.0)
         return np.clip(obs.astype(np.float32), s.low, s.high)
 
-    def _snapshot(self):
-        from softtwin.grasp import GraspRun
-
-        g, c, s = self._gripper, self._contact, self.settings
-        o = c.obj[0]
-        return GraspRun(
-            t=np.array([self._steps * s.control_period]),
-            theta=g.theta[0][:, None].copy(),
-            pressure=g.pressure[0][:, None].copy(),
-            object=o[list(OBJ_RECORDED), None],
-            force=c.force[0][:, None].copy(),
-            outcome=f"held {self._held:.2f} s",
-            t_close=0.0,
-            t_lift=0.0,
-            speed=0.0,
-            layout=s.contact.layout,
-            shape=s.obj,
-            palm_y=s.config.contact.palm_y,
-            config_name=s.config.name,
-        )
-
     @property
     def gripper_state(self):
         """The kernel state of the gripper (a batch of one; read it, do not write it)."""
@@ -466,3 +449,8 @@ class GraspEnv(gym.Env):
     def contact_state(self):
         """The object's state and the contact forces (a batch of one; read only)."""
         return self._contact
+
+    def __getstate__(self):
+        state = self.__dict__.copy()
+        state["_drawing"] = None  # a font and images: made again on the next render
+        return state

@@ -10,6 +10,7 @@ and to write a GIF.
 
 from __future__ import annotations
 
+import math
 import os
 import sys
 from collections.abc import Iterable
@@ -21,6 +22,7 @@ from softtwin.checks import whole_number
 
 __all__ = [
     "ARC_POINTS",
+    "GraspDrawing",
     "GripperDrawing",
     "PALM_COLOUR",
     "PUMP_COLOURS",
@@ -430,6 +432,133 @@ class GripperDrawing:
         if self._shown is not None and self._plt is not None:
             self._plt.close(self._shown.figure)
         self._shown = None
+
+
+class GraspDrawing:
+    """A reusable drawing of a grasp in its plane; :meth:`draw` returns an RGB frame (H, W, 3).
+
+    The elements of :func:`softtwin.plotting.grasp.plot_grasp` (the palm, each finger as a band
+    around its arc in its own colour, the object in grey, the time, outcome and heights as
+    text), drawn with Pillow so that an environment's episodes can be recorded quickly.
+
+    Parameters
+    ----------
+    layout : numpy.ndarray
+        The fingers' layout (F, 9), columns ``softtwin.contact.params.LAYOUT_COLUMNS``: base
+        point and directions, bending side, length (m) and half thickness (m).
+    shape : softtwin.contact.objects.Cylinder or softtwin.contact.objects.Box
+        The object.
+    palm_y : float or None
+        Height of the palm in the grasp plane, m (None: no palm drawn).
+    width : int, optional
+        Width of the frame, pixels (default 400).
+    height : int, optional
+        Height of the frame, pixels (default 400).
+    title : str, optional
+        Text before the time, such as the gripper's name.
+    """
+
+    def __init__(self, layout, shape, palm_y, width: int = 400, height: int = 400, title=""):
+        from PIL import Image, ImageDraw
+
+        from softtwin.contact.params import LAYOUT_COLUMNS
+
+        self._image_module, self._draw_module = Image, ImageDraw
+        self.layout = np.asarray(layout, dtype=float)
+        self.shape = shape
+        self.palm_y = palm_y
+        self.width = whole_number(width, "width", low=1)
+        self.height = whole_number(height, "height", low=1)
+        self.title = title
+        col = LAYOUT_COLUMNS.index
+        reach = float(np.max(self.layout[:, col("length")])) * 1.1
+        xmid = float(np.mean(self.layout[:, col("bx")]))
+        y_low = float(np.min(self.layout[:, col("by")])) - 0.15 * reach
+        y_high = y_low + 1.45 * reach
+        w, h = self.width, self.height
+        self._scale = min(0.96 * w / (2 * reach), 0.8 * h / (y_high - y_low))
+        # the view's centre at the middle of the box below the text
+        self._centre = (xmid, (y_low + y_high) / 2, 0.5 * w, 0.58 * h)
+        self._reach = reach
+        k = min(w, h) / 400.0
+        self._font = monospace_font(max(6, round(TEXT_PX * k)))
+        self._line_px = max(1, round(TEXT_PX * k * 1.2))
+        faded = [tuple(round(0.8 * c + 0.2 * 255) for c in rgb) for rgb in PUMP_COLOURS]
+        self._colours = [faded[i % len(faded)] for i in range(len(self.layout))]
+
+    def _pixels(self, x, y) -> list[tuple[float, float]]:
+        xm, ym, px, py = self._centre
+        xs = px + (np.asarray(x, dtype=float) - xm) * self._scale
+        ys = py - (np.asarray(y, dtype=float) - ym) * self._scale
+        return list(zip(np.atleast_1d(xs).tolist(), np.atleast_1d(ys).tolist()))
+
+    def draw(self, theta, obj, force, time: float, outcome: str = ""):
+        """Draw the fingers at ``theta`` around the object at ``obj``.
+
+        Parameters
+        ----------
+        theta : array_like
+            Bending angle of each finger, rad, shape (F,).
+        obj : array_like
+            The object's x, y in the plane and height z, and the gripper's height zb, m (4,).
+        force : array_like
+            Normal force of each finger on the object, N, shape (F,).
+        time : float
+            Simulated time, s.
+        outcome : str, optional
+            Written after the time (such as "held 0.40 s").
+
+        Returns
+        -------
+        numpy.ndarray
+            The RGB frame (H, W, 3) uint8.
+        """
+        from softtwin.contact.geometry import arc_point_np, arc_tangent_np
+
+        image = self._image_module.new("RGB", (self.width, self.height), (255, 255, 255))
+        pen = self._draw_module.Draw(image)
+        if self.palm_y is not None:
+            xm, side, top = self._centre[0], 2 * self._reach, self.palm_y
+            low = top - 0.1 * self._reach
+            band = self._pixels([xm - side, xm + side, xm + side, xm - side], [top, top, low, low])
+            pen.polygon(band, fill=(217, 217, 217))
+            pen.line(band[:2], fill=(0, 0, 0), width=2)
+        theta = np.asarray(theta, dtype=float)
+        s_unit = np.linspace(0.0, 1.0, 40)
+        for i, row in enumerate(self.layout):
+            bx, by, dx, dy, nx, ny, _sig, length, half = row
+            s = s_unit * length
+            x, y = arc_point_np(bx, by, dx, dy, nx, ny, length, theta[i], s)
+            tx, ty = arc_tangent_np(dx, dy, nx, ny, length, theta[i], s)
+            ox, oy = -ty * half, tx * half
+            outline = self._pixels(
+                np.concatenate([x + ox, (x - ox)[::-1]]), np.concatenate([y + oy, (y - oy)[::-1]])
+            )
+            pen.polygon(outline, fill=self._colours[i], outline=(0, 0, 0))
+        ox, oy, oz, zb = (float(v) for v in np.asarray(obj, dtype=float)[:4])
+        radius = getattr(self.shape, "radius", None)
+        if radius is not None:
+            (cx, cy), r = self._pixels(ox, oy)[0], radius * self._scale
+            pen.ellipse((cx - r, cy - r, cx + r, cy + r), fill=(191, 191, 191), outline=(0, 0, 0))
+        else:
+            ca, sa = math.cos(self.shape.angle), math.sin(self.shape.angle)
+            hx, hy = self.shape.width / 2, self.shape.depth / 2
+            corners = [(hx, hy), (-hx, hy), (-hx, -hy), (hx, -hy)]
+            xs = [ox + ca * a - sa * b for a, b in corners]
+            ys = [oy + sa * a + ca * b for a, b in corners]
+            pen.polygon(self._pixels(xs, ys), fill=(191, 191, 191), outline=(0, 0, 0))
+        head = f"{self.title}: " if self.title else ""
+        lines = [
+            f"{head}t = {time:5.2f} s" + (f", {outcome}" if outcome else ""),
+            f"object {1e3 * oz:5.1f} mm up (gripper {1e3 * zb:5.1f} mm)",
+            "N  " + " ".join(f"{f:5.2f}" for f in np.atleast_1d(force)),
+        ]
+        y = 0.02 * self.height
+        for line in lines:
+            x = (self.width - pen.textlength(line, font=self._font)) / 2
+            pen.text((x, y), line, fill=(0, 0, 0), font=self._font)
+            y += self._line_px
+        return np.array(image)
 
 
 def write_gif(path: str | Path, frames: Iterable[np.ndarray], fps: float) -> Path:
