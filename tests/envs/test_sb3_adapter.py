@@ -148,3 +148,19 @@ def test_ppo_trains_on_the_adapter_unmodified():
     assert model.num_timesteps == 256
     assert len(model.ep_info_buffer) >= 4  # the monitor's episodes reached SB3
     venv.close()
+
+
+def test_stable_baselines3_is_imported_only_when_an_adapter_is_made(monkeypatch):
+    import subprocess
+    import sys
+
+    import softtwin.envs.sb3 as sb3
+
+    code = "import sys, softtwin.envs.sb3; print('stable_baselines3' in sys.modules)"
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert proc.stdout.strip() == "False", proc.stderr
+    sb3._native_vec_env_class.cache_clear()
+    monkeypatch.setitem(sys.modules, "stable_baselines3.common.vec_env", None)
+    with pytest.raises(ImportError, match=r"pip install 'softtwin\[rl\]'"):
+        make_vec_env(2)
+    sb3._native_vec_env_class.cache_clear()

@@ -107,7 +107,7 @@ def _native_vec_env_class():
     """The adapter class, defined once Stable-Baselines3 is importable."""
     try:
         from stable_baselines3.common.vec_env import VecEnv
-    except ImportError as err:  # pragma: no cover - the rl extra is installed in CI
+    except ImportError as err:
         raise ImportError(
             "softtwin.envs.sb3 needs Stable-Baselines3: pip install 'softtwin[rl]'"
         ) from err
