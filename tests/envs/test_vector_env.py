@@ -295,3 +295,16 @@ def test_a_child_forked_after_a_parallel_step_still_steps():
         softtwin.set_num_threads(before)
     assert child.exitcode == 0
     np.testing.assert_array_equal(np.array(child_obs, dtype=np.float32), obs[:8])
+
+
+@pytest.mark.filterwarnings("error::pytest.PytestUnraisableExceptionWarning")
+def test_a_refused_vector_env_is_collected_without_an_error():
+    """Gymnasium closes a vector env when it is collected; one whose constructor refused its
+    arguments must close quietly too."""
+    import gc
+
+    with pytest.raises(ValueError, match="num_envs"):
+        gym.make_vec(
+            "softtwin/GripperControl-v0", num_envs=0, vectorization_mode="vector_entry_point"
+        )
+    gc.collect()

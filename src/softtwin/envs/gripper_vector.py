@@ -232,7 +232,9 @@ class GripperControlVectorEnv(VectorEnv):
         )
 
     def close_extras(self, **kwargs):
-        for d in self._drawings:
+        # getattr: gymnasium closes a vector env when it is collected, also one whose
+        # constructor refused its arguments before the drawings existed
+        for d in getattr(self, "_drawings", ()):
             d.close()
         self._drawings = []
 
