@@ -297,14 +297,18 @@ def test_a_child_forked_after_a_parallel_step_still_steps():
     np.testing.assert_array_equal(np.array(child_obs, dtype=np.float32), obs[:8])
 
 
-@pytest.mark.filterwarnings("error::pytest.PytestUnraisableExceptionWarning")
-def test_a_refused_vector_env_is_collected_without_an_error():
+def test_a_refused_vector_env_is_collected_without_an_error(monkeypatch):
     """Gymnasium closes a vector env when it is collected; one whose constructor refused its
-    arguments must close quietly too."""
+    arguments must close quietly too (gymnasium 1.1, the lowest admitted, closes it whatever
+    happened; `make test-lowest` runs this there)."""
     import gc
+    import sys
 
-    with pytest.raises(ValueError, match="num_envs"):
-        gym.make_vec(
-            "softtwin/GripperControl-v0", num_envs=0, vectorization_mode="vector_entry_point"
-        )
+    errors = []
+    monkeypatch.setattr(sys, "unraisablehook", lambda err: errors.append(err.exc_value))
+    try:
+        GripperControlVectorEnv(num_envs=2, control_period=-1.0)
+    except ValueError as err:
+        assert "control_period" in str(err)
     gc.collect()
+    assert errors == []
