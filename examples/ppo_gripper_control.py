@@ -148,13 +148,14 @@ def main(args: Args) -> dict:
     set_random_seed(args.seed)
     torch.set_num_threads(args.torch_threads)
     env_kwargs = {"action_deadband": args.action_deadband}
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-
     if args.action_mode not in ACTION_MODES:
         raise SystemExit(f"--action-mode {args.action_mode!r}: allowed {', '.join(ACTION_MODES)}")
     if args.vec not in VEC_KINDS:
         raise SystemExit(f"--vec {args.vec!r}: allowed {', '.join(VEC_KINDS)}")
+    if args.eval_episodes < 2:  # the comparison reports standard errors over the episodes
+        raise SystemExit(f"--eval-episodes {args.eval_episodes}: allowed a whole number >= 2")
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
 
     def make_env():
         env = FreshGripperEvery(gym.make(ENV_ID, **env_kwargs), args.new_gripper_every)

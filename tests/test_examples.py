@@ -197,6 +197,26 @@ def test_an_unknown_action_mode_is_refused(tmp_path):
     assert proc.returncode != 0 and "allowed continuous, full-speed" in proc.stderr
 
 
+def test_one_evaluation_episode_is_refused_before_any_work(tmp_path):
+    out = tmp_path / "run"
+    proc = subprocess.run(
+        [
+            sys.executable,
+            str(EXAMPLES / "ppo_gripper_control.py"),
+            "--eval-episodes",
+            "1",
+            "--out",
+            str(out),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env=ENV,
+    )
+    assert proc.returncode != 0 and "--eval-episodes 1: allowed a whole number >= 2" in proc.stderr
+    assert not out.exists()
+
+
 def test_compare_example_uses_q_learning_speed_and_the_ppo_policy(ppo_run, tmp_path):
     out, _ = ppo_run
     dest = tmp_path / "compare.json"

@@ -47,8 +47,8 @@ __all__ = [*_LAZY, "__version__"]
 if TYPE_CHECKING:  # for type checkers and IDEs; at run time the names load lazily
     from softtwin.checks import parse_speed
     from softtwin.config import ConfigError, GripperConfig, list_presets, load_config
-    from softtwin.control import to_control
     from softtwin.contact.objects import Box, Cylinder
+    from softtwin.control import to_control
     from softtwin.engine.threads import set_num_threads
     from softtwin.grasp import grasp_success
     from softtwin.sim import (

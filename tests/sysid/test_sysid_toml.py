@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import math
+import tomllib
 
 import pytest
 import tomlkit
-import tomllib
 from hypothesis import given, settings
 from hypothesis import strategies as st
 

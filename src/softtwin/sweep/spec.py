@@ -33,13 +33,13 @@ from __future__ import annotations
 import hashlib
 import itertools
 import json
+import tomllib
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-import tomllib
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from softtwin.checks import finite, parse_speed, whole_number
