@@ -56,13 +56,15 @@ def test_single_and_vector_env_write_the_same_info_layout():
     assert info["time"] == 3 * env.unwrapped.settings.control_period
 
 
-def test_the_vector_env_reads_no_private_attribute_of_the_batch():
+@pytest.mark.parametrize("module", ["gripper_vector", "sb3"])
+def test_no_private_attribute_of_another_object_is_read(module):
+    """The vector env uses the batch, and the SB3 adapter the vector env, through their
+    public methods only."""
     import ast
+    import importlib
     import inspect
 
-    from softtwin.envs import gripper_vector
-
-    tree = ast.parse(inspect.getsource(gripper_vector))
+    tree = ast.parse(inspect.getsource(importlib.import_module(f"softtwin.envs.{module}")))
     private = {
         node.attr
         for node in ast.walk(tree)

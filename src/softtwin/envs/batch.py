@@ -437,6 +437,42 @@ class GripperBatch:
         )
         return self._obs
 
+    def observe_rows(self, rows: np.ndarray) -> np.ndarray:
+        """Observations of ``rows`` only, which must have just been reset (their sensor-noise
+        blocks are fresh); the other rows' noise cursors do not move.
+
+        Parameters
+        ----------
+        rows : numpy.ndarray
+            Indices of the grippers to observe.
+
+        Returns
+        -------
+        numpy.ndarray
+            (len(rows), D) float32, a new array.
+        """
+        s, st = self.settings, self.state
+        if self._noise is None:
+            noise, pos = _NO_NOISE, _NO_POS
+        else:
+            noise, pos = self._noise[rows], self._noise_pos[rows]
+        obs = np.empty((rows.size, s.obs_size), dtype=np.float32)
+        _observe(
+            st.theta[rows],
+            st.omega[rows],
+            st.pressure[rows],
+            self.target[rows],
+            noise,
+            pos,
+            s.noise_std,
+            s.obs_low,
+            s.obs_high,
+            obs,
+        )
+        if self._noise is not None:
+            self._noise_pos[rows] = pos
+        return obs
+
     def _noise_for(self, rngs_of_rows: RowsRngs):
         """(noise, cursors) of the next observation, refilling used-up blocks; empty arrays
         without sensor noise."""

@@ -191,6 +191,39 @@ class GripperControlVectorEnv(VectorEnv):
         obs = b.observe(self._rows_rngs).copy()
         return obs, self._with_masks(b.reset_info())
 
+    def restart_rows(self, rows, new_gripper=None) -> np.ndarray:
+        """Start new episodes for ``rows`` now rather than at their next step.
+
+        For adapters to libraries whose vector envs reset a done sub-env within the step that
+        ended it (Stable-Baselines3): the rows draw exactly what this env's next step would have
+        drawn for them, the pending autoreset of those rows is cancelled, and their first
+        observations are returned.
+
+        Parameters
+        ----------
+        rows : array_like of int
+            The sub-envs to restart (typically those done at the last step).
+        new_gripper : array_like of bool, optional
+            Per row, whether the new episode starts with a fresh gripper (default: none does).
+
+        Returns
+        -------
+        numpy.ndarray
+            (len(rows), D) float32, the rows' first observations.
+        """
+        rows = np.asarray(rows, dtype=np.int64)
+        fresh = (
+            np.zeros(rows.size, dtype=bool)
+            if new_gripper is None
+            else np.broadcast_to(np.asarray(new_gripper, dtype=bool), rows.shape)
+        )
+        for group, new in ((rows[fresh], True), (rows[~fresh], False)):
+            if group.size:
+                self._batch.reset(group, self._rngs, None, new)
+        self._autoreset[rows] = False
+        self._n_autoreset = int(np.count_nonzero(self._autoreset))
+        return self._batch.observe_rows(rows)
+
     def step(self, actions):
         if not self._started:
             raise RuntimeError("GripperControlVectorEnv: call reset() before step()")

@@ -31,7 +31,6 @@ import gymnasium as gym
 import numpy as np
 
 from softtwin.checks import whole_number
-from softtwin.envs.kernels import _NO_NOISE, _observe
 from softtwin.envs.wrappers import ACTION_MODES, FULL_SPEED_LEVELS
 
 __all__ = ["ENV_ID", "make_vec_env"]
@@ -197,36 +196,7 @@ def _native_vec_env_class():
 
             The native env holds the reset for its next step; it is cancelled here, so that
             step advances every row."""
-            env = self.vector_env
-            b = env._batch
-            fresh = self._fresh(rows)
-            for group, new in ((rows[fresh], True), (rows[~fresh], False)):
-                if group.size:
-                    b.reset(group, env._rngs, None, new)
-            env._autoreset[rows] = False
-            env._n_autoreset = int(np.count_nonzero(env._autoreset))
-            # observe only the restarted rows: the others' noise cursors must not move
-            s, st = env.settings, b.state
-            if b._noise is None:
-                noise, pos = _NO_NOISE, np.zeros(0, dtype=np.int64)
-            else:
-                noise, pos = b._noise[rows], b._noise_pos[rows]
-            obs = np.empty((rows.size, s.obs_size), dtype=np.float32)
-            _observe(
-                st.theta[rows],
-                st.omega[rows],
-                st.pressure[rows],
-                b.target[rows],
-                noise,
-                pos,
-                s.noise_std,
-                s.obs_low,
-                s.obs_high,
-                obs,
-            )
-            if b._noise is not None:
-                b._noise_pos[rows] = pos
-            return obs
+            return self.vector_env.restart_rows(rows, self._fresh(rows))
 
         # ------------------------------------------------------------ plumbing
         def close(self) -> None:
