@@ -163,11 +163,126 @@ def test_too_short_trial(tmp_path):
 
 def test_mixed_trial_lengths_in_one_file(tmp_path):
     path = write(tmp_path, "mixed.csv", HEADER + ["trial"], rows(trial=0) + rows(n=N + 5, trial=1))
+    trials = read_csv(path)
+    assert [(t.trial_id, t.n_rows) for t in trials] == [(0, N), (1, N + 5)]
+    assert trials[1].first_line == N + 2
+    np.testing.assert_array_equal(trials[1].t, [float(r[0]) for r in rows(n=N + 5)])
+
+
+def test_comment_lines_before_and_after_the_header(tmp_path):
+    body = rows(trial=0) + rows(trial=1)
+    lines = ["# rig: bench 2", ",".join(HEADER + ["trial"])]
+    for k, r in enumerate(body):
+        if k in (0, 10, N):
+            lines.append("# operator note, 1,2,3")
+        lines.append(",".join(r))
+    path = tmp_path / "log.csv"
+    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    trials = read_csv(path)
+    assert [t.n_rows for t in trials] == [N, N]
+    assert trials[0].first_line == 4  # comment, header, comment, then the first row
+    assert trials[1].first_line == 2 + N + 3 + 1  # three comments among the rows so far
+    np.testing.assert_array_equal(trials[0].theta[0], [float(r[3]) for r in rows()])
+    body[12][3] = "x"
+    lines[2 + 1 + 12 + 1] = ",".join(body[12])  # data row 12 comes after two comments
+    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
     with pytest.raises(DataError) as e:
         read_csv(path)
-    one_line_error(
-        e, "mixed.csv", "column 'trial'", f"line {N + 2}", f"{N + 5} rows", "same length"
-    )
+    one_line_error(e, "log.csv", "column 'theta_0'", "line 17", "not a number")
+
+
+def test_several_unknown_columns_give_one_note_naming_them(tmp_path):
+    body = [r + ["a", "1"] for r in rows()]
+    path = write(tmp_path, "log.csv", HEADER + ["note", "valve"], body)
+    with pytest.warns(DataWarning) as caught:
+        ds = load_data(path)
+    assert len(caught) == 1 and len(ds.warnings) == 1
+    assert "'note'" in ds.warnings[0] and "'valve'" in ds.warnings[0]
+    assert "log.csv" in ds.warnings[0]
+
+
+def test_irregular_time_stamps_are_used_as_logged(tmp_path):
+    body = rows()
+    times = np.cumsum(np.r_[0.0, np.linspace(0.027, 0.042, N - 1)[::-1]])
+    for r, t in zip(body, times):
+        r[0] = f"{t:.5f}"
+    (trial,) = read_csv(write(tmp_path, "log.csv", HEADER, body))
+    np.testing.assert_array_equal(trial.t, [float(r[0]) for r in body])
+    assert np.ptp(np.diff(trial.t)) > 0.01
+
+
+def test_pressure_command_is_kept(tmp_path):
+    header = ["t", "pressure", "pressure_command", "theta_0"]
+    body = [[r[0], r[2], "96.5", r[3]] for r in rows()]
+    (trial,) = read_csv(write(tmp_path, "reg.csv", header, body))
+    assert trial.motor_speed is None
+    np.testing.assert_array_equal(trial.pressure_command, np.full(N, 96.5))
+    assert not trial.pressure_command.flags.writeable
+    (plain,) = read_csv(write(tmp_path, "plain.csv", HEADER, rows()))
+    assert plain.pressure_command is None and plain.session is None
+
+
+def test_pressure_command_alone_is_not_an_input(tmp_path):
+    header = ["t", "pressure_command", "theta_0"]
+    path = write(tmp_path, "log.csv", header, [[r[0], "96.5", r[3]] for r in rows()])
+    with pytest.raises(DataError) as e:
+        read_csv(path)
+    one_line_error(e, "log.csv", "motor_speed", "pressure_command")
+
+
+def test_session_column(tmp_path):
+    body = [r + ["0", "monday"] for r in rows()] + [r + ["1", "tuesday"] for r in rows(n=N + 3)]
+    path = write(tmp_path, "log.csv", HEADER + ["trial", "session"], body)
+    ds = load_data(path)
+    assert [t.session for t in ds.trials] == ["monday", "tuesday"]
+    assert ds.sessions == ("monday", "tuesday")
+
+
+def test_session_must_not_change_within_a_trial(tmp_path):
+    body = [r + ["a" if k < 20 else "b"] for k, r in enumerate(rows())]
+    path = write(tmp_path, "log.csv", HEADER + ["session"], body)
+    with pytest.raises(DataError) as e:
+        read_csv(path)
+    one_line_error(e, "log.csv", "column 'session'", "line 22", "changes within a trial")
+
+
+def test_empty_session_cell(tmp_path):
+    body = [r + ["" if k == 5 else "a"] for k, r in enumerate(rows())]
+    path = write(tmp_path, "log.csv", HEADER + ["session"], body)
+    with pytest.raises(DataError) as e:
+        read_csv(path)
+    one_line_error(e, "log.csv", "column 'session'", "line 7", "empty cell")
+
+
+def test_session_folders(tmp_path):
+    for session, n in (("day1", N), ("day2", N + 2)):
+        (tmp_path / session).mkdir()
+        write(tmp_path / session, "a.csv", HEADER, rows(n=n))
+        write(tmp_path / session, "b.csv", HEADER + ["trial"], rows(trial=0) + rows(trial=1))
+    write(tmp_path, "loose.csv", HEADER, rows())
+    ds = load_data(tmp_path)
+    assert [t.session for t in ds.trials] == [None] + ["day1"] * 3 + ["day2"] * 3
+    assert ds.sessions == ("day1", "day2")
+    assert [t.n_rows for t in ds.trials][1:5] == [N, N, N, N + 2]
+    (tmp_path / "empty").mkdir()
+    with pytest.warns(DataWarning, match="empty"):
+        assert len(load_data(tmp_path).trials) == 7
+
+
+def test_session_column_must_agree_with_its_folder(tmp_path):
+    (tmp_path / "day1").mkdir()
+    write(tmp_path / "day1", "ok.csv", HEADER + ["session"], [r + ["day1"] for r in rows()])
+    assert load_data(tmp_path).sessions == ("day1",)
+    write(tmp_path / "day1", "x.csv", HEADER + ["session"], [r + ["day2"] for r in rows()])
+    with pytest.raises(DataError) as e:
+        load_data(tmp_path)
+    one_line_error(e, "x.csv", "column 'session'", "line 2", "'day1'", "'day2'")
+
+
+def test_folder_of_empty_session_folders(tmp_path):
+    (tmp_path / "day1").mkdir()
+    with pytest.raises(DataError, match="no .csv file"), pytest.warns(DataWarning):
+        load_data(tmp_path)
 
 
 def test_trial_rows_must_be_contiguous(tmp_path):

@@ -1,22 +1,32 @@
 """Logged gripper data: CSV loading and validation.
 
-Format (one file, or a folder of ``*.csv`` files read in name order):
+A dataset is one ``.csv`` file, a folder of them (read in name order), or a folder of session
+folders: each subfolder holding ``.csv`` files is one session, named by the folder (files
+directly in the top folder then have no session).
 
-========================  ===========================================================
-column                    meaning
-========================  ===========================================================
-``t``                     time, s, strictly increasing within a trial (required)
-``motor_speed``           motor speed, rad/s (``motor_speed`` and/or ``pressure``)
-``pressure``              pump pressure, kPa
-``theta_0``, ``theta_1``  finger bending angles, rad, one column per logged finger
-``trial``                 optional integer: several trials in one file, rows contiguous
-``pump``                  optional integer: the pump the trial's motor/pressure belong to
-========================  ===========================================================
+==========================  =========================================================
+column                      meaning
+==========================  =========================================================
+``t``                       time, s, strictly increasing within a trial (required)
+``motor_speed``             motor speed, rad/s (``motor_speed`` and/or ``pressure``)
+``pressure``                measured pump or chamber pressure, kPa
+``pressure_command``        optional pressure set point, kPa (a regulator's input); kept
+                            on the trial, not yet used by the fit, so ``motor_speed``
+                            or ``pressure`` is still required
+``theta_0``, ``theta_1``    finger bending angles, rad, one column per logged finger
+``trial``                   optional integer: several trials in one file, rows contiguous
+``pump``                    optional integer: the pump the trial's motor/pressure belong to
+``session``                 optional name (any text): the session a trial was logged in,
+                            the same on every row of a trial
+==========================  =========================================================
 
-Lines starting with ``#`` are comments (a line mentioning "synthetic" labels the file as
-synthetic data) and blank lines are skipped. Other columns are ignored with a warning. Every
-used cell must be a finite number; the trials of one file must have the same number of rows
-(put trials of other lengths in a file of their own).
+Lines starting with ``#`` are comments, before the header or between data rows (a comment
+mentioning "synthetic" labels the file as synthetic data); blank lines are skipped. Other
+columns are ignored with one :class:`DataWarning` per file naming them. Every used cell must
+be a finite number (``session`` cells any non-empty text). Trials of one file may have
+different lengths. Time stamps are used as logged: they need not be evenly spaced, only
+strictly increasing within a trial (the fit simulates on its own grid and reads the twin at
+the logged times). A ``session`` column and a session folder must agree.
 
 Errors are :class:`DataError` (a ``ValueError``) with one line naming the file, the column
 and the first bad line of the file (line 1 is the first line of the file, so the header's
@@ -41,7 +51,8 @@ __all__ = ["MIN_ROWS", "DataError", "DataWarning", "Dataset", "Trial", "load_dat
 MIN_ROWS = 30
 
 _THETA = re.compile(r"^theta_(\d+)$")
-_KNOWN = ("t", "motor_speed", "pressure", "trial", "pump")
+_KNOWN = ("t", "motor_speed", "pressure", "pressure_command", "trial", "pump", "session")
+_TEXT = ("session",)
 
 
 class DataError(ValueError):
@@ -78,6 +89,12 @@ class Trial:
         The pump whose motor and pressure the trial logs.
     synthetic : bool, optional
         True when the file is labelled synthetic in its comment lines.
+    pressure_command : ndarray or None, optional
+        Pressure set point, kPa, shape (T,); None when not logged. Kept for pressure-regulated
+        rigs; the fit does not use it yet.
+    session : str or None, optional
+        The session the trial was logged in (its ``session`` column or its session folder);
+        None when not given.
     """
 
     source: str
@@ -90,6 +107,8 @@ class Trial:
     pressure: np.ndarray | None
     pump: int
     synthetic: bool = False
+    pressure_command: np.ndarray | None = None
+    session: str | None = None
 
     @property
     def label(self) -> str:
@@ -165,6 +184,11 @@ class Dataset:
         """True when any file is labelled synthetic in its comment lines."""
         return any(t.synthetic for t in self.trials)
 
+    @property
+    def sessions(self) -> tuple[str, ...]:
+        """The distinct sessions of the trials, in the order they first appear."""
+        return tuple(dict.fromkeys(t.session for t in self.trials if t.session is not None))
+
 
 def _warn(messages: list[str], text: str) -> None:
     messages.append(text)
@@ -172,13 +196,14 @@ def _warn(messages: list[str], text: str) -> None:
 
 
 def load_data(path: str | Path) -> Dataset:
-    """Read a CSV file or every ``*.csv`` file in a folder (in name order).
+    """Read a CSV file, every ``*.csv`` file in a folder, or a folder of session folders.
 
     Parameters
     ----------
     path : str or Path
-        A CSV file or a folder of them; other files in the folder are ignored with a
-        :class:`DataWarning`.
+        A CSV file, a folder of them, or a folder whose subfolders each hold one session's
+        CSV files (the subfolder's name is the session of its trials). Other files are ignored
+        with a :class:`DataWarning`.
 
     Returns
     -------
@@ -193,20 +218,37 @@ def load_data(path: str | Path) -> Dataset:
     path = Path(path)
     notes: list[str] = []
     if path.is_dir():
-        files = sorted(p for p in path.iterdir() if p.is_file() and p.suffix.lower() == ".csv")
-        for other in sorted(p for p in path.iterdir() if p.is_file() and p not in files):
-            if not other.name.startswith("."):
-                _warn(notes, f"{other}: not a .csv file, ignored")
-        if not files:
+        groups: list[tuple[str | None, list[Path]]] = [(None, _folder_files(path, notes))]
+        for sub in sorted(p for p in path.iterdir() if p.is_dir()):
+            if sub.name.startswith("."):
+                continue
+            files = _folder_files(sub, notes)
+            for inner in sorted(p for p in sub.iterdir() if p.is_dir()):
+                if not inner.name.startswith("."):
+                    _warn(notes, f"{inner}: folder inside a session folder, ignored")
+            if files:
+                groups.append((sub.name, files))
+            else:
+                _warn(notes, f"{sub}: folder holds no .csv file, ignored")
+        if not any(files for _, files in groups):
             raise DataError(f"{path}: folder holds no .csv file")
     elif path.exists():
-        files = [path]
+        groups = [(None, [path])]
     else:
         raise DataError(f"{path}: no such file or folder")
     trials: list[Trial] = []
-    for file in files:
-        trials.extend(read_csv(file, notes))
+    for session, files in groups:
+        for file in files:
+            trials.extend(_read(file, notes, session))
     return Dataset(source=str(path), trials=tuple(trials), warnings=tuple(notes))
+
+
+def _folder_files(folder: Path, notes: list[str]) -> list[Path]:
+    files = sorted(p for p in folder.iterdir() if p.is_file() and p.suffix.lower() == ".csv")
+    for other in sorted(p for p in folder.iterdir() if p.is_file() and p not in files):
+        if not other.name.startswith("."):
+            _warn(notes, f"{other}: not a .csv file, ignored")
+    return files
 
 
 def read_csv(path: str | Path, notes: list[str] | None = None) -> list[Trial]:
@@ -231,8 +273,10 @@ def read_csv(path: str | Path, notes: list[str] | None = None) -> list[Trial]:
         If the file cannot be read or breaks the format; the message names the file, the
         column and the line.
     """
-    path = Path(path)
-    notes = [] if notes is None else notes
+    return _read(Path(path), [] if notes is None else notes, None)
+
+
+def _read(path: Path, notes: list[str], folder_session: str | None) -> list[Trial]:
     src = str(path)
     if path.suffix.lower() != ".csv":
         raise DataError(f"{src}: not a CSV file (expected a .csv file or a folder of them)")
@@ -254,7 +298,7 @@ def read_csv(path: str | Path, notes: list[str] | None = None) -> list[Trial]:
     if not body:
         raise DataError(f"{src}: column 't', line {header_line}: no data rows after the header")
     values = _cells(body, header, columns, src)
-    return _split_trials(values, body, columns, src, synthetic)
+    return _split_trials(values, body, columns, src, synthetic, folder_session)
 
 
 def _rows(text: str, src: str) -> tuple[list[tuple[int, list[str]]], list[str]]:
@@ -288,7 +332,10 @@ def _header(header: list[str], line: int, src: str, notes: list[str]) -> dict[st
         if name in columns:
             raise DataError(f"{src}: column {name!r}, line {line}: appears twice in the header")
         columns[name] = k
-    allowed = "t, motor_speed and/or pressure, theta_0, theta_1, ... (optional trial, pump)"
+    allowed = (
+        "t, motor_speed and/or pressure, theta_0, theta_1, ... "
+        "(optional pressure_command, trial, pump, session)"
+    )
     if "t" not in columns:
         if len(names) == 1 or not any(_THETA.match(n) or n in _KNOWN for n in names):
             raise DataError(
@@ -304,20 +351,24 @@ def _header(header: list[str], line: int, src: str, notes: list[str]) -> dict[st
     if "motor_speed" not in columns and "pressure" not in columns:
         raise DataError(
             f"{src}: column 'motor_speed' is missing: neither motor_speed nor pressure "
-            f"in header line {line}; at least one is required"
+            f"in header line {line}; at least one is required (pressure_command alone is "
+            f"not used by the fit)"
         )
-    used = {}
-    for name, k in columns.items():
-        if name in _KNOWN or _THETA.match(name):
-            used[name] = k
-        else:
-            _warn(notes, f"{src}: column {name!r} is not part of the format, ignored")
+    used = {n: k for n, k in columns.items() if n in _KNOWN or _THETA.match(n)}
+    unknown = [n for n in columns if n not in used]
+    if len(unknown) == 1:
+        _warn(notes, f"{src}: column {unknown[0]!r} is not part of the format, ignored")
+    elif unknown:
+        names = ", ".join(repr(n) for n in unknown)
+        _warn(notes, f"{src}: columns {names} are not part of the format, ignored")
     return used
 
 
 def _cells(body, header, columns: dict[str, int], src: str) -> dict[str, np.ndarray]:
     n_cols = len(header)
-    out = {name: np.empty(len(body)) for name in columns}
+    out: dict[str, np.ndarray] = {
+        name: np.empty(len(body), dtype=object if name in _TEXT else np.float64) for name in columns
+    }
     order = sorted(columns.items(), key=lambda kv: kv[1])
     for r, (line, row) in enumerate(body):
         if len(row) < n_cols:
@@ -334,9 +385,13 @@ def _cells(body, header, columns: dict[str, int], src: str) -> dict[str, np.ndar
         for name, k in order:
             cell = row[k].strip()
             if not cell:
+                need = "a name" if name in _TEXT else "a number"
                 raise DataError(
-                    f"{src}: column {name!r}, line {line}: empty cell; every cell must be a number"
+                    f"{src}: column {name!r}, line {line}: empty cell; every cell must be {need}"
                 )
+            if name in _TEXT:
+                out[name][r] = cell
+                continue
             try:
                 v = float(cell)
             except ValueError:
@@ -363,7 +418,9 @@ def _cells(body, header, columns: dict[str, int], src: str) -> dict[str, np.ndar
     return out
 
 
-def _split_trials(values, body, columns, src: str, synthetic: bool) -> list[Trial]:
+def _split_trials(
+    values, body, columns, src: str, synthetic: bool, folder_session: str | None
+) -> list[Trial]:
     lines = np.array([line for line, _ in body])
     n = len(body)
     if "trial" in values:
@@ -417,6 +474,7 @@ def _split_trials(values, body, columns, src: str, synthetic: bool) -> list[Tria
                     f"within a trial (from {p[0]:g} to {values['pump'][k]:g})"
                 )
             pump = int(p[0])
+        session = _session(values, lines, lo, hi, src, where, folder_session)
         trials.append(
             Trial(
                 source=src,
@@ -429,18 +487,32 @@ def _split_trials(values, body, columns, src: str, synthetic: bool) -> list[Tria
                 pressure=_column(values, "pressure", lo, hi),
                 pump=pump,
                 synthetic=synthetic,
+                pressure_command=_column(values, "pressure_command", lo, hi),
+                session=session,
             )
         )
-    first = trials[0]
-    for tr in trials[1:]:
-        if tr.n_rows != first.n_rows:
-            raise DataError(
-                f"{src}: column 'trial', line {tr.first_line}: trial {tr.trial_id} has "
-                f"{tr.n_rows} rows but trial {first.trial_id} has {first.n_rows}; the "
-                f"trials of one file must have the same length (put trials of other "
-                f"lengths in a file of their own)"
-            )
     return trials
+
+
+def _session(values, lines, lo: int, hi: int, src: str, where: str, folder: str | None):
+    if "session" not in values:
+        return folder
+    names = values["session"][lo:hi]
+    change = np.flatnonzero(names != names[0])
+    if change.size:
+        k = lo + int(change[0])
+        raise DataError(
+            f"{src}: column 'session', line {lines[k]}: {where}session changes within a "
+            f"trial (from {names[0]!r} to {names[change[0]]!r}); give each session its own "
+            f"trial numbers"
+        )
+    name = str(names[0])
+    if folder is not None and name != folder:
+        raise DataError(
+            f"{src}: column 'session', line {lines[lo]}: {where}session {name!r} differs "
+            f"from its session folder {folder!r}; give the session one way or make them agree"
+        )
+    return name
 
 
 def _column(values, name: str, lo: int, hi: int) -> np.ndarray | None:
