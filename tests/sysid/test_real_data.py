@@ -1,0 +1,114 @@
+"""The shared real data (a soft bending actuator on a pressure regulator) load as logged.
+
+The data live in the ``shared`` folder beside the repository (``shared/data/asu-softarm``, see
+its README); every test here skips when that folder is absent.
+"""
+
+from __future__ import annotations
+
+import csv
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from softtwin.cli import main
+from softtwin.sysid import DataError, DataWarning, load_data
+
+DATA = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "asu-softarm"
+
+pytestmark = pytest.mark.skipif(
+    not DATA.is_dir(), reason=f"the shared real data folder {DATA} is absent"
+)
+
+COLUMNS = ("t", "pressure", "pressure_command", "theta_0")
+
+
+def files():
+    return sorted(DATA.glob("*.csv"))
+
+
+def stem(path: Path) -> str:
+    """The session of a file: its name between the pressure tag and the repeat number."""
+    return path.stem.split("_", 1)[1].rsplit("_", 1)[0]
+
+
+def parse(path: Path) -> dict[str, np.ndarray]:
+    """Read a file with the csv module alone: comments skipped, the first other row the header."""
+    with path.open(newline="", encoding="utf-8") as fh:
+        rows = [r for r in csv.reader(fh) if r and not r[0].startswith("#")]
+    header, body = rows[0], rows[1:]
+    return {name: np.array([float(r[k]) for r in body]) for k, name in enumerate(header)}
+
+
+def test_every_file_loads_with_the_files_numbers():
+    assert len(files()) == 9
+    with pytest.warns(DataWarning, match="README.md"):  # the README is noted, not read
+        ds = load_data(DATA)
+    assert len(ds.trials) == 9 and not ds.synthetic
+    assert ds.sessions == () and all(t.session is None for t in ds.trials)
+    assert len(ds.warnings) == 1 and "README.md" in ds.warnings[0]
+    assert len({t.n_rows for t in ds.trials}) > 1  # the trials differ in length
+    for path, trial in zip(files(), ds.trials):
+        ref = parse(path)
+        assert set(ref) == set(COLUMNS)
+        assert trial.source == str(path) and trial.fingers == (0,)
+        assert trial.first_line == 6  # four comment lines, then the header
+        assert trial.motor_speed is None
+        np.testing.assert_array_equal(trial.t, ref["t"])
+        np.testing.assert_array_equal(trial.pressure, ref["pressure"])
+        np.testing.assert_array_equal(trial.pressure_command, ref["pressure_command"])
+        np.testing.assert_array_equal(trial.theta[0], ref["theta_0"])
+
+
+def test_one_folder_per_session(tmp_path):
+    for path in files():
+        folder = tmp_path / stem(path)
+        folder.mkdir(exist_ok=True)
+        shutil.copy(path, folder / path.name)
+    ds = load_data(tmp_path)
+    assert ds.sessions == ("jan10-4", "jan10-5", "jan4")
+    assert [t.session for t in ds.trials] == [s for s in ds.sessions for _ in range(3)]
+    assert not ds.warnings
+    by_name = {Path(t.source).name: t for t in ds.trials}
+    for path in files():
+        np.testing.assert_array_equal(by_name[path.name].theta[0], parse(path)["theta_0"])
+
+
+def test_a_session_column_added_to_each_file(tmp_path):
+    for path in files():
+        lines = path.read_text(encoding="utf-8").splitlines()
+        out = []
+        for line in lines:
+            if line.startswith("#"):
+                out.append(line)
+            elif line.startswith("t,"):
+                out.append(line + ",session")
+            else:
+                out.append(f"{line},{stem(path)}")
+        (tmp_path / path.name).write_text("\n".join(out) + "\n", encoding="utf-8")
+    ds = load_data(tmp_path)
+    assert sorted(ds.sessions) == ["jan10-4", "jan10-5", "jan4"]
+    assert [t.session for t in ds.trials] == [stem(p) for p in files()]
+    for path, trial in zip(files(), ds.trials):
+        np.testing.assert_array_equal(trial.pressure, parse(path)["pressure"])
+
+
+def test_a_broken_copy_is_refused_in_one_line_and_nothing_is_written(tmp_path, capsys):
+    src = files()[3]
+    lines = src.read_text(encoding="utf-8").splitlines()
+    cells = lines[100].split(",")
+    cells[3] = "nan"
+    lines[100] = ",".join(cells)
+    bad = tmp_path / src.name
+    bad.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    with pytest.raises(DataError) as e:
+        load_data(bad)
+    msg = str(e.value)
+    assert "\n" not in msg and src.name in msg and "column 'theta_0'" in msg and "line 101" in msg
+    out = tmp_path / "fitted.toml"
+    assert main(["identify", str(bad), "--out", str(out), "--report", str(tmp_path / "r")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "line 101" in err[0]
+    assert sorted(p.name for p in tmp_path.iterdir()) == [src.name]
