@@ -180,7 +180,8 @@ def finger_placements(cfg: GripperConfig) -> list[tuple[tuple[float, float], flo
 
 def grasp_centre(cfg: GripperConfig) -> tuple[float, float]:
     """Default object position: the mean base point moved half a finger length along the mean
-    finger direction (over distinct placements).
+    finger direction (over distinct placements); with one placement, moved further by half
+    ``contact.spacing`` to the side the finger curls to.
 
     Parameters
     ----------
@@ -194,6 +195,15 @@ def grasp_centre(cfg: GripperConfig) -> tuple[float, float]:
     """
     # distinct placements only: fingers stacked on one base count once
     places = sorted({(p[0], round(p[1], 12)) for p in finger_placements(cfg)})
+    if len(places) == 1:
+        # a lone finger's centre line would put the object on it: move the object to the
+        # side the finger curls to, by half the default spacing (where a mirrored finger
+        # would leave it)
+        (bx, by), ang, bend = finger_placements(cfg)[0]
+        dx, dy = math.cos(ang), math.sin(ang)
+        half, side = 0.5 * cfg.contact.length, 0.5 * cfg.contact.spacing
+        x, y = bx + half * dx - bend * dy * side, by + half * dy + bend * dx * side
+        return float(np.round(x, 12)), float(np.round(y, 12))
     bx = np.mean([p[0][0] for p in places])
     by = np.mean([p[0][1] for p in places])
     dx = np.mean([math.cos(p[1]) for p in places])
