@@ -10,6 +10,7 @@ from hypothesis import given
 from hypothesis import strategies as hs
 
 import softtwin as st
+from softtwin.cli import main
 from softtwin.config import ConfigError
 
 
@@ -27,6 +28,22 @@ def test_required_presets_exist():
     assert st.load_config("three-finger").n_fingers == 3
     nl = st.load_config("nonlinear")
     assert all(f.k3 > 0 for f in nl.fingers)
+
+
+def test_one_finger_preset(capsys):
+    cfg = st.load_config("one-finger")
+    assert (cfg.n_pumps, cfg.n_fingers) == (1, 1)
+    assert cfg.softening.d_inf == 0.0
+    finger, pump = cfg.fingers[0], cfg.pumps[0]
+    assert finger.k2 == 0.0 and finger.k3 == 0.0
+    # the default target is reachable below the pump's largest pressure
+    assert finger.G * pump.max_pressure > cfg.default_target
+    run = st.simulate(cfg, speed=pump.max_speed, duration=3.0, nominal=True)
+    assert run.theta.shape == (1, run.t.size)
+    assert run.theta[0, -1] == pytest.approx(cfg.default_target, abs=0.01)
+    assert np.all(np.isfinite(run.theta)) and run.theta.max() < finger.theta_max
+    assert main(["presets"]) == 0
+    assert "one-finger" in capsys.readouterr().out
 
 
 BAD_CONFIGS = [

@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from softtwin.cli import main
+from softtwin.config import load_config
 from softtwin.sysid import DataError, DataWarning, load_data
 
 DATA = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "asu-softarm"
@@ -112,3 +113,28 @@ def test_a_broken_copy_is_refused_in_one_line_and_nothing_is_written(tmp_path, c
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "line 101" in err[0]
     assert sorted(p.name for p in tmp_path.iterdir()) == [src.name]
+
+
+def test_one_finger_preset_numbers_are_the_datas():
+    """The preset's gain, target and pressure slew are those of the jan10 sessions."""
+    cfg = load_config("one-finger")
+    pump, finger = cfg.pumps[0], cfg.fingers[0]
+    with pytest.warns(DataWarning, match="README.md"):
+        ds = load_data(DATA)
+    gains, plateaus, slews = [], [], []
+    for trial in ds.trials:
+        if stem(Path(trial.source)).startswith("jan10"):
+            hold = (trial.t > 5.0) & (trial.t < 9.5)  # the first step's plateau
+            p, theta = trial.pressure[hold].mean(), trial.theta[0][hold].mean()
+            gains.append(theta / p)
+            plateaus.append(theta)
+            rise = (
+                trial.t[np.argmax(trial.pressure > 0.9 * p)]
+                - trial.t[np.argmax(trial.pressure > 0.1 * p)]
+            )
+            slews.append(0.8 * p / rise)
+    assert len(gains) == 6
+    assert min(gains) <= finger.G <= max(gains)
+    assert min(plateaus) <= cfg.default_target <= max(plateaus)
+    assert pump.B * pump.max_speed == pytest.approx(np.median(slews), rel=0.05)
+    assert finger.theta_max > max(t.theta.max() for t in ds.trials)
