@@ -25,6 +25,7 @@ __all__ = [
     "FingerConfig",
     "UncertaintyConfig",
     "SofteningConfig",
+    "SensorsConfig",
     "FingerPlacement",
     "ContactConfig",
     "GripperConfig",
@@ -42,8 +43,26 @@ class _Model(BaseModel):
 
 
 class PumpConfig(_Model):
-    """One syringe pump driven by a motor (paper eq. 3: dp/dt = B * w)."""
+    """One pressure source: the paper's syringe or a pressure regulator.
 
+    ``source = "syringe"`` (default, paper eq. 3): motor speed w in, dp/dt = B * w.
+    ``source = "regulator"``: a pressure set point u in (kPa); the pressure follows it as a first
+    order lag with a rate limit, dp/dt = clip((u - p) / tau, -rate_limit, rate_limit). The
+    syringe fields still bound the regulator: ``max_pressure`` caps the set point, and
+    ``B * max_speed`` is the slew a speed command maps to where an interface speaks motor speed.
+    """
+
+    source: Literal["syringe", "regulator"] = Field(
+        default="syringe", description="what drives the pressure: a syringe or a regulator"
+    )
+    tau: float = Field(
+        default=0.0, ge=0, le=100.0, description="regulator lag time constant, s (0: no lag)"
+    )
+    rate_limit: float = Field(
+        default=0.0,
+        ge=0,
+        description="regulator pressure slew limit, kPa/s (0: no limit)",
+    )
     B: float = Field(gt=0, description="pressure gain, kPa per rad of motor travel")
     max_speed: float = Field(gt=0, description="largest motor speed magnitude, rad/s")
     max_pressure: float = Field(gt=0, description="largest pressure the pump holds, kPa")
@@ -128,6 +147,13 @@ class UncertaintyConfig(_Model):
     speeds: list[float] = Field(min_length=1, description="motor speeds, rad/s, increasing")
     sigma_zeta: list[float] = Field(min_length=1, description="spread of zeta at each speed")
     sigma_wn: list[float] = Field(min_length=1, description="spread of wn at each speed, rad/s")
+    sigma_gain: float = Field(
+        default=0.0,
+        ge=0,
+        le=1.0,
+        description="relative spread of the static gain G between sessions (one draw per "
+        "sample, shared by a pump's fingers), fraction; 0: none (the paper)",
+    )
 
     @model_validator(mode="after")
     def _table(self) -> UncertaintyConfig:
@@ -145,6 +171,34 @@ class UncertaintyConfig(_Model):
             if any(v < 0 for v in getattr(self, name)):
                 raise ValueError(f"{name} must be >= 0; got {getattr(self, name)}")
         return self
+
+
+class SensorsConfig(_Model):
+    """What the gripper's sensors report (applied to every output and observation).
+
+    The reported angle is the true angle ``angle_delay`` seconds earlier plus noise; the reported
+    pressure is ``pressure_gain * p + pressure_offset`` plus noise. Defaults are ideal sensors,
+    which leave every output equal to the state.
+    """
+
+    angle_delay: float = Field(default=0.0, ge=0, le=10.0, description="angle sensor delay, s")
+    angle_noise: float = Field(
+        default=0.0, ge=0, le=1.0, description="angle sensor noise, standard deviation, rad"
+    )
+    pressure_offset: float = Field(
+        default=0.0, ge=-1000.0, le=1000.0, description="pressure sensor offset, kPa"
+    )
+    pressure_gain: float = Field(
+        default=1.0, gt=0, le=10.0, description="pressure sensor gain, reported kPa per kPa"
+    )
+    pressure_noise: float = Field(
+        default=0.0, ge=0, le=1000.0, description="pressure sensor noise, standard deviation, kPa"
+    )
+
+    @property
+    def ideal(self) -> bool:
+        """True when the sensors report the state unchanged."""
+        return self == SensorsConfig()
 
 
 class SofteningConfig(_Model):
@@ -229,6 +283,7 @@ class GripperConfig(_Model):
     fingers: list[FingerConfig] = Field(min_length=1)
     uncertainty: UncertaintyConfig
     softening: SofteningConfig = SofteningConfig()
+    sensors: SensorsConfig = SensorsConfig()
     contact: ContactConfig = ContactConfig()
     default_target: float = Field(default=1.0, ge=0, description="default grasp target, rad")
     dt: float = Field(default=0.01, gt=0, le=0.1, description="default output step, s")
