@@ -215,8 +215,8 @@ def _pressure_free(p0, w, b, inv_tau, t):
     """Pressure after t seconds at motor speed w from p0, before clipping, kPa."""
     if inv_tau == 0.0:
         return p0 + b * w * t
-    p_inf = b * w / inv_tau
-    return p_inf + (p0 - p_inf) * math.exp(-t * inv_tau)
+    # p0 + (p_inf - p0) (1 - exp(-t / tau)) with expm1: exact as tau grows (no-leak limit)
+    return p0 - (b * w / inv_tau - p0) * math.expm1(-t * inv_tau)
 
 
 @njit(cache=True)

@@ -91,8 +91,8 @@ def _pressure(p0, w, b, inv_tau, pmax, t):
     if inv_tau == 0.0:
         p = p0 + b * w * t
     else:
-        p_inf = b * w / inv_tau
-        p = p_inf + (p0 - p_inf) * np.exp(-t * inv_tau)
+        # expm1 keeps the no-leak limit exact as tau grows
+        p = p0 - (b * w / inv_tau - p0) * np.expm1(-t * inv_tau)
     return np.clip(p, 0.0, pmax)
 
 
