@@ -20,7 +20,7 @@ import numpy as np
 
 from softtwin.checks import finite, non_negative, positive, whole_number
 from softtwin.config import ConfigError, GripperConfig, load_config
-from softtwin.model.command import check_target
+from softtwin.model.command import check_target, reachable_target
 from softtwin.model.params import GripperArrays
 
 __all__ = [
@@ -157,7 +157,8 @@ def make_settings(
         Integrator (RK4) substeps per control period, 1..1000.
     target_range : sequence of two floats, optional
         (low, high) of the drawn targets, rad, with 0 <= low <= high <= theta_max and high
-        reachable; default 0.5 to 1.5 times the config's ``default_target``.
+        reachable; default 0.5 to 1.5 times the config's ``default_target``, the high end capped
+        at the highest target the pumps reach (:func:`softtwin.model.command.reachable_target`).
     target_per : str, optional
         "pump" (one target per pump, shared by its fingers) or "finger".
     domain_randomization : bool, optional
@@ -231,7 +232,9 @@ def make_settings(
 
 def _target_range(arrays: GripperArrays, cfg: GripperConfig, target_range):
     if target_range is None:
-        target_range = (0.5 * cfg.default_target, 1.5 * cfg.default_target)
+        # capped where the stroke or max_pressure ends (a stiffening finger reaches less)
+        high = min(1.5 * cfg.default_target, float(reachable_target(arrays).min()))
+        target_range = (min(0.5 * cfg.default_target, high), high)
     try:
         lo, hi = (float(v) for v in target_range)
     except (TypeError, ValueError):

@@ -2,7 +2,8 @@
 
 A command becomes two arrays of shape (pumps, steps): the motor speed w (rad/s) held over each
 step, and the travel goal (rad) at which the motor stops. A grasp command at speed v runs every
-pump at +v until its travel gives the target on the pump's nominal finger(s), then stops; a
+pump at +v until its travel gives the target on the pump's nominal finger(s) through the static
+law f(theta*) = G B phi (:func:`softtwin.model.pump.travel_for_target`), then stops; a
 release runs at -v back to zero travel. A speed profile runs as given, the stroke ends being the
 only goals.
 """
@@ -16,6 +17,7 @@ import numpy as np
 from softtwin.config import ConfigError
 from softtwin.model.params import GripperArrays
 from softtwin.model.pump import travel_for_target
+from softtwin.model.stiffness import restoring_curve
 from softtwin.model.uncertainty import sigma_at
 
 __all__ = [
@@ -24,6 +26,7 @@ __all__ = [
     "GraspPlan",
     "plan_grasp",
     "profile_inputs",
+    "reachable_target",
     "settle_time",
 ]
 
@@ -55,6 +58,46 @@ def check_speed(arrays: GripperArrays, speed: float, name: str = "speed") -> flo
             f"{name} = {speed:.6g} rad/s: allowed 0 < {name} <= max_speed = {vmax:.6g}"
         )
     return float(speed)
+
+
+def reachable_target(arrays: GripperArrays) -> np.ndarray:
+    """The highest target each pump can give all its fingers at once, at steady state.
+
+    The travel is limited by the stroke and by ``max_pressure / B``; the highest common target t
+    of a pump's fingers solves mean_i f_i(t) = mean_i G_i B phi_max (t = mean G B phi_max for
+    linear fingers), capped at the smallest theta_max among them.
+
+    Parameters
+    ----------
+    arrays : GripperArrays
+        The gripper's parameters.
+
+    Returns
+    -------
+    ndarray, (P,)
+        Highest reachable common target of each pump's fingers, rad.
+    """
+    out = np.empty(arrays.n_pumps)
+    for j in range(arrays.n_pumps):
+        mine = arrays.pump_of == j
+        b = arrays.B[j]
+        reach = min(arrays.stroke[j], arrays.max_pressure[j] / b)
+        best = reach * b * arrays.gain[mine].mean()
+        if not arrays.is_linear:
+            k2, k3, tmax = arrays.k2[mine], arrays.k3[mine], float(arrays.theta_max[mine].min())
+            lo, hi = 0.0, tmax
+            if restoring_curve(tmax, k2, k3).mean() <= best:
+                lo = hi
+            # the mean of increasing curves increases: bisection to the last bit
+            for _ in range(80):
+                mid = 0.5 * (lo + hi)
+                if restoring_curve(mid, k2, k3).mean() <= best:
+                    lo = mid
+                else:
+                    hi = mid
+            best = lo
+        out[j] = best
+    return out
 
 
 def check_target(arrays: GripperArrays, target) -> np.ndarray:
@@ -96,7 +139,7 @@ def check_target(arrays: GripperArrays, target) -> np.ndarray:
         reach = min(stroke, pmax / b)
         if phi > reach * (1 + 1e-12):
             mine = arrays.pump_of == j
-            best = reach * b * arrays.gain[mine].mean()
+            best = reachable_target(arrays)[j]
             raise ConfigError(
                 f"target = {tgt[mine].mean():.6g} rad needs {phi:.4g} rad of travel on pump {j}, "
                 f"beyond its stroke or max_pressure; reachable targets: [0, {best:.4g}] rad"
