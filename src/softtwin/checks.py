@@ -1,5 +1,5 @@
 """Validators shared by every input boundary: whole numbers, finite and positive values, speeds,
-output paths.
+output paths, and the work budget of a request.
 
 Each one takes the value and the ``name`` to put in the message, and raises
 :class:`softtwin.config.ConfigError` (a ``ValueError``) naming the field, the value and what is
@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 import numbers
+import os
 import re
 from collections.abc import Sequence
 from pathlib import Path
@@ -18,7 +19,14 @@ from pathlib import Path
 from softtwin.config import ConfigError
 
 __all__ = [
+    "MAX_STEPS",
+    "MAX_WORK",
+    "available_memory",
     "finite",
+    "memory_budget",
+    "step_budget",
+    "work_budget",
+    "worker_budget",
     "non_negative",
     "output_file",
     "output_folder",
@@ -288,3 +296,164 @@ def output_folder(path: str | Path, name: str, *, parents: bool = False) -> Path
     elif not path.parent.is_dir():
         raise ConfigError(f"{name} {path}: parent folder {path.parent} does not exist")
     return path
+
+
+#: Largest number of time steps of one run or command (1e8 steps: 11.6 days at dt = 0.01 s).
+MAX_STEPS = 10**8
+#: Largest number of finger-steps (steps x samples x fingers) one call may integrate: about
+#: half an hour of the compiled kernel on one core.
+MAX_WORK = 10**11
+#: Share of the available memory one request may claim for its arrays.
+MEMORY_SHARE = 0.5
+
+
+def available_memory() -> int:
+    """Bytes of memory available to new allocations on this machine.
+
+    Linux's ``MemAvailable`` (free memory plus what the page cache can give back); elsewhere
+    the free physical pages (``os.sysconf``); 2**62 when neither can be read.
+
+    Returns
+    -------
+    int
+        Bytes.
+    """
+    try:
+        with open("/proc/meminfo", encoding="ascii") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        return int(os.sysconf("SC_AVPHYS_PAGES")) * int(os.sysconf("SC_PAGE_SIZE"))
+    except (OSError, ValueError, AttributeError):
+        return 2**62
+
+
+def step_budget(steps: float, name: str, detail: str = "") -> int:
+    """Return ``steps`` as an int if one run of that many time steps is allowed.
+
+    Parameters
+    ----------
+    steps : float
+        Number of time steps the request needs (computed before any array is made).
+    name : str
+        The parameter or flag that sets it, first word of the message (``"speed"``,
+        ``"duration"``).
+    detail : str, optional
+        What gives that many steps (``"speed = 1e-12 rad/s, dt = 0.01 s"``), put in the message.
+
+    Returns
+    -------
+    int
+
+    Raises
+    ------
+    ConfigError
+        If ``steps`` is not finite or exceeds :data:`MAX_STEPS`.
+
+    Examples
+    --------
+    >>> step_budget(1000.0, "duration")
+    1000
+    """
+    if not math.isfinite(steps) or steps > MAX_STEPS:
+        why = f" ({detail})" if detail else ""
+        raise ConfigError(
+            f"{name}: the request needs {steps:.3g} time steps{why}; allowed at most "
+            f"{MAX_STEPS:.0e} steps per run"
+        )
+    return int(steps)
+
+
+def work_budget(
+    name: str, *, steps: int, samples: int = 1, fingers: int = 1, stored_bytes: float = 0
+) -> None:
+    """Refuse a request whose work or memory exceeds the budget, before any work.
+
+    Parameters
+    ----------
+    name : str
+        The parameter or flag that sets the size, first word of the message (``"samples"``).
+    steps : int
+        Time steps of each trial.
+    samples : int, optional
+        Trials integrated.
+    fingers : int, optional
+        Fingers of each trial.
+    stored_bytes : float, optional
+        Bytes of the arrays the request keeps, B; checked by :func:`memory_budget`.
+
+    Raises
+    ------
+    ConfigError
+        If steps x samples x fingers exceeds :data:`MAX_WORK`, or the arrays do not fit.
+
+    Examples
+    --------
+    >>> work_budget("samples", steps=500, samples=2000, fingers=2)
+    """
+    work = float(steps) * float(samples) * float(fingers)
+    if not math.isfinite(work) or work > MAX_WORK:
+        raise ConfigError(
+            f"{name}: the request needs {steps} steps x {samples} samples x {fingers} fingers "
+            f"= {work:.3g} finger-steps; allowed at most {MAX_WORK:.0e}"
+        )
+    memory_budget(name, stored_bytes)
+
+
+def memory_budget(name: str, stored_bytes: float) -> None:
+    """Refuse a request whose arrays would take more than half the available memory.
+
+    Parameters
+    ----------
+    name : str
+        The parameter or flag that sets the size, first word of the message.
+    stored_bytes : float
+        Bytes the request allocates, B.
+
+    Raises
+    ------
+    ConfigError
+        If ``stored_bytes`` exceeds :data:`MEMORY_SHARE` of :func:`available_memory`.
+
+    Examples
+    --------
+    >>> memory_budget("samples", 1e6)
+    """
+    limit = MEMORY_SHARE * available_memory()
+    if not math.isfinite(stored_bytes) or stored_bytes > limit:
+        raise ConfigError(
+            f"{name}: the request needs {stored_bytes / 2**20:.4g} MiB of arrays; allowed at "
+            f"most {limit / 2**20:.4g} MiB (half the memory available now)"
+        )
+
+
+def worker_budget(workers: object, name: str = "workers") -> int:
+    """Return ``workers`` as an int if it is 1..os.cpu_count().
+
+    More processes than cores only add memory and switching, never speed.
+
+    Parameters
+    ----------
+    workers : object
+        The requested number of worker processes.
+    name : str, optional
+        The parameter or flag named in the message.
+
+    Returns
+    -------
+    int
+
+    Raises
+    ------
+    ConfigError
+        If ``workers`` is not a whole number in 1..os.cpu_count().
+
+    Examples
+    --------
+    >>> worker_budget(1)
+    1
+    """
+    return whole_number(workers, name, low=1, high=os.cpu_count() or 1)

@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from softtwin.checks import whole_number, work_budget
 from softtwin.config import ConfigError, GripperConfig, load_config
 from softtwin.engine.rollout import GripperState, advance
 from softtwin.model.command import check_speed, plan_grasp, profile_inputs
@@ -161,6 +162,13 @@ class Gripper:
                 self.softening,
             )
             w, goal, tgt, spd = plan.w_cmd, plan.goal, plan.target, plan.speed
+        n_rec = (a.n_fingers + 2 * a.n_pumps) * w.shape[1]
+        work_budget(
+            "duration" if duration is not None or motor_speed is not None else "speed",
+            steps=w.shape[1],
+            fingers=a.n_fingers,
+            stored_bytes=16.0 * n_rec,
+        )
         seed = _resolve_seed(seed, nominal)
         xi = _draws(seed, 0, 1, a.n_fingers)
         state = self._state(1)
@@ -266,6 +274,12 @@ class Gripper:
             self.softening,
         )
         n_f = a.n_fingers
+        n_t = plan.w_cmd.shape[1]
+        kept = (
+            samples * n_f * (8 + (n_t + 1 if trajectories else 0))
+            + min(samples, chunk_size) * n_f * 8
+        )
+        work_budget("samples", steps=n_t, samples=samples, fingers=n_f, stored_bytes=8.0 * kept)
         final = np.empty((samples, n_f))
         spread = np.zeros(samples)
         xi_all = np.empty((samples, n_f, 2))
@@ -500,7 +514,8 @@ class MonteCarloResult:
         -------
         dict
             ``config``, ``speed`` (rad/s), ``target`` (rad), ``samples``, ``seed``,
-            ``sigma_ess`` and ``mean_ess`` (rad, per finger), ``spread_deg`` (see
+            ``sigma_ess`` (rad, per finger; None for one sample, whose spread is undefined)
+            and ``mean_ess`` (rad, per finger), ``spread_deg`` (see
             :meth:`spread_deg`), ``duration`` and ``dt`` (s).
         """
         return {
@@ -509,7 +524,7 @@ class MonteCarloResult:
             "target": self.target.tolist(),
             "samples": self.samples,
             "seed": self.seed if isinstance(self.seed, (int, type(None))) else str(self.seed),
-            "sigma_ess": self.sigma_ess.tolist(),
+            "sigma_ess": self.sigma_ess.tolist() if self.samples >= 2 else None,
             "mean_ess": self.mean_ess.tolist(),
             "spread_deg": self.spread_deg(),
             "duration": self.duration,
@@ -537,15 +552,13 @@ def _draws(seed, lo: int, hi: int, n_f: int) -> np.ndarray:
 
 
 def _check_dt(dt) -> float:
-    if not np.isfinite(dt) or dt <= 0 or dt > 0.1:
+    if isinstance(dt, (bool, str)) or not np.isfinite(dt) or dt <= 0 or dt > 0.1:
         raise ConfigError(f"dt = {dt}: allowed 0 < dt <= 0.1 s")
     return float(dt)
 
 
 def _check_count(n, name: str) -> int:
-    if isinstance(n, bool) or int(n) != n or n < 1:
-        raise ConfigError(f"{name} = {n!r}: allowed a whole number >= 1")
-    return int(n)
+    return whole_number(n, name, low=1)
 
 
 def _gripper(cfg) -> Gripper:

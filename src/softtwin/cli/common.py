@@ -103,6 +103,7 @@ FLAGS = {
     "duration": "--duration",
     "out": "--out",
     "samples": "--samples",
+    "speed": "--speed",
     "target": "--target",
     "workers": "--workers",
 }

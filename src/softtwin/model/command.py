@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from softtwin.checks import memory_budget, step_budget
 from softtwin.config import ConfigError
 from softtwin.model.params import GripperArrays
 from softtwin.model.pump import travel_for_target
@@ -259,11 +260,15 @@ def plan_grasp(
     t_stop = float(travel.max() / speed)
     settle = settle_time(arrays, speed, softening)
     t_release = t_stop + settle if release else None
+    cause = "speed" if duration is None else "duration"
     if duration is None:
         duration = t_stop + settle if not release else 2 * (t_stop + settle)
     elif not np.isfinite(duration) or duration <= 0:
         raise ConfigError(f"duration = {duration}: allowed > 0 s")
+    detail = f"speed = {speed:.6g} rad/s, duration = {duration:.6g} s, dt = {dt:.6g} s"
+    step_budget(duration / dt, cause, detail)
     n_steps = int(round(duration / dt))
+    memory_budget(cause, 16.0 * arrays.n_pumps * n_steps)
     if n_steps < 1:
         raise ConfigError(f"duration = {duration} s is shorter than one step dt = {dt} s")
     w = np.full((arrays.n_pumps, n_steps), speed)
