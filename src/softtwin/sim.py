@@ -175,6 +175,7 @@ class Gripper:
         th, p, ws, spread = advance(
             a, xi, state, w[None], goal[None], dt, cfg.substeps, record=True, backend=backend
         )
+        _finite_result(theta=th, pressure=p, final=state.theta)
         self._cycles = state.cycles[0].copy()
         self._n_eff = state.n_eff[0].copy()
         n_t = w.shape[1]
@@ -300,6 +301,7 @@ class Gripper:
                 max_spread=spread[lo:hi],
                 backend=backend,
             )
+            _finite_result(final=state.theta)
             np.maximum(spread[lo:hi], state.spread, out=spread[lo:hi])
             final[lo:hi] = state.theta
             xi_all[lo:hi] = xi
@@ -555,6 +557,16 @@ def _check_dt(dt) -> float:
     if isinstance(dt, (bool, str)) or not np.isfinite(dt) or dt <= 0 or dt > 0.1:
         raise ConfigError(f"dt = {dt}: allowed 0 < dt <= 0.1 s")
     return float(dt)
+
+
+def _finite_result(**arrays) -> None:
+    """Refuse a result that holds a NaN or an infinity: the run left the model's domain."""
+    for name, values in arrays.items():
+        if not np.isfinite(values).all():
+            raise ConfigError(
+                f"config: the run gave a non-finite {name}; the parameters leave the model's "
+                "stable range (lower the stiffness k2, k3 or wn, or the step dt / substeps)"
+            )
 
 
 def _check_count(n, name: str) -> int:

@@ -421,11 +421,41 @@ def print_table(table, name_column: int = 0) -> None:
 
 
 def write_json(obj) -> None:
-    """Print ``obj`` as indented JSON on stdout (NaN and infinity refused).
+    """Print ``obj`` as indented JSON on stdout; a NaN or infinity ends the command instead.
+
+    A non-finite number in a result means the run went wrong: it is reported through
+    :func:`fail` (one line, exit status 2), never printed.
 
     Parameters
     ----------
     obj : object
         Anything :func:`json.dumps` takes: dicts, lists, strings, finite numbers.
+
+    Raises
+    ------
+    typer.Exit
+        With exit code 2, if ``obj`` holds a NaN or an infinity.
     """
-    typer.echo(json.dumps(obj, indent=2, allow_nan=False))
+    try:
+        text = json.dumps(obj, indent=2, allow_nan=False)
+    except ValueError:
+        fail(f"the result holds a non-finite number ({_non_finite(obj)}); nothing printed")
+    typer.echo(text)
+
+
+def _non_finite(obj, where: str = "") -> str:
+    """Path of the first NaN or infinity in a JSON-like object (``sigma_ess.0``)."""
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return f"{where or 'value'} = {obj}"
+    items = (
+        obj.items()
+        if isinstance(obj, dict)
+        else enumerate(obj)
+        if isinstance(obj, (list, tuple))
+        else ()
+    )
+    for key, value in items:
+        found = _non_finite(value, f"{where}.{key}" if where else str(key))
+        if found:
+            return found
+    return ""

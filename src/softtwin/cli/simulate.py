@@ -136,7 +136,7 @@ def montecarlo(
     config: Optional[Path] = ConfigOpt,
     target: Optional[str] = TargetOpt,
     speed: str = typer.Option("2pi", help="motor speed, rad/s: 3.1, 2pi, 5pi/3, pi/12"),
-    samples: int = typer.Option(2000, help="number of sampled trials"),
+    samples: int = typer.Option(2000, help="number of sampled trials, at least 2"),
     seed: int = typer.Option(0, help="seed of the draws"),
     duration: Optional[float] = typer.Option(None, help="simulated time, s (default: settled)"),
     csv: Optional[Path] = CsvOpt,
@@ -155,6 +155,7 @@ def montecarlo(
         v = parse_speed(speed, "--speed")
         tgt = parse_angles(target, "--target")
         whole_number(seed, "--seed")
+        whole_number(samples, "--samples", low=2)  # a spread needs two trials
         csv_path(csv)
         chunk = max(1, min(65536, samples // 20 or 1))
         with progress("Monte Carlo", quiet) as update:
