@@ -19,7 +19,9 @@ from softtwin.plotting.style import (
 )
 
 __all__ = [
+    "LOOP_KINDS",
     "coordination_bins",
+    "loop_area",
     "plot_coordination",
     "plot_hysteresis",
     "plot_monte_carlo_fan",
@@ -34,12 +36,48 @@ __all__ = [
 _TWIN_WSPACE = 0.08
 
 
-def plot_hysteresis(run, finger: int = 0, zeta_load=None, zeta_unload=None, loops=()):
+#: What the (pressure, angle) loop of :func:`plot_hysteresis` is, by the tier that drew it.
+LOOP_KINDS = {
+    "lag": "viscous lag (damping switch)",
+    "hysteresis": "hysteresis and lag",
+}
+
+
+def loop_area(pressure, theta) -> float:
+    """Area of a closed (pressure, angle) loop, rad kPa: |integral of theta dp| (trapezoids).
+
+    Parameters
+    ----------
+    pressure : array_like
+        Pressure along the loop, kPa.
+    theta : array_like
+        Angle along the loop, rad.
+
+    Returns
+    -------
+    float
+        The enclosed area, rad kPa.
+
+    Examples
+    --------
+    >>> loop_area([0.0, 1.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 1.0, 0.0])
+    1.0
+    """
+    p, th = np.asarray(pressure, dtype=float), np.asarray(theta, dtype=float)
+    return abs(float(np.sum(0.5 * (th[1:] + th[:-1]) * np.diff(p))))
+
+
+def plot_hysteresis(
+    run, finger: int = 0, zeta_load=None, zeta_unload=None, loops=(), loop_kind: str = "lag"
+):
     """Fig. 3: one finger inflated then deflated.
 
     Three panels: the run in time with the motor command; the loading and the unloading
     response overlaid from the start of each motion (normalised to the held angle), where the
-    different damping ratios show; and the (pressure, angle) loop.
+    different damping ratios show; and the (pressure, angle) loop, each run's loop area in its
+    legend entry. On the paper tier the loop is viscous lag of the damping switch (the paper's
+    "hysteresis"): its area shrinks with the speed and the loop closes as the motion slows,
+    which the labels say.
 
     Parameters
     ----------
@@ -51,11 +89,21 @@ def plot_hysteresis(run, finger: int = 0, zeta_load=None, zeta_unload=None, loop
         Damping ratios named in the legend (none when None).
     loops : sequence of softtwin.sim.RunResult, optional
         More such runs (other speeds) whose (pressure, angle) loops are drawn too.
+    loop_kind : str, optional
+        What the loop is, for the labels: "lag" (the paper tier: the damping switch only) or
+        "hysteresis" (a tier with a rate-independent hysteresis element).
 
     Returns
     -------
     matplotlib.figure.Figure
+
+    Raises
+    ------
+    ValueError
+        If ``loop_kind`` is not one of :data:`LOOP_KINDS`.
     """
+    if loop_kind not in LOOP_KINDS:
+        raise ValueError(f"loop_kind = {loop_kind!r}: allowed {', '.join(map(repr, LOOP_KINDS))}")
     fig, axes = new_panels(1, 3, figsize=(15.0, 4.8))
     fig.get_layout_engine().set(wspace=_TWIN_WSPACE)
     ax_t, ax_n, ax_loop = axes[0]
@@ -93,9 +141,10 @@ def plot_hysteresis(run, finger: int = 0, zeta_load=None, zeta_unload=None, loop
         kr = _release_index(r.motor_speed[jr])
         pr, tr = r.pressure[jr], r.theta[finger]
         lab = "" if r.speed is None else f" at {speed_label(r.speed)} rad/s"
+        area = f": loop {loop_area(pr, tr):.3g} rad kPa"
         ls = styles[n % len(styles)]
         ax_loop.plot(pr[: kr + 1], tr[: kr + 1], color="tab:red", ls=ls, label=f"loading{lab}")
-        ax_loop.plot(pr[kr:], tr[kr:], color="tab:blue", ls=ls, label=f"unloading{lab}")
+        ax_loop.plot(pr[kr:], tr[kr:], color="tab:blue", ls=ls, label=f"unloading{area}")
         for seg, color in ((slice(0, kr + 1), "tab:red"), (slice(kr, None), "tab:blue")):
             pp, tt = pr[seg], tr[seg]
             m = int(np.argmin(np.abs(tt - 0.5 * tr[kr])))
@@ -106,13 +155,15 @@ def plot_hysteresis(run, finger: int = 0, zeta_load=None, zeta_unload=None, loop
                 )
     ax_loop.set_xlabel("pump pressure (kPa)")
     ax_loop.set_ylabel(f"finger {finger} bending angle (rad)")
-    ax_loop.set_title("Hysteresis loop: angle against pressure")
+    what = LOOP_KINDS[loop_kind]
+    closes = ",\nnot hysteresis: the loop closes as the speed falls" if loop_kind == "lag" else ""
+    ax_loop.set_title(f"Angle against pressure: {what}{closes}", fontsize=10)
     # below the axes: inside, any corner covers a branch of one of the loops
     ax_loop.legend(loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=2, fontsize=8)
     speed = "" if run.speed is None else f" at {speed_label(run.speed)} rad/s"
     fig.suptitle(
-        f"{source_label(run.config_name)}: hysteresis, finger {finger} inflated then "
-        f"deflated{speed} (cf. paper Fig. 3)"
+        f"{source_label(run.config_name)}: finger {finger} inflated then deflated{speed} "
+        f"(cf. paper Fig. 3, its hysteresis loop)"
     )
     return fig
 
