@@ -8,6 +8,11 @@ from importlib import resources
 import pytest
 
 import softtwin as st
+from softtwin.engine import threads
+
+# The tests that compare a split call with a serial one must split whatever the machine's load:
+# the engine's load probe would otherwise run them serially while other processes are busy.
+threads.set_load_policy("fixed")
 
 
 @pytest.fixture(scope="session")

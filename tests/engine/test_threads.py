@@ -16,9 +16,57 @@ from softtwin.engine import threads
 @pytest.fixture
 def two_threads():
     before = threads.get_num_threads()
+    policy = threads.get_load_policy()
     threads.set_num_threads(2)
+    threads.set_load_policy("fixed")  # the split must not depend on the test machine's load
     yield
     threads.set_num_threads(before)
+    threads.set_load_policy(policy)
+
+
+def _fake_load(monkeypatch, running: int, own: int, cpus: int = 2):
+    monkeypatch.setattr(threads, "_running_tasks", lambda: running)
+    monkeypatch.setattr(threads, "_own_running_threads", lambda: own)
+    monkeypatch.setattr(threads, "_cpus", lambda: cpus)
+    threads.set_load_policy("adaptive")  # also forgets the last probe
+
+
+def test_a_call_goes_serial_while_other_work_holds_the_cores(two_threads, monkeypatch):
+    n = 8 * threads.BLOCK
+    _fake_load(monkeypatch, running=2, own=1)  # one CPU-bound process beside the caller
+    assert threads.cores_busy()
+    calls = []
+    out = threads.run_blocks(n, 10, lambda lo, hi: calls.append((lo, hi)) or hi - lo)
+    assert calls == [(0, 8)] and out == [8]
+    region = lambda b: pytest.fail("a region ran on busy cores")  # noqa: E731
+    assert threads.run_blocks(n, 10, lambda lo, hi: hi - lo, region=region) == [8]
+
+
+def test_the_own_threads_do_not_count_as_other_work(two_threads, monkeypatch):
+    _fake_load(monkeypatch, running=3, own=3)  # only this process's threads run
+    assert not threads.cores_busy()
+    _fake_load(monkeypatch, running=3, own=2, cpus=4)  # one other task, two cores left
+    assert not threads.cores_busy()
+    _fake_load(monkeypatch, running=4, own=1, cpus=4)  # three others on four cores
+    assert threads.cores_busy()
+    _fake_load(monkeypatch, running=None, own=1)  # no /proc: the size alone decides
+    assert not threads.cores_busy()
+
+
+def test_the_fixed_policy_ignores_the_load(two_threads, monkeypatch):
+    _fake_load(monkeypatch, running=5, own=1)
+    threads.set_load_policy("fixed")
+    assert not threads.cores_busy()
+    assert threads.run_blocks(8 * threads.BLOCK, 10, lambda lo, hi: hi - lo) == [4, 4]
+    with pytest.raises(ValueError, match="policy = 'sometimes'"):
+        threads.set_load_policy("sometimes")
+
+
+def test_the_probe_reads_this_machine():
+    running = threads._running_tasks()
+    if running is None:
+        pytest.skip("no /proc/loadavg")
+    assert running >= 1 and threads._own_running_threads() >= 1
 
 
 def test_small_calls_run_serially_and_large_ones_split(two_threads):

@@ -11,6 +11,15 @@ and the thread count:
 - **pool**: otherwise the slices run on the engine's thread pool, the first on the calling
   thread (a hand-over of tens of microseconds; the kernels release the GIL).
 
+**Load**: a call that would be split runs serially instead while the machine's cores are busy
+with other work (:func:`cores_busy`). A split waits for its slowest slice; when another
+CPU-bound process holds a core, the scheduler parks one of the slices' threads for whole time
+slices (milliseconds) and a step of a few hundred microseconds takes tens of milliseconds. On
+one thread the call keeps its speed and no step stalls (docs/performance.md has the numbers).
+The probe reads the kernel's count of runnable tasks (``/proc/loadavg``, minus this process's
+own running threads) at most every :data:`LOAD_PROBE_INTERVAL` seconds; :func:`set_load_policy`
+turns it off.
+
 A sample's result never depends on the path or the split: the slices are whole blocks of
 :data:`BLOCK` samples and the kernels treat the samples of a block independently.
 """
@@ -19,6 +28,7 @@ from __future__ import annotations
 
 import os
 import threading
+import time
 from collections.abc import Callable, Iterator
 from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
@@ -28,13 +38,17 @@ import numpy as np
 
 __all__ = [
     "BLOCK",
+    "LOAD_PROBE_INTERVAL",
     "PARALLEL_MIN_WORK",
+    "cores_busy",
+    "get_load_policy",
     "get_num_threads",
     "parallel_region_begin",
     "parallel_region_end",
     "run_blocks",
     "run_split",
     "serial",
+    "set_load_policy",
     "set_num_threads",
     "split_bounds",
 ]
@@ -49,6 +63,10 @@ PARALLEL_MIN_WORK = 2048
 #: Samples per block of the kernel (``engine.kernel.BLOCK``, checked equal when the kernel is
 #: loaded; repeated here so that deciding how to split a call does not import numba).
 BLOCK = 128
+
+
+#: Seconds a load probe's answer is reused (a probe costs tens of microseconds).
+LOAD_PROBE_INTERVAL = 0.05
 
 
 def _default_threads() -> int:
@@ -72,6 +90,113 @@ _pool_key = (0, 0)  # (process id, workers): a forked child or a new thread coun
 # process that ran the first one, one at a time; a caller that is refused uses the pool instead.
 _region_lock = threading.Lock()
 _region_pid: int | None = None
+
+
+_load_policy = "adaptive"
+_probe = {"t": -1.0, "busy": False}
+_PROC_LOADAVG = "/proc/loadavg"
+
+
+def _running_tasks() -> int | None:
+    """Runnable tasks on the machine now (the kernel's count), or None where unknown."""
+    try:
+        with open(_PROC_LOADAVG, "rb") as f:
+            return int(f.read().split()[3].split(b"/")[0])
+    except (OSError, ValueError, IndexError):
+        return None
+
+
+def _own_running_threads() -> int:
+    """This process's threads that are running or runnable now (at least the caller)."""
+    n = 0
+    try:
+        tids = os.listdir("/proc/self/task")
+    except OSError:
+        return 1
+    for tid in tids:
+        try:
+            with open(f"/proc/self/task/{tid}/stat", "rb") as f:
+                stat = f.read()
+        except OSError:  # the thread ended meanwhile
+            continue
+        end = stat.rfind(b")")
+        n += 1 if stat[end + 2 : end + 3] == b"R" else 0
+    return max(n, 1)
+
+
+def _measure_busy() -> bool:
+    running = _running_tasks()
+    if running is None:
+        return False
+    others = running - 1  # the caller is running
+    if others > 0:
+        others = running - _own_running_threads()
+    # the caller holds one core: the split's other slices need a core that nothing else wants
+    return others >= _cpus() - 1
+
+
+def _cpus() -> int:
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover - not on Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def cores_busy() -> bool:
+    """Return whether other work holds the cores a split call would need.
+
+    Returns
+    -------
+    bool
+        True when the runnable tasks outside this process (the kernel's count in
+        ``/proc/loadavg``) leave no core free beside the calling thread's; False where the count
+        is not available or the load policy is ``"fixed"``. The answer is reused for
+        :data:`LOAD_PROBE_INTERVAL` seconds.
+    """
+    if _load_policy != "adaptive":
+        return False
+    now = time.monotonic()
+    if now - _probe["t"] >= LOAD_PROBE_INTERVAL:
+        _probe["busy"] = _measure_busy()
+        _probe["t"] = now
+    return _probe["busy"]
+
+
+def set_load_policy(policy: str) -> None:
+    """Choose whether large calls go serial while the cores are busy with other work.
+
+    Parameters
+    ----------
+    policy : str
+        ``"adaptive"`` (the default): a call that would be split runs on the calling thread
+        while :func:`cores_busy` finds no free core for its other slices. ``"fixed"``: the
+        split depends only on the call's size and the thread count.
+
+    Raises
+    ------
+    ValueError
+        If ``policy`` is not one of these.
+
+    Notes
+    -----
+    Results do not depend on the policy, only the time they take.
+    """
+    global _load_policy
+    if policy not in ("adaptive", "fixed"):
+        raise ValueError(f"policy = {policy!r}: allowed 'adaptive' or 'fixed'")
+    _load_policy = policy
+    _probe["t"] = -1.0
+
+
+def get_load_policy() -> str:
+    """Return the load policy (see :func:`set_load_policy`).
+
+    Returns
+    -------
+    str
+        ``"adaptive"`` or ``"fixed"``.
+    """
+    return _load_policy
 
 
 def set_num_threads(n: int) -> None:
@@ -261,10 +386,11 @@ def run_blocks(
     Returns
     -------
     list
-        One result for a serial call or a region, else one per slice, in order.
+        One result for a serial call or a region, else one per slice, in order. A call that
+        would be split runs serially while :func:`cores_busy` says so.
     """
     bounds = split_bounds(n_s, n_t)
-    if bounds is None:
+    if bounds is None or cores_busy():
         return [job(0, -(-n_s // BLOCK))]
     if region is not None and parallel_region_begin():
         try:
