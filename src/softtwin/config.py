@@ -15,9 +15,18 @@ import math
 import tomllib
 from importlib import resources
 from pathlib import Path
-from typing import Any, Literal
+from types import UnionType
+from typing import Any, Literal, Union, get_args, get_origin
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    ValidationInfo,
+    field_validator,
+    model_validator,
+)
 
 __all__ = [
     "ConfigError",
@@ -38,8 +47,48 @@ class ConfigError(ValueError):
     """A configuration or argument is invalid; the message names the field and what is allowed."""
 
 
+#: Largest config file read, bytes.
+MAX_CONFIG_BYTES = 1 << 20
+
+
 class _Model(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True, validate_default=True)
+    """Base of every config block: unknown keys, NaN and infinity refused, no type coercion of
+    strings or booleans into numbers (ints into float fields stay allowed: TOML writes ``2``)."""
+
+    model_config = ConfigDict(
+        extra="forbid", frozen=True, validate_default=True, allow_inf_nan=False
+    )
+
+    @field_validator("*", mode="before")
+    @classmethod
+    def _no_coercion(cls, value: Any, info: ValidationInfo) -> Any:
+        field = cls.model_fields.get(info.field_name or "")
+        if field is not None and _numeric(field.annotation):
+            bad = _coerced(value)
+            if bad is not None:
+                raise ValueError(f"expected a number, not a {type(bad).__name__}")
+        return value
+
+
+def _numeric(annotation: Any) -> bool:
+    """True for a float or int annotation, or a list, tuple or optional of them."""
+    if annotation in (float, int):
+        return True
+    origin = get_origin(annotation)
+    if origin is Literal:
+        return all(isinstance(a, int) and not isinstance(a, bool) for a in get_args(annotation))
+    if origin in (list, tuple, Union, UnionType):
+        return any(_numeric(a) for a in get_args(annotation) if a is not type(None))
+    return False
+
+
+def _coerced(value: Any) -> Any:
+    """The first string or boolean in ``value`` (a number or a list of them), else None."""
+    if isinstance(value, (str, bool, bytes)):
+        return value
+    if isinstance(value, (list, tuple)):
+        return next((v for v in value if isinstance(v, (str, bool, bytes))), None)
+    return None
 
 
 class PumpConfig(_Model):
@@ -61,17 +110,27 @@ class PumpConfig(_Model):
     rate_limit: float = Field(
         default=0.0,
         ge=0,
+        le=1e6,
         description="regulator pressure slew limit, kPa/s (0: no limit)",
     )
-    B: float = Field(gt=0, description="pressure gain, kPa per rad of motor travel")
-    max_speed: float = Field(gt=0, description="largest motor speed magnitude, rad/s")
-    max_pressure: float = Field(gt=0, description="largest pressure the pump holds, kPa")
+    B: float = Field(gt=0, le=1e4, description="pressure gain, kPa per rad of motor travel")
+    max_speed: float = Field(gt=0, le=1e3, description="largest motor speed magnitude, rad/s")
+    max_pressure: float = Field(gt=0, le=1e4, description="largest pressure the pump holds, kPa")
     stroke: float = Field(
-        gt=0, description="motor travel available, rad (travel kept in [0, stroke])"
+        gt=0, le=1e4, description="motor travel available, rad (travel kept in [0, stroke])"
     )
     tau_leak: float = Field(
-        default=0.0, ge=0, description="leak time constant, s; 0 disables the leak (default)"
+        default=0.0,
+        ge=0,
+        le=1e15,
+        description="leak time constant, s; 0 disables the leak (default), else at least 1e-3",
     )
+
+    @model_validator(mode="after")
+    def _leak(self) -> PumpConfig:
+        if 0 < self.tau_leak < 1e-3:
+            raise ValueError(f"tau_leak = {self.tau_leak}: allowed 0 (no leak) or 1e-3..1e15 s")
+        return self
 
 
 class FingerConfig(_Model):
@@ -82,21 +141,35 @@ class FingerConfig(_Model):
     """
 
     pump: int = Field(ge=0, description="index of the pump that inflates this finger")
-    wn: float | None = Field(default=None, gt=0, description="nominal natural frequency, rad/s")
-    E: float | None = Field(default=None, gt=0, description="Young's modulus, Pa")
-    I: float | None = Field(default=None, gt=0, description="second moment of area, m^4")  # noqa: E741
-    L: float | None = Field(default=None, gt=0, description="finger length, m")
-    M_eq: float | None = Field(default=None, gt=0, description="equivalent mass (inertia), kg m^2")
-    zeta_load: float = Field(gt=0, description="damping ratio while the pump inflates")
-    zeta_unload: float = Field(gt=0, description="damping ratio while the pump deflates")
+    pump: int = Field(ge=0, le=1000, description="index of the pump that inflates this finger")
+    wn: float | None = Field(
+        default=None, gt=0, le=1e3, description="nominal natural frequency, rad/s"
+    )
+    E: float | None = Field(default=None, ge=1e2, le=1e12, description="Young's modulus, Pa")
+    I: float | None = Field(  # noqa: E741
+        default=None, ge=1e-20, le=1.0, description="second moment of area, m^4"
+    )
+    L: float | None = Field(default=None, ge=1e-4, le=10.0, description="finger length, m")
+    M_eq: float | None = Field(
+        default=None, ge=1e-12, le=1e3, description="equivalent mass (inertia), kg m^2"
+    )
+    zeta_load: float = Field(gt=0, le=100.0, description="damping ratio while the pump inflates")
+    zeta_unload: float = Field(gt=0, le=100.0, description="damping ratio while the pump deflates")
     G: float = Field(
-        gt=0, description="static pressure-to-angle gain of the nominal finger, rad/kPa"
+        gt=0, le=100.0, description="static pressure-to-angle gain of the nominal finger, rad/kPa"
     )
     theta_max: float = Field(gt=0, le=2 * math.pi, description="upper hard stop, rad")
-    k2: float = Field(default=0.0, description="quadratic stiffening coefficient, 1/rad")
-    k3: float = Field(default=0.0, ge=0, description="cubic stiffening coefficient, 1/rad^2")
+    k2: float = Field(
+        default=0.0, ge=-100.0, le=100.0, description="quadratic stiffening coefficient, 1/rad"
+    )
+    k3: float = Field(
+        default=0.0, ge=0, le=1e3, description="cubic stiffening coefficient, 1/rad^2"
+    )
     spread_scale: float = Field(
-        default=1.0, ge=0, description="per-finger multiplier c_i of the uncertainty spreads"
+        default=1.0,
+        ge=0,
+        le=100.0,
+        description="per-finger multiplier c_i of the uncertainty spreads",
     )
 
     @model_validator(mode="after")
@@ -107,6 +180,10 @@ class FingerConfig(_Model):
         if self.wn is None:
             if any(v is None for v in geometric) or self.M_eq is None:
                 raise ValueError("wn is missing: give wn (rad/s) or all of E, I, L and M_eq")
+            if not 0 < self.resolved_wn <= 1e3:
+                raise ValueError(
+                    f"E, I, L and M_eq give wn = {self.resolved_wn:.6g} rad/s; allowed 0..1e3"
+                )
         # f(theta) = theta (1 + k2 theta + k3 theta^2) must keep a positive slope on [0, theta_max]
         slope_min = min(
             1 + 2 * self.k2 * t + 3 * self.k3 * t * t
@@ -119,6 +196,17 @@ class FingerConfig(_Model):
             )
         return self
 
+    def slope_max(self) -> float:
+        """Largest slope of the stiffness curve f on [0, theta_max], 1 (1 for a linear finger).
+
+        Returns
+        -------
+        float
+            max of 1 + 2 k2 theta + 3 k3 theta^2 there (a convex curve: at an end).
+        """
+        t = self.theta_max
+        return max(1.0, 1 + 2 * self.k2 * t + 3 * self.k3 * t * t)
+
     @property
     def resolved_wn(self) -> float:
         """Natural frequency used by the model, rad/s."""
@@ -128,6 +216,11 @@ class FingerConfig(_Model):
         assert self.M_eq is not None
         k_n = 2.0 * self.E * self.I / self.L**2
         return math.sqrt(k_n / self.M_eq)
+
+
+#: Largest step x rate RK4 takes stably: its region reaches 2.78 on the negative real axis
+#: and 2.83 on the imaginary axis; 2.5 keeps a margin for the directions in between.
+RK4_LIMIT = 2.5
 
 
 def _vertex(k2: float, k3: float, theta_max: float) -> float:
@@ -144,9 +237,15 @@ class UncertaintyConfig(_Model):
     (never below 0), constant above the last.
     """
 
-    speeds: list[float] = Field(min_length=1, description="motor speeds, rad/s, increasing")
-    sigma_zeta: list[float] = Field(min_length=1, description="spread of zeta at each speed")
-    sigma_wn: list[float] = Field(min_length=1, description="spread of wn at each speed, rad/s")
+    speeds: list[float] = Field(
+        min_length=1, max_length=1000, description="motor speeds, rad/s, increasing, <= 1e3"
+    )
+    sigma_zeta: list[float] = Field(
+        min_length=1, max_length=1000, description="spread of zeta at each speed, 0..10"
+    )
+    sigma_wn: list[float] = Field(
+        min_length=1, max_length=1000, description="spread of wn at each speed, rad/s, 0..1e3"
+    )
     sigma_gain: float = Field(
         default=0.0,
         ge=0,
@@ -165,11 +264,11 @@ class UncertaintyConfig(_Model):
             )
         if any(b <= a for a, b in zip(self.speeds, self.speeds[1:])):
             raise ValueError(f"speeds must be strictly increasing; got {self.speeds}")
-        if self.speeds[0] <= 0:
-            raise ValueError(f"speeds must be > 0; got {self.speeds[0]}")
-        for name in ("sigma_zeta", "sigma_wn"):
-            if any(v < 0 for v in getattr(self, name)):
-                raise ValueError(f"{name} must be >= 0; got {getattr(self, name)}")
+        if self.speeds[0] <= 0 or self.speeds[-1] > 1e3:
+            raise ValueError(f"speeds must lie in (0, 1e3] rad/s; got {self.speeds}")
+        for name, high in (("sigma_zeta", 10.0), ("sigma_wn", 1e3)):
+            if any(v < 0 or v > high for v in getattr(self, name)):
+                raise ValueError(f"{name} must lie in [0, {high:g}]; got {getattr(self, name)}")
         return self
 
 
@@ -205,13 +304,17 @@ class SofteningConfig(_Model):
     """Cycle-by-cycle softening (Mullins effect): s(N) = 1 - d_inf (1 - exp(-N / N_c))."""
 
     d_inf: float = Field(default=0.0, ge=0, lt=1, description="asymptotic stiffness loss, fraction")
-    N_c: float = Field(default=20.0, gt=0, description="cycles to reach 63% of the loss")
+    N_c: float = Field(default=20.0, ge=1e-3, le=1e9, description="cycles to reach 63% of the loss")
     tau_rec: float = Field(
-        default=0.0, ge=0, description="recovery time constant at rest, s; 0 disables recovery"
+        default=0.0,
+        ge=0,
+        le=1e12,
+        description="recovery time constant at rest, s; 0 disables recovery",
     )
     cycle_threshold: float = Field(
         default=0.2,
         gt=0,
+        le=2 * math.pi,
         description="angle a finger must rise above, rad; a cycle completes when it falls back "
         "below half of it",
     )
@@ -228,8 +331,8 @@ class FingerPlacement(_Model):
 
     @model_validator(mode="after")
     def _finite(self) -> FingerPlacement:
-        if not all(math.isfinite(v) for v in self.base):
-            raise ValueError(f"base = {self.base}: allowed finite coordinates, m")
+        if not all(math.isfinite(v) and abs(v) <= 10.0 for v in self.base):
+            raise ValueError(f"base = {self.base}: allowed finite coordinates in [-10, 10] m")
         return self
 
 
@@ -248,24 +351,29 @@ class ContactConfig(_Model):
 
     length: float = _si(0.1, "finger length L, m", gt=0, le=1.0)
     radius: float = _si(0.008, "finger half-thickness, m", gt=0, le=0.1)
-    modulus: float = _si(0.5e6, "Young's modulus of the finger's surface, Pa", gt=0)
+    modulus: float = _si(0.5e6, "Young's modulus of the finger's surface, Pa", gt=0, le=1e12)
     poisson: float = _si(0.49, "Poisson ratio of the finger", ge=0, le=0.5)
-    damping: float = _si(1.0, "Hunt-Crossley damping factor alpha, s/m", ge=0)
-    slip_velocity: float = _si(1e-5, "regularisation velocity eps of Coulomb friction, m/s", gt=0)
+    damping: float = _si(1.0, "Hunt-Crossley damping factor alpha, s/m", ge=0, le=1e3)
+    slip_velocity: float = _si(
+        1e-5, "regularisation velocity eps of Coulomb friction, m/s", gt=0, le=1.0
+    )
     inertia: float = _si(
         0.01,
         "finger inertia about its base, kg m^2: sets the torque J wn^2 per rad of the "
         "finger equation (0.01: about E I / L of a 0.5 MPa, 20 x 16 mm, 0.1 m finger)",
         gt=0,
+        le=1e3,
     )
-    spacing: float = _si(0.09, "distance between the two default bases, m", gt=0)
+    spacing: float = _si(0.09, "distance between the two default bases, m", gt=0, le=10.0)
     splay: float = _si(
         0.0, "outward tilt of the default fingers, rad", ge=-math.pi / 2, le=math.pi / 2
     )
     layout: list[FingerPlacement] | None = Field(
         default=None, description="one placement per finger (default: two opposed bases)"
     )
-    palm_y: float | None = _si(0.0, "the palm is the line y = palm_y, m; None: no palm")
+    palm_y: float | None = _si(
+        0.0, "the palm is the line y = palm_y, m; None: no palm", ge=-10.0, le=10.0
+    )
 
     @model_validator(mode="after")
     def _thin(self) -> ContactConfig:
@@ -277,15 +385,17 @@ class ContactConfig(_Model):
 class GripperConfig(_Model):
     """A whole gripper: pumps, fingers, uncertainty, softening and simulation defaults."""
 
-    name: str = "custom"
-    description: str = ""
-    pumps: list[PumpConfig] = Field(min_length=1)
-    fingers: list[FingerConfig] = Field(min_length=1)
+    name: str = Field(default="custom", max_length=200)
+    description: str = Field(default="", max_length=10_000)
+    pumps: list[PumpConfig] = Field(min_length=1, max_length=1000)
+    fingers: list[FingerConfig] = Field(min_length=1, max_length=1000)
     uncertainty: UncertaintyConfig
     softening: SofteningConfig = SofteningConfig()
     sensors: SensorsConfig = SensorsConfig()
     contact: ContactConfig = ContactConfig()
-    default_target: float = Field(default=1.0, ge=0, description="default grasp target, rad")
+    default_target: float = Field(
+        default=1.0, ge=0, le=2 * math.pi, description="default grasp target, rad"
+    )
     dt: float = Field(default=0.01, gt=0, le=0.1, description="default output step, s")
     substeps: int = Field(default=2, ge=1, le=1000, description="integrator substeps per step")
 
@@ -306,7 +416,43 @@ class GripperConfig(_Model):
                 f"contact.layout has {len(layout)} entries; "
                 f"give one per finger ({len(self.fingers)})"
             )
+        h = self.dt / self.substeps
+        for i in range(len(self.fingers)):
+            rate = self.fastest_rate(i)
+            if h * rate > RK4_LIMIT:
+                raise ValueError(
+                    f"fingers.{i}: stiffness and damping give a fastest rate of {rate:.4g} 1/s, "
+                    f"too fast for the step dt / substeps = {h:.4g} s; allowed "
+                    f"(dt / substeps) x rate <= {RK4_LIMIT} (RK4 stability): lower wn, k2, k3, "
+                    "zeta or dt, or raise substeps"
+                )
         return self
+
+    def fastest_rate(self, finger: int) -> float:
+        """Largest eigenvalue magnitude of a finger's linearised equation, 1/s.
+
+        theta'' + 2 zeta wn theta' + wn^2 f'(theta) theta has rates of magnitude wn sqrt(f')
+        when underdamped and up to about 2 zeta wn when overdamped; wn and zeta are taken six
+        spreads above nominal (the largest the Monte Carlo draws reach in practice), f' at its
+        largest on [0, theta_max].
+
+        Parameters
+        ----------
+        finger : int
+            Index of the finger.
+
+        Returns
+        -------
+        float
+            The rate, 1/s; RK4 stays stable while (dt / substeps) x rate <= :data:`RK4_LIMIT`.
+        """
+        f = self.fingers[finger]
+        u = self.uncertainty
+        wn = f.resolved_wn + 6.0 * f.spread_scale * max(u.sigma_wn)
+        zeta = max(f.zeta_load, f.zeta_unload) + 6.0 * f.spread_scale * max(u.sigma_zeta)
+        omega = wn * math.sqrt(f.slope_max())
+        z = zeta * wn / omega
+        return omega * (z + math.sqrt(z * z - 1.0) if z > 1.0 else 1.0)
 
     @property
     def n_fingers(self) -> int:
@@ -379,6 +525,8 @@ def _format_validation(err: ValidationError, source: str) -> str:
         msg = "unknown key (not part of the config schema)"
     value = first.get("input")
     shown = "" if first["type"] in ("extra_forbidden", "missing") else f" (got {value!r})"
+    if isinstance(value, dict) or len(shown) > 120:  # a whole block: the message says enough
+        shown = ""
     more = f" [+{len(err.errors()) - 1} more]" if len(err.errors()) > 1 else ""
     return f"{source}: {loc}: {msg}{shown}{more}"
 
@@ -388,6 +536,8 @@ def _validate(data: dict[str, Any], source: str) -> GripperConfig:
         return GripperConfig.model_validate(data)
     except ValidationError as err:
         raise ConfigError(_format_validation(err, source)) from None
+    except RecursionError:
+        raise ConfigError(f"{source}: tables or arrays nested too deeply") from None
 
 
 def list_presets() -> list[str]:
@@ -435,6 +585,11 @@ def load_config(source: str | Path | GripperConfig) -> GripperConfig:
         text = resources.files("softtwin.presets").joinpath(f"{name}.toml").read_text("utf-8")
     elif path.suffix == ".toml" or path.exists():
         try:
+            size = path.stat().st_size
+            if size > MAX_CONFIG_BYTES:
+                raise ConfigError(
+                    f"config file {name}: {size} bytes; allowed at most {MAX_CONFIG_BYTES}"
+                )
             text = path.read_text("utf-8")
         except (OSError, UnicodeDecodeError) as err:
             raise ConfigError(f"config file {name}: cannot be read ({err})") from None
@@ -446,4 +601,6 @@ def load_config(source: str | Path | GripperConfig) -> GripperConfig:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
         raise ConfigError(f"config {name}: not valid TOML ({err})") from None
+    except RecursionError:
+        raise ConfigError(f"config {name}: tables or arrays nested too deeply") from None
     return _validate(data, source=name)
