@@ -30,17 +30,16 @@ def test_every_preset_round_trips(tmp_path, name):
 
 
 text_st = st.text(st.characters(blacklist_categories=("Cs",)), max_size=40)
-positive = st.floats(1e-6, 1e6, allow_nan=False, allow_infinity=False)
 
 
 @settings(max_examples=60, deadline=None)
 @given(
     name=text_st,
     description=text_st,
-    wn=positive,
-    g=positive,
-    zeta=positive,
-    sigma=st.lists(st.floats(0.0, 10.0), min_size=1, max_size=5),
+    wn=st.floats(1e-3, 10.0),  # the config's plausible ranges and RK4 stability bound
+    g=st.floats(1e-6, 100.0),
+    zeta=st.floats(1e-3, 5.0),
+    sigma=st.lists(st.floats(0.0, 1.0), min_size=1, max_size=5),
     comment=text_st,
 )
 def test_random_values_and_strings_round_trip(name, description, wn, g, zeta, sigma, comment):
@@ -70,7 +69,9 @@ def test_geometric_finger_form_survives(tmp_path):
 
 
 def test_refuses_non_finite_values_and_writes_nothing(tmp_path):
-    cfg = load_config("paper").with_updates({"pumps.0.max_pressure": math.inf})
+    base = load_config("paper")  # validation refuses inf: build the bad config unvalidated
+    pump = base.pumps[0].model_copy(update={"max_pressure": math.inf})
+    cfg = base.model_copy(update={"pumps": [pump]})
     path = tmp_path / "bad.toml"
     with pytest.raises(ValueError, match="finite"):
         write_config(path, cfg)
