@@ -38,6 +38,11 @@ __all__ = [
     "FingerPlacement",
     "ContactConfig",
     "GripperConfig",
+    "PneumaticsConfig",
+    "MechanicsConfig",
+    "MaterialConfig",
+    "PhysicalUncertaintyConfig",
+    "PhysicalConfig",
     "load_config",
     "list_presets",
 ]
@@ -393,6 +398,9 @@ class GripperConfig(_Model):
     softening: SofteningConfig = SofteningConfig()
     sensors: SensorsConfig = SensorsConfig()
     contact: ContactConfig = ContactConfig()
+    physical: PhysicalConfig | None = Field(
+        default=None, description="the physical tier (docs/model.md); None: the paper tier"
+    )
     default_target: float = Field(
         default=1.0, ge=0, le=2 * math.pi, description="default grasp target, rad"
     )
@@ -604,3 +612,163 @@ def load_config(source: str | Path | GripperConfig) -> GripperConfig:
     except RecursionError:
         raise ConfigError(f"config {name}: tables or arrays nested too deeply") from None
     return _validate(data, source=name)
+
+
+# --- physical tier (docs/model.md, "Physical tier") -------------------------------------------
+
+
+class PneumaticsConfig(_Model):
+    """Air path of the physical tier: syringe, tube, one chamber per finger, restrictions, leak.
+
+    Every volume holds polytropic air (p_abs proportional to density^n). The syringe's line
+    volume is ``syringe_volume + dead_volume - piston_area * lead * travel``; a finger's chamber
+    volume is ``chamber_volume + chamber_growth * theta``. Flows are mass flows expressed as
+    volume of ambient air per second.
+    """
+
+    piston_area: float = _si(5.6e-4, "syringe piston area, m^2", gt=0, le=1e-2)
+    lead: float = _si(1.273e-3, "piston travel per rad of motor, m/rad", gt=0, le=0.1)
+    syringe_volume: float = _si(20e-6, "air in the syringe at zero travel, m^3", gt=0, le=1e-2)
+    dead_volume: float = _si(1e-6, "tube and fitting volume of the shared line, m^3", ge=0, le=1e-2)
+    chamber_volume: float = _si(1.5e-6, "chamber volume of a straight finger, m^3", gt=0, le=1e-2)
+    chamber_growth: float = _si(
+        1.5e-6, "chamber volume added per rad of bend, m^3/rad", ge=0, le=1e-2
+    )
+    polytropic_index: float = _si(
+        1.2, "polytropic index n: 1 isothermal .. 1.4 adiabatic", ge=1.0, le=1.4
+    )
+    ambient_pressure: float = _si(101.325, "ambient (absolute) pressure, kPa", gt=10, le=1000)
+    conductance: float = _si(
+        2.2e-7,
+        "flow conductance of each finger's restriction from the shared line, m^3 of ambient "
+        "air per s per kPa",
+        gt=0,
+        le=1.0,
+    )
+    leak_conductance: float = _si(
+        0.0, "leak conductance of each chamber to ambient, m^3/(s kPa); 0: no leak", ge=0, le=1.0
+    )
+    stall_torque: float = _si(
+        0.2, "motor torque at zero speed (linear torque-speed curve), N m", gt=0, le=100.0
+    )
+    no_load_speed: float = _si(8.0, "motor speed at zero load torque, rad/s", gt=0, le=1000.0)
+
+
+class MechanicsConfig(_Model):
+    """Finger mechanics of the physical tier: real inertia, separate from the torque scale.
+
+    J theta'' = torque_per_kpa * p_chamber - (material torque) - damping * theta'.
+    """
+
+    inertia: float = _si(1.17e-4, "finger inertia about its base, kg m^2", gt=0, le=1.0)
+    torque_per_kpa: float = _si(
+        3.2e-4, "bending torque per kPa of chamber pressure, N m/kPa", gt=0, le=1.0
+    )
+    stiffness: float = _si(0.022, "long-term elastic bending stiffness, N m/rad", gt=0, le=100.0)
+    damping: float = _si(1.2e-3, "structural viscous damping, N m s/rad", ge=0, le=100.0)
+
+
+class MaterialConfig(_Model):
+    """Elastomer of the physical tier: Bouc-Wen hysteresis, a Maxwell branch and Mullins damage.
+
+    Hysteretic torque ``k_h z`` with z' = w - (beta |w| z + gamma w |z|), beta = share / z_y,
+    gamma = (1 - share) / z_y (rate independent); viscoelastic torque ``k_v (theta - theta_v)``
+    with theta_v' = (theta - theta_v) / tau_v; every material torque scaled by the Mullins
+    factor s = 1 - d_first (1 - exp(-m / theta_s)) - f, m the strain memory (the largest angle
+    reached, followed with ``memory_time``), f the cyclic part grown by angle travel.
+    """
+
+    hysteresis_stiffness: float = _si(
+        0.004, "Bouc-Wen torque per rad of the hysteretic variable z, N m/rad", ge=0, le=100.0
+    )
+    yield_angle: float = _si(
+        0.1, "saturation value z_y of the hysteretic variable, rad", gt=0, le=10.0
+    )
+    hysteresis_share: float = _si(
+        0.5, "beta / (beta + gamma) of the Bouc-Wen element, fraction", ge=0, le=1.0
+    )
+    viscous_stiffness: float = _si(
+        0.006, "stiffness of the Maxwell (viscoelastic) branch, N m/rad", ge=0, le=100.0
+    )
+    viscous_time: float = _si(2.0, "relaxation time tau_v of the Maxwell branch, s", gt=0, le=1e4)
+    mullins_first: float = _si(
+        0.15, "softening reached on the first loading to large strain, fraction", ge=0, lt=0.9
+    )
+    mullins_strain: float = _si(
+        1.0, "strain scale theta_s of the Mullins softening, rad", gt=0, le=10.0
+    )
+    mullins_cyclic: float = _si(
+        0.01, "further softening from repeated cycles at large strain, fraction", ge=0, lt=0.5
+    )
+    mullins_travel: float = _si(
+        20.0, "angle travel over which the cyclic part builds up, rad", gt=0, le=1e6
+    )
+    memory_time: float = _si(
+        0.02, "time constant of the strain memory following a new maximum, s", gt=0, le=10.0
+    )
+    recovery_time: float = _si(
+        0.0, "recovery time constant of the softening below the memory, s; 0: none", ge=0
+    )
+
+    @model_validator(mode="after")
+    def _softening_bound(self) -> MaterialConfig:
+        if self.mullins_first + self.mullins_cyclic >= 0.9:
+            raise ValueError(
+                f"mullins_first + mullins_cyclic = {self.mullins_first + self.mullins_cyclic}: "
+                "allowed below 0.9 (the stiffness must stay positive)"
+            )
+        return self
+
+
+class PhysicalUncertaintyConfig(_Model):
+    """Per-trial spread of the physical tier, keyed to the loading motion.
+
+    Each pump keeps a rate memory r (rad/s): r' = |w| (|w| - r) / travel_memory, the motor-
+    speed average over the last ``travel_memory`` rad of travel, unchanged at rest. Sample k's
+    stiffness scale is 1 + sigma_stiffness(r) xi_1 and its damping scale 1 + sigma_damping(r)
+    xi_2 (xi standard normal, as the paper tier's draws). The table is read as the paper's:
+    linear inside, extrapolated below its first speed (never below 0), constant above.
+    """
+
+    speeds: list[float] = Field(min_length=1, description="motor speeds, rad/s, increasing")
+    sigma_stiffness: list[float] = Field(
+        min_length=1, description="relative spread of the material stiffness at each speed"
+    )
+    sigma_damping: list[float] = Field(
+        min_length=1, description="relative spread of the structural damping at each speed"
+    )
+    travel_memory: float = _si(
+        2.0, "motor travel over which the rate memory averages, rad", gt=0, le=1e4
+    )
+
+    @model_validator(mode="after")
+    def _table(self) -> PhysicalUncertaintyConfig:
+        n = len(self.speeds)
+        if len(self.sigma_stiffness) != n or len(self.sigma_damping) != n:
+            raise ValueError(
+                f"speeds, sigma_stiffness and sigma_damping must have the same length; got "
+                f"{n}, {len(self.sigma_stiffness)}, {len(self.sigma_damping)}"
+            )
+        values = [*self.speeds, *self.sigma_stiffness, *self.sigma_damping]
+        if not all(math.isfinite(v) for v in values):
+            raise ValueError("the uncertainty table must hold finite numbers")
+        if any(b <= a for a, b in zip(self.speeds, self.speeds[1:])) or self.speeds[0] <= 0:
+            raise ValueError(f"speeds must be > 0 and strictly increasing; got {self.speeds}")
+        if any(v < 0 or v >= 0.5 for v in [*self.sigma_stiffness, *self.sigma_damping]):
+            raise ValueError("sigma_stiffness and sigma_damping must lie in [0, 0.5)")
+        return self
+
+
+class PhysicalConfig(_Model):
+    """The physical tier: air, finger mechanics, elastomer and motion-keyed spread.
+
+    Present in a config, it replaces the paper tier's fingers-and-pump equations in
+    :func:`softtwin.sim.simulate` and :func:`softtwin.sim.monte_carlo`; the fingers' ``pump``,
+    ``theta_max`` and the pumps' ``source``, ``max_speed``, ``max_pressure``, ``stroke``,
+    ``tau`` and ``rate_limit`` keep their meaning.
+    """
+
+    pneumatics: PneumaticsConfig = PneumaticsConfig()
+    mechanics: MechanicsConfig = MechanicsConfig()
+    material: MaterialConfig = MaterialConfig()
+    uncertainty: PhysicalUncertaintyConfig

@@ -81,8 +81,16 @@ def _fill(container, table: dict, prefix: str, comments: dict[str, str]) -> None
         if v is None:
             continue
         path = f"{prefix}{k}"
-        if isinstance(v, dict) or _is_table_array(v):
-            raise TypeError(f"{path}: tables nested deeper than one level are not supported")
+        if isinstance(v, dict):
+            # a sub-table (the physical tier's blocks): filled the same way, comments kept
+            old = container.item(k) if k in container else None
+            sub = old if isinstance(old, Table) else tomlkit.table()
+            _fill(sub, v, f"{path}.", comments)
+            if sub is not old:
+                container[k] = sub
+            continue
+        if _is_table_array(v):
+            raise TypeError(f"{path}: arrays of tables inside a table are not supported")
         _set(container, k, v, path, comments)
 
 

@@ -1,0 +1,569 @@
+"""Finger mechanics of the physical tier, its parameter arrays, static law and grasp plan.
+
+The finger is a rigid-body rotation with its real inertia J, driven by the chamber pressure
+through a torque scale separate from J (docs/model.md, "Physical tier"):
+J theta'' = T_p p_c - s kappa (k_e theta + k_h z + k_v (theta - theta_v)) - c_s theta'.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from softtwin.config import ConfigError, GripperConfig
+from softtwin.model.command import GraspPlan
+from softtwin.model.material import bouc_wen_virgin, creep_time, mullins_factor
+from softtwin.model.pneumatics import equilibrium_travel
+
+__all__ = [
+    "PUMP_COLUMNS",
+    "FINGER_COLUMNS",
+    "PhysicalArrays",
+    "angular_acceleration",
+    "static_pressure",
+    "static_angle",
+    "physical_substeps",
+    "physical_settle_time",
+    "plan_physical_grasp",
+    "physical_profile_inputs",
+]
+
+#: Columns of :attr:`PhysicalArrays.pump`.
+PUMP_COLUMNS = (
+    "regulator",
+    "area_lead",
+    "line_volume",
+    "tau",
+    "rate_limit",
+    "max_pressure",
+    "stroke",
+    "stall_torque",
+    "no_load_speed",
+    "B",
+)
+#: Columns of :attr:`PhysicalArrays.finger`.
+FINGER_COLUMNS = (
+    "pump",
+    "inertia",
+    "torque_per_kpa",
+    "stiffness",
+    "damping",
+    "hysteresis_stiffness",
+    "yield_angle",
+    "hysteresis_share",
+    "viscous_stiffness",
+    "viscous_time",
+    "chamber_volume",
+    "chamber_growth",
+    "conductance",
+    "leak_conductance",
+    "mullins_first",
+    "mullins_strain",
+    "mullins_cyclic",
+    "mullins_travel",
+    "memory_time",
+    "recovery_time",
+    "theta_max",
+    "spread_scale",
+)
+
+
+def angular_acceleration(p_chamber, torque, omega, inertia, torque_per_kpa, damping):
+    """theta'' = (T_p p_c - material torque - c_s theta') / J, rad/s^2.
+
+    Parameters
+    ----------
+    p_chamber : float or ndarray
+        Chamber gauge pressure, kPa.
+    torque : float or ndarray
+        Material restoring torque, N m.
+    omega : float or ndarray
+        Angular velocity, rad/s.
+    inertia : float or ndarray
+        J, kg m^2.
+    torque_per_kpa : float or ndarray
+        T_p, N m/kPa.
+    damping : float or ndarray
+        c_s (already scaled by the sample's damping factor), N m s/rad.
+
+    Returns
+    -------
+    float or ndarray
+    """
+    return (torque_per_kpa * p_chamber - torque - damping * omega) / inertia
+
+
+@dataclass(frozen=True)
+class PhysicalArrays:
+    """The physical tier's parameters as flat arrays for the kernels.
+
+    Attributes
+    ----------
+    pump : ndarray, (P, len(PUMP_COLUMNS))
+        Per-pump parameters (SI; pressures kPa), columns :data:`PUMP_COLUMNS`.
+    finger : ndarray, (F, len(FINGER_COLUMNS))
+        Per-finger parameters, columns :data:`FINGER_COLUMNS`.
+    n : float
+        Polytropic index.
+    p_amb : float
+        Ambient pressure, kPa.
+    travel_memory : float
+        Travel of the rate memory, rad.
+    table_speed, table_sigma_k, table_sigma_c : ndarray, (K,)
+        Speed-to-spread table: rad/s, relative stiffness and damping spreads.
+    """
+
+    pump: np.ndarray
+    finger: np.ndarray
+    n: float
+    p_amb: float
+    travel_memory: float
+    table_speed: np.ndarray
+    table_sigma_k: np.ndarray
+    table_sigma_c: np.ndarray
+
+    @property
+    def n_pumps(self) -> int:
+        """Number of pumps."""
+        return self.pump.shape[0]
+
+    @property
+    def n_fingers(self) -> int:
+        """Number of fingers."""
+        return self.finger.shape[0]
+
+    def col(self, name: str) -> np.ndarray:
+        """One parameter column by name (pump or finger table).
+
+        Parameters
+        ----------
+        name : str
+            A name of :data:`PUMP_COLUMNS` or :data:`FINGER_COLUMNS`.
+
+        Returns
+        -------
+        ndarray
+        """
+        if name in PUMP_COLUMNS:
+            return self.pump[:, PUMP_COLUMNS.index(name)]
+        return self.finger[:, FINGER_COLUMNS.index(name)]
+
+    @property
+    def pump_of(self) -> np.ndarray:
+        """Pump index of each finger (int)."""
+        return self.finger[:, 0].astype(np.int64)
+
+    @classmethod
+    def from_config(cls, cfg: GripperConfig) -> PhysicalArrays:
+        """Flatten a config's physical tier.
+
+        Parameters
+        ----------
+        cfg : GripperConfig
+            A config with a ``physical`` block.
+
+        Returns
+        -------
+        PhysicalArrays
+
+        Raises
+        ------
+        ConfigError
+            If the config has no physical block.
+        """
+        ph = cfg.physical
+        if ph is None:
+            raise ConfigError(f"config {cfg.name}: physical: missing (this is a paper-tier config)")
+        pn, me, ma, un = ph.pneumatics, ph.mechanics, ph.material, ph.uncertainty
+        pumps = [
+            [
+                1.0 if p.source == "regulator" else 0.0,
+                pn.piston_area * pn.lead,
+                pn.syringe_volume + pn.dead_volume,
+                p.tau,
+                p.rate_limit,
+                p.max_pressure,
+                p.stroke,
+                pn.stall_torque,
+                pn.no_load_speed,
+                p.B,
+            ]
+            for p in cfg.pumps
+        ]
+        fingers = [
+            [
+                float(f.pump),
+                me.inertia,
+                me.torque_per_kpa,
+                me.stiffness,
+                me.damping,
+                ma.hysteresis_stiffness,
+                ma.yield_angle,
+                ma.hysteresis_share,
+                ma.viscous_stiffness,
+                ma.viscous_time,
+                pn.chamber_volume,
+                pn.chamber_growth,
+                pn.conductance,
+                pn.leak_conductance,
+                ma.mullins_first,
+                ma.mullins_strain,
+                ma.mullins_cyclic,
+                ma.mullins_travel,
+                ma.memory_time,
+                ma.recovery_time,
+                f.theta_max,
+                f.spread_scale,
+            ]
+            for f in cfg.fingers
+        ]
+        return cls(
+            pump=np.array(pumps, dtype=float),
+            finger=np.array(fingers, dtype=float),
+            n=float(pn.polytropic_index),
+            p_amb=float(pn.ambient_pressure),
+            travel_memory=float(un.travel_memory),
+            table_speed=np.array(un.speeds, dtype=float),
+            table_sigma_k=np.array(un.sigma_stiffness, dtype=float),
+            table_sigma_c=np.array(un.sigma_damping, dtype=float),
+        )
+
+
+def _cyclic_after_loading(theta: float, col) -> float:
+    """Cyclic softening f after one monotonic loading from 0 to theta (RK4 in theta)."""
+    d_c, t_s, trav = col("mullins_cyclic"), col("mullins_strain"), col("mullins_travel")
+    if d_c == 0 or theta <= 0:
+        return 0.0
+    steps = 64
+    h = theta / steps
+
+    def rate(x, f):
+        return (d_c * (1.0 - math.exp(-x / t_s)) - f) / trav
+
+    f = 0.0
+    for k in range(steps):
+        x = k * h
+        k1 = rate(x, f)
+        k2 = rate(x + h / 2, f + h / 2 * k1)
+        k3 = rate(x + h / 2, f + h / 2 * k2)
+        k4 = rate(x + h, f + h * k3)
+        f += h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return f
+
+
+def static_pressure(arrays: PhysicalArrays, finger: int, theta: float) -> float:
+    """Chamber pressure that holds a fresh nominal finger at theta after a monotonic loading.
+
+    At rest the Maxwell branch has relaxed, z sits on its virgin curve and the memory equals
+    theta: T_p p = s(theta) (k_e theta + k_h z_virgin(theta)).
+
+    Parameters
+    ----------
+    arrays : PhysicalArrays
+        The tier's parameters.
+    finger : int
+        Finger index.
+    theta : float
+        Angle, rad (>= 0).
+
+    Returns
+    -------
+    float
+        Gauge pressure, kPa.
+    """
+
+    def col(name):
+        return float(arrays.col(name)[finger])
+
+    f = _cyclic_after_loading(theta, col)
+    s = mullins_factor(theta, f, col("mullins_first"), col("mullins_strain"))
+    torque = s * (
+        col("stiffness") * theta
+        + col("hysteresis_stiffness") * bouc_wen_virgin(theta, col("yield_angle"))
+    )
+    return float(torque / col("torque_per_kpa"))
+
+
+def static_angle(arrays: PhysicalArrays, finger: int, p: float) -> float:
+    """Inverse of :func:`static_pressure` by bisection, rad (capped at theta_max).
+
+    Parameters
+    ----------
+    arrays : PhysicalArrays
+        The tier's parameters.
+    finger : int
+        Finger index.
+    p : float
+        Gauge pressure, kPa.
+
+    Returns
+    -------
+    float
+    """
+    lo, hi = 0.0, float(arrays.col("theta_max")[finger])
+    if static_pressure(arrays, finger, hi) <= p:
+        return hi
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        if static_pressure(arrays, finger, mid) <= p:
+            lo = mid
+        else:
+            hi = mid
+    return 0.5 * (lo + hi)
+
+
+def physical_substeps(arrays: PhysicalArrays, dt: float, least: int = 1) -> int:
+    """RK4 substeps per output step, from the fastest rate of the equations.
+
+    The fastest rate lambda bounds the mechanical frequency with the air spring of a closed
+    chamber at max pressure, the fill and empty rates of chambers and line, the Maxwell,
+    memory and Bouc-Wen rates (at 10 rad/s); h lambda <= 0.5 keeps RK4 well inside its
+    stability region (|h lambda| < 2.78 on the real axis) and accurate.
+
+    Parameters
+    ----------
+    arrays : PhysicalArrays
+        The tier's parameters.
+    dt : float
+        Output step, s.
+    least : int, optional
+        Lower bound (the config's ``substeps``).
+
+    Returns
+    -------
+    int
+    """
+    c = arrays.col
+    n, pa = arrays.n, arrays.p_amb
+    p_abs = pa + float(c("max_pressure").max())
+    k_inst = c("stiffness") + c("viscous_stiffness") + c("hysteresis_stiffness")
+    k_air = c("torque_per_kpa") * n * p_abs * c("chamber_growth") / c("chamber_volume")
+    j = c("inertia")
+    lam_mech = np.sqrt((k_inst + k_air) / j) + c("damping") / j
+    lam_chamber = n * p_abs * (c("conductance") + c("leak_conductance")) / c("chamber_volume")
+    lam = [lam_mech.max(), lam_chamber.max()]
+    for jp in range(arrays.n_pumps):
+        mine = arrays.pump_of == jp
+        v_min = max(float(c("line_volume")[jp] - c("area_lead")[jp] * c("stroke")[jp]), 1e-9)
+        if c("regulator")[jp] == 0:
+            v_min = max(v_min, 0.05 * float(c("line_volume")[jp]))
+            lam.append(n * p_abs * float(c("conductance")[mine].sum()) / v_min)
+        elif c("tau")[jp] > 0:
+            lam.append(1.0 / float(c("tau")[jp]))
+    lam += [
+        float((1.0 / c("viscous_time")).max()),
+        float((1.0 / c("memory_time")).max()),
+        float((10.0 / c("yield_angle")).max()),
+    ]
+    return max(int(least), int(math.ceil(2.0 * dt * max(lam))))
+
+
+def physical_settle_time(arrays: PhysicalArrays) -> float:
+    """Time after the command stops within which the nominal finger has settled, s.
+
+    Six creep time constants (the slowest material rate), or ten of the mechanical decay 2 J /
+    c_s or of a chamber's fill time V_c / (n p_amb C), whichever is longest.
+
+    Parameters
+    ----------
+    arrays : PhysicalArrays
+        The tier's parameters.
+
+    Returns
+    -------
+    float
+    """
+    c = arrays.col
+    creep = creep_time(c("stiffness"), c("viscous_stiffness"), c("viscous_time")).max()
+    mech = (2.0 * c("inertia") / np.maximum(c("damping"), 1e-12)).max()
+    fill = (c("chamber_volume") / (arrays.n * arrays.p_amb * c("conductance"))).max()
+    return float(max(6.0 * creep, min(10.0 * mech, 60.0), 10.0 * fill))
+
+
+def _pump_pressure(arrays: PhysicalArrays, targets: np.ndarray, j: int) -> tuple[float, list]:
+    mine = np.flatnonzero(arrays.pump_of == j)
+    p = float(np.mean([static_pressure(arrays, i, targets[i]) for i in mine]))
+    return p, [static_angle(arrays, i, p) for i in mine]
+
+
+def _check_target(arrays: PhysicalArrays, target) -> np.ndarray:
+    tgt = np.asarray(target, dtype=float)
+    if tgt.ndim > 1 or (tgt.ndim == 1 and tgt.shape[0] != arrays.n_fingers):
+        raise ConfigError(
+            f"target: give one angle or one per finger ({arrays.n_fingers}); got shape {tgt.shape}"
+        )
+    tgt = np.broadcast_to(tgt, (arrays.n_fingers,)).copy()
+    for i, (t, tmax) in enumerate(zip(tgt, arrays.col("theta_max"))):
+        if not np.isfinite(t) or t < 0 or t > tmax:
+            raise ConfigError(
+                f"target = {t:.6g} rad (finger {i}): allowed [0, theta_max = {tmax:.6g}]"
+            )
+    return tgt
+
+
+def plan_physical_grasp(
+    cfg: GripperConfig,
+    arrays: PhysicalArrays,
+    target,
+    speed: float,
+    dt: float,
+    duration: float | None = None,
+    release: bool = False,
+) -> GraspPlan:
+    """A grasp command planned with the physical tier's static law.
+
+    Each pump's pressure is the mean of the static pressures of its fingers' targets; a
+    syringe runs at ``speed`` to the travel that holds that pressure in the closed air
+    (:func:`softtwin.model.pneumatics.equilibrium_travel`); a regulator's set point ramps
+    at B speed to it. ``GraspPlan.w_cmd`` holds motor speeds (syringe) or set points in kPa
+    (regulator); ``goal`` the travel goals.
+
+    Parameters
+    ----------
+    cfg : GripperConfig
+        The config (pump limits).
+    arrays : PhysicalArrays
+        Its physical tier.
+    target : float or array_like, (F,)
+        Target angle, rad.
+    speed : float
+        Motor speed, rad/s, in (0, max_speed].
+    dt : float
+        Output step, s.
+    duration : float, optional
+        Length, s; None: until settled (twice with a release).
+    release : bool, optional
+        After settling, run back (syringe to zero travel, regulator set point to 0).
+
+    Returns
+    -------
+    GraspPlan
+
+    Raises
+    ------
+    ConfigError
+        If the speed, target or duration is not allowed, or the target needs more than a
+        pump's stroke or max_pressure.
+    """
+    vmax = min(p.max_speed for p in cfg.pumps)
+    if not np.isfinite(speed) or speed <= 0 or speed > vmax * (1 + 1e-12):
+        raise ConfigError(f"speed = {speed:.6g} rad/s: allowed 0 < speed <= max_speed = {vmax:.6g}")
+    speed = float(speed)
+    tgt = _check_target(arrays, target)
+    c = arrays.col
+    n_p = arrays.n_pumps
+    travel = np.zeros(n_p)
+    p_req = np.zeros(n_p)
+    t_move = np.zeros(n_p)
+    for j in range(n_p):
+        p, angles = _pump_pressure(arrays, tgt, j)
+        p_req[j] = p
+        if p > c("max_pressure")[j] * (1 + 1e-12):
+            raise ConfigError(
+                f"target = {tgt[arrays.pump_of == j].mean():.6g} rad needs {p:.4g} kPa on pump "
+                f"{j}, above its max_pressure = {c('max_pressure')[j]:.4g} kPa"
+            )
+        if c("regulator")[j]:
+            t_move[j] = p / (c("B")[j] * speed)
+            continue
+        pn = cfg.physical.pneumatics
+        travel[j] = equilibrium_travel(
+            p,
+            angles,
+            pn.syringe_volume,
+            pn.dead_volume,
+            pn.chamber_volume,
+            pn.chamber_growth,
+            c("area_lead")[j],
+            arrays.p_amb,
+            arrays.n,
+        )
+        if travel[j] > c("stroke")[j] * (1 + 1e-12):
+            raise ConfigError(
+                f"target = {tgt[arrays.pump_of == j].mean():.6g} rad needs {travel[j]:.4g} rad "
+                f"of travel on pump {j}, beyond its stroke = {c('stroke')[j]:.4g} rad"
+            )
+        load = 1e3 * p * c("area_lead")[j]
+        w_slow = c("no_load_speed")[j] * max(1.0 - load / c("stall_torque")[j], 0.0)
+        if w_slow <= 0:
+            raise ConfigError(
+                f"target needs {p:.4g} kPa on pump {j}: the motor stalls there "
+                f"(stall_torque = {c('stall_torque')[j]:.4g} N m)"
+            )
+        t_move[j] = travel[j] / min(speed, w_slow)
+    t_stop = float(t_move.max())
+    settle = physical_settle_time(arrays)
+    t_release = t_stop + settle if release else None
+    if duration is None:
+        duration = t_stop + settle if not release else 2 * (t_stop + settle)
+    elif not np.isfinite(duration) or duration <= 0:
+        raise ConfigError(f"duration = {duration}: allowed > 0 s")
+    n_steps = int(round(duration / dt))
+    if n_steps < 1:
+        raise ConfigError(f"duration = {duration} s is shorter than one step dt = {dt} s")
+    w = np.full((n_p, n_steps), speed)
+    goal = np.broadcast_to(travel[:, None], w.shape).copy()
+    if release:
+        k0 = int(round(t_release / dt))
+        w[:, k0:] = -speed
+        goal[:, k0:] = 0.0
+    u = _as_setpoints(arrays, w, goal, p_req, dt)
+    return GraspPlan(u, goal, travel, tgt, speed, t_stop, t_release)
+
+
+def _as_setpoints(arrays, w, goal, p_top, dt):
+    """Regulator rows of a motor-speed command turned into set points (ramp at B w)."""
+    out = w.copy()
+    for j in range(arrays.n_pumps):
+        if not arrays.col("regulator")[j]:
+            continue
+        b = arrays.col("B")[j]
+        u = np.cumsum(b * w[j] * dt)
+        # the ramp cannot pass the top it aims for nor fall below zero
+        level = 0.0
+        for k in range(u.size):
+            level = min(max(level + b * w[j, k] * dt, 0.0), p_top[j])
+            u[k] = level
+        out[j] = u
+    return out
+
+
+def physical_profile_inputs(arrays: PhysicalArrays, motor_speed, dt: float):
+    """Kernel inputs of a motor-speed profile on the physical tier.
+
+    Syringe rows keep the speeds (goals at the stroke ends); regulator rows become set points
+    ramping at B w, kept in [0, max_pressure].
+
+    Parameters
+    ----------
+    arrays : PhysicalArrays
+        The tier's parameters.
+    motor_speed : array_like, (P, T) or (T,) with one pump
+        Motor speed, rad/s.
+    dt : float
+        Step, s.
+
+    Returns
+    -------
+    u, goal : ndarray, (P, T)
+        Commands (rad/s or kPa) and travel goals (rad).
+
+    Raises
+    ------
+    ConfigError
+        If the profile's shape or values are not allowed.
+    """
+    w = np.asarray(motor_speed, dtype=float)
+    if w.ndim == 1 and arrays.n_pumps == 1:
+        w = w[None]
+    if w.ndim != 2 or w.shape[0] != arrays.n_pumps or w.shape[1] < 1:
+        raise ConfigError(
+            f"motor_speed: shape (pumps={arrays.n_pumps}, steps >= 1) expected; got {w.shape}"
+        )
+    if not np.all(np.isfinite(w)):
+        raise ConfigError("motor_speed: allowed finite values, rad/s")
+    stroke = arrays.col("stroke")
+    goal = np.where(w >= 0, stroke[:, None], 0.0)
+    return _as_setpoints(arrays, w, goal, arrays.col("max_pressure"), dt), goal
