@@ -11,6 +11,7 @@ for the nominal twin, every parameter at its nominal value.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -21,9 +22,11 @@ from softtwin.config import ConfigError, GripperConfig, load_config
 from softtwin.engine.rollout import GripperState, advance
 from softtwin.model.command import check_speed, plan_grasp, profile_inputs
 from softtwin.model.params import GripperArrays
+from softtwin.model.sensors import STREAM_SENSORS, sense_angle, sense_pressure, sensor_rng
 from softtwin.model.softening import softening_factor
+from softtwin.model.source import regulator_commands, regulator_pumps, source_arrays
 from softtwin.model.transfer import final_angle_linear, transfer_coefficients
-from softtwin.model.uncertainty import sampled_parameters, standard_draws
+from softtwin.model.uncertainty import sampled_parameters, sigma_at, standard_draws
 
 __all__ = [
     "Gripper",
@@ -67,6 +70,8 @@ class Gripper:
     def __init__(self, config: str | GripperConfig):
         self.config = load_config(config)
         self.arrays = GripperArrays.from_config(self.config)
+        # regulator pumps run through the kernel as loss-free, strokeless syringes
+        self._kernel_arrays = source_arrays(self.arrays, regulator_pumps(self.config.pumps))
         self.reset()
 
     def reset(self) -> None:
@@ -142,7 +147,7 @@ class Gripper:
         ConfigError
             If an argument is out of range or the combination is not allowed.
         """
-        cfg, a = self.config, self.arrays
+        cfg, a = self.config, self._kernel_arrays
         dt = _check_dt(cfg.dt if dt is None else dt)
         if motor_speed is not None:
             if target is not None or speed is not None or release:
@@ -172,8 +177,11 @@ class Gripper:
         seed = _resolve_seed(seed, nominal)
         xi = _draws(seed, 0, 1, a.n_fingers)
         state = self._state(1)
+        w, goal, setpoint = regulator_commands(a, cfg.pumps, w, goal, dt)
+        gain = _gain_draws(seed, 0, 1, cfg)
+        ka, w_in, goal_in = _with_gain(a, w, goal, gain, spd, setpoint is not None)
         th, p, ws, spread = advance(
-            a, xi, state, w[None], goal[None], dt, cfg.substeps, record=True, backend=backend
+            ka, xi, state, w_in, goal_in, dt, cfg.substeps, record=True, backend=backend
         )
         _finite_result(theta=th, pressure=p, final=state.theta)
         self._cycles = state.cycles[0].copy()
@@ -183,6 +191,11 @@ class Gripper:
         theta = np.concatenate([th[0], state.theta[0][:, None]], axis=1)
         pressure = np.concatenate([p[0], state.pressure[0][:, None]], axis=1)
         motor = np.concatenate([ws[0], ws[0][:, -1:]], axis=1)
+        if gain is not None:  # the draw scaled the pressure the fingers feel, not the pump's
+            pressure = pressure / gain[0][:, None]
+            motor = motor / gain[0][:, None]
+        sensors = cfg.sensors
+        rng = sensor_rng(seed)
         return RunResult(
             t=t,
             theta=theta,
@@ -195,6 +208,11 @@ class Gripper:
             softening=self.softening,
             max_spread=float(max(spread[0], state.spread[0])),
             config_name=cfg.name,
+            setpoint=setpoint,
+            theta_measured=sense_angle(t, theta, sensors, rng),
+            pressure_measured=sense_pressure(pressure, sensors, rng),
+            sensors=None if sensors.ideal else sensors.model_dump(),
+            gain=None if gain is None else self.arrays.gain * gain[0][a.pump_of],
         )
 
     def monte_carlo(
@@ -257,7 +275,7 @@ class Gripper:
         ConfigError
             If an argument is out of range.
         """
-        cfg, a = self.config, self.arrays
+        cfg, a = self.config, self._kernel_arrays
         seed = _resolve_seed(seed, nominal)
         if speed is None:
             raise ConfigError("speed: required (rad/s)")
@@ -285,36 +303,58 @@ class Gripper:
         spread = np.zeros(samples)
         xi_all = np.empty((samples, n_f, 2))
         traj = np.empty((samples, n_f, plan.w_cmd.shape[1] + 1)) if trajectories else None
+        w_cmd, goal, setpoint = regulator_commands(a, cfg.pumps, plan.w_cmd, plan.goal, dt)
+        gain_all = np.ones((samples, a.n_pumps))
+        sensed = not cfg.sensors.ideal
+        final_true = np.empty((samples, n_f)) if sensed else final
+        # the angle sensor's reading at the end is the state angle_delay earlier: the run
+        # stops at the steps around that time (only with a delay, so ideal runs are untouched)
+        cuts, sense_at = _delay_cuts(n_t, dt, cfg.sensors.angle_delay if sensed else 0.0)
+        if _gain_draws(seed, 0, 1, cfg) is not None:  # per-sample commands: bound their memory
+            chunk_size = min(chunk_size, max(1, 2**21 // (a.n_pumps * n_t)))
         for lo in range(0, samples, chunk_size):
             hi = min(samples, lo + chunk_size)
             xi = _draws(seed, lo, hi, n_f)
             state = self._state(hi - lo)
-            th, _, _, _ = advance(
-                a,
-                xi,
-                state,
-                plan.w_cmd[None],
-                plan.goal[None],
-                dt,
-                cfg.substeps,
-                record=trajectories,
-                max_spread=spread[lo:hi],
-                backend=backend,
-            )
+            gain = _gain_draws(seed, lo, hi, cfg)
+            ka, w_in, goal_in = _with_gain(a, w_cmd, goal, gain, speed, setpoint is not None)
+            snaps = {0: state.theta.copy()}
+            for k0, k1 in zip(cuts[:-1], cuts[1:]):
+                th, _, _, _ = advance(
+                    ka,
+                    xi,
+                    state,
+                    w_in[..., k0:k1],
+                    goal_in[..., k0:k1],
+                    dt,
+                    cfg.substeps,
+                    record=trajectories,
+                    max_spread=spread[lo:hi],
+                    backend=backend,
+                )
+                snaps[k1] = state.theta.copy() if sensed else state.theta
+                if traj is not None:
+                    traj[lo:hi, :, k0:k1] = th
             _finite_result(final=state.theta)
             np.maximum(spread[lo:hi], state.spread, out=spread[lo:hi])
-            final[lo:hi] = state.theta
+            final_true[lo:hi] = state.theta
+            if sensed:
+                final[lo:hi] = _sensed_final(snaps, sense_at, cfg.sensors, seed, lo, hi)
             xi_all[lo:hi] = xi
+            if gain is not None:
+                gain_all[lo:hi] = gain
             if traj is not None:
-                traj[lo:hi, :, :-1] = th
                 traj[lo:hi, :, -1] = state.theta
             if progress is not None:
                 progress(hi, samples)
         zl, zu, wn = sampled_parameters(a, xi_all, speed)
         fvt = None
         if a.is_linear and np.all(a.inv_tau_leak == 0):
-            p_final = (a.B * plan.travel)[a.pump_of]
+            p_final = (a.B * plan.travel)[a.pump_of] * gain_all[:, a.pump_of]
+            if not np.any(gain_all != 1.0):
+                p_final = p_final[0]
             fvt = plan.target - final_angle_linear(a, p_final, wn, self.softening)
+        has_gain = cfg.uncertainty.sigma_gain > 0 and seed is not None
         return MonteCarloResult(
             target=plan.target,
             speed=speed,
@@ -331,6 +371,8 @@ class Gripper:
             dt=dt,
             trajectories=traj,
             config_name=cfg.name,
+            final_theta_true=final_true if sensed else None,
+            gain=a.gain * gain_all[:, a.pump_of] if has_gain else None,
         )
 
 
@@ -363,6 +405,20 @@ class RunResult:
         Largest finger spread (max minus min angle) during the run, rad.
     config_name : str
         Name of the config.
+    setpoint : ndarray, (pumps, n_steps) or None
+        Set point of each pump over [t_k, t_k+1), kPa, when a pump is a regulator (a syringe
+        row holds its own pressure); None when every pump is a syringe.
+    theta_measured : ndarray, (fingers, n_steps) or None
+        The angles the angle sensors report ([sensors]: delay and noise), rad; equal to
+        ``theta`` with ideal sensors.
+    pressure_measured : ndarray, (pumps, n_steps) or None
+        The pressures the pressure sensors report (gain, offset, noise), kPa; equal to
+        ``pressure`` with ideal sensors.
+    sensors : dict or None
+        The sensor model when it is not ideal (the config's [sensors]), else None.
+    gain : ndarray, (fingers,) or None
+        The sampled static gain G of each finger, rad/kPa, when the config has a between-session
+        gain spread (``uncertainty.sigma_gain``) and the run is sampled; else None.
     """
 
     t: np.ndarray
@@ -376,6 +432,11 @@ class RunResult:
     softening: np.ndarray
     max_spread: float
     config_name: str = ""
+    setpoint: np.ndarray | None = None
+    theta_measured: np.ndarray | None = None
+    pressure_measured: np.ndarray | None = None
+    sensors: dict | None = None
+    gain: np.ndarray | None = None
 
     @property
     def steady_state_error(self) -> np.ndarray | None:
@@ -415,7 +476,24 @@ class RunResult:
             "speed": self.speed,
             "cycles": self.cycles.tolist(),
             "max_spread": self.max_spread,
+            **self._extra_dict(),
         }
+
+    def _extra_dict(self) -> dict:
+        """Entries present only when they carry something: regulator set points, what
+        non-ideal sensors report, the sampled gains (the paper tier's dict is unchanged)."""
+        out: dict = {}
+        if self.setpoint is not None:
+            out["setpoint"] = self.setpoint.tolist()
+        if self.sensors is not None:
+            out["sensors"] = dict(self.sensors)
+            if self.theta_measured is not None:
+                out["theta_measured"] = self.theta_measured.tolist()
+            if self.pressure_measured is not None:
+                out["pressure_measured"] = self.pressure_measured.tolist()
+        if self.gain is not None:
+            out["gain"] = self.gain.tolist()
+        return out
 
 
 @dataclass
@@ -433,7 +511,9 @@ class MonteCarloResult:
     seed : int, SeedSequence or None
         The seed of the draws (None: the nominal twin).
     final_theta : ndarray
-        Angles at the end of the settling window, rad.
+        Angles at the end of the settling window, rad, as the angle sensors report them
+        ([sensors]: the state ``angle_delay`` earlier, plus noise); the state itself with ideal
+        sensors.
     steady_state_error : ndarray
         ``target - final_theta``, rad.
     steady_state_error_fvt : ndarray or None
@@ -454,6 +534,12 @@ class MonteCarloResult:
         Name of the config.
     extra : dict
         Further entries callers attach (not part of :meth:`to_dict`).
+    final_theta_true : ndarray or None
+        The state's angles at the end when the sensors are not ideal, rad; None otherwise
+        (``final_theta`` is the state).
+    gain : ndarray or None
+        The sampled static gain G of each trial and finger, rad/kPa, with a between-session
+        spread (``uncertainty.sigma_gain`` > 0, sampled trials); None otherwise.
     """
 
     target: np.ndarray
@@ -472,6 +558,8 @@ class MonteCarloResult:
     trajectories: np.ndarray | None = None
     config_name: str = ""
     extra: dict = field(default_factory=dict)
+    final_theta_true: np.ndarray | None = None
+    gain: np.ndarray | None = None
 
     @property
     def sigma_ess(self) -> np.ndarray:
@@ -551,6 +639,82 @@ def _draws(seed, lo: int, hi: int, n_f: int) -> np.ndarray:
     if seed is None:
         return np.zeros((hi - lo, n_f, 2))
     return standard_draws(seed, lo, hi, n_f)
+
+
+#: Stream id of the between-session gain draws (0: parameters, 2: sensor noise).
+STREAM_GAIN = 1
+#: Sampled gain factors are kept at or above this fraction of nominal.
+GAIN_FLOOR_FRACTION = 0.05
+
+
+def _gain_draws(seed, lo: int, hi: int, cfg: GripperConfig) -> np.ndarray | None:
+    """Relative gain factors g = 1 + sigma_gain xi of samples lo..hi-1, one per pump, or None
+    (no spread, or the nominal twin)."""
+    sigma = cfg.uncertainty.sigma_gain
+    if seed is None or sigma == 0.0:
+        return None
+    xi = standard_draws(seed, lo, hi, len(cfg.pumps), stream=STREAM_GAIN)[..., 0]
+    return np.maximum(1.0 + sigma * xi, GAIN_FLOOR_FRACTION)
+
+
+def _with_gain(a: GripperArrays, w, goal, gain, speed, regulated: bool):
+    """Kernel arrays and inputs (1 or S, P, T) of a batch with per-sample gains.
+
+    The finger feels G g p, which is G times the pressure of a pump driven g times as far: the
+    gain draw enters the kernel as a command scaled per sample (and the pressure and stroke
+    bounds scaled with it). A scaled command, like a regulator's equivalent motion, does not
+    run at the command's speed; for a grasp command (one ``speed``) the spread table is then
+    replaced by a flat one at that speed, so every sample's zeta and wn are those at the
+    command's speed, as for the paper's syringe. A motor-speed profile (``speed`` None) reads
+    the table at the motion's own speed."""
+    if gain is None and not regulated:
+        return a, w[None], goal[None]
+    ka = a
+    if speed is not None:
+        flat = {}
+        for name in ("table_sigma_zeta", "table_sigma_wn"):
+            value = float(sigma_at(speed, a.table_speed, getattr(a, name)))
+            flat[name] = _frozen([value, value])
+        ka = dataclasses.replace(ka, table_speed=_frozen([speed, 2.0 * speed]), **flat)
+    if gain is None:
+        return ka, w[None], goal[None]
+    g = gain[:, :, None]
+    top = float(gain.max())
+    ka = dataclasses.replace(
+        ka,
+        max_pressure=_frozen(a.max_pressure * top),
+        stroke=_frozen(a.stroke * max(top, 1.0)),
+    )
+    return ka, w[None] * g, goal[None] * g
+
+
+def _frozen(values) -> np.ndarray:
+    out = np.ascontiguousarray(values, dtype=float)
+    out.setflags(write=False)
+    return out
+
+
+def _delay_cuts(n_t: int, dt: float, delay: float):
+    """Steps at which a Monte Carlo run stops to keep the state for a delayed final reading:
+    (cuts, (k, frac)) with the reading at step k + frac (frac in [0, 1))."""
+    if delay <= 0.0:
+        return [0, n_t], (n_t, 0.0)
+    at = max(n_t - delay / dt, 0.0)
+    k = min(int(np.floor(at)), n_t)
+    frac = at - k
+    cuts = sorted({0, k, min(k + 1, n_t), n_t})
+    return cuts, (k, frac)
+
+
+def _sensed_final(snaps: dict, sense_at, sensors, seed, lo: int, hi: int) -> np.ndarray:
+    """The final angles the angle sensors report: the state at step k + frac (linear between
+    the two kept states), plus noise from the run's sensor stream."""
+    k, frac = sense_at
+    out = snaps[k] if frac == 0.0 else (1.0 - frac) * snaps[k] + frac * snaps[k + 1]
+    if sensors.angle_noise > 0.0 and seed is not None:
+        n_f = out.shape[1]
+        out = out + sensors.angle_noise * standard_draws(seed, lo, hi, n_f, STREAM_SENSORS)[..., 0]
+    return out
 
 
 def _check_dt(dt) -> float:

@@ -20,17 +20,24 @@ call these functions on their inputs before integrating.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
 
 from softtwin.config import ConfigError
+from softtwin.model.params import GripperArrays
 
 __all__ = [
     "DEFAULT_DEADBAND",
     "regulator_step",
     "regulator_pressure",
     "loading_direction",
+    "regulator_pumps",
+    "source_arrays",
+    "travel_path",
+    "regulator_commands",
+    "PRESSURE_STEP_FLOOR",
 ]
 
 #: Schmitt band of :func:`loading_direction`, kPa. The shared regulator logs
@@ -227,3 +234,150 @@ def loading_direction(pressure, *, deadband: float = DEFAULT_DEADBAND, initial: 
                     s, ext = 1, x
             out[r, k] = s
     return out.reshape(p.shape)
+
+
+#: A regulator pressure change per output step below this is taken as none, kPa: the tail of
+#: the lag's exponential would otherwise flip the motion's sign by rounding and switch zeta.
+PRESSURE_STEP_FLOOR = 1e-9
+
+
+def regulator_pumps(pumps) -> np.ndarray:
+    """Which pumps of a config are regulators.
+
+    Parameters
+    ----------
+    pumps : sequence of PumpConfig
+        The config's pumps.
+
+    Returns
+    -------
+    ndarray of bool, (P,)
+    """
+    return np.array([p.source == "regulator" for p in pumps], dtype=bool)
+
+
+def source_arrays(arrays: GripperArrays, regulator) -> GripperArrays:
+    """The arrays the finger kernel runs a gripper with regulator pumps on.
+
+    A regulator pump enters the kernel as a syringe whose motion reproduces the regulator's
+    pressure (:func:`regulator_commands`): it has no leak (the regulator holds its set point)
+    and no stroke end below ``max_pressure / B`` (the set point, not a piston, bounds it).
+
+    Parameters
+    ----------
+    arrays : GripperArrays
+        The config's arrays.
+    regulator : array_like of bool, (P,)
+        Which pumps are regulators (:func:`regulator_pumps`).
+
+    Returns
+    -------
+    GripperArrays
+        ``arrays`` itself when no pump is a regulator.
+    """
+    reg = np.asarray(regulator, dtype=bool)
+    if not reg.any():
+        return arrays
+
+    def frozen(values):
+        out = np.ascontiguousarray(values, dtype=float)
+        out.setflags(write=False)
+        return out
+
+    stroke = np.where(reg, 2.0 * arrays.max_pressure / arrays.B, arrays.stroke)
+    leak = np.where(reg, 0.0, arrays.inv_tau_leak)
+    return dataclasses.replace(arrays, stroke=frozen(stroke), inv_tau_leak=frozen(leak))
+
+
+def travel_path(w_cmd, goal, dt: float, stroke) -> np.ndarray:
+    """Motor travel at the start of every step of a (speed, goal) command, rad.
+
+    The motor runs at ``w_cmd[:, k]`` over step k until it reaches the step's goal (or a stroke
+    end, 0 and ``stroke``), as the finger kernel moves it.
+
+    Parameters
+    ----------
+    w_cmd, goal : ndarray, (P, T)
+        Motor speed (rad/s) and travel goal (rad) per step.
+    dt : float
+        Step, s.
+    stroke : array_like, (P,)
+        Travel at the stroke end of each pump, rad.
+
+    Returns
+    -------
+    ndarray, (P, T + 1)
+        Travel at t = 0, dt, ..., T dt (starting from 0), rad.
+    """
+    w = np.asarray(w_cmd, dtype=float)
+    g = np.asarray(goal, dtype=float)
+    st = np.asarray(stroke, dtype=float)
+    phi = np.zeros((w.shape[0], w.shape[1] + 1))
+    cur = np.zeros(w.shape[0])
+    for k in range(w.shape[1]):
+        up = np.minimum(cur + w[:, k] * dt, np.maximum(np.minimum(g[:, k], st), cur))
+        down = np.maximum(cur + w[:, k] * dt, np.minimum(np.maximum(g[:, k], 0.0), cur))
+        cur = np.where(w[:, k] > 0, up, np.where(w[:, k] < 0, down, cur))
+        phi[:, k + 1] = cur
+    return phi
+
+
+def regulator_commands(arrays: GripperArrays, pumps, w_cmd, goal, dt: float):
+    """Turn the regulator pumps' rows of a motor command into set points and kernel inputs.
+
+    A regulator pump's set point is the pressure the paper's syringe would have made with the
+    command: ``u = B * phi`` with phi the travel the command reaches (:func:`travel_path`), so a
+    grasp at speed v ramps the set point at ``B * v`` kPa/s to the target's pressure (and a
+    release ramps it back to 0). The set point of step k is the ramp's value at the step's end,
+    held over the step. The chamber pressure then follows :func:`regulator_pressure` exactly at
+    the output times; the finger kernel takes it as a motion of speed
+    ``(p_k+1 - p_k) / (B dt)`` (pressure linear within a step, direction and spread read off
+    that equivalent speed). Syringe rows are returned unchanged.
+
+    Parameters
+    ----------
+    arrays : GripperArrays
+        The config's arrays.
+    pumps : sequence of PumpConfig
+        The config's pumps (source, tau, rate_limit).
+    w_cmd, goal : ndarray, (P, T)
+        The motor command, rad/s and rad per step.
+    dt : float
+        Output step, s.
+
+    Returns
+    -------
+    w_cmd, goal : ndarray, (P, T)
+        The kernel's inputs (regulator rows replaced).
+    setpoint : ndarray, (P, T + 1) or None
+        Set point over each step, kPa (the last column repeats the one before; a syringe row
+        holds its own pressure B phi); None when no pump is a regulator.
+    """
+    reg = regulator_pumps(pumps)
+    if not reg.any():
+        return w_cmd, goal, None
+    w = np.array(w_cmd, dtype=float)
+    g = np.array(goal, dtype=float)
+    n_t = w.shape[1]
+    t = dt * np.arange(n_t + 1)
+    phi = travel_path(w, g, dt, np.where(reg, np.inf, arrays.stroke))
+    setpoint = np.empty((w.shape[0], n_t + 1))
+    for j, pump in enumerate(pumps):
+        b = arrays.B[j]
+        if not reg[j]:
+            setpoint[j] = b * phi[j]
+            continue
+        u = np.minimum(b * phi[j], pump.max_pressure)
+        held = np.concatenate([u[1:], u[-1:]])  # the value each step's ramp reaches
+        p = regulator_pressure(t, held, tau=pump.tau, rate_limit=pump.rate_limit)
+        track = 0.0
+        for k in range(n_t):
+            dp = p[k + 1] - track
+            if abs(dp) > PRESSURE_STEP_FLOOR:
+                track = p[k + 1]
+                w[j, k] = dp / (b * dt)
+            else:
+                w[j, k] = 0.0
+            g[j, k] = track / b
+        setpoint[j] = held
+    return w, g, setpoint
