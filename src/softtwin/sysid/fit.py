@@ -482,6 +482,8 @@ class LsqResult:
         Residual variance.
     quantile : float, optional
         The Student t quantile of the 95% interval.
+    lb, ub : ndarray, optional
+        The bounds the fit ran with (empty when unknown).
     """
 
     names: list[str]
@@ -499,6 +501,16 @@ class LsqResult:
     normal: np.ndarray = field(repr=False, default_factory=lambda: np.empty((0, 0)))
     s2: float = 0.0
     quantile: float = 1.96
+    lb: np.ndarray = field(repr=False, default_factory=lambda: np.empty(0))
+    ub: np.ndarray = field(repr=False, default_factory=lambda: np.empty(0))
+
+    def at_bound(self) -> list[str]:
+        """Return the parameters whose solution sits on a bound (within 1e-6 of its range)."""
+        if self.lb.size != self.x.size:
+            return []
+        tol = 1e-6 * np.maximum(np.abs(self.ub - self.lb), 1e-12)
+        hit = (self.x - self.lb <= tol) | (self.ub - self.x <= tol)
+        return [n for n, h in zip(self.names, hit) if h]
 
     def value(self, name: str) -> float:
         """Return the fitted value of parameter ``name``."""
@@ -654,6 +666,8 @@ def block_least_squares(
         normal=normal,
         s2=s2,
         quantile=q,
+        lb=np.asarray(lb, dtype=float).copy(),
+        ub=np.asarray(ub, dtype=float).copy(),
     )
 
 
