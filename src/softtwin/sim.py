@@ -78,6 +78,7 @@ class Gripper:
         """A fresh gripper: no cycles, full stiffness."""
         self._cycles = np.zeros(self.arrays.n_fingers, dtype=np.int64)
         self._n_eff = np.zeros(self.arrays.n_fingers)
+        self._phys_memory = None  # the physical tier's strain memory and cyclic softening
 
     @property
     def cycles(self) -> np.ndarray:
@@ -147,6 +148,10 @@ class Gripper:
         ConfigError
             If an argument is out of range or the combination is not allowed.
         """
+        if self.config.physical is not None:
+            return _physical_simulate(
+                self, target, speed, duration, dt, seed, nominal, motor_speed, release, backend
+            )
         cfg, a = self.config, self._kernel_arrays
         dt = _check_dt(cfg.dt if dt is None else dt)
         if motor_speed is not None:
@@ -275,6 +280,11 @@ class Gripper:
         ConfigError
             If an argument is out of range.
         """
+        if self.config.physical is not None:
+            return _physical_monte_carlo(
+                self, target, speed, samples, seed, nominal, duration, dt, trajectories,
+                chunk_size, progress, backend,
+            )  # fmt: skip
         cfg, a = self.config, self._kernel_arrays
         seed = _resolve_seed(seed, nominal)
         if speed is None:
@@ -937,3 +947,167 @@ def transfer_function(
         raise ConfigError(f"direction = {direction!r}: allowed 'load' or 'unload'")
     zeta = a.zeta_load[finger] if direction == "load" else a.zeta_unload[finger]
     return transfer_coefficients(a, finger, zeta, a.wn_nom[finger])
+
+
+# --- the physical tier (docs/model.md, "Physical tier") ---------------------------------------
+
+
+def _physical_arrays(g: Gripper):
+    from softtwin.model.mechanics import PhysicalArrays
+
+    cached = g.__dict__.get("_phys_arrays")
+    if cached is None:
+        cached = g.__dict__["_phys_arrays"] = PhysicalArrays.from_config(g.config)
+    return cached
+
+
+def _physical_start(g: Gripper, pa, n: int):
+    """A fresh batch at rest carrying the gripper's strain memory and cyclic softening."""
+    from softtwin.engine.physical import PhysicalState
+
+    state = PhysicalState.initial(n, pa)
+    memory = g.__dict__.get("_phys_memory")
+    if memory is not None:
+        state.finger[..., 5:7] = memory
+    return state
+
+
+def _physical_softening(pa, memory) -> np.ndarray:
+    from softtwin.model.material import mullins_factor
+
+    if memory is None:
+        return np.ones(pa.n_fingers)
+    return mullins_factor(
+        memory[:, 0], memory[:, 1], pa.col("mullins_first"), pa.col("mullins_strain")
+    )
+
+
+def _physical_simulate(
+    g: Gripper, target, speed, duration, dt, seed, nominal, motor_speed, release, backend
+) -> RunResult:
+    """:meth:`Gripper.simulate` on the physical tier; the gripper keeps its strain memory."""
+    from softtwin.engine.physical import physical_advance
+    from softtwin.model.mechanics import (
+        physical_profile_inputs,
+        physical_substeps,
+        plan_physical_grasp,
+    )
+
+    cfg = g.config
+    pa = _physical_arrays(g)
+    dt = _check_dt(cfg.dt if dt is None else dt)
+    if motor_speed is not None:
+        if target is not None or speed is not None or release:
+            raise ConfigError("motor_speed: give either a profile or target/speed, not both")
+        u, goal = physical_profile_inputs(pa, motor_speed, dt)
+        tgt, spd = None, None
+    else:
+        if speed is None:
+            raise ConfigError("speed: required (rad/s) unless motor_speed is given")
+        plan = plan_physical_grasp(
+            cfg, pa, cfg.default_target if target is None else target, speed, dt, duration,
+            release,
+        )  # fmt: skip
+        u, goal, tgt, spd = plan.w_cmd, plan.goal, plan.target, plan.speed
+    seed = _resolve_seed(seed, nominal)
+    xi = _draws(seed, 0, 1, pa.n_fingers)
+    state = _physical_start(g, pa, 1)
+    n_sub = physical_substeps(pa, dt, cfg.substeps)
+    th, _, pl, x_rec = physical_advance(
+        pa, xi, state, u[None], goal[None], dt, n_sub, record=True, backend=backend
+    )
+    _finite_result(theta=th, pressure=pl, final=state.theta)
+    g.__dict__["_phys_memory"] = state.finger[0, :, 5:7].copy()
+    t = dt * np.arange(u.shape[1] + 1)
+    theta = np.concatenate([th[0], state.theta[0][:, None]], axis=1)
+    pressure = np.concatenate([pl[0], state.pump[0, :, 1][:, None]], axis=1)
+    # the motor's mean speed over each step, from the travel (regulators: 0)
+    x = np.concatenate([x_rec[0], state.pump[0, :, 0][:, None]], axis=1)
+    motor = np.zeros_like(pressure)
+    motor[:, :-1] = np.diff(x, axis=1) / dt
+    motor[:, -1] = motor[:, -2] if motor.shape[1] > 1 else 0.0
+    return RunResult(
+        t=t,
+        theta=theta,
+        pressure=pressure,
+        motor_speed=motor,
+        target=tgt,
+        speed=spd,
+        seed=seed,
+        cycles=g.cycles,
+        softening=_physical_softening(pa, g.__dict__["_phys_memory"]),
+        max_spread=float(state.spread[0]),
+        config_name=cfg.name,
+    )
+
+
+def _physical_monte_carlo(
+    g: Gripper, target, speed, samples, seed, nominal, duration, dt, trajectories, chunk_size,
+    progress, backend,
+) -> MonteCarloResult:  # fmt: skip
+    """:meth:`Gripper.monte_carlo` on the physical tier (the gripper is not aged)."""
+    from softtwin.engine.physical import physical_advance
+    from softtwin.model.mechanics import physical_substeps, plan_physical_grasp
+    from softtwin.model.uncertainty import sigma_at
+
+    cfg = g.config
+    pa = _physical_arrays(g)
+    seed = _resolve_seed(seed, nominal)
+    if speed is None:
+        raise ConfigError("speed: required (rad/s)")
+    samples = _check_count(samples, "samples")
+    chunk_size = _check_count(chunk_size, "chunk_size")
+    dt = _check_dt(cfg.dt if dt is None else dt)
+    plan = plan_physical_grasp(
+        cfg, pa, cfg.default_target if target is None else target, float(speed), dt, duration
+    )
+    n_f = pa.n_fingers
+    n_t = plan.w_cmd.shape[1]
+    n_sub = physical_substeps(pa, dt, cfg.substeps)
+    final = np.empty((samples, n_f))
+    spread = np.zeros(samples)
+    xi_all = np.empty((samples, n_f, 2))
+    traj = np.empty((samples, n_f, n_t + 1)) if trajectories else None
+    for lo in range(0, samples, chunk_size):
+        hi = min(samples, lo + chunk_size)
+        xi = _draws(seed, lo, hi, n_f)
+        state = _physical_start(g, pa, hi - lo)
+        th, _, _, _ = physical_advance(
+            pa, xi, state, plan.w_cmd[None], plan.goal[None], dt, n_sub, record=trajectories,
+            backend=backend,
+        )  # fmt: skip
+        _finite_result(final=state.theta)
+        spread[lo:hi] = state.spread
+        final[lo:hi] = state.theta
+        xi_all[lo:hi] = xi
+        if traj is not None:
+            traj[lo:hi, :, :-1] = th
+            traj[lo:hi, :, -1] = state.theta
+        if progress is not None:
+            progress(hi, samples)
+    # the structural frequency and damping ratio each sample had at the command's speed
+    c = pa.col
+    k_inst = c("stiffness") + c("viscous_stiffness") + c("hysteresis_stiffness")
+    sk = sigma_at(plan.speed, pa.table_speed, pa.table_sigma_k) * c("spread_scale")
+    sc = sigma_at(plan.speed, pa.table_speed, pa.table_sigma_c) * c("spread_scale")
+    k = np.maximum(k_inst * (1.0 + sk * xi_all[..., 0]), 0.0)
+    wn = np.sqrt(k / c("inertia"))
+    zeta = c("damping") * (1.0 + sc * xi_all[..., 1]) / (2.0 * np.sqrt(k * c("inertia")))
+    return MonteCarloResult(
+        target=plan.target,
+        speed=plan.speed,
+        samples=samples,
+        seed=seed,
+        final_theta=final,
+        steady_state_error=plan.target - final,
+        steady_state_error_fvt=None,
+        max_spread=spread,
+        zeta_load=zeta,
+        zeta_unload=zeta.copy(),
+        wn=wn,
+        duration=n_t * dt,
+        dt=dt,
+        trajectories=traj,
+        config_name=cfg.name,
+        extra={"tier": "physical", "substeps": n_sub},
+    )
