@@ -36,6 +36,7 @@ _LAZY = {
     "simulate": "sim",
     "transfer_function": "sim",
     "identify": "sysid",
+    "validate": "sysid",
     "to_control": "control",
     "grasp_success": "grasp",
     "Cylinder": "contact.objects",
@@ -59,7 +60,7 @@ if TYPE_CHECKING:  # for type checkers and IDEs; at run time the names load lazi
         simulate,
         transfer_function,
     )
-    from softtwin.sysid import identify
+    from softtwin.sysid import identify, validate
 
 
 def __getattr__(name: str):

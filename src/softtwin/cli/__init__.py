@@ -8,7 +8,8 @@ when imported here:
 - :mod:`.reproduce`: ``train-q``, ``reproduce``;
 - :mod:`.animate`: ``animate``;
 - :mod:`.sweep`: ``sweep``, ``sweep-plot``;
-- :mod:`.sysid`: ``identify``.
+- :mod:`.sysid`: ``identify``;
+- :mod:`.validate`: ``validate``.
 
 ``softtwin --version`` prints the installed version, ``--install-completion`` and
 ``--show-completion`` give shell completion, and ``python -m softtwin`` runs the same program.
@@ -24,7 +25,7 @@ from typing import Optional
 
 import typer
 
-from softtwin.cli import animate, grasp, reproduce, simulate, sweep, sysid  # noqa: F401
+from softtwin.cli import animate, grasp, reproduce, simulate, sweep, sysid, validate  # noqa: F401
 from softtwin.cli.common import app
 
 __all__ = ["app", "main", "run"]

@@ -43,10 +43,19 @@ def identify(
     deadband: str = typer.Option(
         "0", help="logged |motor speed| <= this (rad/s: 0.1, pi/60) is taken as 0"
     ),
+    sessions: str = typer.Option(
+        "auto",
+        "--sessions",
+        help="sessions: auto (session column or folders, else file-name stems), stem, none",
+    ),
     as_json: bool = JsonOpt,
     quiet: bool = QuietOpt,
 ) -> None:
-    """Identify a gripper config from logged trials (damping, gains, spreads, softening)."""
+    """Identify a gripper config from logged trials (damping, gains, sensors, spreads, softening).
+
+    Warnings (a written config fitting a trial more than 10 points worse than the trial's own
+    fit, a parameter at a bound of its search) are printed and listed in --json's "warnings".
+    """
     from softtwin.sysid import identify as run_identify
 
     with user_errors():
@@ -66,6 +75,7 @@ def identify(
                     nonlinear=nonlinear,
                     deadband=band,
                     progress=update,
+                    sessions=sessions,
                 )
         for w in caught:
             typer.echo(f"softtwin: warning: {str(w.message).splitlines()[0]}", err=True)
@@ -102,6 +112,15 @@ def identify(
                 f"{title} fit: mean {s['mean']:.2f}%, worst {s['min']:.2f}% "
                 f"({s['n']} finger traces)"
             )
+    for sg in result.session_gains:
+        console.print(
+            f"session {sg.session}: finger {sg.finger} gain {sg.gain:.5g} rad/kPa over "
+            f"{len(sg.trials)} trial(s), trials within {sg.spread:.3g}x"
+        )
     for note in result.notes:
         console.print(f"note: {note}")
+    shown = {str(c.message).splitlines()[0] for c in caught}  # printed on stderr already
+    for w in result.warnings:
+        if w not in shown:
+            console.print(f"[bold]warning:[/bold] {w}")
     console.print(f"config: {out}" + (f"; report: {report}" if report is not None else ""))

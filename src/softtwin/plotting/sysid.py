@@ -47,7 +47,10 @@ def plot_trial(tf):
         )
         res.plot(tf.t, np.degrees(tf.measured[a] - tf.simulated[a]), lw=0.8, color=line.get_color())
     ax.set_ylabel("bending angle (deg)")
-    ax.set_title(f"{tf.label} ({tf.role}), inflation at {speed_label(tf.speed)} rad/s")
+    if np.isfinite(tf.speed):
+        ax.set_title(f"{tf.label} ({tf.role}), inflation at {speed_label(tf.speed)} rad/s")
+    else:
+        ax.set_title(f"{tf.label} ({tf.role}), driven by the logged pressure")
     ax.legend(fontsize=7, loc="best")
     res.axhline(0.0, color="k", lw=0.6)
     res.set_ylabel("residual (deg)")

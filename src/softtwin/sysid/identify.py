@@ -56,7 +56,9 @@ __all__ = [
     "ParameterEstimate",
     "TrialFit",
     "IdentificationResult",
+    "SessionGain",
     "identify",
+    "session_labels",
 ]
 
 #: A trial reaching this angle (rad) informs the stiffening coefficients k2, k3.

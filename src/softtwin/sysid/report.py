@@ -112,15 +112,23 @@ def markdown(result) -> str:
                     _fmt(tf.rmse[f], 3),
                 ]
             )
-    lines += [
-        '"fit" is the fitted config\'s nominal finger on the trial; "own fit" the trial\'s '
-        "own wn and damping ratios from the joint fit (a trial is one draw of the twin's "
-        "uncertainty model, so the nominal fit is lower when the trials scatter).",
-        "",
-    ]
+    if result.pressure_fits:
+        explain = (
+            '"fit" is the written config replayed on the trial (its logged pressure drives the '
+            'fingers, as `softtwin validate` does); "own fit" the trial with its own gain and '
+            "the shared parameters of the joint fit."
+        )
+    else:
+        explain = (
+            '"fit" is the fitted config\'s nominal finger on the trial; "own fit" the trial\'s '
+            "own wn and damping ratios from the joint fit (a trial is one draw of the twin's "
+            "uncertainty model, so the nominal fit is lower when the trials scatter)."
+        )
+    lines += [explain, ""]
     lines += _table(
         ["trial", "role", "finger", "speed (rad/s)", "fit (%)", "own fit (%)", "RMSE (rad)"], rows
     )
+    lines += _sessions_and_correlations(result)
     lines += ["", "## Step metrics, measured / simulated", ""]
     rows = []
     for tf in result.trial_fits + result.holdout_fits:
@@ -179,9 +187,53 @@ def markdown(result) -> str:
             ],
             rows,
         )
-    if result.notes or result.warnings:
-        lines += ["", "## Notes", ""] + [f"- {n}" for n in result.notes + result.warnings]
+    if result.warnings:
+        lines += ["", "## Warnings", ""] + [f"- {w}" for w in result.warnings]
+    if result.notes:
+        lines += ["", "## Notes", ""] + [f"- {n}" for n in result.notes]
     return "\n".join(lines) + "\n"
+
+
+def _sessions_and_correlations(result) -> list[str]:
+    lines: list[str] = []
+    if result.session_gains:
+        lines += ["", "## Sessions", ""]
+        lines += _table(
+            ["session", "finger", "gain (rad/kPa)", "trials", "largest / smallest trial gain"],
+            [
+                [
+                    sg.session,
+                    str(sg.finger),
+                    _fmt(sg.gain, 4),
+                    str(len(sg.trials)),
+                    _fmt(sg.spread, 3),
+                ]
+                for sg in result.session_gains
+            ],
+        )
+        sig = result.config.uncertainty.sigma_gain
+        lines += ["", f"Between-session spread written as `uncertainty.sigma_gain = {sig:.4g}`."]
+    for f, c in result.correlations.items():
+        names = c["names"]
+        lines += ["", f"## Correlations of finger {f}", ""]
+        lines += _table(
+            [""] + names,
+            [[a] + [f"{v:+.3f}" for v in row] for a, row in zip(names, c["matrix"])],
+        )
+        lines += [
+            "",
+            "Combinations of the positive parameters (eigen-directions of the covariance of "
+            "their logarithms), best determined first:",
+            "",
+        ]
+        lines += _table(
+            ["combination", "value", "relative s.e."],
+            [
+                [k["expression"], _fmt(k["value"], 5), f"{100 * k['rel_se']:.3g}%"]
+                for k in c["combinations"]
+            ],
+        )
+    return lines
 
 
 def config_header(result) -> str:
