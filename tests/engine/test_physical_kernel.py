@@ -1,0 +1,175 @@
+"""The physical tier's numba kernel against its numpy reference and against scipy's solve_ivp
+of the same equations written out here independently (docs/model.md, "Physical tier")."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from softtwin.config import load_config
+from softtwin.engine.physical import PhysicalState, physical_advance
+from softtwin.model.mechanics import PhysicalArrays, physical_substeps
+from softtwin.model.pneumatics import air_content
+
+
+def _cfg(updates=None):
+    cfg = load_config("pneumatic")
+    return cfg.with_updates(updates) if updates else cfg
+
+
+def _profile(n_t: int, dt: float) -> np.ndarray:
+    """Fast then slow forward, a hold, then backward: (1, T) rad/s."""
+    t = dt * np.arange(n_t)
+    return np.where(t < 1.0, 6.0, np.where(t < 2.5, 2.0, np.where(t < 3.5, 0.0, -4.0)))[None]
+
+
+@pytest.mark.parametrize("regulator", [False, True])
+def test_kernel_matches_reference(regulator):
+    updates = {"physical.pneumatics.leak_conductance": 2e-9, "physical.material.recovery_time": 3.0}
+    if regulator:
+        updates |= {"pumps.0.source": "regulator", "pumps.0.tau": 0.05, "pumps.0.rate_limit": 400.0}
+    cfg = _cfg(updates)
+    pa = PhysicalArrays.from_config(cfg)
+    dt, n_t, n_s = 0.01, 450, 5
+    u = _profile(n_t, dt)
+    if regulator:
+        u = np.minimum(np.cumsum(10.9 * u * dt, axis=1).clip(0), 120.0)
+    goal = np.where(u >= 0, 28.0, 0.0)
+    xi = np.random.default_rng(3).standard_normal((n_s, 2, 2))
+    hold = np.full((n_s, 2), np.inf)
+    hold[1, 0] = 0.4  # one sample has a blocked finger
+    out = {}
+    for backend in ("numba", "numpy"):
+        st = PhysicalState.initial(n_s, pa)
+        rec = physical_advance(pa, xi, st, u[None], goal[None], dt, 3, hold=hold, record=True,
+                               backend=backend)  # fmt: skip
+        out[backend] = (st, rec)
+    (a, ra), (b, rb) = out["numba"], out["numpy"]
+    np.testing.assert_allclose(a.finger, b.finger, rtol=1e-11, atol=1e-11)
+    np.testing.assert_allclose(a.pump, b.pump, rtol=1e-11, atol=1e-11)
+    np.testing.assert_allclose(a.spread, b.spread, atol=1e-12)
+    for x, y in zip(ra, rb):
+        np.testing.assert_allclose(x, y, rtol=1e-11, atol=1e-11)
+    assert ra[0][1, 0].max() <= 0.4 + 1e-15  # the held finger never passes its stop
+    assert ra[0][1, 1].max() > 0.41  # its neighbour bends on
+
+
+def _ivp_rhs(cfg, xi, w_cmd):
+    """The tier's equations for one syringe pump, written from docs/model.md."""
+    pn, me, ma, un = (cfg.physical.pneumatics, cfg.physical.mechanics, cfg.physical.material,
+                      cfg.physical.uncertainty)  # fmt: skip
+    n, pa = pn.polytropic_index, pn.ambient_pressure
+    a = pn.piston_area * pn.lead
+    speeds = np.array(un.speeds)
+
+    def sig(r, table):
+        table = np.array(table)
+        if r < speeds[0]:
+            slope = (table[1] - table[0]) / (speeds[1] - speeds[0])
+            return max(table[0] + slope * (r - speeds[0]), 0.0)
+        return float(np.interp(r, speeds, table))
+
+    def rhs(t, y):
+        x, pl, r = y[0:3]
+        w_c = w_cmd(t)
+        load = pl * 1e3 * a
+        w = (
+            math.copysign(
+                min(
+                    abs(w_c), pn.no_load_speed * max(0.0, 1 - load * np.sign(w_c) / pn.stall_torque)
+                ),
+                w_c,
+            )
+            if w_c
+            else 0.0
+        )  # noqa: E501
+        dy = np.zeros_like(y)
+        dy[0] = w
+        dy[2] = abs(w) * (abs(w) - r) / un.travel_memory
+        out = 0.0
+        for i in range(2):
+            pc, th, om, z, thv, m, f = y[3 + 7 * i : 10 + 7 * i]
+            q = pn.conductance * (pl - pc)
+            out += q
+            pabs = pc + pa
+            vol = pn.chamber_volume + pn.chamber_growth * th
+            dp = n * pabs / vol * (q * (pa / pabs) ** (1 / n) - pn.chamber_growth * om)
+            kappa = 1 + sig(r, un.sigma_stiffness) * xi[i, 0]
+            c = me.damping * (1 + sig(r, un.sigma_damping) * xi[i, 1])
+            s = 1 - ma.mullins_first * (1 - math.exp(-m / ma.mullins_strain)) - f
+            torque = s * kappa * (me.stiffness * th + ma.hysteresis_stiffness * z
+                                  + ma.viscous_stiffness * (th - thv))  # fmt: skip
+            beta = ma.hysteresis_share / ma.yield_angle
+            gamma = (1 - ma.hysteresis_share) / ma.yield_angle
+            d = dy[3 + 7 * i : 10 + 7 * i]
+            d[0] = dp
+            d[1] = om
+            d[2] = (me.torque_per_kpa * pc - torque - c * om) / me.inertia
+            d[3] = om - beta * abs(om) * z - gamma * om * abs(z)
+            d[4] = (th - thv) / ma.viscous_time
+            d[5] = max(th - m, 0.0) / ma.memory_time
+            aim = ma.mullins_cyclic * (1 - math.exp(-m / ma.mullins_strain))
+            d[6] = abs(om) * (aim - f) / ma.mullins_travel
+        vol_l = pn.syringe_volume + pn.dead_volume - a * x
+        dy[1] = n * (pl + pa) / vol_l * (a * w - out * (pa / (pl + pa)) ** (1 / n))
+        return dy
+
+    return rhs
+
+
+def test_kernel_matches_solve_ivp():
+    cfg = _cfg()
+    pa = PhysicalArrays.from_config(cfg)
+    dt, n_t = 0.01, 600
+    t = dt * np.arange(n_t)
+    u = np.where(t < 2.5, 6.0, np.where(t < 3.0, 1.5, np.where(t < 3.6, 0.0, -3.0)))[None]
+    xi = np.array([[[0.8, -0.5], [-1.2, 0.9]]])
+    st = PhysicalState.initial(1, pa)
+    goal = np.where(u >= 0, 28.0, 0.0)
+    th, pc, pl, _ = physical_advance(pa, xi, st, u[None], goal[None], dt, 40, record=True)
+    edges = dt * np.arange(n_t + 1)
+    y = np.zeros(17)
+    got, want = [], []
+    for k in range(n_t):
+        sol = solve_ivp(_ivp_rhs(cfg, xi[0], lambda _t, k=k: u[0, k]), (edges[k], edges[k + 1]),
+                        y, method="DOP853", rtol=1e-11, atol=1e-12)  # fmt: skip
+        y = sol.y[:, -1]
+        want.append([y[4], y[11], y[3], y[1]])
+        got.append([th[0, 0, k + 1] if k + 1 < n_t else st.theta[0, 0],
+                    th[0, 1, k + 1] if k + 1 < n_t else st.theta[0, 1],
+                    pc[0, 0, k + 1] if k + 1 < n_t else st.finger[0, 0, 0],
+                    pl[0, 0, k + 1] if k + 1 < n_t else st.pump[0, 0, 1]])  # fmt: skip
+    got, want = np.array(got), np.array(want)
+    # the run bends far and stays off the stops
+    assert want[:, 0].max() > 0.7 and want[10:, :2].min() > 0.0
+    np.testing.assert_allclose(got[:, :2], want[:, :2], atol=2e-6)
+    np.testing.assert_allclose(got[:, 2:], want[:, 2:], atol=2e-4)  # kPa
+
+
+def test_air_is_conserved_without_leak():
+    cfg = _cfg()
+    pa = PhysicalArrays.from_config(cfg)
+    pn = cfg.physical.pneumatics
+    st = PhysicalState.initial(2, pa)
+    u = _profile(400, 0.01)
+    physical_advance(pa, np.zeros((2, 2, 2)), st, u[None], np.where(u >= 0, 28.0, 0.0)[None],
+                     0.01, 4)  # fmt: skip
+    a = pn.piston_area * pn.lead
+    vols = np.concatenate(
+        [pn.syringe_volume + pn.dead_volume - a * st.pump[:, :, 0],
+         pn.chamber_volume + pn.chamber_growth * st.finger[:, :, 1]], axis=1)  # fmt: skip
+    press = np.concatenate([st.pump[:, :, 1], st.finger[:, :, 0]], axis=1)
+    v0 = pn.syringe_volume + pn.dead_volume + 2 * pn.chamber_volume
+    np.testing.assert_allclose(air_content(vols, press, pn.ambient_pressure,
+                                           pn.polytropic_index), v0, rtol=1e-9)  # fmt: skip
+    assert st.pump[0, 0, 1] > 5.0  # the air is still compressed
+
+
+def test_substeps_follow_the_fastest_rate():
+    pa = PhysicalArrays.from_config(_cfg())
+    fast = PhysicalArrays.from_config(_cfg({"physical.pneumatics.conductance": 2.2e-5}))
+    assert physical_substeps(fast, 0.01) > 10 * physical_substeps(pa, 0.01)
+    assert physical_substeps(pa, 0.01, least=7) == max(7, physical_substeps(pa, 0.01))
