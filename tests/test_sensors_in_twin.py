@@ -179,3 +179,89 @@ def test_gain_draw_is_shared_by_a_pumps_fingers_and_zero_changes_nothing():
     np.testing.assert_array_equal(a.final_theta, b.final_theta)
     run = simulate(cfg, target=1.0, speed=2 * np.pi, seed=1)
     np.testing.assert_allclose(run.gain, mc.gain[0])  # simulate is sample 0
+
+
+# --- environments --------------------------------------------------------------------------
+
+
+def _env_pair(sensors, **kw):
+    from softtwin.envs.gripper_control import GripperControlEnv
+
+    base = load_config("paper")
+    plain = GripperControlEnv(config=base, **kw)
+    sensed = GripperControlEnv(
+        config=GripperConfig.model_validate({**base.model_dump(), "sensors": sensors}), **kw
+    )
+    return plain, sensed
+
+
+def _rollout(env, actions, seed=0):
+    obs = [env.reset(seed=seed)[0]]
+    for a in actions:
+        obs.append(env.step(a)[0])
+    return np.array(obs)
+
+
+def test_env_observations_lag_by_the_rounded_delay():
+    plain, sensed = _env_pair({"angle_delay": 0.12}, control_period=0.05)  # 2.4 -> 2 steps
+    assert sensed.unwrapped._batch.sensors.n_delay == 2
+    actions = [np.array([0.8])] * 12 + [np.array([-0.5])] * 6
+    a, b = _rollout(plain, actions), _rollout(sensed, actions)
+    f = 2
+    np.testing.assert_array_equal(b[2:, : 2 * f], a[:-2, : 2 * f])  # angle and speed lag
+    np.testing.assert_array_equal(b[:3, : 2 * f], np.repeat(a[:1, : 2 * f], 3, axis=0))
+    np.testing.assert_array_equal(b[:, 2 * f :], a[:, 2 * f :])  # pressure, target on time
+    # a new episode starts its buffer again from its first observation
+    c = _rollout(sensed, actions[:3], seed=1)
+    d = _rollout(plain, actions[:3], seed=1)
+    np.testing.assert_array_equal(c[:3, : 2 * f], np.repeat(d[:1, : 2 * f], 3, axis=0))
+
+
+def test_env_pressure_observations_carry_gain_and_offset():
+    plain, sensed = _env_pair({"pressure_gain": 1.1, "pressure_offset": 2.0})
+    actions = [np.array([0.6])] * 10
+    a, b = _rollout(plain, actions), _rollout(sensed, actions)
+    col = 4  # [theta 2, omega 2, pressure 1, target 2]
+    high = sensed.observation_space.high[col]
+    expected = np.minimum(np.float32(1.1) * a[:, col] + np.float32(2.0), high)
+    np.testing.assert_allclose(b[:, col], expected, rtol=1e-6)
+    np.testing.assert_array_equal(np.delete(b, col, axis=1), np.delete(a, col, axis=1))
+
+
+def test_env_sensor_noise_comes_from_the_env_seed():
+    _, sensed = _env_pair({"angle_noise": 0.02})
+    actions = [np.array([0.0])] * 300
+    a = _rollout(sensed, actions, seed=3)
+    b = _rollout(sensed, actions, seed=3)
+    np.testing.assert_array_equal(a, b)
+    # the finger rests at 0: the angle readings are clipped noise, half of them above 0
+    above = a[:, :2][a[:, :2] > 0]
+    assert above.size > 0.35 * a[:, :2].size
+    assert np.sqrt(np.mean(above**2)) == pytest.approx(0.02, rel=0.15)
+
+
+def test_vector_env_applies_the_sensors_like_the_single_env():
+    from softtwin.envs.gripper_control import GripperControlEnv
+    from softtwin.envs.gripper_vector import GripperControlVectorEnv
+
+    cfg = GripperConfig.model_validate(
+        {**load_config("paper").model_dump(), "sensors": {"angle_delay": 0.1}}
+    )
+    vec = GripperControlVectorEnv(num_envs=3, config=cfg, max_episode_steps=50)
+    obs_v, _ = vec.reset(seed=[10, 11, 12])
+    singles = [GripperControlEnv(config=cfg) for _ in range(3)]
+    obs_s = [e.reset(seed=10 + i)[0] for i, e in enumerate(singles)]
+    np.testing.assert_array_equal(obs_v, np.array(obs_s))
+    for _ in range(8):
+        act = np.full((3, 1), 0.7)
+        obs_v = vec.step(act)[0]
+        obs_s = [e.step(act[i])[0] for i, e in enumerate(singles)]
+        np.testing.assert_array_equal(obs_v, np.array(obs_s))
+
+
+def test_env_refuses_a_regulator_pump():
+    from softtwin.config import ConfigError
+    from softtwin.envs.gripper_control import GripperControlEnv
+
+    with pytest.raises(ConfigError, match="source"):
+        GripperControlEnv(config=_cfg(pump={"source": "regulator"}))

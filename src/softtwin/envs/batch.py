@@ -45,6 +45,7 @@ from softtwin.envs.kernels import (
     _vector_step_blocks,
     _vector_step_parallel,
 )
+from softtwin.envs.sensors import ObservationSensors
 from softtwin.envs.settings import NOISE_BLOCK, REWARD_TERMS, ControlSettings
 from softtwin.model.softening import softening_factor
 
@@ -110,6 +111,7 @@ class GripperBatch:
             a.pump_of if s.target_per == "pump" else np.arange(f), dtype=np.int64
         )
         self._n_target_draws = p if s.target_per == "pump" else f
+        self.sensors = ObservationSensors.of(s, n)  # None with ideal sensors (envs/sensors.py)
         self._u = np.zeros(max(f, p))  # scratch of the compiled target draws
         if s.has_noise:
             self._noise = np.zeros((n, NOISE_BLOCK, 2 * f + p))
@@ -191,6 +193,8 @@ class GripperBatch:
         mask = np.zeros(self.n, dtype=bool)
         mask[rows] = True
         st = self.state
+        if self.sensors is not None:
+            self.sensors.restart(rows)
         if new_gripper:
             st.reset_where(mask)
         else:
@@ -245,6 +249,8 @@ class GripperBatch:
             lambda lo, hi: _vector_step_blocks(lo, hi, action, *tail),
             region=lambda bounds: _vector_step_parallel(bounds, action, *tail),
         )
+        if self.sensors is not None:
+            self.sensors.apply(out.obs, stepped=True)
         return int(sum(done_rows))
 
     def _step_arguments(self, max_steps: int) -> tuple:
@@ -374,7 +380,7 @@ class GripperBatch:
         st.n_eff[rows], st.cycles[rows], st.armed[rows] = saved
         self.reset(rows, rngs)
         noise, pos = self._noise_for(rngs_of_rows)
-        return _vector_observe(
+        n_done = _vector_observe(
             st.theta,
             st.omega,
             st.pressure,
@@ -397,6 +403,9 @@ class GripperBatch:
             out.cycles,
             done,
         )
+        if self.sensors is not None:
+            self.sensors.apply(out.obs, stepped=True)
+        return n_done
 
     def _raise_nan(self, bad: int) -> None:
         if bad >= 0:
@@ -435,6 +444,8 @@ class GripperBatch:
             s.obs_high,
             self._obs,
         )
+        if self.sensors is not None:
+            self.sensors.apply(self._obs, stepped=False)
         return self._obs
 
     def observe_rows(self, rows: np.ndarray) -> np.ndarray:
@@ -471,6 +482,8 @@ class GripperBatch:
         )
         if self._noise is not None:
             self._noise_pos[rows] = pos
+        if self.sensors is not None:
+            self.sensors.apply(obs, stepped=False, rows=rows)
         return obs
 
     def _noise_for(self, rngs_of_rows: RowsRngs):

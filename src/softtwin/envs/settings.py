@@ -5,7 +5,8 @@ keyword arguments (:func:`make_settings` turns them into a frozen :class:`Contro
 reward terms and their default weights, the sensor noise channels, the observation layout
 (:func:`observation_labels`) and the checks of what ``step`` and ``reset`` receive
 (:func:`check_actions`, :func:`reset_options`). It reads configs and the model's arrays and
-imports nothing of the environments, so every other module of ``softtwin.envs`` may use it.
+imports nothing of the environments but :mod:`.sensors` (which imports none of them), so every
+other module of ``softtwin.envs`` may use it.
 Invalid input raises :class:`softtwin.config.ConfigError` (a ``ValueError``) naming the
 argument, its value and what is allowed.
 """
@@ -20,6 +21,7 @@ import numpy as np
 
 from softtwin.checks import finite, non_negative, positive, whole_number
 from softtwin.config import ConfigError, GripperConfig, load_config
+from softtwin.envs.sensors import noise_with_sensors
 from softtwin.model.command import check_target, reachable_target
 from softtwin.model.params import GripperArrays
 
@@ -197,7 +199,10 @@ def make_settings(
     if not isinstance(domain_randomization, (bool, np.bool_)):
         raise ConfigError(f"domain_randomization = {domain_randomization!r}: allowed True or False")
     lo, hi = _target_range(arrays, cfg, target_range)
-    noise = _sensor_noise(arrays, sensor_noise)
+    # the config's [sensors] noise joins the channels (envs/sensors.py)
+    noise = noise_with_sensors(
+        _sensor_noise(arrays, sensor_noise), cfg.sensors, arrays.n_fingers, arrays.n_pumps
+    )
     weights = _reward_weights(reward_weights)
     if omega_limit is None:
         omega_limit = 4.0 * float(arrays.wn_nom.max()) * float(arrays.theta_max.max())
