@@ -42,7 +42,10 @@ class OpenLoopGrasp:
     (:func:`softtwin.model.pump.travel_for_target`). So the motor stops at the control step
     nearest to where the paper's command stops it (a travel error of at most half a step,
     ``speed * dt / 2``); it never runs below ``speed``, which keeps the uncertainty of the fast
-    motion. It ignores the observations: an open-loop baseline for learned policies.
+    motion. On the physical tier, whose motor slows under load, ``n_j`` is the control step
+    nearest to where the nominal gripper's travel reaches the tier's planned travel
+    (:func:`softtwin.envs.physical.open_loop_steps`). It ignores the observations: an open-loop
+    baseline for learned policies.
 
     Parameters
     ----------
@@ -84,10 +87,17 @@ class OpenLoopGrasp:
         target : float or array_like
             The episode's target angle, rad: one, or one per finger (``info["target"]``).
         """
-        from softtwin.model.pump import travel_for_target
+        from softtwin.envs.physical import is_physical, open_loop_steps
 
-        travel = travel_for_target(self.settings.arrays, target)
-        self.steps = np.rint(travel / (self.speed * self.settings.control_period)).astype(np.int64)
+        if is_physical(self.settings.config):
+            # the motor slows under load there: the steps come from the nominal gripper's travel
+            self.steps = open_loop_steps(self.settings, target, self.speed)
+        else:
+            from softtwin.model.pump import travel_for_target
+
+            travel = travel_for_target(self.settings.arrays, target)
+            period = self.settings.control_period
+            self.steps = np.rint(travel / (self.speed * period)).astype(np.int64)
         self._k = 0
 
     def __call__(self, obs=None) -> np.ndarray:

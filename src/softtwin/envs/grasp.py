@@ -29,6 +29,7 @@ from softtwin.contact.state import (
 )
 from softtwin.engine.rollout import GripperState, advance
 from softtwin.envs.gripper_control import check_render_mode, check_render_size
+from softtwin.envs.physical import refuse_physical
 from softtwin.model.params import GripperArrays
 
 __all__ = ["GraspEnv", "GRASP_REWARD_TERMS", "DEFAULT_GRASP_WEIGHTS"]
@@ -78,6 +79,7 @@ def _settings(
     omega_limit,
 ) -> _Settings:
     cfg = load_config(config)
+    refuse_physical(cfg, "softtwin/Grasp-v0")
     arrays = GripperArrays.from_config(cfg)
     obj = make_object(obj if obj is not None else dict(kind="cylinder", radius=0.03, mass=0.05))
     task = make_task(task)

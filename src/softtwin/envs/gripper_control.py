@@ -17,8 +17,8 @@ from gymnasium import spaces
 
 from softtwin.checks import whole_number
 from softtwin.config import GripperConfig
-from softtwin.envs.batch import GripperBatch
 from softtwin.envs.kernels import F_TERMINATED, V_REWARD, StepArrays, step_info
+from softtwin.envs.physical import make_batch
 from softtwin.envs.settings import check_actions, make_settings, reset_options
 from softtwin.plotting.drawing import has_display
 
@@ -208,7 +208,7 @@ class GripperControlEnv(gym.Env):
         self.metadata = {**type(self).metadata, "render_fps": 1.0 / s.control_period}
         self.action_space = spaces.Box(-1.0, 1.0, (s.n_pumps,), dtype=np.float32)
         self.observation_space = spaces.Box(s.obs_low, s.obs_high, dtype=np.float32)
-        self._batch = GripperBatch(s, 1)
+        self._batch = make_batch(s, 1)
         self._row = np.zeros(1, dtype=np.int64)
         self._action_shape = (1, s.n_pumps)
         self._out = StepArrays.empty(1, s.obs_size, s.n_pumps, s.n_fingers)

@@ -19,7 +19,7 @@ from gymnasium.vector.utils import batch_space
 
 from softtwin.checks import whole_number
 from softtwin.config import GripperConfig
-from softtwin.envs.batch import GripperBatch, RowGenerators
+from softtwin.envs.batch import RowGenerators
 from softtwin.envs.gripper_control import (
     RENDER_FPS,
     check_render_mode,
@@ -34,6 +34,7 @@ from softtwin.envs.kernels import (
     StepArrays,
     step_info,
 )
+from softtwin.envs.physical import make_batch
 from softtwin.envs.settings import check_actions, make_settings, reset_options
 
 __all__ = ["GripperControlVectorEnv"]
@@ -147,7 +148,7 @@ class GripperControlVectorEnv(VectorEnv):
         self.single_observation_space = spaces.Box(s.obs_low, s.obs_high, dtype=np.float32)
         self.action_space = batch_space(self.single_action_space, n)
         self.observation_space = batch_space(self.single_observation_space, n)
-        self._batch = GripperBatch(s, n)
+        self._batch = make_batch(s, n)
         self._rngs = RowGenerators([seeding.np_random()[0] for _ in range(n)])
         self._all = np.arange(n)
         self._ones = np.ones(n, dtype=bool)
