@@ -265,3 +265,12 @@ def test_env_refuses_a_regulator_pump():
 
     with pytest.raises(ConfigError, match="source"):
         GripperControlEnv(config=_cfg(pump={"source": "regulator"}))
+
+
+def test_grasp_trials_refuse_a_regulator_pump():
+    from softtwin.config import ConfigError
+    from softtwin.grasp import grasp_run
+
+    cfg = _cfg("paper", pump={"source": "regulator"})
+    with pytest.raises(ConfigError, match="source"):
+        grasp_run(cfg, obj={"kind": "cylinder", "radius": 0.03, "mass": 0.065}, speed=2 * np.pi)

@@ -174,6 +174,12 @@ def _setup(cfg, obj, task, speed):
     obj = make_object(obj)
     task = make_task(task)
     arrays = GripperArrays.from_config(cfg)
+    for j, pump in enumerate(cfg.pumps):  # a regulator run as a syringe would be silently wrong
+        if pump.source != "syringe":
+            raise ConfigError(
+                f"pumps[{j}].source = {pump.source!r}: grasp trials drive syringe pumps only; "
+                "allowed 'syringe'"
+            )
     speed = check_speed(arrays, float(speed))
     if task.target is not None and not math.isfinite(task.target):
         raise ConfigError(f"task.target = {task.target}: allowed a finite angle, rad")
