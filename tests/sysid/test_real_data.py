@@ -7,6 +7,7 @@ its README); every test here skips when that folder is absent.
 from __future__ import annotations
 
 import csv
+import json
 import shutil
 from pathlib import Path
 
@@ -15,7 +16,7 @@ import pytest
 
 from softtwin.cli import main
 from softtwin.config import load_config
-from softtwin.sysid import DataError, DataWarning, load_data
+from softtwin.sysid import DataError, DataWarning, identify, load_data, validate
 
 DATA = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "asu-softarm"
 
@@ -138,3 +139,96 @@ def test_one_finger_preset_numbers_are_the_datas():
     assert min(plateaus) <= cfg.default_target <= max(plateaus)
     assert pump.B * pump.max_speed == pytest.approx(np.median(slews), rel=0.05)
     assert finger.theta_max > max(t.theta.max() for t in ds.trials)
+
+
+# ---------------------------------------------------------------------- identify and validate
+
+
+def session_copy(tmp_path, *stems):
+    for path in files():
+        if stem(path) in stems:
+            shutil.copy(path, tmp_path / path.name)
+    return tmp_path
+
+
+@pytest.fixture(scope="module")
+def jan10_4(tmp_path_factory):
+    folder = session_copy(tmp_path_factory.mktemp("jan10-4"), "jan10-4")
+    return identify(folder, "one-finger")
+
+
+@pytest.fixture(scope="module")
+def everything():
+    with pytest.warns(DataWarning, match="README.md"):
+        return identify(DATA, "one-finger")
+
+
+def test_jan10_4_predicts_jan10_5_at_85_percent(jan10_4, tmp_path):
+    replay = validate(jan10_4.config, session_copy(tmp_path, "jan10-5"))
+    assert len(replay.trials) == 3
+    for r in replay.trials:
+        assert r.input == "pressure" and r.fit[0] >= 85.0, (r.label, r.fit)
+
+
+def test_jan10_4_written_config_is_within_10_points_of_the_trials_own_fits(jan10_4):
+    assert len(jan10_4.trial_fits) == 3
+    for tf in jan10_4.trial_fits:
+        assert tf.fit_percent[0] >= tf.fit_percent_own[0] - 10.0
+        assert tf.fit_percent_own[0] > 85.0
+    assert not jan10_4.warnings
+
+
+def test_jan10_4_written_config_is_a_regulator_with_fitted_sensors(jan10_4):
+    cfg = jan10_4.config
+    assert cfg.pumps[0].source == "regulator"
+    assert cfg.pumps[0].tau > 0 and cfg.pumps[0].rate_limit > 0
+    assert jan10_4.parameter("sensors.angle_delay").status == "fitted"
+    assert cfg.sensors.angle_delay == jan10_4.parameter("sensors.angle_delay").value
+    # the README: a lag of 0.07-0.3 s between pressure and angle (with the finger's own lag)
+    assert 0.0 < cfg.sensors.angle_delay < 0.5
+    # the gain is the plateaus' angle per kPa of the preset's check, within 5%
+    assert cfg.fingers[0].G == pytest.approx(0.0047, rel=0.05)
+
+
+def test_all_shared_trials_run_without_preparation_and_report_each_sessions_gain(everything):
+    gains = {sg.session: sg for sg in everything.session_gains}
+    assert sorted(gains) == ["R10_jan4", "R15_jan10-4", "R15_jan10-5"]
+    assert all(len(sg.trials) == 3 for sg in gains.values())
+    # the jan4 repeats disagree by about 2x; the jan10 repeats within a few percent
+    assert 1.7 < gains["R10_jan4"].spread < 2.3
+    assert gains["R15_jan10-4"].spread < 1.05 and gains["R15_jan10-5"].spread < 1.05
+    assert any("R10_jan4" in w and "disagree" in w for w in everything.warnings)
+    # the between-session spread is in the written config
+    means = [sg.gain for sg in gains.values()]
+    sig = np.std(means, ddof=1) / np.mean(means)
+    assert everything.config.uncertainty.sigma_gain == pytest.approx(sig)
+    assert everything.config.uncertainty.sigma_gain > 0.1
+
+
+def test_all_shared_trials_warn_where_one_config_cannot_fit_them(everything):
+    """One gain for sessions 2x apart: the replay of each trial is far below its own fit, and
+    identify says so for every such trial instead of staying silent."""
+    doc = everything.to_dict()
+    for tf in everything.trial_fits:
+        gap = tf.fit_percent_own[0] - tf.fit_percent[0]
+        warned = any(w.startswith(f"{tf.label}, finger 0") for w in doc["warnings"])
+        assert warned == (gap > 10.0), (tf.label, gap)
+
+
+def test_validate_cli_on_the_real_data(jan10_4, tmp_path, capsys):
+    cfg = jan10_4.write_config(tmp_path / "fitted.toml")
+    out = tmp_path / "replay.csv"
+    assert main(["validate", str(DATA), "--config", str(cfg), "--out", str(out), "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert [t["trial"] for t in doc["trials"]] == [p.name for p in files()]
+    assert doc["fit_median"] == pytest.approx(
+        float(np.median([t["fit"][0] for t in doc["trials"]]))
+    )
+    with out.open(newline="") as fh:
+        rows = list(csv.reader(fh))
+    assert rows[0] == ["trial", "t", "theta_0", "theta_0_sim"]
+    assert len(rows) - 1 == sum(len(parse(p)["t"]) for p in files())
+    first = parse(files()[0])
+    np.testing.assert_allclose(
+        [float(r[2]) for r in rows[1 : 1 + first["t"].size]], first["theta_0"], atol=1e-6
+    )

@@ -348,11 +348,10 @@ def _header(header: list[str], line: int, src: str, notes: list[str]) -> dict[st
             f"{src}: column 'theta_0' is missing: no theta_<i> column in header line "
             f"{line}; required: {allowed}"
         )
-    if "motor_speed" not in columns and "pressure" not in columns:
+    if not {"motor_speed", "pressure", "pressure_command"} & set(columns):
         raise DataError(
-            f"{src}: column 'motor_speed' is missing: neither motor_speed nor pressure "
-            f"in header line {line}; at least one is required (pressure_command alone is "
-            f"not used by the fit)"
+            f"{src}: column 'motor_speed' is missing: no input column (motor_speed, pressure "
+            f"or pressure_command) in header line {line}; at least one is required"
         )
     used = {n: k for n, k in columns.items() if n in _KNOWN or _THETA.match(n)}
     unknown = [n for n in columns if n not in used]

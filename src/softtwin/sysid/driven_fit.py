@@ -138,7 +138,9 @@ class RegulatorFit:
     labels: list[str] = field(default_factory=list)
 
 
-def fit_regulator(trials: list[Trial], offset: float = 0.0) -> RegulatorFit | None:
+def fit_regulator(
+    trials: list[Trial], offset: float = 0.0, gain: float = 1.0
+) -> RegulatorFit | None:
     """Fit tau and rate_limit of a regulator from trials logging its set point and pressure.
 
     Parameters
@@ -146,7 +148,9 @@ def fit_regulator(trials: list[Trial], offset: float = 0.0) -> RegulatorFit | No
     trials : list of Trial
         Trials with ``pressure_command`` and ``pressure``; others are skipped.
     offset : float, optional
-        Pressure sensor offset removed from the logged pressure first, kPa.
+        Pressure sensor offset, kPa.
+    gain : float, optional
+        Pressure sensor gain: the chamber pressure is (logged - offset) / gain.
 
     Returns
     -------
@@ -158,7 +162,7 @@ def fit_regulator(trials: list[Trial], offset: float = 0.0) -> RegulatorFit | No
         return None
     ratios = []
     for tr in use:
-        u, p = np.asarray(tr.pressure_command), np.asarray(tr.pressure) - offset
+        u, p = np.asarray(tr.pressure_command), (np.asarray(tr.pressure) - offset) / gain
         held = _held_for(tr.t, u, 2.0) & (u > 0.2 * float(np.max(u)))
         if np.any(held):
             ratios.append(float(np.median(p[held] / u[held])))
@@ -170,8 +174,8 @@ def fit_regulator(trials: list[Trial], offset: float = 0.0) -> RegulatorFit | No
     r0 = max(float(np.median(slews)), 1.0)
 
     def model_for(tr):
-        u = np.asarray(tr.pressure_command) * steady
-        p0 = float(tr.pressure[0]) - offset
+        u = np.asarray(tr.pressure_command, dtype=float)
+        p0 = (float(tr.pressure[0]) - offset) / gain
 
         def model(X):
             return np.stack(
@@ -181,7 +185,7 @@ def fit_regulator(trials: list[Trial], offset: float = 0.0) -> RegulatorFit | No
         return model
 
     blocks: list[Block] = [
-        (np.array([0, 1]), model_for(tr), np.asarray(tr.pressure) - offset) for tr in use
+        (np.array([0, 1]), model_for(tr), (np.asarray(tr.pressure) - offset) / gain) for tr in use
     ]
     noise = float(np.median([noise_level(np.asarray(tr.pressure)) for tr in use]))
     lsq = block_least_squares(

@@ -448,6 +448,13 @@ def identify(
     deadband = non_negative(deadband, "deadband", "rad/s")
     ds = data if isinstance(data, Dataset) else load_data(data)
     _check_structure(ds, cfg)
+    for tr in ds.trials:
+        if tr.motor_speed is None and tr.pressure is None:
+            raise DataError(
+                f"{tr.where('pressure')}: {tr.label} logs only the set point; identify needs "
+                f"the measured pressure or the motor speed (softtwin validate replays a set "
+                f"point through a regulator config)"
+            )
     session_of = session_labels(ds, sessions)
     # a regulator's log (its set point logged, or a regulator in the prior) drives the fingers
     # by its measured pressure; a syringe's pressure-only log rebuilds the motor speed instead
@@ -1335,56 +1342,6 @@ def _identify_pressure(ds, cfg, holdout, seed, progress, session_of) -> Identifi
         if progress is not None:
             progress(done, total)
 
-    # ---- regulators: set point to measured pressure
-    for j, pc in enumerate(cfg.pumps):
-        mine = [tr for tr in train if tr.pump == j]
-        reg = fit_regulator(mine) if mine else None
-        tick()
-        if reg is None:
-            why = "no training trial logs this pump" if not mine else "no set point logged"
-            for name, unit, v in (("tau", "s", pc.tau), ("rate_limit", "kPa/s", pc.rate_limit)):
-                params.append(
-                    ParameterEstimate(
-                        f"pumps.{j}.{name}",
-                        v,
-                        None,
-                        None,
-                        unit,
-                        "undetermined",
-                        v,
-                        f"{why}; prior kept (the measured pressure drives the fingers)",
-                    )
-                )
-            continue
-        updates[f"pumps.{j}.source"] = "regulator"
-        for name, unit, v, prior in (
-            ("tau", "s", reg.tau, pc.tau),
-            ("rate_limit", "kPa/s", reg.rate_limit, pc.rate_limit),
-        ):
-            lo, hi = reg.lsq.interval(name)
-            params.append(
-                ParameterEstimate(
-                    f"pumps.{j}.{name}",
-                    v,
-                    max(lo, 0.0),
-                    hi,
-                    unit,
-                    "fitted",
-                    prior,
-                    f"set point to measured pressure over {len(reg.labels)} trial(s)",
-                )
-            )
-            updates[f"pumps.{j}.{name}"] = v
-        fits = list(reg.fit.values())
-        notes.append(
-            f"pumps.{j}: source set to 'regulator' (the logs carry its set point); pressure "
-            f"fit {min(fits):.1f}-{max(fits):.1f}% over {len(fits)} trial(s); the measured "
-            f"plateau is {reg.steady_ratio:.4g} of the set point"
-        )
-        for name in reg.lsq.at_bound():
-            warn.append(
-                f"pumps.{j}.{name} sits at a bound of its search ({reg.lsq.value(name):.4g})"
-            )
     # ---- fingers
     fits: dict[int, object] = {}
     sensors: dict[str, list[tuple]] = {"angle_delay": [], "pressure_offset": []}
@@ -1631,6 +1588,57 @@ def _identify_pressure(ds, cfg, holdout, seed, progress, session_of) -> Identifi
             v, lo = max(v, 0.0), max(lo, 0.0)
         params.append(ParameterEstimate(f"sensors.{key}", v, lo, hi, unit, "fitted", prior_v, note))
         updates[f"sensors.{key}"] = v
+    # ---- regulators: set point to the measured pressure less the fitted sensor offset
+    offset = float(updates.get("sensors.pressure_offset", cfg.sensors.pressure_offset))
+    for j, pc in enumerate(cfg.pumps):
+        mine = [tr for tr in train if tr.pump == j]
+        reg = fit_regulator(mine, offset, cfg.sensors.pressure_gain) if mine else None
+        tick()
+        if reg is None:
+            why = "no training trial logs this pump" if not mine else "no set point logged"
+            for name, unit, v in (("tau", "s", pc.tau), ("rate_limit", "kPa/s", pc.rate_limit)):
+                params.append(
+                    ParameterEstimate(
+                        f"pumps.{j}.{name}",
+                        v,
+                        None,
+                        None,
+                        unit,
+                        "undetermined",
+                        v,
+                        f"{why}; prior kept (the measured pressure drives the fingers)",
+                    )
+                )
+            continue
+        updates[f"pumps.{j}.source"] = "regulator"
+        for name, unit, v, prior in (
+            ("tau", "s", reg.tau, pc.tau),
+            ("rate_limit", "kPa/s", reg.rate_limit, pc.rate_limit),
+        ):
+            lo, hi = reg.lsq.interval(name)
+            params.append(
+                ParameterEstimate(
+                    f"pumps.{j}.{name}",
+                    v,
+                    max(lo, 0.0),
+                    hi,
+                    unit,
+                    "fitted",
+                    prior,
+                    f"set point to measured pressure over {len(reg.labels)} trial(s)",
+                )
+            )
+            updates[f"pumps.{j}.{name}"] = v
+        pfit = list(reg.fit.values())
+        notes.append(
+            f"pumps.{j}: source set to 'regulator' (the logs carry its set point); pressure "
+            f"fit {min(pfit):.1f}-{max(pfit):.1f}% over {len(pfit)} trial(s); the measured "
+            f"plateau is {reg.steady_ratio:.4g} of the set point"
+        )
+        for name in reg.lsq.at_bound():
+            warn.append(
+                f"pumps.{j}.{name} sits at a bound of its search ({reg.lsq.value(name):.4g})"
+            )
     _spread_parameters(cfg, None, params, updates, notes, [])
     _softening_parameters(cfg, None, params, updates, notes, False)
     for j, pc in enumerate(cfg.pumps):
