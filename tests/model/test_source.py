@@ -160,3 +160,52 @@ def test_real_regulator_logs_give_one_loading_and_one_unloading_segment_per_step
         # a deadband of zero reads the ripple as dozens of cycles, as the issue reports
         raw = loading_direction(p, deadband=0.0)
         assert np.count_nonzero(np.diff(raw)) > 40, path.name
+
+
+def test_travel_path_is_the_kernels_motor_travel():
+    from softtwin.config import load_config
+    from softtwin.engine.rollout import GripperState, advance
+    from softtwin.model.params import GripperArrays
+    from softtwin.model.source import travel_path
+
+    a = GripperArrays.from_config(load_config("paper"))
+    rng = np.random.default_rng(0)
+    w = rng.uniform(-6.0, 6.0, (1, 300))
+    goal = np.where(w > 0, a.stroke[0], 0.0)
+    phi = travel_path(w, goal, 0.01, a.stroke)
+    state = GripperState.initial(1, a)
+    ends = []
+    for k in range(w.shape[1]):
+        advance(
+            a, np.zeros((1, 2, 2)), state, w[None, :, k : k + 1], goal[None, :, k : k + 1], 0.01, 2
+        )
+        ends.append(state.phi[0, 0])
+    np.testing.assert_allclose(phi[0, 1:], ends, rtol=0, atol=1e-9)
+    assert phi.min() >= 0.0 and phi.max() <= a.stroke[0]
+
+
+def test_regulator_commands_leave_syringes_alone_and_reproduce_the_regulator():
+    from softtwin.config import GripperConfig, load_config
+    from softtwin.model.params import GripperArrays
+    from softtwin.model.source import regulator_commands, source_arrays, travel_path
+
+    cfg = load_config("one-finger")
+    a = GripperArrays.from_config(cfg)
+    w = np.concatenate([np.full((1, 50), 4.0), np.zeros((1, 50)), np.full((1, 60), -4.0)], axis=1)
+    goal = np.where(w > 0, 2.0, 0.0)
+    same_w, same_goal, sp = regulator_commands(a, cfg.pumps, w, goal, 0.01)
+    assert sp is None and same_w is w and same_goal is goal
+    d = cfg.model_dump()
+    d["pumps"][0].update(source="regulator", tau=0.15, rate_limit=20.0)
+    reg = GripperConfig.model_validate(d)
+    ka = source_arrays(a, [True])
+    assert ka.inv_tau_leak[0] == 0.0 and ka.stroke[0] >= a.max_pressure[0] / a.B[0]
+    w2, goal2, sp = regulator_commands(ka, reg.pumps, w, goal, 0.01)
+    t = 0.01 * np.arange(w.shape[1] + 1)
+    p = regulator_pressure(t, sp[0], tau=0.15, rate_limit=20.0)
+    # the equivalent motion's travel, times B, is the regulator's pressure
+    phi = travel_path(w2, goal2, 0.01, ka.stroke)
+    np.testing.assert_allclose(a.B[0] * phi[0], p, rtol=0, atol=1e-8)
+    # the set point is the syringe's pressure at each step's end
+    phi_syr = travel_path(w, goal, 0.01, [np.inf])
+    np.testing.assert_allclose(sp[0, :-1], a.B[0] * phi_syr[0, 1:], rtol=0, atol=1e-12)
