@@ -1,0 +1,106 @@
+"""The physical tier through softtwin.sim: the pneumatic preset's planned grasp reaches its
+target, Monte Carlo on it, the gripper's strain memory, and a 10 ms twitch that cannot reset
+the spread (as it does on the paper tier)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import softtwin.sim as st
+from softtwin.config import ConfigError, load_config
+from softtwin.engine.physical import PhysicalState, physical_advance
+from softtwin.model.mechanics import PhysicalArrays, physical_substeps, plan_physical_grasp
+from softtwin.model.uncertainty import standard_draws
+
+
+@pytest.mark.parametrize("target", [0.3, 1.0, 1.6])
+@pytest.mark.parametrize("speed", [np.pi / 3, 2 * np.pi])
+def test_planned_grasp_reaches_the_target(target, speed):
+    run = st.simulate("pneumatic", target=target, speed=speed, nominal=True)
+    np.testing.assert_allclose(run.theta[:, -1], target, atol=2e-3 * max(target, 1))
+
+
+def test_regulator_grasp_reaches_the_target():
+    cfg = load_config("pneumatic").with_updates(
+        {"pumps.0.source": "regulator", "pumps.0.tau": 0.1, "pumps.0.rate_limit": 200.0}
+    )
+    run = st.simulate(cfg, target=1.2, speed=np.pi, nominal=True)
+    np.testing.assert_allclose(run.theta[:, -1], 1.2, atol=3e-3)
+
+
+def test_monte_carlo_on_the_physical_tier():
+    mc = st.monte_carlo("pneumatic", speed=np.pi / 3, samples=64, seed=2, chunk_size=20)
+    assert mc.final_theta.shape == (64, 2) and mc.extra["tier"] == "physical"
+    again = st.simulate("pneumatic", speed=np.pi / 3, seed=2)
+    np.testing.assert_allclose(again.theta[:, -1], mc.final_theta[0], rtol=1e-12)
+    assert 0.03 < mc.sigma_ess.mean() < 0.3
+    np.testing.assert_allclose(mc.wn.mean(), 17.0, rtol=0.05)  # a real finger's structure
+    slow = st.monte_carlo("pneumatic", speed=np.pi / 3, samples=200, seed=0)
+    fast = st.monte_carlo("pneumatic", speed=2 * np.pi, samples=200, seed=0)
+    assert fast.sigma_ess.mean() < slow.sigma_ess.mean()  # a fast loading spreads less
+    with pytest.raises(ConfigError, match="speed"):
+        st.monte_carlo("pneumatic", speed=7.0, samples=2, seed=0)
+    with pytest.raises(ConfigError, match="max_pressure|stroke"):
+        st.simulate("pneumatic", target=2.7, speed=1.0, nominal=True)
+
+
+def test_the_gripper_remembers_its_strain():
+    g = st.Gripper("pneumatic")
+    first = g.simulate(target=1.5, speed=np.pi, nominal=True, release=True)
+    assert np.all(first.softening < 0.9)
+    second = g.simulate(target=1.0, speed=np.pi, nominal=True)
+    # the softened finger overshoots a plan made for a fresh one
+    assert np.all(second.theta[:, -1] > 1.01)
+    g.reset()
+    np.testing.assert_allclose(g.simulate(target=1.0, speed=np.pi, nominal=True).theta[:, -1],
+                               1.0, atol=2e-3)  # fmt: skip
+
+
+def _settled(cfg_name: str, twitch: bool, seeds: int = 200) -> np.ndarray:
+    """Settled angle of finger 0 after a slow grasp, with or without a 10 ms full-speed step."""
+    cfg = load_config(cfg_name)
+    dt, slow = cfg.dt, np.pi / 3
+    if cfg.physical is None:
+        travel = 1.0 / (cfg.fingers[0].G * cfg.pumps[0].B)
+    else:
+        pa = PhysicalArrays.from_config(cfg)
+        travel = float(plan_physical_grasp(cfg, pa, 1.0, slow, dt).travel[0])
+    n1 = int(round(travel / slow / dt))
+    prof = np.concatenate([np.full(n1, slow), np.zeros(500)])
+    if twitch:
+        prof[n1] = 2 * np.pi
+    if cfg.physical is None:
+        return np.array(
+            [st.simulate(cfg, motor_speed=prof[None], seed=s).theta[0, -1] for s in range(seeds)]
+        )
+    xi = np.concatenate([standard_draws(s, 0, 1, 2) for s in range(seeds)])
+    state = PhysicalState.initial(seeds, pa)
+    u = prof[None, None]
+    physical_advance(pa, xi, state, u, np.full_like(u, 28.0), dt, physical_substeps(pa, dt))
+    return state.theta[:, 0]
+
+
+def test_a_twitch_cannot_reset_the_spread():
+    phys = _settled("pneumatic", False), _settled("pneumatic", True)
+    paper = _settled("paper", False), _settled("paper", True)
+    # the paper tier keys the spread to the last motor speed: the twitch halves it
+    assert paper[1].std(ddof=1) < 0.6 * paper[0].std(ddof=1)
+    # the physical tier's rate memory averages over the loading's travel
+    assert phys[1].std(ddof=1) > 0.9 * phys[0].std(ddof=1)
+    assert phys[0].std(ddof=1) > 0.05
+
+
+def test_physical_simulate_matches_a_sample_of_the_step_api():
+    cfg = load_config("pneumatic")
+    run = st.simulate(cfg, speed=2.0, seed=5)
+    pa = PhysicalArrays.from_config(cfg)
+    plan = plan_physical_grasp(cfg, pa, 1.0, 2.0, cfg.dt)
+    state = PhysicalState.initial(1, pa)
+    n_sub = physical_substeps(pa, cfg.dt, cfg.substeps)
+    half = plan.w_cmd.shape[1] // 2
+    xi = standard_draws(5, 0, 1, 2)
+    for sl in (slice(0, half), slice(half, None)):  # two calls continue one run
+        physical_advance(pa, xi, state, plan.w_cmd[None, :, sl], plan.goal[None, :, sl],
+                         cfg.dt, n_sub)  # fmt: skip
+    np.testing.assert_allclose(state.theta[0], run.theta[:, -1], rtol=1e-13)
