@@ -119,7 +119,8 @@ class Gripper:
             Grasp target angle, rad: one value or one per finger. Default: the config's.
         speed
             Motor speed of the grasp command, rad/s, in (0, max_speed]. Required unless
-            ``motor_speed`` is given.
+            ``motor_speed`` is given. A regulator pump's set point ramps at B * speed kPa/s
+            (docs/model.md, "Pressure sources and sensors").
         duration
             Simulated time, s. Default: until settled (after the release too, with ``release``).
         dt
@@ -141,7 +142,8 @@ class Gripper:
         Returns
         -------
         RunResult
-            Angles, pressures and motor speeds over time, fingers or pumps first.
+            Angles, pressures and motor speeds over time, fingers or pumps first, and what the
+            sensors report (``theta_measured``, ``pressure_measured``).
 
         Raises
         ------
@@ -246,7 +248,8 @@ class Gripper:
         target
             Grasp target angle, rad: one value or one per finger. Default: the config's.
         speed
-            Motor speed of the grasp command, rad/s, in (0, max_speed]. Required.
+            Motor speed of the grasp command, rad/s, in (0, max_speed]. Required. A regulator
+            pump's set point ramps at B * speed kPa/s.
         samples
             Number of sampled trials, a whole number >= 1.
         seed
@@ -272,8 +275,8 @@ class Gripper:
         Returns
         -------
         MonteCarloResult
-            Final angles, steady-state errors, spreads and the sampled parameters, (samples,
-            fingers).
+            Final angles (as the angle sensors read them), steady-state errors, spreads and the
+            sampled parameters, (samples, fingers).
 
         Raises
         ------
@@ -778,7 +781,8 @@ def simulate(
         Grasp target angle, rad: one value or one per finger. Default: the config's.
     speed
         Motor speed of the grasp command, rad/s, in (0, max_speed]. Required unless
-        ``motor_speed`` is given.
+        ``motor_speed`` is given. A regulator pump's set point ramps at B * speed kPa/s
+        (docs/model.md, "Pressure sources and sensors").
     duration
         Simulated time, s. Default: until settled (after the release too, with ``release``).
     dt
@@ -800,7 +804,8 @@ def simulate(
     -------
     RunResult
         Time ``t`` (n_steps,) s; ``theta`` (fingers, n_steps) rad; ``pressure`` and
-        ``motor_speed`` (pumps, n_steps) in kPa and rad/s.
+        ``motor_speed`` (pumps, n_steps) in kPa and rad/s; what the sensors report,
+        ``theta_measured`` and ``pressure_measured``, shaped as ``theta`` and ``pressure``.
 
     Raises
     ------
@@ -854,7 +859,8 @@ def monte_carlo(
     target
         Grasp target angle, rad: one value or one per finger. Default: the config's.
     speed
-        Motor speed of the grasp command, rad/s, in (0, max_speed]. Required.
+        Motor speed of the grasp command, rad/s, in (0, max_speed]. Required. A regulator
+        pump's set point ramps at B * speed kPa/s.
     samples
         Number of sampled trials, a whole number >= 1.
     seed
@@ -878,8 +884,8 @@ def monte_carlo(
     Returns
     -------
     MonteCarloResult
-        Final angles and steady-state errors (samples, fingers) in rad, the largest spread
-        (samples,) in rad and the sampled parameters.
+        Final angles (as the angle sensors read them) and steady-state errors (samples,
+        fingers) in rad, the largest spread (samples,) in rad and the sampled parameters.
 
     Raises
     ------
