@@ -26,6 +26,13 @@ Run (300k steps; two to three minutes on this 2-core machine)::
 
     python examples/ppo_gripper_control.py --seed 0
 
+``--config pneumatic`` trains and evaluates on the physical tier (air in the syringe and the
+chambers, hysteresis, creep, Mullins softening; docs/model.md). Beside the constant speeds, a
+hand-written feedback baseline is evaluated on the same episodes: the best constant command,
+then full-speed bursts of one control period every second while the mean error exceeds
+0.03 rad (``results.json``, ``hand_written``), which tells whether full-speed corrections pay
+on the tier.
+
 Outputs in ``--out`` (default ``runs/ppo_gripper``): ``model.zip`` (Stable-Baselines3),
 ``model.softtwin.json`` (environment arguments and observation normalisation, read by
 ``softtwin animate --policy``) and ``results.json`` (all numbers printed).
@@ -56,6 +63,8 @@ VEC_KINDS = ("native", "dummy")
 class Args:
     seed: int = 0
     """seed of the run: environment draws, network initialisation, exploration"""
+    config: str = "paper"
+    """preset (or .toml) of the gripper: paper, or pneumatic for the physical tier"""
     total_timesteps: int = 300_000
     """environment steps of training (about two to three minutes on this 2-core machine)"""
     num_envs: int = 8
@@ -120,6 +129,42 @@ class FreshGripperEvery(gym.Wrapper):
         return self.env.reset(seed=seed, options=options)
 
 
+class BurstCorrection:
+    """The constant-speed grasp command, then full-speed bursts toward the target.
+
+    After :class:`~softtwin.policies.OpenLoopGrasp` at ``speed`` has stopped, every ``every``
+    seconds each pump whose fingers' mean error exceeds ``threshold`` (rad) runs one control
+    period at full speed toward the target (forward when the fingers are short of it).
+    """
+
+    def __init__(self, settings, speed: float, threshold: float = 0.03, every: float = 1.0):
+        self.grasp = OpenLoopGrasp(settings, speed)
+        self.f, self.p = settings.n_fingers, settings.n_pumps
+        self.pump_of = np.asarray(settings.arrays.pump_of)
+        self.period = max(1, round(every / settings.control_period))
+        self.threshold = threshold
+        self.k = 0
+
+    def reset(self, target) -> None:
+        self.grasp.reset(target)
+        self.k = 0
+
+    def __call__(self, obs):
+        a = self.grasp(obs)
+        self.k += 1
+        after = self.k - int(self.grasp.steps.max())
+        if after <= 0 or after % self.period:
+            return a
+        f, p = self.f, self.p
+        err = obs[2 * f + p :] - obs[:f]
+        out = np.zeros(p, dtype=np.float32)
+        for j in range(p):
+            e = float(err[self.pump_of == j].mean())
+            if abs(e) > self.threshold:
+                out[j] = 1.0 if e > 0 else -1.0
+        return out
+
+
 def make_policy_fn(model, vec_normalize, action_mode: str = "continuous"):
     """Deterministic actions of the raw environment for raw observations, normalised as during
     training (and mapped from the full-speed choices when ``action_mode`` is full-speed)."""
@@ -148,6 +193,8 @@ def main(args: Args) -> dict:
     set_random_seed(args.seed)
     torch.set_num_threads(args.torch_threads)
     env_kwargs = {"action_deadband": args.action_deadband}
+    if args.config != "paper":  # the environment's default
+        env_kwargs["config"] = args.config
     if args.action_mode not in ACTION_MODES:
         raise SystemExit(f"--action-mode {args.action_mode!r}: allowed {', '.join(ACTION_MODES)}")
     if args.vec not in VEC_KINDS:
@@ -252,6 +299,11 @@ def main(args: Args) -> dict:
             )
         rows = {name: st.to_dict() for name, st in stats.items()}
         best = max((k for k in rows if k != "ppo"), key=lambda k: rows[k]["mean_return"])
+        best_speed = speeds[list(stats).index(best) - 1]
+        bursts = evaluate_policy(
+            env, BurstCorrection(env.unwrapped.settings, best_speed), seeds, new_gripper_each=fresh
+        )
+        burst_diff = bursts.episode_return - stats[best].episode_return
         # same episodes for both: the paired difference of returns and its standard error
         diff = stats["ppo"].episode_return - stats[best].episode_return
         sem = float(diff.std(ddof=1) / math.sqrt(diff.size)) if diff.size > 1 else float("nan")
@@ -261,6 +313,13 @@ def main(args: Args) -> dict:
             "ppo_minus_best_return": float(diff.mean()),
             "ppo_minus_best_sem": sem,
             "ppo_beats_best_constant": rows["ppo"]["mean_return"] > rows[best]["mean_return"],
+            "hand_written": {
+                "best constant + bursts": {
+                    **bursts.to_dict(),
+                    "minus_best_return": float(burst_diff.mean()),
+                    "minus_best_sem": float(burst_diff.std(ddof=1) / math.sqrt(burst_diff.size)),
+                }
+            },
         }
         print(
             f"\n{protocol} gripper, {args.eval_episodes} held-out episodes "
@@ -276,6 +335,12 @@ def main(args: Args) -> dict:
                 f"  {name:18s} {r['mean_return']:9.4f} {r['sem_return']:7.4f} "
                 f"{r['final_tracking_error_rad']:14.4f} {r['max_spread_deg']:17.2f}{mark}"
             )
+        hw = results["protocols"][protocol]["hand_written"]["best constant + bursts"]
+        print(
+            f"  {'best + bursts':18s} {hw['mean_return']:9.4f} {hw['sem_return']:7.4f} "
+            f"{hw['final_tracking_error_rad']:14.4f} {hw['max_spread_deg']:17.2f}"
+            f"  (minus best constant {hw['minus_best_return']:+.4f} +- {hw['minus_best_sem']:.4f})"
+        )
         verdict = (
             "beats"
             if results["protocols"][protocol]["ppo_beats_best_constant"]
