@@ -13,7 +13,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from softtwin.cli import main
-from softtwin.sysid import DataError, DataWarning, load_data, read_csv
+from softtwin.sysid import DataError, DataWarning, identify, load_data, read_csv
 from softtwin.sysid.synthetic import write_csv
 
 N = 40  # rows per trial
@@ -222,9 +222,19 @@ def test_pressure_command_is_kept(tmp_path):
     assert plain.pressure_command is None and plain.session is None
 
 
-def test_pressure_command_alone_is_not_an_input(tmp_path):
+def test_pressure_command_alone_loads_but_identify_needs_a_measured_input(tmp_path):
     header = ["t", "pressure_command", "theta_0"]
     path = write(tmp_path, "log.csv", header, [[r[0], "96.5", r[3]] for r in rows()])
+    (trial,) = read_csv(path)
+    assert trial.pressure is None and trial.motor_speed is None
+    assert np.all(trial.pressure_command == 96.5)
+    with pytest.raises(DataError) as e:
+        identify(path, "one-finger")
+    one_line_error(e, "log.csv", "pressure", "set point")
+
+
+def test_a_log_without_any_input_column_is_refused(tmp_path):
+    path = write(tmp_path, "log.csv", ["t", "theta_0"], [[r[0], r[3]] for r in rows()])
     with pytest.raises(DataError) as e:
         read_csv(path)
     one_line_error(e, "log.csv", "motor_speed", "pressure_command")

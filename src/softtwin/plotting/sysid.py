@@ -11,7 +11,7 @@ import numpy as np
 from softtwin.plotting.runs import new_axes, new_panels
 from softtwin.plotting.style import speed_label
 
-__all__ = ["plot_fitted_softening", "plot_spread", "plot_trial"]
+__all__ = ["plot_fitted_softening", "plot_replay", "plot_spread", "plot_trial"]
 
 
 def plot_trial(tf):
@@ -55,6 +55,35 @@ def plot_trial(tf):
     res.axhline(0.0, color="k", lw=0.6)
     res.set_ylabel("residual (deg)")
     res.set_xlabel("time (s)")
+    return fig
+
+
+def plot_replay(replay):
+    """Measured (dots) against replayed (lines) angles of one trial of ``softtwin validate``.
+
+    Parameters
+    ----------
+    replay : softtwin.sysid.validate.Replay
+        One replayed trial: time (s), measured and replayed angles (rad) of its fingers.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    from types import SimpleNamespace
+
+    view = SimpleNamespace(
+        label=replay.label,
+        role=f"replay of the logged {replay.input}",
+        fingers=replay.fingers,
+        t=replay.t,
+        measured=replay.measured,
+        simulated=replay.simulated,
+        fit_percent=dict(zip(replay.fingers, replay.fit)),
+        speed=float("nan"),
+    )
+    fig = plot_trial(view)
+    fig.axes[0].set_title(f"{replay.label}: replay of the logged {replay.input}")
     return fig
 
 

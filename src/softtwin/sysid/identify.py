@@ -679,11 +679,13 @@ def _identify(ds, cfg, holdout, seed, nonlinear, deadband, progress) -> Identifi
         tick()
     _softening_parameters(cfg, soft, params, updates, notes, bool(cyclic))
     # ---- the config, then every trial re-run through it
+    _delay_parameter(cfg, finger_fits, params, updates, notes)
     updates["name"] = f"{cfg.name}-identified"
     label = " (SYNTHETIC data)" if ds.synthetic else ""
     updates["description"] = f"Identified by softtwin identify from {ds.source}{label}"
     fitted = cfg.with_updates(updates)
-    delays = {f: final[f]["delay"] for f in final}
+    # the written config is replayed as written: one angle sensor delay for every finger
+    delays = {f: fitted.sensors.angle_delay for f in final}
     fits_train = [_evaluate(fitted, inp, delays, "train") for inp in train]
     for tf in fits_train:
         for f in tf.fingers:
@@ -720,6 +722,44 @@ def _identify(ds, cfg, holdout, seed, nonlinear, deadband, progress) -> Identifi
         synthetic=ds.synthetic,
         finger_fits=finger_fits,
     )
+
+
+def _delay_parameter(cfg, finger_fits, params, updates, notes) -> None:
+    """The angle sensor delay of the config: the fingers' fitted delays (their median)."""
+    got = [
+        (ff.values["delay"], *ff.intervals["delay"])
+        for ff in finger_fits.values()
+        if np.isfinite(ff.se.get("delay", np.inf))
+    ]
+    prior = cfg.sensors.angle_delay
+    if not got:
+        params.append(
+            ParameterEstimate(
+                "sensors.angle_delay",
+                prior,
+                None,
+                None,
+                "s",
+                "undetermined",
+                prior,
+                "no finger fit determines the delay; prior kept",
+            )
+        )
+        return
+    v = max(float(np.median([g[0] for g in got])), 0.0)
+    lo, hi = max(min(g[1] for g in got), 0.0), max(g[2] for g in got)
+    note = (
+        "the fingers' fitted delay"
+        if len(got) == 1
+        else (f"median of {len(got)} fingers' fitted delays; interval spans theirs")
+    )
+    params.append(ParameterEstimate("sensors.angle_delay", v, lo, hi, "s", "fitted", prior, note))
+    updates["sensors.angle_delay"] = v
+    if len(got) > 1 and max(g[0] for g in got) - min(g[0] for g in got) > 0.05:
+        notes.append(
+            "the fingers' angle delays differ by more than 0.05 s; the config holds one "
+            "delay for every finger (their median)"
+        )
 
 
 def _determined(value: float, se: float, floor: float = 0.0) -> bool:
@@ -893,8 +933,7 @@ def _finger_parameters(
         hi,
         "nuisance",
         None,
-        f"angle sensor delay over {n_trials} trial(s); not part of the config (the twin has no "
-        f"sensor model)",
+        f"angle sensor delay over {n_trials} trial(s); written as sensors.angle_delay",
     )
     return out
 
