@@ -130,6 +130,23 @@ def test_round_trip_recovers_the_pump_gain(nominal):
     assert nominal.config.pumps[0].B == nominal.parameter("pumps.0.B").value
 
 
+def test_angle_delay_is_written_into_the_sensors(nominal):
+    p = nominal.parameter("sensors.angle_delay")
+    assert p.status == "fitted" and p.low <= 0.03 <= p.high
+    assert nominal.config.sensors.angle_delay == pytest.approx(p.value)
+
+
+def test_pressure_offset_is_fitted_with_b_not_absorbed_into_it(tmp_path, nominal_trials):
+    """A +3 kPa pressure-sensor offset is fitted (p = B q + offset), B stays within 1%."""
+    shifted = [dict(tr, pressure=np.asarray(tr["pressure"]) + 3.0) for tr in nominal_trials]
+    res = identify(write_trials(tmp_path, "offset.csv", shifted), "paper")
+    check(res, "sensors.pressure_offset", 3.0, 0.02)  # within three half-widths, as below
+    assert res.config.sensors.pressure_offset == res.parameter("sensors.pressure_offset").value
+    check(res, "pumps.0.B", 11.6, 0.01)
+    for i in (0, 1):
+        check(res, f"fingers.{i}.G", true_value(TRUE, f"fingers.{i}.G"), 0.02)
+
+
 def test_fitted_config_holds_the_fitted_values_and_reproduces_the_trials(nominal):
     cfg = nominal.config
     for p in nominal.parameters:

@@ -781,10 +781,14 @@ def segment_metrics(inp: TrialInput, y: np.ndarray) -> dict[str, StepInfo]:
 
 
 def fit_pump_gain(inputs: list[TrialInput], base: GripperArrays) -> LsqResult | None:
-    """Fit the pump gain B from the trials that log both motor speed and pressure.
+    """Fit the pump gain B and the pressure sensor's offset from the trials that log both motor
+    speed and pressure.
 
-    The engine's pressure for B = 1 (travel, or travel with the leak) is linear in B, so
-    B = <p, q> / <q, q>; se from the residual variance.
+    The engine's pressure for B = 1 (travel, or travel with the leak) is linear in B, so the
+    logged pressure is fitted as p = B q + offset by linear least squares; the covariance is
+    s^2 (X^T X)^-1 with s^2 the residual variance, times (1 + r) / (1 - r) when the residuals'
+    lag-one autocorrelation r is positive (fewer independent samples than rows: a quantised
+    motor speed leaves slowly varying residuals).
 
     Parameters
     ----------
@@ -796,7 +800,8 @@ def fit_pump_gain(inputs: list[TrialInput], base: GripperArrays) -> LsqResult | 
     Returns
     -------
     LsqResult or None
-        ``B`` in kPa/rad; None without a trial logging both, or with zero travel.
+        ``B`` in kPa/rad and ``offset`` in kPa; None without a trial logging both, or with
+        zero travel.
     """
     from scipy.stats import t as student_t
 
@@ -826,27 +831,40 @@ def fit_pump_gain(inputs: list[TrialInput], base: GripperArrays) -> LsqResult | 
     if not ps:
         return None
     p, q = np.concatenate(ps), np.concatenate(qs)
-    qq = float(q @ q)
-    if qq == 0.0:
+    if float(q @ q) == 0.0 or float(np.ptp(q)) == 0.0:
         return None
-    b = float(p @ q) / qq
-    r = p - b * q
-    dof = max(p.size - 1, 1)
-    se = math.sqrt(float(r @ r) / dof / qq)
+    X = np.stack([q, np.ones_like(q)], axis=1)
+    coef, *_ = np.linalg.lstsq(X, p, rcond=None)
+    r = p - X @ coef
+    dof = max(p.size - 2, 1)
+    s2 = float(r @ r) / dof
+    ends = np.cumsum([a.size for a in ps])[:-1]
+    pairs = np.ones(r.size - 1, dtype=bool)
+    pairs[ends - 1] = False  # no pair across two trials
+    den = float(r @ r)
+    rho = float(np.sum(r[:-1][pairs] * r[1:][pairs])) / den if den > 0 else 0.0
+    if 0.0 < rho < 1.0:
+        s2 *= (1.0 + rho) / (1.0 - rho)
+    normal = X.T @ X
+    cov = s2 * np.linalg.inv(normal)
+    se = np.sqrt(np.diag(cov))
     k = float(student_t.ppf(0.975, dof))
     return LsqResult(
-        ["B"],
-        np.array([b]),
-        np.array([se]),
-        np.array([b - k * se]),
-        np.array([b + k * se]),
-        np.array([[se**2]]),
+        ["B", "offset"],
+        coef,
+        se,
+        coef - k * se,
+        coef + k * se,
+        cov,
         math.sqrt(float(np.mean(r**2))),
         p.size,
         True,
         "linear",
         1,
         r,
+        normal,
+        s2,
+        k,
     )
 
 

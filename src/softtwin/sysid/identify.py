@@ -478,6 +478,7 @@ def _identify(ds, cfg, holdout, seed, nonlinear, deadband, progress) -> Identifi
     # ---- pumps: B, then the engine inputs of every trial
     inputs: list[TrialInput | None] = [None] * len(trials)
     B_used: dict[int, float] = {}
+    offsets: list[tuple[float, float, float, int]] = []
     for j in range(cfg.n_pumps):
         mine = [k for k, tr in enumerate(trials) if tr.pump == j]
         prior_b = cfg.pumps[j].B
@@ -517,6 +518,7 @@ def _identify(ds, cfg, holdout, seed, nonlinear, deadband, progress) -> Identifi
                 )
             )
             updates[f"pumps.{j}.B"] = B_used[j]
+            offsets.append((float(bfit.x[1]), float(bfit.low[1]), float(bfit.high[1]), j))
         else:
             B_used[j] = prior_b
             why = (
@@ -544,6 +546,7 @@ def _identify(ds, cfg, holdout, seed, nonlinear, deadband, progress) -> Identifi
                     f"dp/dt / B with B = {B_used[j]:.5g} kPa/rad (deadband "
                     f"{inputs[k].deadband:.3g} rad/s)"
                 )
+    _offset_parameter(cfg, offsets, params, updates, notes)
     inputs_ok: list[TrialInput] = [inp for inp in inputs if inp is not None]
     # ---- roles
     cyclic = [inp for inp in inputs_ok if inp.n_inflations >= CYCLIC_MIN_CYCLES]
@@ -722,6 +725,36 @@ def _identify(ds, cfg, holdout, seed, nonlinear, deadband, progress) -> Identifi
         synthetic=ds.synthetic,
         finger_fits=finger_fits,
     )
+
+
+def _offset_parameter(cfg, offsets, params, updates, notes) -> None:
+    """The pressure sensor's offset: fitted with B (p = B q + offset) on each pump's trials."""
+    prior = cfg.sensors.pressure_offset
+    if not offsets:
+        params.append(
+            ParameterEstimate(
+                "sensors.pressure_offset",
+                prior,
+                None,
+                None,
+                "kPa",
+                "undetermined",
+                prior,
+                "no trial logs both motor speed and pressure; prior kept",
+            )
+        )
+        return
+    v = float(np.median([o[0] for o in offsets]))
+    lo, hi = min(o[1] for o in offsets), max(o[2] for o in offsets)
+    note = (
+        f"fitted with pumps.{offsets[0][3]}.B (p = B q + offset)"
+        if len(offsets) == 1
+        else f"median of {len(offsets)} pumps' fits; interval spans theirs"
+    )
+    params.append(
+        ParameterEstimate("sensors.pressure_offset", v, lo, hi, "kPa", "fitted", prior, note)
+    )
+    updates["sensors.pressure_offset"] = v
 
 
 def _delay_parameter(cfg, finger_fits, params, updates, notes) -> None:
