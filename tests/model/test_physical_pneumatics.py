@@ -31,12 +31,15 @@ def test_a_blocked_finger_pressure_rises_faster_and_its_neighbour_bends_more():
                                      physical_substeps(pa, DT), hold=hold, record=True)  # fmt: skip
     held = th[1, 0] >= 0.15 - 1e-12
     k0 = np.flatnonzero(held)[0]
-    after = np.arange(k0 + 20, n_t)
+    after = np.arange(k0 + 2, k0 + 32)
     # its chamber no longer grows, so the same inflow raises its pressure faster
-    rate_free = np.diff(pc[0, 0])[after - 1]
-    rate_held = np.diff(pc[1, 0])[after - 1]
-    assert np.all(rate_held[:50] > rate_free[:50])
-    assert pc[1, 0, -1] > pc[0, 0, -1] + 3.0
+    rate_free = pc[0, 0, after] - pc[0, 0, after - 1]
+    rate_held = pc[1, 0, after] - pc[1, 0, after - 1]
+    assert np.all(rate_held > rate_free)
+    # the restriction's drop falls to the held finger's small inflow: its pressure runs up to
+    # the line's, ahead of the bending finger (by about 1.2 kPa here)
+    gap = pc[1, 0] - pc[0, 0]
+    assert gap[k0 : k0 + 100].max() > 1.0 and np.all(gap[k0 + 1 :] > 0)
     # less air goes into the held finger: the line and the other finger get more
     assert pl[1, 0, -1] > pl[0, 0, -1]
     assert th[1, 1, -1] > th[0, 1, -1] + 0.01

@@ -9,7 +9,7 @@ independent of the others, so a batch may be split over threads
 Step API::
 
     state = PhysicalState.initial(samples, arrays)
-    theta, p_chamber, p_line = physical_advance(arrays, xi, state, u, goal, dt, n_sub,
+    theta, p_chamber, p_line, travel = physical_advance(arrays, xi, state, u, goal, dt, n_sub,
                                                 hold=None, record=True)
 
 ``u`` and ``goal`` are (1 or S, P, T): motor speed (rad/s) or regulator set point (kPa), and
@@ -50,8 +50,6 @@ _regulator_rate = njit(cache=True)(_pn.regulator_rate)
 _bouc_wen = njit(cache=True)(_mat.bouc_wen_rate)
 _maxwell = njit(cache=True)(_mat.maxwell_rate)
 _memory = njit(cache=True)(_mat.memory_rate)
-_cyclic = njit(cache=True)(_mat.cyclic_rate)
-_mullins = njit(cache=True)(_mat.mullins_factor)
 _torque = njit(cache=True)(_mat.material_torque)
 _accel = njit(cache=True)(_mech.angular_acceleration)
 
@@ -80,8 +78,8 @@ def _sigma(v, ts, tv):
 
 
 @njit(cache=True)
-def _rhs(pp, fp, glob, tab, xi, ps, fs, u, cap, dps, dfs):
-    """Rates of one sample's state (pump (P, 3), finger (F, 7)) into dps, dfs."""
+def _rhs(pp, fp, glob, ts, tk, tc, xi, ps, fs, u, cap, dps, dfs, st, sk, sc):
+    """Rates of one sample's state (pump (P, 3), finger (F, 7)) into dps[st], dfs[st]."""
     n, p_amb, t_mem = glob[0], glob[1], glob[2]
     n_p, n_f = pp.shape[0], fp.shape[0]
     for j in range(n_p):
@@ -93,8 +91,8 @@ def _rhs(pp, fp, glob, tab, xi, ps, fs, u, cap, dps, dfs):
             rate = 0.0
             if pp[j, _TAU] > 0:
                 rate = _regulator_rate(min(u[j], pp[j, _PMAX]), ps[j, 1], pp[j, _TAU], pp[j, _RATE])
-            dps[j, 0] = 0.0
-            dps[j, 1] = rate
+            dps[st, j, 0] = 0.0
+            dps[st, j, 1] = rate
             sig = abs(rate) / pp[j, _B]
         else:
             w = _motor_speed(u[j], ps[j, 1], pp[j, _AL], pp[j, _STALL], pp[j, _W0])
@@ -104,35 +102,42 @@ def _rhs(pp, fp, glob, tab, xi, ps, fs, u, cap, dps, dfs):
                 w = max(w, min(cap[j], 0.0))
             vol = pp[j, _VL] - pp[j, _AL] * ps[j, 0]
             q = _local_flow(out, ps[j, 1] + p_amb, p_amb, n)
-            dps[j, 0] = w
-            dps[j, 1] = _pressure_rate(ps[j, 1] + p_amb, vol, -q, -pp[j, _AL] * w, n)
+            dps[st, j, 0] = w
+            dps[st, j, 1] = _pressure_rate(ps[j, 1] + p_amb, vol, -q, -pp[j, _AL] * w, n)
             sig = abs(w)
-        dps[j, 2] = sig * (sig - ps[j, 2]) / t_mem
+        dps[st, j, 2] = sig * (sig - ps[j, 2]) / t_mem
+        # the spreads at the pump's rate memory, shared by its fingers
+        sk[j] = _sigma(ps[j, 2], ts, tk)
+        sc[j] = _sigma(ps[j, 2], ts, tc)
     for i in range(n_f):
         j = int(fp[i, _PUMP])
         pc, th, om, z = fs[i, 0], fs[i, 1], fs[i, 2], fs[i, 3]
         thv, m, f = fs[i, 4], fs[i, 5], fs[i, 6]
-        r = ps[j, 2]
-        kappa = 1.0 + _sigma(r, tab[0], tab[1]) * fp[i, _SC] * xi[i, 0]
-        c_s = fp[i, _C] * (1.0 + _sigma(r, tab[0], tab[2]) * fp[i, _SC] * xi[i, 1])
+        kappa = 1.0 + sk[j] * fp[i, _SC] * xi[i, 0]
+        c_s = fp[i, _C] * (1.0 + sc[j] * fp[i, _SC] * xi[i, 1])
         q = fp[i, _G] * (ps[j, 1] - pc) - fp[i, _GL] * pc
         q_c = _local_flow(q, pc + p_amb, p_amb, n)
         vol = fp[i, _VC] + fp[i, _DV] * th
-        dfs[i, 0] = _pressure_rate(pc + p_amb, vol, q_c, fp[i, _DV] * om, n)
-        s = _mullins(m, f, fp[i, _D1], fp[i, _TS])
+        dfs[st, i, 0] = _pressure_rate(pc + p_amb, vol, q_c, fp[i, _DV] * om, n)
+        # the Mullins factor and the cyclic part's aim share one exponential (the expressions
+        # of model.material.mullins_factor and cyclic_rate, in their order)
+        frac = 1.0 - np.exp(-max(m, 0.0) / fp[i, _TS])
+        s = 1.0 - fp[i, _D1] * frac - f
         tq = _torque(th, z, thv, s * kappa, fp[i, _KE], fp[i, _KH], fp[i, _KV])
-        dfs[i, 1] = om
-        dfs[i, 2] = _accel(pc, tq, om, fp[i, _J], fp[i, _TP], c_s)
-        dfs[i, 3] = _bouc_wen(z, om, fp[i, _ZY], fp[i, _SH])
-        dfs[i, 4] = _maxwell(th, thv, fp[i, _TV])
-        dfs[i, 5] = _memory(th, m, fp[i, _TM], fp[i, _TR])
-        dfs[i, 6] = _cyclic(f, om, m, fp[i, _DC], fp[i, _TS], fp[i, _TF], fp[i, _TR])
+        dfs[st, i, 1] = om
+        dfs[st, i, 2] = _accel(pc, tq, om, fp[i, _J], fp[i, _TP], c_s)
+        dfs[st, i, 3] = _bouc_wen(z, om, fp[i, _ZY], fp[i, _SH])
+        dfs[st, i, 4] = _maxwell(th, thv, fp[i, _TV])
+        dfs[st, i, 5] = _memory(th, m, fp[i, _TM], fp[i, _TR])
+        tr = fp[i, _TR]
+        rec = f / max(tr, 1e-300) * (tr > 0)
+        dfs[st, i, 6] = abs(om) * (fp[i, _DC] * frac - f) / fp[i, _TF] - rec
 
 
 @njit(cache=True, nogil=True)
 def physical_run(
     pp, fp, glob, tab, xi, ps, fs, u, goal, hold, dt, n_sub, record, th_rec, pc_rec, pl_rec,
-    spread, lo, hi,
+    x_rec, spread, lo, hi,
 ):  # fmt: skip
     """Advance samples lo..hi-1 over every step of the command (in place).
 
@@ -158,8 +163,9 @@ def physical_run(
         RK4 substeps per step.
     record : bool
         Fill the records with the state at the start of every step.
-    th_rec, pc_rec, pl_rec : ndarray
-        theta (S, F, T) rad, chamber (S, F, T) and line (S, P, T) pressure, kPa.
+    th_rec, pc_rec, pl_rec, x_rec : ndarray
+        theta (S, F, T) rad, chamber (S, F, T) and line (S, P, T) pressure (kPa), motor
+        travel (S, P, T) rad.
     spread : ndarray, (S,)
         Largest finger spread, rad, updated.
     lo, hi : int
@@ -175,6 +181,9 @@ def physical_run(
     tf = np.empty((n_f, 7))
     uk = np.empty(n_p)
     cap = np.empty(n_p)
+    ts, tk, tc = tab[0].copy(), tab[1].copy(), tab[2].copy()
+    sk = np.empty(n_p)
+    sc = np.empty(n_p)
     for s in range(lo, hi):
         row = 0 if shared else s
         p_s, f_s, x_s = ps[s], fs[s], xi[s]
@@ -185,6 +194,7 @@ def physical_run(
                     pc_rec[s, i, k] = f_s[i, 0]
                 for j in range(n_p):
                     pl_rec[s, j, k] = p_s[j, 1]
+                    x_rec[s, j, k] = p_s[j, 0]
             for j in range(n_p):
                 uk[j] = u[row, j, k]
             for _ in range(n_sub):
@@ -201,7 +211,7 @@ def physical_run(
                     for i in range(n_f):
                         for c in range(7):
                             tf[i, c] = f_s[i, c] + (a * k1f[st - 1, i, c] if st > 0 else 0.0)
-                    _rhs(pp, fp, glob, tab, x_s, tp, tf, uk, cap, k1p[st], k1f[st])
+                    _rhs(pp, fp, glob, ts, tk, tc, x_s, tp, tf, uk, cap, k1p, k1f, st, sk, sc)
                 for j in range(n_p):
                     for c in range(3):
                         p_s[j, c] += (
@@ -322,9 +332,9 @@ def physical_advance(
 
     Returns
     -------
-    theta, p_chamber, p_line : ndarray or None
-        With ``record``: (S, F, T) rad, (S, F, T) kPa, (S, P, T) kPa at the start of each step;
-        else None.
+    theta, p_chamber, p_line, travel : ndarray or None
+        With ``record``: (S, F, T) rad, (S, F, T) kPa, (S, P, T) kPa and (S, P, T) rad at the
+        start of each step; else None.
     """
     n_s = state.pump.shape[0]
     u = np.asarray(u, dtype=float)
@@ -341,6 +351,7 @@ def physical_advance(
     rec = (
         np.zeros((n_s, arrays.n_fingers, shape_t)),
         np.zeros((n_s, arrays.n_fingers, shape_t)),
+        np.zeros((n_s, arrays.n_pumps, shape_t)),
         np.zeros((n_s, arrays.n_pumps, shape_t)),
     )
     pp, fp, glob, tab = _args(arrays)
@@ -363,4 +374,4 @@ def physical_advance(
         run_blocks(n_s, n_t, job)
     else:
         raise ValueError(f"backend={backend!r}: allowed: numba, numpy")
-    return rec if record else (None, None, None)
+    return rec if record else (None, None, None, None)

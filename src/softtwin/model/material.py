@@ -136,7 +136,7 @@ def cyclic_rate(f, omega, memory, cyclic, strain_scale, travel, recovery_time):
     float or ndarray
         df/dt, 1/s.
     """
-    aim = cyclic * (1.0 - np.exp(-memory / strain_scale))
+    aim = cyclic * (1.0 - np.exp(-np.maximum(memory, 0.0) / strain_scale))
     rec = f / np.maximum(recovery_time, 1e-300) * (recovery_time > 0)
     return np.abs(omega) * (aim - f) / travel - rec
 

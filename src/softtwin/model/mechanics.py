@@ -18,6 +18,7 @@ from softtwin.model.material import bouc_wen_virgin, creep_time, mullins_factor
 from softtwin.model.pneumatics import equilibrium_travel
 
 __all__ = [
+    "OMEGA_BOUND",
     "PUMP_COLUMNS",
     "FINGER_COLUMNS",
     "PhysicalArrays",
@@ -30,6 +31,8 @@ __all__ = [
     "physical_profile_inputs",
 ]
 
+#: Finger speed bound of the Bouc-Wen rate in :func:`physical_substeps`, rad/s.
+OMEGA_BOUND = 5.0
 #: Columns of :attr:`PhysicalArrays.pump`.
 PUMP_COLUMNS = (
     "regulator",
@@ -318,9 +321,12 @@ def physical_substeps(arrays: PhysicalArrays, dt: float, least: int = 1) -> int:
     """RK4 substeps per output step, from the fastest rate of the equations.
 
     The fastest rate lambda bounds the mechanical frequency with the air spring of a closed
-    chamber at max pressure, the fill and empty rates of chambers and line, the Maxwell,
-    memory and Bouc-Wen rates (at 10 rad/s); h lambda <= 0.5 keeps RK4 well inside its
-    stability region (|h lambda| < 2.78 on the real axis) and accurate.
+    chamber at max pressure, the fill rates of chambers and of the line (its volume where the
+    closed system reaches max_pressure), the Maxwell, memory and Bouc-Wen rates (the latter
+    at :data:`OMEGA_BOUND`); h lambda <= 1 keeps RK4 inside its stability region with a
+    margin of 2.8 (|h lambda| < 2.78 on the real axis, 2.83 on the imaginary one). On the
+    pneumatic preset one substep of 10 ms stays within 4e-5 rad of 32 substeps over a grasp
+    and release (docs/model.md).
 
     Parameters
     ----------
@@ -346,18 +352,30 @@ def physical_substeps(arrays: PhysicalArrays, dt: float, least: int = 1) -> int:
     lam = [lam_mech.max(), lam_chamber.max()]
     for jp in range(arrays.n_pumps):
         mine = arrays.pump_of == jp
-        v_min = max(float(c("line_volume")[jp] - c("area_lead")[jp] * c("stroke")[jp]), 1e-9)
         if c("regulator")[jp] == 0:
-            v_min = max(v_min, 0.05 * float(c("line_volume")[jp]))
+            v_min = _line_volume_at(arrays, jp, float(c("max_pressure")[jp]))
             lam.append(n * p_abs * float(c("conductance")[mine].sum()) / v_min)
         elif c("tau")[jp] > 0:
             lam.append(1.0 / float(c("tau")[jp]))
     lam += [
         float((1.0 / c("viscous_time")).max()),
         float((1.0 / c("memory_time")).max()),
-        float((10.0 / c("yield_angle")).max()),
+        float((OMEGA_BOUND / c("yield_angle")).max()),
     ]
-    return max(int(least), int(math.ceil(2.0 * dt * max(lam))))
+    return max(int(least), int(math.ceil(dt * max(lam))))
+
+
+def _line_volume_at(arrays: PhysicalArrays, j: int, p: float) -> float:
+    """Line volume of syringe pump j where its closed system rests at pressure p, m^3."""
+    c = arrays.col
+    mine = np.flatnonzero(arrays.pump_of == j)
+    angles = [static_angle(arrays, i, p) for i in mine]
+    v_line = float(c("line_volume")[j])
+    v_c = float(c("chamber_volume")[mine].sum())
+    v0 = v_line + v_c
+    v = v0 * (arrays.p_amb / (arrays.p_amb + p)) ** (1.0 / arrays.n)
+    grown = float(np.dot(c("chamber_growth")[mine], angles))
+    return max(v - v_c - grown, 0.02 * v_line)
 
 
 def physical_settle_time(arrays: PhysicalArrays) -> float:
