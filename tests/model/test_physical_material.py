@@ -144,9 +144,10 @@ def _cycle_softening(top_kpa: float, cycles: int = 10):
 
 
 def test_mullins_softening_comes_mostly_from_the_first_loading():
-    big, peaks_big = _cycle_softening(115.0)
-    small, _ = _cycle_softening(20.0)
-    assert peaks_big.max() > 1.3  # cycles to about 1.5 rad
+    big, peaks_big = _cycle_softening(130.0)
+    small, peaks_small = _cycle_softening(24.5)
+    assert 1.45 < peaks_big.max() < 1.6  # ten cycles to about 1.5 rad
+    assert 0.22 < peaks_small.max() < 0.28  # and ten to about 0.25 rad
     assert big[0] / big[-1] > 0.8  # the first loading takes most of the softening
     assert np.all(np.diff(big) >= -1e-12)
     assert small[-1] < 0.4 * big[-1]  # a small strain softens less
