@@ -20,7 +20,9 @@ def sweep(
     spec: Path = typer.Argument(..., help="sweep spec (.toml)"),
     out: Path = typer.Option(..., "--out", help="results table (.parquet)"),
     workers: Optional[int] = typer.Option(
-        None, help="local worker processes (0: in-process; default: 2, or in-process if tiny)"
+        None,
+        help="local worker processes, at most the machine's cores (0: in-process; default: 2, "
+        "or in-process if tiny)",
     ),
     scheduler: Optional[str] = typer.Option(None, help="address of a running Dask scheduler"),
     quiet: bool = QuietOpt,
@@ -58,17 +60,13 @@ def sweep_plot(
 ) -> None:
     """Plot a sweep: a summary against one varied parameter, or a heat map over two."""
     with user_errors():
-        import pandas as pd
-
         from softtwin.plotting.runs import save_figure
         from softtwin.plotting.sweep import plot_sweep
+        from softtwin.sweep.store import read_table
 
         if not results.is_file():
             raise ConfigError(f"{results}: no such file")
         output_file(out, "--out", (".png",))
-        try:
-            df = pd.read_parquet(results)
-        except Exception as err:  # noqa: BLE001 - pyarrow raises several kinds
-            raise ConfigError(f"{results}: not a Parquet table ({err})") from None
+        df = read_table(results, "results")
         save_figure(plot_sweep(df, x, y, x2), out)
     typer.echo(f"plot: {out}")

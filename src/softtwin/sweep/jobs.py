@@ -14,7 +14,7 @@ import numpy as np
 from softtwin.config import GripperConfig
 from softtwin.sweep.spec import COMMAND_FIELDS, grasp_inputs
 
-__all__ = ["JOB_FUNCTIONS", "run_point", "run_task"]
+__all__ = ["JOB_FUNCTIONS", "failed_rows", "run_point", "run_task"]
 
 
 def _split(values: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
@@ -106,11 +106,44 @@ def run_point(payload: dict, index: int, point_id: str, seed: int, values: dict)
         command, updates = _split(values)
         cfg = base.with_updates(updates) if updates else base
         metrics = JOB_FUNCTIONS[payload["job"]](cfg, {**payload["command"], **command}, seed)
+        bad = next((k for k, v in metrics.items() if not np.isfinite(v)), None)
+        if bad is not None:
+            raise ValueError(f"non-finite result: {bad} = {metrics[bad]}")
         row.update(status="ok", error="", **metrics)
     except Exception as err:  # noqa: BLE001 - a failing point must not stop the sweep
         row.update(status="failed", error=f"{type(err).__name__}: {err}".splitlines()[0])
     row["seconds"] = time.perf_counter() - start
     return row
+
+
+def failed_rows(points: list[tuple], error: str) -> list[dict]:
+    """Rows of points whose task never returned (its workers died): status ``failed``.
+
+    Parameters
+    ----------
+    points : list of tuple
+        ``(index, point_id, seed, values)`` of each point of the task.
+    error : str
+        What went wrong; its first line is the rows' ``error``.
+
+    Returns
+    -------
+    list of dict
+        One row per point, as :func:`run_point` writes a failed point (``seconds`` 0).
+    """
+    line = error.splitlines()[0] if error else "the task failed"
+    return [
+        {
+            "point": i,
+            "point_id": pid,
+            "seed": seed,
+            **values,
+            "status": "failed",
+            "error": line,
+            "seconds": 0.0,
+        }
+        for i, pid, seed, values in points
+    ]
 
 
 def run_task(payload: dict, points: list[tuple], threads: int | None = None) -> list[dict]:

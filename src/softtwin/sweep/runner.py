@@ -2,7 +2,12 @@
 
 Points are grouped into tasks of ``points_per_task``; the client writes each finished task to
 the result store at once, so an interrupted sweep resumes where it stopped. A worker that dies
-has its tasks rescheduled by Dask on the remaining workers.
+has its tasks rescheduled by Dask on the remaining workers; a task whose workers keep dying
+(Dask's ``KilledWorker``) or that fails in any other way becomes ``failed`` rows.
+
+The local cluster speaks TLS with certificates made for this run
+(``distributed.security.Security.temporary()``), so only this process's client can connect to
+its scheduler and workers; it binds 127.0.0.1 and serves no dashboard and no HTTP routes.
 """
 
 from __future__ import annotations
@@ -11,13 +16,13 @@ from collections.abc import Callable
 from contextlib import ExitStack
 from pathlib import Path
 
-from softtwin.checks import whole_number
+from softtwin.checks import whole_number, worker_budget
 from softtwin.config import ConfigError
-from softtwin.sweep.jobs import run_task
+from softtwin.sweep.jobs import failed_rows, run_task
 from softtwin.sweep.spec import SweepSpec
 from softtwin.sweep.store import ResultStore
 
-__all__ = ["IN_PROCESS_MAX_POINTS", "SweepProgress", "run_sweep"]
+__all__ = ["IN_PROCESS_MAX_POINTS", "SweepProgress", "local_cluster", "run_sweep"]
 
 #: Sweeps with at most this many points run in-process unless workers are asked for.
 IN_PROCESS_MAX_POINTS = 4
@@ -51,7 +56,8 @@ def run_sweep(
         The results table (``.parquet``, see :class:`~softtwin.sweep.store.ResultStore`);
         the points it already holds are skipped, so an interrupted sweep resumes.
     workers : int, optional
-        Local worker processes, a whole number >= 0; 0 runs every point in-process. None:
+        Local worker processes, a whole number from 0 to ``os.cpu_count()``; 0 runs every
+        point in-process. None:
         in-process for a sweep of at most :data:`IN_PROCESS_MAX_POINTS` points, otherwise a
         local Dask cluster of 2 worker processes bound to 127.0.0.1.
     scheduler : str, optional
@@ -69,11 +75,14 @@ def run_sweep(
     Raises
     ------
     ConfigError
-        If ``workers`` is not a whole number >= 0, ``out`` is not a usable ``.parquet`` path
-        or holds rows of a different sweep, or the scheduler cannot be reached.
+        If ``workers`` is not a whole number in 0..os.cpu_count(), ``out`` is not a usable
+        ``.parquet`` path, is not a sweep table or holds rows of a different sweep, or the
+        scheduler cannot be reached.
     """
     if workers is not None:
         workers = whole_number(workers, "workers", low=0)
+        if workers:
+            workers = worker_budget(workers, "workers")
     store = ResultStore(out)
     wanted = [p.point_id for p in spec.points]
     done = store.done_ids(set(wanted))
@@ -107,7 +116,7 @@ def run_sweep(
 
 def _run_dask(payload, tasks, workers, scheduler, finished, report) -> None:
     try:
-        from distributed import Client, LocalCluster, as_completed
+        from distributed import Client, as_completed
     except ImportError:  # pragma: no cover - depends on the install
         raise ConfigError(
             "sweeps on Dask need the optional extra: pip install 'softtwin[sweep]'"
@@ -119,24 +128,66 @@ def _run_dask(payload, tasks, workers, scheduler, finished, report) -> None:
             except OSError as err:
                 raise ConfigError(f"scheduler {scheduler!r}: cannot connect ({err})") from None
         else:
-            cluster = stack.enter_context(
-                LocalCluster(
-                    n_workers=workers,
-                    threads_per_worker=1,
-                    processes=True,
-                    host="127.0.0.1",
-                    dashboard_address=None,
-                    silence_logs=40,
-                )
-            )
+            cluster = stack.enter_context(local_cluster(workers))
             client = stack.enter_context(Client(cluster))
-        futures = [
-            client.submit(run_task, payload, batch, 1, pure=False, retries=3) for batch in tasks
-        ]
+        futures = {
+            client.submit(run_task, payload, batch, 1, pure=False, retries=3): batch
+            for batch in tasks
+        }
         running = len(futures)
         report(running)
         for fut in as_completed(futures):
-            rows = fut.result()
+            try:
+                rows = fut.result()
+            except Exception as err:  # noqa: BLE001 - KilledWorker and the like: failed rows
+                rows = failed_rows(futures[fut], f"{type(err).__name__}: {err}")
             running -= 1
             finished(rows)
             report(running)
+
+
+def local_cluster(workers: int):
+    """A Dask cluster of ``workers`` processes that only this process can use.
+
+    TLS with certificates made for this cluster (a client needs them to connect), every
+    listener on 127.0.0.1, no dashboard and no HTTP routes (the HTTP servers Dask always
+    starts bind a free port and serve nothing).
+
+    Parameters
+    ----------
+    workers : int
+        Worker processes, one thread each.
+
+    Returns
+    -------
+    distributed.LocalCluster
+        To use as a context manager; ``Client(cluster)`` gets its security.
+
+    Raises
+    ------
+    ConfigError
+        If the ``cryptography`` package, which makes the certificates, is missing.
+    """
+    import dask
+    from distributed import LocalCluster
+    from distributed.security import Security
+
+    try:
+        security = Security.temporary()
+    except ImportError:
+        raise ConfigError(
+            "local Dask sweeps need the cryptography package for TLS: pip install cryptography"
+        ) from None
+    no_routes = {"distributed.scheduler.http.routes": [], "distributed.worker.http.routes": []}
+    with dask.config.set(no_routes):
+        return LocalCluster(
+            n_workers=workers,
+            threads_per_worker=1,
+            processes=True,
+            host="127.0.0.1",
+            dashboard_address="127.0.0.1:0",
+            worker_dashboard_address=None,
+            scheduler_kwargs={"dashboard": False},
+            security=security,
+            silence_logs=40,
+        )

@@ -25,7 +25,10 @@ A spec is a TOML file::
 hypercube or a scrambled Sobol' sequence (:mod:`scipy.stats.qmc`), each seeded from ``seed``.
 
 Every point gets an id that hashes the base config, the job, the command and the point's own
-values and seed, so a rerun recognises the points it already has.
+values and seed, so a rerun recognises the points it already has. Values are normalised when
+the spec is read (speeds to rad/s, config values to the type of their field), so ``1.9``,
+``"1.9"`` and ``19e-1`` are one value; a value or seed given twice, or a sweep of more than
+:data:`MAX_POINTS` points, is refused.
 """
 
 from __future__ import annotations
@@ -48,6 +51,7 @@ from softtwin.config import ConfigError, GripperConfig, load_config
 __all__ = [
     "COMMAND_FIELDS",
     "JOBS",
+    "MAX_POINTS",
     "RANDOM_METHODS",
     "OBJECT_FIELDS",
     "Point",
@@ -64,6 +68,9 @@ JOBS = ("montecarlo", "grasp", "train-q")
 #: The designs of a spec's random draws: independent uniform draws, a Latin hypercube and a
 #: scrambled Sobol' sequence.
 RANDOM_METHODS = ("uniform", "lhs", "sobol")
+
+#: Largest number of points (values x seeds) of one sweep.
+MAX_POINTS = 100_000
 
 #: Command fields a spec may fix or vary, with what each job accepts.
 COMMAND_FIELDS = {
@@ -82,7 +89,7 @@ COMMAND_FIELDS = {
 
 
 class _SpecModel(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", strict=True)
 
     base: str = "paper"
     job: str
@@ -168,16 +175,40 @@ def _normalise(field: str, value: Any, where: str) -> Any:
 
 
 def _check_field(base: GripperConfig, job: str, field: str, value: Any, where: str) -> Any:
-    """Validate one varied or fixed value: a command field of the job or a config path."""
+    """Validate one varied or fixed value: a command field of the job or a config path.
+
+    Returns the value normalised: a command field as :func:`_normalise` reads it, a config
+    value as the validated config holds it (an int given for a float field becomes a float).
+    """
     if field in COMMAND_FIELDS:
         if job not in COMMAND_FIELDS[field]:
             raise ConfigError(f"{where}: {field!r} is not a field of job {job!r}")
         return _normalise(field, value, where)
     try:
-        base.with_updates({field: value})
+        updated = base.with_updates({field: value})
     except ConfigError as err:
         raise ConfigError(f"{where}: {err}") from None
-    return value
+    node: Any = updated.model_dump()
+    for part in field.split("."):
+        node = node[int(part)] if isinstance(node, list) else node[part]
+    return node
+
+
+def _key(value: Any) -> str:
+    """A value's identity for duplicate checks: its JSON (1.9 and 1.90 are one value)."""
+    return json.dumps(value, sort_keys=True, default=float)
+
+
+def _no_duplicates(values: list[Any], where: str) -> None:
+    seen: dict[str, int] = {}
+    for k, v in enumerate(values):
+        key = _key(v)
+        if key in seen:
+            raise ConfigError(
+                f"{where}: value {v!r} given twice (items {seen[key]} and {k}, after reading "
+                "numbers and speeds); give each value once"
+            )
+        seen[key] = k
 
 
 def point_id(base: GripperConfig, job: str, command: dict, values: dict, seed: int) -> str:
@@ -278,11 +309,22 @@ def spec_from_dict(data: dict, source: str = "sweep spec", root: Path | None = N
         k: _check_field(base, raw.job, k, v, f"{source}: command.{k}")
         for k, v in raw.command.items()
     }
+    n_seeds = raw.seeds if isinstance(raw.seeds, int) else len(raw.seeds)
+    n_draws = raw.random.get("draws", 1) if raw.random else 1
+    size = float(max(n_seeds, 1)) * float(n_draws if isinstance(n_draws, int) else 1)
+    for values in raw.grid.values():
+        size *= max(len(values), 1)
+    if size > MAX_POINTS:
+        raise ConfigError(
+            f"{source}: the grid, draws and seeds give {size:.4g} points; allowed at most "
+            f"{MAX_POINTS} per sweep"
+        )
     grid: dict[str, list[Any]] = {}
     for key, values in raw.grid.items():
         if len(values) == 0:
             raise ConfigError(f"{source}: grid.{key}: empty list; give at least one value")
         grid[key] = [_check_field(base, raw.job, key, v, f"{source}: grid.{key}") for v in values]
+        _no_duplicates(grid[key], f"{source}: grid.{key}")
     draws = _random_draws(raw.random, base, raw.job, source)
     if isinstance(raw.seeds, int):
         seeds = list(range(whole_number(raw.seeds, f"{source}: seeds", low=1)))
@@ -290,6 +332,7 @@ def spec_from_dict(data: dict, source: str = "sweep spec", root: Path | None = N
         seeds = [whole_number(s, f"{source}: seeds[{k}]") for k, s in enumerate(raw.seeds)]
     if not seeds:
         raise ConfigError(f"{source}: seeds: give at least one seed")
+    _no_duplicates(seeds, f"{source}: seeds")
     if raw.job != "train-q" and "speed" not in command and "speed" not in grid:
         raise ConfigError(f"{source}: speed: job {raw.job!r} needs a speed (command or grid)")
     overlap = set(command) & (set(grid) | set(draws[0] if draws else {}))
@@ -301,9 +344,16 @@ def spec_from_dict(data: dict, source: str = "sweep spec", root: Path | None = N
     if raw.job == "grasp":
         _check_grasp_points(base, command, values_list, source)
     points = []
+    ids: dict[str, int] = {}
     for values in values_list:
         for seed in seeds:
             pid = point_id(base, raw.job, command, values, seed)
+            if pid in ids:
+                raise ConfigError(
+                    f"{source}: points {ids[pid]} and {len(points)} are the same point "
+                    f"({values}, seed {seed}); give each point once"
+                )
+            ids[pid] = len(points)
             points.append(Point(len(points), pid, int(seed), values))
     varied = tuple(keys) + tuple(k for k in (draws[0] if draws else {}) if k not in keys)
     return SweepSpec(base, raw.job, command, varied, tuple(points), raw.points_per_task)

@@ -1,6 +1,10 @@
 """Sweep results on disk: one Parquet part per finished task, consolidated into one table.
 
-``OUT`` (e.g. ``results.parquet``) is the tidy table. While a sweep runs, each finished task is
+``OUT`` (e.g. ``results.parquet``) is the tidy table. Rows are matched by point id, never by
+position: a resumed sweep may add points (a superset of the spec), and the consolidated table
+numbers every point as the current spec does. A Parquet file that is not a sweep table (no
+``point``, ``point_id``, ``seed``, ``status`` and ``error`` columns) is refused, never
+overwritten. While a sweep runs, each finished task is
 written atomically as ``OUT.parts/part-<hash>.parquet``; a rerun reads ``OUT`` and the parts, skips
 the points already present and, once every point has a row, writes ``OUT`` atomically and removes
 the parts. Nothing else is written.
@@ -16,7 +20,48 @@ from softtwin.checks import output_file
 from softtwin.config import ConfigError
 from softtwin.io import atomic_write
 
-__all__ = ["ResultStore"]
+__all__ = ["REQUIRED_COLUMNS", "ResultStore", "read_table"]
+
+#: The columns every sweep table has.
+REQUIRED_COLUMNS = ("point", "point_id", "seed", "status", "error")
+
+
+def read_table(path: Path, name: str = "out"):
+    """Read a sweep table (or part) written by ``softtwin sweep``.
+
+    Parameters
+    ----------
+    path : Path
+        The ``.parquet`` file.
+    name : str, optional
+        The parameter or flag named in a message.
+
+    Returns
+    -------
+    pandas.DataFrame
+
+    Raises
+    ------
+    ConfigError
+        If the file is no Parquet table, lacks a column of :data:`REQUIRED_COLUMNS` or has
+        point ids that are not unique.
+    """
+    import pandas as pd
+
+    try:
+        df = pd.read_parquet(path)
+    except Exception as err:  # noqa: BLE001 - pyarrow raises several kinds
+        first = str(err).splitlines()[0] if str(err) else type(err).__name__
+        raise ConfigError(f"{name} {path}: not a Parquet table ({first})") from None
+    missing = [c for c in REQUIRED_COLUMNS if c not in df.columns]
+    if missing:
+        raise ConfigError(
+            f"{name} {path}: not a softtwin sweep table (no column {', '.join(missing)}); "
+            "choose another file"
+        )
+    if not df["point_id"].is_unique:
+        raise ConfigError(f"{name} {path}: a point id appears twice; not a sweep table")
+    return df
 
 
 class ResultStore:
@@ -58,9 +103,9 @@ class ResultStore:
 
         frames = []
         if self.out.exists():
-            frames.append(pd.read_parquet(self.out))
+            frames.append(read_table(self.out))
         if self.parts.exists():
-            frames += [pd.read_parquet(p) for p in sorted(self.parts.glob("part-*.parquet"))]
+            frames += [read_table(p) for p in sorted(self.parts.glob("part-*.parquet"))]
         if not frames:
             return pd.DataFrame()
         df = pd.concat(frames, ignore_index=True)
@@ -126,10 +171,12 @@ class ResultStore:
         Returns
         -------
         pandas.DataFrame
-            One row per point, columns ``point``, ``point_id``, ``seed`` first.
+            One row per point, columns ``point``, ``point_id``, ``seed`` first; ``point`` is
+            each id's position in ``order`` (rows of an earlier, smaller spec renumbered).
         """
         df = self.read()
         df = df.set_index("point_id").loc[order].reset_index()
+        df["point"] = range(len(order))
         cols = ["point", "point_id", "seed"] + [
             c for c in df.columns if c not in ("point", "point_id", "seed")
         ]
