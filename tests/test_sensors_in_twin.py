@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -316,3 +318,46 @@ def test_vector_env_sensors_match_single_envs_through_autoresets():
             np.testing.assert_array_equal(o, vo[i])
             done[i] = term or trunc
     assert resets >= n
+
+
+def test_cli_simulate_csv_carries_set_points_and_sensor_readings(tmp_path):
+    import csv
+    import subprocess
+    import sys
+
+    d = load_config("one-finger").model_dump()
+    toml = (
+        (Path(__file__).parents[1] / "src" / "softtwin" / "presets" / "one-finger.toml")
+        .read_text()
+        .replace("tau_leak = 0.0", 'tau_leak = 0.0\nsource = "regulator"\ntau = 0.2')
+    )
+    toml += "\n[sensors]\nangle_delay = 0.1\npressure_offset = 3.0\n"
+    cfg_path, out = tmp_path / "reg.toml", tmp_path / "run.csv"
+    cfg_path.write_text(toml)
+    done = subprocess.run(
+        [sys.executable, "-m", "softtwin", "simulate", "--config", str(cfg_path), "--speed", "5"]
+        + ["--csv", str(out)],
+        capture_output=True,
+        text=True,
+    )
+    assert done.returncode == 0, done.stderr
+    with out.open() as f:
+        rows = list(csv.reader(line for line in f if not line.startswith("#")))
+    assert rows[0] == [
+        "t",
+        "theta_0",
+        "pressure_0",
+        "motor_speed_0",
+        "setpoint_0",
+        "theta_0_measured",
+        "pressure_0_measured",
+    ]
+    table = np.array(rows[1:], dtype=float)
+    d["pumps"][0].update(source="regulator", tau=0.2)
+    d["sensors"] = {"angle_delay": 0.1, "pressure_offset": 3.0}
+    run = simulate(GripperConfig.model_validate(d), speed=5.0, nominal=True)
+    expected = np.vstack(
+        [run.t, run.theta, run.pressure, run.motor_speed, run.setpoint]
+        + [run.theta_measured, run.pressure_measured]
+    ).T
+    np.testing.assert_allclose(table, expected, rtol=1e-15, atol=0)

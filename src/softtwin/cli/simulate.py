@@ -57,7 +57,9 @@ def simulate(
     """Simulate one grasp command on the nominal (or one sampled) gripper.
 
     ``--csv`` writes the trajectory: columns t (s), theta_i (rad), pressure_j (kPa) and
-    motor_speed_j (rad/s, the mean over [t, t + dt)), one row per output step.
+    motor_speed_j (rad/s, the mean over [t, t + dt)), one row per output step; then
+    setpoint_j (kPa) when a pump is a regulator, and theta_i_measured (rad) and
+    pressure_j_measured (kPa) when the config's sensors are not ideal.
     """
     from softtwin import sim
 
@@ -122,11 +124,22 @@ def _trajectory_csv(path: Path, run) -> None:
         + [f"pressure_{j}" for j in range(n_p)]
         + [f"motor_speed_{j}" for j in range(n_p)]
     )
-    table = np.vstack([run.t[None, :], run.theta, run.pressure, run.motor_speed]).T
+    parts = [run.t[None, :], run.theta, run.pressure, run.motor_speed]
     comment = (
         f"softtwin simulate {run.config_name}: t s, theta_i rad, pressure_j kPa, "
         "motor_speed_j rad/s (mean over [t, t + dt))"
     )
+    # regulator set points and non-ideal sensors' readings only when the config has them
+    if run.setpoint is not None:
+        columns += [f"setpoint_{j}" for j in range(n_p)]
+        parts.append(run.setpoint)
+        comment += ", setpoint_j kPa"
+    if run.sensors is not None:
+        columns += [f"theta_{i}_measured" for i in range(n_f)]
+        columns += [f"pressure_{j}_measured" for j in range(n_p)]
+        parts += [run.theta_measured, run.pressure_measured]
+        comment += ", theta_i_measured rad and pressure_j_measured kPa (what the sensors report)"
+    table = np.vstack(parts).T
     write_csv(path, columns, table.tolist(), comment)
 
 
