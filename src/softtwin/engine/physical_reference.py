@@ -163,7 +163,8 @@ def physical_rollout_reference(
     record : bool
         Fill ``rec`` with the state at the start of every step.
     rec : tuple of ndarray
-        theta (S, F, T) rad, chamber pressure (S, F, T) kPa, line pressure (S, P, T) kPa.
+        theta (S, F, T) rad, chamber pressure (S, F, T) kPa, line pressure (S, P, T) kPa,
+        travel (S, P, T) rad.
     spread : ndarray, (S,)
         Largest finger spread so far, rad, updated in place.
     """
@@ -176,6 +177,7 @@ def physical_rollout_reference(
             rec[0][:, :, k] = fs[..., 1]
             rec[1][:, :, k] = fs[..., 0]
             rec[2][:, :, k] = ps[..., 1]
+            rec[3][:, :, k] = ps[..., 0]
         u_k = np.broadcast_to(u[:, :, k], (n_s, u.shape[1]))
         g_k = np.broadcast_to(goal[:, :, k], (n_s, goal.shape[1]))
         for _ in range(n_sub):
