@@ -26,7 +26,10 @@ __all__ = [
     "OpenLoopGrasp",
     "EpisodeStats",
     "evaluate_policy",
+    "MAX_POLICY_BYTES",
+    "POLICY_KWARGS",
     "SIDECAR_ENV_KEYS",
+    "SIDECAR_KEYS",
     "policy_sidecar",
     "load_ppo_policy",
     "PolicyRunner",
@@ -221,8 +224,35 @@ SIDECAR_ENV_KEYS = (
 )
 
 
+#: The keys a sidecar may hold: the environment's id and arguments, the action mode, the
+#: observation normalisation and the training arguments (kept, not read).
+SIDECAR_KEYS = ("env_id", "env_kwargs", "action_mode", "obs_norm", "args")
+
+#: Largest sidecar, zip, or file inside the zip read, bytes.
+MAX_POLICY_BYTES = 256 * 2**20
+
+#: The policy_kwargs a PPO zip may carry (plain JSON, each checked for its type).
+POLICY_KWARGS = (
+    "net_arch",
+    "log_std_init",
+    "ortho_init",
+    "full_std",
+    "use_expln",
+    "squash_output",
+    "share_features_extractor",
+    "normalize_images",
+)
+
+
 def policy_sidecar(policy_path: Path) -> dict:
     """The JSON sidecar of a policy file (``FILE.softtwin.json``), or {} when there is none.
+
+    The sidecar is checked against its schema: keys of :data:`SIDECAR_KEYS` only;
+    ``env_id`` a string; ``env_kwargs`` an object whose keys are ``config`` (a string) or
+    :data:`SIDECAR_ENV_KEYS`; ``action_mode`` a string; ``obs_norm`` an object of ``mean`` and
+    ``var`` (lists of finite numbers, ``var`` >= 0), ``epsilon`` (finite, >= 0, with
+    ``var + epsilon`` > 0) and ``clip`` (finite, > 0);
+    ``args`` an object.
 
     Parameters
     ----------
@@ -237,18 +267,102 @@ def policy_sidecar(policy_path: Path) -> dict:
     Raises
     ------
     ConfigError
-        If the sidecar exists but is not a JSON object.
+        If the sidecar exists but is not a JSON object of that schema.
     """
-    side = policy_path.with_suffix(".softtwin.json")
+    side = Path(policy_path).with_suffix(".softtwin.json")
     if not side.exists():
         return {}
     try:
+        if side.stat().st_size > MAX_POLICY_BYTES:
+            raise ConfigError(f"{side}: larger than {MAX_POLICY_BYTES} bytes; not a sidecar")
         data = json.loads(side.read_text("utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError, RecursionError) as err:
         raise ConfigError(f"{side}: not a readable JSON sidecar ({err})") from None
     if not isinstance(data, dict):
         raise ConfigError(f"{side}: expected a JSON object")
+    unknown = sorted(set(data) - set(SIDECAR_KEYS))
+    if unknown:
+        raise ConfigError(f"{side}: unknown key {unknown[0]!r}; allowed {', '.join(SIDECAR_KEYS)}")
+    for key, kind in (("env_id", str), ("action_mode", str), ("env_kwargs", dict), ("args", dict)):
+        if key in data and not isinstance(data[key], kind):
+            raise ConfigError(f"{side}: {key} = {data[key]!r}: expected a {_kind(kind)}")
+    allowed = ("config", *SIDECAR_ENV_KEYS)
+    for key, value in data.get("env_kwargs", {}).items():
+        if key not in allowed:
+            raise ConfigError(f"{side}: env_kwargs.{key}: unknown; allowed {', '.join(allowed)}")
+        if key == "config" and not isinstance(value, str):
+            raise ConfigError(f"{side}: env_kwargs.config = {value!r}: expected a preset or path")
+    if "obs_norm" in data:
+        _obs_norm(data["obs_norm"], f"{side}: obs_norm")
     return data
+
+
+def _kind(kind: type) -> str:
+    return {str: "string", dict: "JSON object", list: "list", bool: "boolean"}[kind]
+
+
+def _obs_norm(norm, where: str) -> tuple[np.ndarray, np.ndarray, float, float]:
+    """``mean``, ``var``, ``epsilon`` and ``clip`` of an observation normalisation, checked."""
+    if not isinstance(norm, dict) or set(norm) != {"mean", "var", "epsilon", "clip"}:
+        raise ConfigError(f"{where}: expected an object of mean, var, epsilon and clip")
+    arrays = []
+    for key in ("mean", "var"):
+        v = norm[key]
+        ok = isinstance(v, list) and all(_is_number(x) for x in v)
+        a = np.asarray(v, dtype=np.float64) if ok else None
+        if a is None or a.ndim != 1 or not np.isfinite(a).all() or (key == "var" and (a < 0).any()):
+            raise ConfigError(
+                f"{where}.{key}: expected a list of finite numbers{' >= 0' if key == 'var' else ''}"
+            )
+        arrays.append(a)
+    scalars = []
+    for key, low in (("epsilon", ">= 0"), ("clip", "> 0")):
+        v = norm[key]
+        if not (_is_number(v) and math.isfinite(v) and (v > 0 or (v == 0 and key == "epsilon"))):
+            raise ConfigError(f"{where}.{key} = {v!r}: expected a finite number {low}")
+        scalars.append(float(v))
+    if (arrays[1] + scalars[0] <= 0).any():
+        raise ConfigError(f"{where}: var + epsilon must be > 0 (it divides the observations)")
+    return arrays[0], arrays[1], scalars[0], scalars[1]
+
+
+def _is_number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _check_policy_kwargs(kwargs, where: str) -> dict:
+    """The policy_kwargs of a PPO zip as plain keyword arguments, or a ConfigError."""
+    if not isinstance(kwargs, dict) or ":serialized:" in kwargs:
+        raise ConfigError(
+            f"{where}: policy_kwargs are pickled, refusing to load them; "
+            "train with plain JSON policy_kwargs (e.g. net_arch, log_std_init)"
+        )
+    for key, value in kwargs.items():
+        if key not in POLICY_KWARGS:
+            raise ConfigError(
+                f"{where}: policy_kwargs.{key}: not supported; allowed {', '.join(POLICY_KWARGS)}"
+            )
+        if key == "net_arch":
+            ok = _layers(value) or (
+                isinstance(value, dict)
+                and set(value) <= {"pi", "vf"}
+                and all(_layers(v) for v in value.values())
+            )
+        elif key == "log_std_init":
+            ok = _is_number(value) and math.isfinite(value) and abs(value) <= 20
+        else:
+            ok = isinstance(value, bool)
+        if not ok:
+            raise ConfigError(f"{where}: policy_kwargs.{key} = {value!r}: not a valid value")
+    return kwargs
+
+
+def _layers(v) -> bool:
+    return (
+        isinstance(v, list)
+        and len(v) <= 16
+        and all(isinstance(n, int) and not isinstance(n, bool) and 1 <= n <= 4096 for n in v)
+    )
 
 
 def load_ppo_policy(path: Path, observation_space, action_space):
@@ -273,7 +387,10 @@ def load_ppo_policy(path: Path, observation_space, action_space):
     Raises
     ------
     ConfigError
-        If the file is not such a zip, needs pickled settings, or does not fit the spaces.
+        If the file is not such a zip, needs pickled settings, carries policy_kwargs outside
+        :data:`POLICY_KWARGS`, holds weights that are not a plain state dict of finite
+        tensors (a pickle of anything else is refused by ``weights_only``), or does not fit
+        the spaces.
     ImportError
         If Stable-Baselines3 / torch are not installed (``pip install softtwin[rl]``).
     """
@@ -289,41 +406,76 @@ def load_ppo_policy(path: Path, observation_space, action_space):
             f"({err})"
         ) from None
     path = Path(path)
+    where = f"policy {path}"
     if not path.is_file():
-        raise ConfigError(f"policy {path}: no such file")
+        raise ConfigError(f"{where}: no such file")
     try:
         with zipfile.ZipFile(path) as z:
+            for name in ("data", "policy.pth"):
+                if z.getinfo(name).file_size > MAX_POLICY_BYTES:
+                    raise ConfigError(f"{where}: {name} larger than {MAX_POLICY_BYTES} bytes")
             data = json.loads(z.read("data"))
             weights = z.read("policy.pth")
-    except (zipfile.BadZipFile, KeyError, json.JSONDecodeError, UnicodeDecodeError) as err:
-        raise ConfigError(f"policy {path}: not a Stable-Baselines3 model zip ({err})") from None
+    except (
+        zipfile.BadZipFile,
+        KeyError,
+        json.JSONDecodeError,
+        UnicodeDecodeError,
+        RecursionError,
+        OSError,
+        EOFError,
+        NotImplementedError,  # a compression method zipfile lacks
+    ) as err:
+        raise ConfigError(f"{where}: not a Stable-Baselines3 model zip ({err})") from None
+    if not isinstance(data, dict):
+        raise ConfigError(f"{where}: its data is not a JSON object")
     cls = data.get("policy_class", {})
     if not (isinstance(cls, dict) and "ActorCriticPolicy.__init__" in str(cls.get("__init__", ""))):
-        raise ConfigError(f"policy {path}: not a PPO MlpPolicy (ActorCriticPolicy)")
-    kwargs = data.get("policy_kwargs", {})
-    if not isinstance(kwargs, dict) or ":serialized:" in kwargs:
-        raise ConfigError(
-            f"policy {path}: policy_kwargs are pickled, refusing to load them; "
-            "train with plain JSON policy_kwargs (e.g. net_arch, log_std_init)"
-        )
-    shape = data.get("observation_space", {}).get("_shape")
+        raise ConfigError(f"{where}: not a PPO MlpPolicy (ActorCriticPolicy)")
+    kwargs = _check_policy_kwargs(data.get("policy_kwargs", {}), where)
+    space = data.get("observation_space", {})
+    shape = space.get("_shape") if isinstance(space, dict) else None
+    if not isinstance(space, dict) or not (
+        shape is None or (isinstance(shape, list) and all(isinstance(n, int) for n in shape))
+    ):
+        raise ConfigError(f"{where}: observation_space is not a space with a shape")
     if shape is not None and tuple(shape) != observation_space.shape:
         raise ConfigError(
-            f"policy {path}: observations of shape {tuple(shape)}, the environment "
+            f"{where}: observations of shape {tuple(shape)}, the environment "
             f"gives {observation_space.shape}"
         )
     use_sde = data.get("use_sde", False)
     if not isinstance(use_sde, bool):
-        raise ConfigError(f"policy {path}: use_sde = {use_sde!r} is not a bool")
-    net = ActorCriticPolicy(
-        observation_space, action_space, lr_schedule=lambda _: 0.0, use_sde=use_sde, **kwargs
+        raise ConfigError(f"{where}: use_sde = {use_sde!r} is not a bool")
+    try:
+        net = ActorCriticPolicy(
+            observation_space, action_space, lr_schedule=lambda _: 0.0, use_sde=use_sde, **kwargs
+        )
+    except (TypeError, ValueError, AssertionError) as err:
+        raise ConfigError(f"{where}: its policy_kwargs do not make a network ({err})") from None
+    try:
+        state = torch.load(io.BytesIO(weights), map_location="cpu", weights_only=True)
+    except Exception as err:  # noqa: BLE001 - UnpicklingError, RuntimeError, EOFError, ...
+        first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+        raise ConfigError(
+            f"{where}: policy.pth is not a plain state dict of tensors ({first})"
+        ) from None
+    ok = isinstance(state, dict) and all(
+        isinstance(k, str) and isinstance(v, torch.Tensor) for k, v in state.items()
     )
-    state = torch.load(io.BytesIO(weights), map_location="cpu", weights_only=True)
+    if not ok:
+        raise ConfigError(f"{where}: policy.pth is not a state dict of named tensors")
+    bad = next(
+        (k for k, v in state.items() if v.is_floating_point() and not torch.isfinite(v).all()),
+        None,
+    )
+    if bad is not None:
+        raise ConfigError(f"{where}: weights {bad} hold NaN or infinity")
     try:
         net.load_state_dict(state)
     except RuntimeError as err:
         first = " ".join(line.strip() for line in str(err).splitlines()[:2])
-        raise ConfigError(f"policy {path}: weights do not fit the environment ({first})") from None
+        raise ConfigError(f"{where}: weights do not fit the environment ({first})") from None
     net.set_training_mode(False)
     return net
 
@@ -358,7 +510,7 @@ class PolicyRunner:
     ):
         from softtwin.envs.wrappers import ACTION_MODES
 
-        if action_mode not in ACTION_MODES:
+        if not isinstance(action_mode, str) or action_mode not in ACTION_MODES:
             raise ConfigError(
                 f"policy sidecar action_mode = {action_mode!r}: allowed {', '.join(ACTION_MODES)}"
             )
@@ -370,12 +522,7 @@ class PolicyRunner:
         self.net = load_ppo_policy(path, observation_space, action_space)
         self.norm = None
         if obs_norm:
-            try:
-                mean = np.asarray(obs_norm["mean"], dtype=np.float64)
-                var = np.asarray(obs_norm["var"], dtype=np.float64)
-                eps, clip = float(obs_norm["epsilon"]), float(obs_norm["clip"])
-            except (KeyError, TypeError, ValueError) as err:
-                raise ConfigError(f"policy sidecar obs_norm: incomplete ({err})") from None
+            mean, var, eps, clip = _obs_norm(obs_norm, "policy sidecar obs_norm")
             if mean.shape != observation_space.shape or var.shape != observation_space.shape:
                 raise ConfigError("policy sidecar obs_norm: mean/var do not fit the observations")
             self.norm = (mean, np.sqrt(var + eps), clip)
