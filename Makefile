@@ -24,7 +24,7 @@ run: $(STAMP)
 
 # Regenerate the figures shown in the README.
 figures: $(STAMP)
-	$(BIN)/softtwin reproduce --out docs/figures --quiet
+	$(BIN)/softtwin reproduce --out docs/figures --quiet --tiers
 	$(BIN)/softtwin sweep examples/sweeps/grasp_stiffness_speed.toml --out docs/figures/sweep_grasp.parquet --workers 2 --quiet
 	$(BIN)/softtwin sweep-plot docs/figures/sweep_grasp.parquet --x speed --x2 fingers.0.wn --y success_rate --out docs/figures/sweep_grasp.png
 	rm -f docs/figures/sweep_grasp.parquet

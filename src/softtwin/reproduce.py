@@ -16,7 +16,12 @@ function                      summary.json entry    figures
 ============================= ===================== ====================================
 
 Each returns an :class:`Experiment` (its numbers and its figures); :func:`reproduce` writes one
-PNG per figure and ``summary.json`` into an output folder, and returns the summary. Every
+PNG per figure and ``summary.json`` into an output folder, and returns the summary.
+
+Beside the paper's experiments, :func:`lag_and_hysteresis` (``softtwin reproduce --tiers``)
+compares the paper tier's loop, viscous lag that closes as the speed falls, with the physical
+tier's rate-independent hysteresis (``lag_and_hysteresis.png`` and ``lag_and_hysteresis.json``;
+never part of ``summary.json``). Every
 random draw derives from one ``seed``:
 
 - every Monte Carlo batch uses ``seed`` itself (common random numbers: the same sampled
@@ -54,12 +59,16 @@ __all__ = [
     "OUTPUT_FILES",
     "PAPER",
     "Experiment",
+    "LOOP_SPEEDS",
+    "TIER_FILES",
     "format_headline",
     "headline_rows",
+    "lag_and_hysteresis",
     "reproduce",
     "run_coordination",
     "run_grasp",
     "run_hysteresis",
+    "run_lag_and_hysteresis",
     "run_monte_carlo",
     "run_q_learning",
     "run_softening",
@@ -81,6 +90,13 @@ OUTPUT_FILES = (
     "grasp.png",
     "summary.json",
 )
+
+#: Motor speeds of the lag-and-hysteresis loops, rad/s: the paper's fastest and slowest search
+#: speeds, then quasi-static ones (each a quarter of the one before).
+LOOP_SPEEDS = (2 * math.pi, math.pi / 3, math.pi / 12, math.pi / 48, math.pi / 192)
+
+#: Files :func:`lag_and_hysteresis` writes.
+TIER_FILES = ("lag_and_hysteresis.png", "lag_and_hysteresis.json")
 
 #: The object of the grasp experiment: a 60 mm cylinder near what the paper's fingers can hold
 #: (about 70 g with mu = 0.5), where the speed's effect on the parameter spread shows.
@@ -166,11 +182,104 @@ def run_hysteresis(
     hyst = simulate(cfg, speed=float(np.max(speeds)), release=True, nominal=True)
     hyst_slow = simulate(cfg, speed=float(np.min(speeds)), release=True, nominal=True)
     f0 = cfg.fingers[0]
-    figure = figs.plot_hysteresis(hyst, 0, f0.zeta_load, f0.zeta_unload, loops=(hyst_slow,))
+    kind = "lag" if cfg.physical is None else "hysteresis"
+    figure = figs.plot_hysteresis(
+        hyst, 0, f0.zeta_load, f0.zeta_unload, loops=(hyst_slow,), loop_kind=kind
+    )
     numbers = _hysteresis_numbers(hyst, 0, f0.zeta_load, f0.zeta_unload)
     numbers["slow"] = _hysteresis_numbers(hyst_slow, 0, f0.zeta_load, f0.zeta_unload)
     _done(progress, 1, 1)
     return Experiment(numbers, {"hysteresis.png": figure})
+
+
+def run_lag_and_hysteresis(
+    lag: str | Path | GripperConfig = "paper",
+    hysteresis: str | Path | GripperConfig = "pneumatic",
+    *,
+    speeds: Sequence[float] = LOOP_SPEEDS,
+    progress: ProgressFn | None = None,
+) -> Experiment:
+    """The nominal finger 0 of two configs inflated, held and deflated at each speed.
+
+    Parameters
+    ----------
+    lag : str, Path or GripperConfig, optional
+        The config whose loop is lag only (default: the paper tier).
+    hysteresis : str, Path or GripperConfig, optional
+        The config with a rate-independent hysteresis element (default: the physical tier's
+        ``pneumatic`` preset).
+    speeds : sequence of float, optional
+        Motor speeds, rad/s, each in (0, max_speed] of both configs.
+    progress : callable, optional
+        ``progress(done, total)`` after each run.
+
+    Returns
+    -------
+    Experiment
+        Numbers: the speeds (rad/s) and, per config (``lag``, ``hysteresis``), its name, the
+        loop area at each speed (rad kPa, angle against pump pressure) and the angle left after
+        the release (rad); ``lag_and_hysteresis.png``.
+    """
+    from softtwin.plotting import paper as figs
+
+    configs = {"lag": load_config(lag), "hysteresis": load_config(hysteresis)}
+    speeds = [float(v) for v in speeds]
+    if not speeds:
+        raise ConfigError("speeds: give at least one speed, rad/s")
+    runs: dict[str, list] = {}
+    numbers: dict = {"speeds": speeds}
+    done, total = 0, 2 * len(speeds)
+    for key, cfg in configs.items():
+        runs[key] = []
+        for v in speeds:
+            runs[key].append(simulate(cfg, speed=v, release=True, nominal=True))
+            done += 1
+            _done(progress, done, total)
+        numbers[key] = {
+            "config": cfg.name,
+            "physical": cfg.physical is not None,
+            "loop_area_rad_kpa": [figs.loop_area(r.pressure[0], r.theta[0]) for r in runs[key]],
+            "final_angle": [float(r.theta[0, -1]) for r in runs[key]],
+        }
+    figure = figs.plot_lag_and_hysteresis(runs["lag"], runs["hysteresis"])
+    return Experiment(numbers, {"lag_and_hysteresis.png": figure}, {"runs": runs})
+
+
+def lag_and_hysteresis(
+    out: str | Path = "out",
+    lag: str | Path | GripperConfig = "paper",
+    hysteresis: str | Path | GripperConfig = "pneumatic",
+    *,
+    speeds: Sequence[float] = LOOP_SPEEDS,
+    progress: ProgressFn | None = None,
+) -> dict:
+    """Write :func:`run_lag_and_hysteresis`'s figure and numbers into ``out``; return the numbers.
+
+    Parameters
+    ----------
+    out : str or Path, optional
+        Output folder (created with its parents); only :data:`TIER_FILES` are written there.
+    lag : str, Path or GripperConfig, optional
+        The config whose loop is lag only.
+    hysteresis : str, Path or GripperConfig, optional
+        The config with a rate-independent hysteresis element.
+    speeds : sequence of float, optional
+        Motor speeds, rad/s.
+    progress : callable, optional
+        ``progress(done, total)`` after each run.
+
+    Returns
+    -------
+    dict
+        The numbers written to ``lag_and_hysteresis.json``.
+    """
+    from softtwin.plotting.runs import save_figure
+
+    exp = run_lag_and_hysteresis(lag, hysteresis, speeds=speeds, progress=progress)
+    folder = _make_folder(out)
+    save_figure(exp.figures["lag_and_hysteresis.png"], folder / "lag_and_hysteresis.png")
+    write_json_atomic(folder / "lag_and_hysteresis.json", exp.numbers)
+    return exp.numbers
 
 
 def run_monte_carlo(

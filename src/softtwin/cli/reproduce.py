@@ -123,11 +123,18 @@ def reproduce(
     preset: str = PresetOpt,
     config: Optional[Path] = ConfigOpt,
     speeds: Optional[str] = SpeedsOpt,
+    tiers: bool = typer.Option(
+        False,
+        "--tiers",
+        help="also write lag_and_hysteresis.png/.json: the paper tier's loop (viscous lag) "
+        "beside the pneumatic preset's (rate-independent hysteresis), fast to quasi-static "
+        "speeds (not part of summary.json)",
+    ),
     quiet: bool = QuietOpt,
 ) -> None:
     """Reproduce the paper's results: figures, summary.json and a headline table (and the grasp
     success the paper names as its next step)."""
-    from softtwin.reproduce import format_headline
+    from softtwin.reproduce import format_headline, lag_and_hysteresis
     from softtwin.reproduce import reproduce as run_reproduce
 
     with user_errors():
@@ -146,9 +153,14 @@ def reproduce(
                 speeds=_speeds(speeds),
                 progress=update,
             )
+        if tiers:
+            with progress("lag and hysteresis", quiet) as update:
+                lag_and_hysteresis(out, progress=update)
     typer.echo(
         f"{cfg.name}: seed {seed}, {samples} trials per speed, {episodes} episodes, "
         f"{summary['timing_s']['total']:.1f} s"
     )
     typer.echo(format_headline(summary["headline"]))
     typer.echo(f"figures and summary.json in {out}/")
+    if tiers:
+        typer.echo(f"lag_and_hysteresis.png and .json in {out}/")

@@ -24,6 +24,7 @@ __all__ = [
     "loop_area",
     "plot_coordination",
     "plot_hysteresis",
+    "plot_lag_and_hysteresis",
     "plot_monte_carlo_fan",
     "plot_q_learning",
     "plot_softening_over_grasps",
@@ -164,6 +165,65 @@ def plot_hysteresis(
     fig.suptitle(
         f"{source_label(run.config_name)}: finger {finger} inflated then deflated{speed} "
         f"(cf. paper Fig. 3, its hysteresis loop)"
+    )
+    return fig
+
+
+def plot_lag_and_hysteresis(lag_runs, hysteresis_runs, finger: int = 0):
+    """Two tiers' (pressure, angle) loops from fast to quasi-static rates, and their areas.
+
+    Three panels: the loops of the tier without a rate-independent element (the paper tier:
+    viscous lag of the damping switch), one line per speed; the loops of the tier with one (the
+    physical tier: Bouc-Wen hysteresis, plus lag); and the loop area against the motor speed on
+    log axes, where the lag's area falls in proportion to the speed and the hysteresis keeps a
+    positive area as the speed falls.
+
+    Parameters
+    ----------
+    lag_runs, hysteresis_runs : sequence of softtwin.sim.RunResult
+        Runs of ``simulate(..., release=True, nominal=True)`` of each tier, at decreasing (or
+        any) speeds; each run's ``speed`` (rad/s) labels it.
+    finger : int, optional
+        The finger drawn.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    import matplotlib
+
+    fig, axes = new_panels(1, 3, figsize=(15.0, 4.8))
+    ax_lag, ax_hys, ax_area = axes[0]
+    cmap = matplotlib.colormaps["viridis"]
+    tiers = (
+        (ax_lag, lag_runs, "viscous lag (damping switch)", "o-", "tab:blue"),
+        (ax_hys, hysteresis_runs, "hysteresis and lag", "s-", "tab:red"),
+    )
+    for ax, runs, what, marker, color in tiers:
+        speeds, areas = [], []
+        for n, r in enumerate(runs):
+            j = _run_pump(r, finger)
+            pr, tr = r.pressure[j], r.theta[finger]
+            c = cmap(n / max(len(runs) - 1, 1))
+            ax.plot(pr, tr, color=c, lw=1.2, label=f"{speed_label(r.speed)} rad/s")
+            speeds.append(r.speed)
+            areas.append(loop_area(pr, tr))
+        name = source_label(runs[0].config_name) if runs else ""
+        ax.set_xlabel("pump pressure (kPa)")
+        ax.set_ylabel(f"finger {finger} bending angle (rad)")
+        ax.set_title(f"{name}:\n{what}", fontsize=10)
+        ax.legend(loc="upper left", fontsize=8, title="motor speed", title_fontsize=8)
+        ax_area.loglog(speeds, areas, marker, color=color, label=f"{name}: {what}")
+    ax_area.set_xlabel("motor speed (rad/s)")
+    ax_area.set_ylabel("loop area (rad kPa)")
+    ax_area.set_title(
+        "Loop area: lag closes as the speed falls,\nhysteresis keeps a loop", fontsize=10
+    )
+    ax_area.legend(loc="lower right", fontsize=8)
+    ax_area.grid(True, which="both", alpha=0.3)
+    fig.suptitle(
+        f"Inflate, hold, deflate at fast to quasi-static speeds (nominal finger {finger}): "
+        "what is lag and what is hysteresis"
     )
     return fig
 
