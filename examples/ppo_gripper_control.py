@@ -30,8 +30,9 @@ Run (300k steps; two to three minutes on this 2-core machine)::
 chambers, hysteresis, creep, Mullins softening; docs/model.md). Beside the constant speeds, a
 hand-written feedback baseline is evaluated on the same episodes: the best constant command,
 then full-speed bursts of one control period every second while the mean error exceeds
-0.03 rad (``results.json``, ``hand_written``), which tells whether full-speed corrections pay
-on the tier.
+0.03 rad, and the same corrections at a sixth of full speed over six periods
+(``results.json``, ``hand_written``), which tells whether full-speed corrections pay on the
+tier and whether their speed matters.
 
 Outputs in ``--out`` (default ``runs/ppo_gripper``): ``model.zip`` (Stable-Baselines3),
 ``model.softtwin.json`` (environment arguments and observation normalisation, read by
@@ -130,39 +131,52 @@ class FreshGripperEvery(gym.Wrapper):
 
 
 class BurstCorrection:
-    """The constant-speed grasp command, then full-speed bursts toward the target.
+    """The constant-speed grasp command, then corrections toward the target in bursts.
 
     After :class:`~softtwin.policies.OpenLoopGrasp` at ``speed`` has stopped, every ``every``
-    seconds each pump whose fingers' mean error exceeds ``threshold`` (rad) runs one control
-    period at full speed toward the target (forward when the fingers are short of it).
+    seconds each pump whose fingers' mean error exceeds ``threshold`` (rad) runs toward the
+    target (forward when the fingers are short of it): one control period at full speed, or,
+    with ``fraction`` < 1, ``round(1 / fraction)`` periods at that fraction of full speed (the
+    same travel, slowly).
     """
 
-    def __init__(self, settings, speed: float, threshold: float = 0.03, every: float = 1.0):
+    def __init__(
+        self,
+        settings,
+        speed: float,
+        threshold: float = 0.03,
+        every: float = 1.0,
+        fraction: float = 1.0,
+    ):
         self.grasp = OpenLoopGrasp(settings, speed)
         self.f, self.p = settings.n_fingers, settings.n_pumps
         self.pump_of = np.asarray(settings.arrays.pump_of)
         self.period = max(1, round(every / settings.control_period))
         self.threshold = threshold
+        self.fraction = fraction
+        self.length = max(1, round(1.0 / fraction))
         self.k = 0
+        self.burst = np.zeros(self.p, dtype=np.float32)
 
     def reset(self, target) -> None:
         self.grasp.reset(target)
         self.k = 0
+        self.burst[:] = 0.0
 
     def __call__(self, obs):
         a = self.grasp(obs)
         self.k += 1
         after = self.k - int(self.grasp.steps.max())
-        if after <= 0 or after % self.period:
+        if after <= 0:
             return a
-        f, p = self.f, self.p
-        err = obs[2 * f + p :] - obs[:f]
-        out = np.zeros(p, dtype=np.float32)
-        for j in range(p):
-            e = float(err[self.pump_of == j].mean())
-            if abs(e) > self.threshold:
-                out[j] = 1.0 if e > 0 else -1.0
-        return out
+        phase = (after - 1) % self.period
+        if phase == 0:  # decide this burst's direction per pump
+            f, p = self.f, self.p
+            err = obs[2 * f + p :] - obs[:f]
+            for j in range(p):
+                e = float(err[self.pump_of == j].mean())
+                self.burst[j] = 0.0 if abs(e) <= self.threshold else np.sign(e) * self.fraction
+        return self.burst.copy() if phase < self.length else np.zeros(self.p, dtype=np.float32)
 
 
 def make_policy_fn(model, vec_normalize, action_mode: str = "continuous"):
@@ -300,10 +314,16 @@ def main(args: Args) -> dict:
         rows = {name: st.to_dict() for name, st in stats.items()}
         best = max((k for k in rows if k != "ppo"), key=lambda k: rows[k]["mean_return"])
         best_speed = speeds[list(stats).index(best) - 1]
-        bursts = evaluate_policy(
-            env, BurstCorrection(env.unwrapped.settings, best_speed), seeds, new_gripper_each=fresh
-        )
-        burst_diff = bursts.episode_return - stats[best].episode_return
+        hand_written = {}
+        for name, fraction in (("best constant + bursts", 1.0), ("best constant + slow", 1 / 6)):
+            policy = BurstCorrection(env.unwrapped.settings, best_speed, fraction=fraction)
+            st = evaluate_policy(env, policy, seeds, new_gripper_each=fresh)
+            d = st.episode_return - stats[best].episode_return
+            hand_written[name] = {
+                **st.to_dict(),
+                "minus_best_return": float(d.mean()),
+                "minus_best_sem": float(d.std(ddof=1) / math.sqrt(d.size)),
+            }
         # same episodes for both: the paired difference of returns and its standard error
         diff = stats["ppo"].episode_return - stats[best].episode_return
         sem = float(diff.std(ddof=1) / math.sqrt(diff.size)) if diff.size > 1 else float("nan")
@@ -313,13 +333,7 @@ def main(args: Args) -> dict:
             "ppo_minus_best_return": float(diff.mean()),
             "ppo_minus_best_sem": sem,
             "ppo_beats_best_constant": rows["ppo"]["mean_return"] > rows[best]["mean_return"],
-            "hand_written": {
-                "best constant + bursts": {
-                    **bursts.to_dict(),
-                    "minus_best_return": float(burst_diff.mean()),
-                    "minus_best_sem": float(burst_diff.std(ddof=1) / math.sqrt(burst_diff.size)),
-                }
-            },
+            "hand_written": hand_written,
         }
         print(
             f"\n{protocol} gripper, {args.eval_episodes} held-out episodes "
@@ -335,12 +349,14 @@ def main(args: Args) -> dict:
                 f"  {name:18s} {r['mean_return']:9.4f} {r['sem_return']:7.4f} "
                 f"{r['final_tracking_error_rad']:14.4f} {r['max_spread_deg']:17.2f}{mark}"
             )
-        hw = results["protocols"][protocol]["hand_written"]["best constant + bursts"]
-        print(
-            f"  {'best + bursts':18s} {hw['mean_return']:9.4f} {hw['sem_return']:7.4f} "
-            f"{hw['final_tracking_error_rad']:14.4f} {hw['max_spread_deg']:17.2f}"
-            f"  (minus best constant {hw['minus_best_return']:+.4f} +- {hw['minus_best_sem']:.4f})"
-        )
+        for name, hw in hand_written.items():
+            label = name.replace("best constant", "best")
+            print(
+                f"  {label:18s} {hw['mean_return']:9.4f} {hw['sem_return']:7.4f} "
+                f"{hw['final_tracking_error_rad']:14.4f} {hw['max_spread_deg']:17.2f}"
+                f"  (minus best constant {hw['minus_best_return']:+.4f} +- "
+                f"{hw['minus_best_sem']:.4f})"
+            )
         verdict = (
             "beats"
             if results["protocols"][protocol]["ppo_beats_best_constant"]

@@ -44,6 +44,7 @@ def test_the_example_trains_and_compares_on_the_physical_tier(results):
     for protocol in ("fresh", "aging"):
         p = res["protocols"][protocol]
         assert set(p["rows"]) == {"ppo"} | {f"constant {k / 3:.3f}pi" for k in range(1, 7)}
+        assert set(p["hand_written"]) == {"best constant + bursts", "best constant + slow"}
         hw = p["hand_written"]["best constant + bursts"]
         best = p["rows"][p["best_constant"]]["mean_return"]
         assert hw["episodes"] == 3
