@@ -19,7 +19,7 @@ import numpy as np
 
 from softtwin.checks import whole_number, work_budget
 from softtwin.config import ConfigError, GripperConfig, load_config
-from softtwin.engine.rollout import GripperState, advance
+from softtwin.engine.rollout import INTEGRATORS, GripperState, advance
 from softtwin.model.command import check_speed, plan_grasp, profile_inputs
 from softtwin.model.params import GripperArrays
 from softtwin.model.sensors import STREAM_SENSORS, sense_angle, sense_pressure, sensor_rng
@@ -236,6 +236,7 @@ class Gripper:
         chunk_size: int = 65536,
         progress: ProgressFn | None = None,
         backend: str = "numba",
+        integrator: str = "rk4",
     ) -> MonteCarloResult:
         """Run ``samples`` sampled trials of a grasp command (paper Sec. II-C).
 
@@ -271,6 +272,10 @@ class Gripper:
             Called as ``progress(done, total)`` after each chunk.
         backend
             "numba" (compiled kernel) or "numpy" (reference implementation).
+        integrator
+            "rk4" (the config's substeps of RK4 per step) or "exact" (one exact zero-order-hold
+            step per output step where the gripper is linear, several times faster; RK4 for
+            the others; :mod:`softtwin.engine.zoh`).
 
         Returns
         -------
@@ -290,6 +295,8 @@ class Gripper:
             )  # fmt: skip
         cfg, a = self.config, self._kernel_arrays
         seed = _resolve_seed(seed, nominal)
+        if integrator not in INTEGRATORS:
+            raise ConfigError(f"integrator = {integrator!r}: allowed {', '.join(INTEGRATORS)}")
         if speed is None:
             raise ConfigError("speed: required (rad/s)")
         samples = _check_count(samples, "samples")
@@ -344,6 +351,7 @@ class Gripper:
                     record=trajectories,
                     max_spread=spread[lo:hi],
                     backend=backend,
+                    integrator=integrator,
                 )
                 snaps[k1] = state.theta.copy() if sensed else state.theta
                 if traj is not None:
@@ -845,6 +853,7 @@ def monte_carlo(
     chunk_size: int = 65536,
     progress: ProgressFn | None = None,
     backend: str = "numba",
+    integrator: str = "rk4",
 ) -> MonteCarloResult:
     """Run ``samples`` sampled trials of a grasp command (paper Sec. II-C).
 
@@ -880,6 +889,10 @@ def monte_carlo(
         Called as ``progress(done, total)`` after each chunk.
     backend
         "numba" (compiled kernel) or "numpy" (reference implementation).
+    integrator
+        "rk4" (the config's substeps of RK4 per step, the default) or "exact" (one exact
+        zero-order-hold step per output step where the gripper is linear between events,
+        several times faster; RK4 for the others; :mod:`softtwin.engine.zoh`).
 
     Returns
     -------
@@ -910,6 +923,7 @@ def monte_carlo(
         chunk_size=chunk_size,
         progress=progress,
         backend=backend,
+        integrator=integrator,
     )
 
 

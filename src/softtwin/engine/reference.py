@@ -84,7 +84,7 @@ from softtwin.model.params import (
 from softtwin.model.softening import softening_factor
 from softtwin.model.uncertainty import XI_WN, XI_ZETA, sigma_at
 
-__all__ = ["rollout_reference"]
+__all__ = ["rollout_exact_reference", "rollout_reference"]
 
 
 def _pressure(p0, w, b, inv_tau, pmax, t):
@@ -614,3 +614,163 @@ def rollout_reference(
             w_out[:, :, k] = (phi - phi_start) / dt
     soft_key[:] = n_eff
     soft[:] = softening_factor(n_eff, d_inf, n_c)
+
+
+def _transition_np(c, k, d):
+    """expm([[0, 1], [-k, -c]] d) entries (F11, F12, F21, F22), elementwise."""
+    sig = 0.5 * c
+    disc = k - sig * sig
+    e = np.exp(-sig * d)
+    w = np.sqrt(np.abs(disc))
+    wd = w * d
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cs = np.where(disc > 0, np.cos(wd), np.where(disc < 0, np.cosh(wd), 1.0))
+        sn = np.where(
+            disc > 0, np.sin(wd) / w, np.where(disc < 0, np.sinh(wd) / w, d * np.ones_like(wd))
+        )
+    return e * (cs + sig * sn), e * sn, -k * e * sn, e * (cs - sig * sn)
+
+
+def _piece_np(th, om, d, p0, q, a0, c, k):
+    """Exact (theta, omega) after d >= 0 seconds of pressure p0 + q t (elementwise)."""
+    f11, f12, f21, f22 = _transition_np(c, k, d)
+    g = a0 / k
+    y = th - g * p0 + g * c * q / k
+    v = om - g * q
+    th_new = g * (p0 + q * d) - g * c * q / k + f11 * y + f12 * v
+    om_new = g * q + f21 * y + f22 * v
+    return np.where(d > 0, th_new, th), np.where(d > 0, om_new, om)
+
+
+def rollout_exact_reference(
+    pump_of,
+    fpar,
+    ppar,
+    table,
+    spar,
+    xi,
+    theta,
+    omega,
+    phi,
+    pressure,
+    direction,
+    v_last,
+    cycles,
+    n_eff,
+    armed,
+    w_cmd,
+    goal,
+    dt,
+    substeps,
+    record,
+    theta_out,
+    p_out,
+    w_out,
+    max_spread,
+    soft_key,
+    soft,
+):
+    """Numpy twin of :func:`softtwin.engine.zoh.rollout_exact` (every sample).
+
+    Each output step is split where a pump's pressure ramp ends (the motor stops at its goal or
+    the pressure reaches a limit) and each piece solved in closed form; the transition of each
+    piece is computed afresh (the compiled path keeps a whole step's coefficients per sample).
+
+    Parameters
+    ----------
+    pump_of, fpar, ppar, table, spar : ndarray
+        The packed parameters (:class:`softtwin.engine.rollout.KernelArgs`), of a gripper that
+        :func:`softtwin.engine.zoh.exact_supported` accepts.
+    xi, theta, omega, phi, pressure, direction, v_last, cycles, n_eff, armed : ndarray
+        Draws and state of the S samples, advanced in place.
+    w_cmd, goal : ndarray, (1 or S, P, T)
+        Motor speed (rad/s) and travel goal (rad) per step.
+    dt : float
+        Output step, s.
+    substeps : int
+        Not used (the steps are exact).
+    record : bool
+        Whether ``theta_out``, ``p_out`` and ``w_out`` are written.
+    theta_out, p_out, w_out, max_spread, soft_key, soft : ndarray
+        Outputs and the softening cache (see ``KernelArgs``); the cache describes the final
+        state on return.
+    """
+    wn_nom, zeta_load, zeta_unload = (
+        fpar[FINGER_WN_NOM],
+        fpar[FINGER_ZETA_LOAD],
+        fpar[FINGER_ZETA_UNLOAD],
+    )
+    gain, theta_max, spread_scale = (
+        fpar[FINGER_GAIN],
+        fpar[FINGER_THETA_MAX],
+        fpar[FINGER_SPREAD_SCALE],
+    )
+    B, max_pressure, stroke = ppar[PUMP_B], ppar[PUMP_MAX_PRESSURE], ppar[PUMP_STROKE]
+    tab_v, tab_sz, tab_sw = table[TABLE_SPEED], table[TABLE_SIGMA_ZETA], table[TABLE_SIGMA_WN]
+    d_inf, n_c = spar[SCALAR_D_INF], spar[SCALAR_N_C]
+    thr = spar[SCALAR_CYCLE_THRESHOLD]
+    n_f = theta.shape[1]
+    for k in range(w_cmd.shape[2]):
+        if max_spread.shape[0]:
+            np.maximum(max_spread, theta.max(axis=1) - theta.min(axis=1), out=max_spread)
+        if record:
+            theta_out[:, :, k] = theta
+            p_out[:, :, k] = pressure
+        w_all = np.broadcast_to(w_cmd[:, :, k], phi.shape)
+        g_all = np.broadcast_to(goal[:, :, k], phi.shape)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            up = (np.minimum(g_all, stroke) - phi) / w_all
+            down = (phi - np.maximum(g_all, 0.0)) / -w_all
+        tau = np.where(w_all > 0, up, np.where(w_all < 0, down, 0.0))
+        tau = np.clip(np.nan_to_num(tau, nan=0.0, posinf=dt, neginf=0.0), 0.0, dt)
+        moving = tau > 0
+        v_last[:] = np.where(moving, np.abs(w_all), v_last)
+        direction[:] = np.where(moving, np.sign(w_all), direction).astype(np.int8)
+        w_eff = np.where(moving, w_all, 0.0)
+        q = B * w_eff
+        p0 = pressure.copy()
+        with np.errstate(divide="ignore", invalid="ignore"):
+            to_max = np.clip((max_pressure - p0) / q, 0.0, tau)
+            to_zero = np.clip(-p0 / q, 0.0, tau)
+        d1 = np.where(
+            (q > 0) & (p0 + q * tau > max_pressure),
+            to_max,
+            np.where((q < 0) & (p0 + q * tau < 0), to_zero, tau),
+        )
+        q = np.where(d1 > 0, q, 0.0)
+        pressure[:] = np.clip(p0 + q * d1, 0.0, max_pressure)
+        if record:
+            w_out[:, :, k] = w_eff * tau / dt
+        phi += w_eff * tau
+        soft_now = softening_factor(n_eff, d_inf, n_c)
+        sz = sigma_at(v_last, tab_v, tab_sz)
+        sw = sigma_at(v_last, tab_v, tab_sw)
+        for i in range(n_f):
+            j = pump_of[i]
+            z_nom = np.where(direction[:, j] > 0, zeta_load[i], zeta_unload[i])
+            a0, c, kk = _coefficients(
+                z_nom,
+                xi[:, i, XI_ZETA],
+                xi[:, i, XI_WN],
+                sz[:, j],
+                sw[:, j],
+                spread_scale[i],
+                wn_nom[i],
+                gain[i],
+                soft_now[:, i],
+            )
+            th, om = _piece_np(theta[:, i], omega[:, i], d1[:, j], p0[:, j], q[:, j], a0, c, kk)
+            th, om = _piece_np(th, om, dt - d1[:, j], pressure[:, j], 0.0, a0, c, kk)
+            om = np.where(
+                th <= 0, np.maximum(om, 0.0), np.where(th >= theta_max[i], np.minimum(om, 0.0), om)
+            )
+            th = np.clip(th, 0.0, theta_max[i])
+            done = (armed[:, i] == 1) & (th < 0.5 * thr)
+            arm = (armed[:, i] == 0) & (th > thr)
+            armed[:, i] = np.where(done, 0, np.where(arm, 1, armed[:, i])).astype(np.int8)
+            cycles[:, i] += done
+            n_eff[:, i] += done
+            theta[:, i] = th
+            omega[:, i] = om
+    soft[:] = softening_factor(n_eff, d_inf, n_c)
+    soft_key[:] = n_eff

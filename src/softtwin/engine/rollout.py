@@ -22,10 +22,14 @@ __all__ = [
     "ContactArgs",
     "advance",
     "BACKENDS",
+    "INTEGRATORS",
     "kernel_arguments",
 ]
 
 BACKENDS = ("numba", "numpy")
+#: Integrators of :func:`advance`: classical RK4 substeps, or the exact zero-order-hold steps of
+#: :mod:`softtwin.engine.zoh` where the gripper is linear between events (RK4 otherwise).
+INTEGRATORS = ("rk4", "exact")
 
 
 @dataclass
@@ -496,6 +500,7 @@ def advance(
     lift: np.ndarray | None = None,
     max_spread: np.ndarray | None = None,
     backend: str = "numba",
+    integrator: str = "rk4",
 ):
     """Advance ``state`` in place by ``w_cmd.shape[2]`` steps of ``dt`` seconds.
 
@@ -529,6 +534,12 @@ def advance(
         each step, rad.
     backend : {"numba", "numpy"}
         The compiled kernel or its numpy reference (same numbers, for tests).
+    integrator : {"rk4", "exact"}
+        ``"rk4"`` (the default): ``substeps`` classical RK4 steps per output step. ``"exact"``:
+        for a gripper without an object that :func:`softtwin.engine.zoh.exact_supported`
+        accepts (linear fingers, no leak, no recovery), one exact zero-order-hold step per
+        output step (:mod:`softtwin.engine.zoh`; no truncation error, hard stops and cycles
+        checked once per output step, ``substeps`` unused); any other gripper takes RK4.
 
     Returns
     -------
@@ -555,6 +566,8 @@ def advance(
         th_out = p_out = w_out = _EMPTY3
     if backend not in BACKENDS:
         raise ValueError(f"backend={backend!r}: allowed: {', '.join(BACKENDS)}")
+    if integrator not in INTEGRATORS:
+        raise ValueError(f"integrator={integrator!r}: allowed: {', '.join(INTEGRATORS)}")
     params, law = _params(arrays)
     soft_key, soft = _softening_cache(state, law)
     xi, w_cmd, goal = _as_float(xi), _as_float(w_cmd), _as_float(goal)
@@ -572,8 +585,20 @@ def advance(
         soft_key,
         soft,
     )
+    exact = integrator == "exact" and contact is None and lift is None and _exact_supported(params)
     if contact is not None or lift is not None:
         _advance_contact(arrays, args, contact, lift, backend)
+    elif exact and backend == "numba":
+        from softtwin.engine.zoh import rollout_exact
+
+        def exact_job(lo: int, hi: int) -> None:
+            rollout_exact(lo * BLOCK, min(hi * BLOCK, n_s), *args)
+
+        run_blocks(n_s, n_t, exact_job)
+    elif exact:
+        from softtwin.engine.reference import rollout_exact_reference
+
+        rollout_exact_reference(*args)
     elif backend == "numba":
         n_blocks = -(-n_s // BLOCK)
 
@@ -593,6 +618,13 @@ def advance(
     if record:
         return th_out, p_out, w_out, max_spread
     return None, None, None, max_spread
+
+
+def _exact_supported(params) -> bool:
+    from softtwin.engine.zoh import exact_supported
+
+    _, fpar, ppar, _, spar = params
+    return exact_supported(fpar, ppar, spar)
 
 
 def _contact_args(arrays: GripperArrays, contact, lift, n_s: int, n_t: int, record: bool):
