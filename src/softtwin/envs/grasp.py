@@ -29,6 +29,7 @@ from softtwin.contact.state import (
 )
 from softtwin.engine.rollout import GripperState, advance
 from softtwin.envs.gripper_control import check_render_mode, check_render_size
+from softtwin.envs.inputs import checked_actions, no_options
 from softtwin.envs.physical import refuse_physical
 from softtwin.model.params import GripperArrays
 
@@ -301,13 +302,13 @@ class GraspEnv(gym.Env):
         self._goal = np.zeros((1, p, 1))
         self._lift = np.zeros((1, 1))
         self._started = False
+        self._terminated = False
         self._drawing = None
 
     # ------------------------------------------------------------------ API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
-        if options:
-            raise ValueError(f"options = {options!r}: GraspEnv takes no reset options")
+        no_options(options, "GraspEnv")
         s = self.settings
         f = s.arrays.n_fingers
         rng = self.np_random
@@ -326,13 +327,18 @@ class GraspEnv(gym.Env):
         self._steps = 0
         self._held = 0.0
         self._started = True
+        self._terminated = False
         return self._observe(), {"object_start": np.array(self._start)}
 
     def step(self, action):
         if not self._started:
             raise RuntimeError("GraspEnv: call reset() before step()")
+        if self._terminated:
+            raise gym.error.ResetNeeded(
+                "GraspEnv: the episode has terminated; call reset() before step()"
+            )
         s = self.settings
-        a = np.asarray(action, dtype=np.float64).reshape(-1)
+        a = checked_actions(action, (1, *self.action_space.shape))[0]
         if a.shape != self.action_space.shape:
             raise ValueError(
                 f"action: expected shape {self.action_space.shape}; got {np.shape(action)}"
@@ -395,6 +401,7 @@ class GraspEnv(gym.Env):
             time=self._steps * dt,
         )
         terminated = bool(crushed or lost or success)
+        self._terminated = terminated
         return self._observe(), float(sum(terms.values())), terminated, False, info
 
     def render(self):

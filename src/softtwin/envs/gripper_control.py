@@ -17,9 +17,10 @@ from gymnasium import spaces
 
 from softtwin.checks import whole_number
 from softtwin.config import GripperConfig
+from softtwin.envs.inputs import checked_actions, checked_target_option
 from softtwin.envs.kernels import F_TERMINATED, V_REWARD, StepArrays, step_info
 from softtwin.envs.physical import make_batch
-from softtwin.envs.settings import check_actions, make_settings, reset_options
+from softtwin.envs.settings import make_settings, reset_options
 from softtwin.plotting.drawing import has_display
 
 __all__ = [
@@ -214,15 +215,17 @@ class GripperControlEnv(gym.Env):
         self._out = StepArrays.empty(1, s.obs_size, s.n_pumps, s.n_fingers)
         self._done = np.zeros(1, dtype=bool)
         self._started = False
+        self._terminated = False
         self._drawing = None
 
     # ------------------------------------------------------------------ API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
-        targets, new_gripper = reset_options(options, self.settings, 1)
+        targets, new_gripper = reset_options(checked_target_option(options), self.settings, 1)
         b = self._batch
         b.reset(self._row, [self.np_random], targets, new_gripper)
         self._started = True
+        self._terminated = False
         obs = b.observe(self._rngs)[0].copy()
         info = {k: v[0] for k, v in b.reset_info().items()}
         if self.render_mode == "human":
@@ -232,11 +235,16 @@ class GripperControlEnv(gym.Env):
     def step(self, action):
         if not self._started:
             raise RuntimeError("GripperControlEnv: call reset() before step()")
+        if self._terminated:
+            raise gym.error.ResetNeeded(
+                "GripperControlEnv: the episode has terminated; call reset() before step()"
+            )
         out = self._out
-        self._batch.step(check_actions(action, self._action_shape), self._rngs, out, self._done)
+        self._batch.step(checked_actions(action, self._action_shape), self._rngs, out, self._done)
         obs, values, flags, motor, cycles = out
         values = values[:, 0].tolist()
         flags = flags[:, 0].tolist()
+        self._terminated = bool(flags[F_TERMINATED])
         info = step_info(values, flags, motor[0].copy(), cycles[0].copy())
         if self.render_mode == "human":
             self.render()

@@ -26,6 +26,7 @@ from softtwin.envs.gripper_control import (
     check_render_size,
     new_drawing,
 )
+from softtwin.envs.inputs import checked_actions, checked_target_option
 from softtwin.envs.kernels import (
     F_TERMINATED,
     F_TRUNCATED,
@@ -35,7 +36,7 @@ from softtwin.envs.kernels import (
     step_info,
 )
 from softtwin.envs.physical import make_batch
-from softtwin.envs.settings import check_actions, make_settings, reset_options
+from softtwin.envs.settings import make_settings, reset_options
 
 __all__ = ["GripperControlVectorEnv"]
 
@@ -183,7 +184,7 @@ class GripperControlVectorEnv(VectorEnv):
                 )
         if seeds is not None:
             self._rngs = RowGenerators([seeding.np_random(s)[0] for s in seeds])
-        targets, new_gripper = reset_options(options, self.settings, n)
+        targets, new_gripper = reset_options(checked_target_option(options), self.settings, n)
         b = self._batch
         b.reset(self._all, self._rngs, targets, new_gripper)
         self._autoreset[:] = False
@@ -228,7 +229,7 @@ class GripperControlVectorEnv(VectorEnv):
     def step(self, actions):
         if not self._started:
             raise RuntimeError("GripperControlVectorEnv: call reset() before step()")
-        acts = check_actions(actions, self._action_shape)
+        acts = checked_actions(actions, self._action_shape)
         # fresh arrays every step (a caller may keep them)
         out = StepArrays.empty(*self._out_shape)
         if self._n_autoreset == 0:

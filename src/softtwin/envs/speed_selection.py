@@ -16,6 +16,7 @@ from gymnasium import spaces
 from softtwin.checks import whole_number
 from softtwin.config import ConfigError, GripperConfig
 from softtwin.envs.gripper_control import check_render_mode, check_render_size
+from softtwin.envs.inputs import no_options
 from softtwin.model.command import check_speed, check_target
 from softtwin.sim import Gripper
 
@@ -186,12 +187,13 @@ class SpeedSelectionEnv(gym.Env):
         check_target(arrays, self.gripper.config.default_target if target is None else target)
 
     def reset(self, *, seed=None, options=None):
+        no_options(options, "SpeedSelectionEnv")
         super().reset(seed=seed)
         self._last = None
         return self._unmeasured.copy(), {}
 
     def step(self, action):
-        if not self.action_space.contains(action):
+        if isinstance(action, (bool, np.bool_)) or not self.action_space.contains(action):
             raise ValueError(f"action = {action!r}: allowed 0..{self.speeds.size - 1}")
         speed = float(self.speeds[int(action)])
         mc_seed = int(self.np_random.integers(0, 2**63 - 1))
