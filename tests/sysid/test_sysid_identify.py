@@ -208,7 +208,10 @@ def test_pressure_only_identifies_g(tmp_path, nominal_trials):
     assert res.parameter("pumps.0.B").status == "undetermined"
     assert any("reconstructed from the pressure" in n for n in res.notes)
     for i in (0, 1):
-        check(res, f"fingers.{i}.G", true_value(TRUE, f"fingers.{i}.G"), 0.02)
+        # the rebuilt speed's error is not in G's interval (its note says so): value only
+        g = res.parameter(f"fingers.{i}.G")
+        assert g.value == pytest.approx(true_value(TRUE, f"fingers.{i}.G"), rel=0.02)
+        assert "rebuilt from the pressure" in g.note
         check(res, f"fingers.{i}.wn", true_value(TRUE, f"fingers.{i}.wn"), 0.02)
         check(res, f"fingers.{i}.zeta_load", true_value(TRUE, f"fingers.{i}.zeta_load"), 0.05)
 
@@ -529,3 +532,37 @@ def test_example_data_are_reproducible_and_labelled_synthetic(tmp_path):
         assert text.startswith("# SYNTHETIC DATA")
         assert text == (committed / path.name).read_text(), path.name
     assert sum(p.stat().st_size for p in written) < 600_000
+
+
+def test_overdamped_fingers_are_written_as_a_consistent_correlated_set(tmp_path):
+    """Overdamped responses make wn and zeta nearly collinear: the fit writes its own values
+    of both (never a prior beside a fitted partner), reports the correlation and the
+    combination the data fix, and the written config replays its trials as well as their own
+    fits do."""
+    cfg = TRUE.with_updates(
+        {
+            "fingers.0.zeta_load": 4.0,
+            "fingers.0.zeta_unload": 5.0,
+            "fingers.1.zeta_load": 3.5,
+            "fingers.1.zeta_unload": 4.5,
+        }
+    )
+    res = identify(write_trials(tmp_path, "od.csv", step_trials(cfg, SPEEDS)), "paper")
+    for i in (0, 1):
+        for name in ("wn", "zeta_load", "zeta_unload", "G"):
+            p = res.parameter(f"fingers.{i}.{name}")
+            assert p.status == "fitted" and p.low <= true_value(cfg, p.path) <= p.high, p
+            assert getattr(res.config.fingers[i], name) == p.value
+        # G is fixed by the static response: its interval is narrow despite wn's
+        g = res.parameter(f"fingers.{i}.G")
+        assert (g.high - g.low) / g.value < 0.05
+        c = res.correlations[i]
+        m = np.array(c["matrix"], dtype=float)
+        iw, iz = c["names"].index("wn"), c["names"].index("zeta_load")
+        assert m[iw, iz] > 0.9
+        assert c["combinations"][0]["rel_se"] < 0.01 < c["combinations"][-1]["rel_se"]
+        assert any(f"finger {i}: wn and zeta_load are correlated" in n for n in res.notes)
+    for tf in res.trial_fits:
+        for f in tf.fingers:
+            assert tf.fit_percent[f] >= tf.fit_percent_own[f] - 1.0
+    assert not res.warnings

@@ -58,6 +58,7 @@ __all__ = [
     "noise_level",
     "segment_metrics",
     "fit_percent",
+    "autocorrelation_factor",
 ]
 
 #: The parameters of a finger fit (the table of the module docstring).
@@ -555,7 +556,9 @@ def block_least_squares(
     forward-difference Jacobians run as batches.
 
     A block's Jacobian costs one model call with 1 + len(cols) candidates. The 95% interval is
-    x +- t(0.975, m - p) se with se from s^2 (J^T J)^-1, s^2 the residual variance.
+    x +- t(0.975, m - p) se with se from s^2 (J^T J)^-1, s^2 the residual variance. The
+    residuals are taken as independent: a systematic model error (slowly varying residuals)
+    makes these intervals too narrow, which the fit percentages show.
 
     Parameters
     ----------
@@ -669,6 +672,44 @@ def block_least_squares(
         lb=np.asarray(lb, dtype=float).copy(),
         ub=np.asarray(ub, dtype=float).copy(),
     )
+
+
+def autocorrelation_factor(r: np.ndarray, breaks=()) -> float:
+    """Return (1 + rho) / (1 - rho) for residuals with lag-one autocorrelation rho > 0, else 1.
+
+    Residuals that vary slowly (a model error, a drifting sensor) hold fewer independent
+    samples than rows; scaling s^2 by this factor keeps intervals from s^2 (J^T J)^-1 honest
+    for an AR(1)-like residual (the variance of a mean of n such samples, for large n).
+
+    Parameters
+    ----------
+    r : ndarray
+        The residuals, in order.
+    breaks : sequence of int, optional
+        Indices where a new series starts (no pair is taken across one).
+
+    Returns
+    -------
+    float
+        At least 1; at most 1e6.
+
+    Examples
+    --------
+    >>> autocorrelation_factor(np.array([1.0, -1.0, 1.0, -1.0]))
+    1.0
+    """
+    r = np.asarray(r, dtype=float)
+    den = float(r @ r)
+    if r.size < 3 or den == 0.0:
+        return 1.0
+    pairs = np.ones(r.size - 1, dtype=bool)
+    for b in breaks:
+        if 0 < b < r.size:
+            pairs[b - 1] = False
+    rho = float(np.sum(r[:-1][pairs] * r[1:][pairs])) / den
+    if rho <= 0.0:
+        return 1.0
+    return float(min((1.0 + rho) / max(1.0 - rho, 1e-12), 1e6))
 
 
 def batched_least_squares(
@@ -838,13 +879,7 @@ def fit_pump_gain(inputs: list[TrialInput], base: GripperArrays) -> LsqResult | 
     r = p - X @ coef
     dof = max(p.size - 2, 1)
     s2 = float(r @ r) / dof
-    ends = np.cumsum([a.size for a in ps])[:-1]
-    pairs = np.ones(r.size - 1, dtype=bool)
-    pairs[ends - 1] = False  # no pair across two trials
-    den = float(r @ r)
-    rho = float(np.sum(r[:-1][pairs] * r[1:][pairs])) / den if den > 0 else 0.0
-    if 0.0 < rho < 1.0:
-        s2 *= (1.0 + rho) / (1.0 - rho)
+    s2 *= autocorrelation_factor(r, np.cumsum([a.size for a in ps])[:-1])
     normal = X.T @ X
     cov = s2 * np.linalg.inv(normal)
     se = np.sqrt(np.diag(cov))

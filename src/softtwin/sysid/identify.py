@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -667,6 +667,16 @@ def _identify(ds, cfg, holdout, seed, nonlinear, deadband, progress) -> Identifi
             params,
             updates,
         )
+        if any(inp.input_source == "pressure" for inp in mine):
+            k = next(i for i, q in enumerate(params) if q.path == f"fingers.{f}.G")
+            params[k] = replace(
+                params[k],
+                note=params[k].note + "; the interval is the sensor noise's only: the motor "
+                "speed rebuilt from the pressure adds an error of about 1% (docs/sysid.md)",
+            )
+    correlations = {f: _motor_correlations(ff) for f, ff in finger_fits.items()}
+    for f, c in correlations.items():
+        notes.extend(_correlation_notes(f, c))
     # ---- spread table
     table = spread_table(estimates, seed=seed)
     _spread_parameters(cfg, table, params, updates, notes, estimates)
@@ -686,7 +696,7 @@ def _identify(ds, cfg, holdout, seed, nonlinear, deadband, progress) -> Identifi
     updates["name"] = f"{cfg.name}-identified"
     label = " (SYNTHETIC data)" if ds.synthetic else ""
     updates["description"] = f"Identified by softtwin identify from {ds.source}{label}"
-    fitted = cfg.with_updates(updates)
+    fitted = _with_stable_substeps(cfg, updates, notes)
     # the written config is replayed as written: one angle sensor delay for every finger
     delays = {f: fitted.sensors.angle_delay for f in final}
     fits_train = [_evaluate(fitted, inp, delays, "train") for inp in train]
@@ -724,7 +734,101 @@ def _identify(ds, cfg, holdout, seed, nonlinear, deadband, progress) -> Identifi
         source=ds.source,
         synthetic=ds.synthetic,
         finger_fits=finger_fits,
+        correlations=correlations,
     )
+
+
+def _nominal_cov(ff: FingerFit) -> tuple[list[str], np.ndarray, np.ndarray]:
+    """A finger's nominal parameters (wn, damping ratios, G and the shared ones), their values
+    and joint covariance, mapped from the joint fit's covariance.
+
+    The nominal wn and damping ratios are the means of the trials' values and G = a0 / wn^2,
+    so their covariance is the linear (delta-method) map of the fit's, correlations included.
+    """
+    names = ff.lsq.names
+    rows, out_names = [], []
+    for name in ("wn", "zeta_load", "zeta_unload"):
+        idx = [k for k, n in enumerate(names) if n.endswith(":" + name)]
+        if idx:
+            row = np.zeros(len(names))
+            row[idx] = 1.0 / len(idx)
+            rows.append(row)
+            out_names.append(name)
+    for n in [n for n in names if ":" not in n]:
+        row = np.zeros(len(names))
+        row[names.index(n)] = 1.0
+        rows.append(row)
+        out_names.append(n)
+    T = np.array(rows)
+    cov = T @ ff.lsq.cov @ T.T
+    vals = T @ ff.lsq.x
+    # input_ratio -> G = a0 / wn^2: dG = G (d input_ratio / input_ratio - 2 d wn / wn)
+    i_wn, i_in = out_names.index("wn"), out_names.index("input_ratio")
+    g = ff.gain
+    J = np.eye(len(out_names))
+    J[i_in] = 0.0
+    J[i_in, i_in] = g / vals[i_in]
+    J[i_in, i_wn] = -2.0 * g / vals[i_wn]
+    cov = J @ cov @ J.T
+    vals = vals.copy()
+    vals[i_in] = g
+    out_names[i_in] = "G"
+    return out_names, vals, cov
+
+
+def _motor_correlations(ff: FingerFit) -> dict:
+    """Correlation matrix and best-determined combinations of a finger's nominal parameters."""
+    from softtwin.sysid.driven_fit import combinations
+
+    out_names, vals, cov = _nominal_cov(ff)
+    sd = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    ok = np.isfinite(sd) & (sd > 0)
+    scale = np.where(ok, sd, 1.0)
+    corr = np.where(np.outer(ok, ok), cov / np.outer(scale, scale), np.nan)
+    return {
+        "names": out_names,
+        "matrix": corr.tolist(),
+        "combinations": combinations(
+            out_names, vals, cov, positive=["wn", "zeta_load", "zeta_unload", "G"]
+        ),
+    }
+
+
+def _correlation_notes(f: int, c: dict) -> list[str]:
+    """Notes naming strongly correlated pairs and the best- and least-determined combinations."""
+    names, m = c["names"], np.asarray(c["matrix"], dtype=float)
+    out = [
+        f"finger {f}: {names[a]} and {names[b]} are correlated (corr {m[a, b]:+.3f}); each is "
+        f"fitted jointly with the other and written together"
+        for a in range(len(names))
+        for b in range(a + 1, len(names))
+        if np.isfinite(m[a, b]) and abs(m[a, b]) > STRONG_CORRELATION
+    ]
+    combos = c["combinations"]
+    if combos:
+        best, worst = combos[0], combos[-1]
+        out.append(
+            f"finger {f}: best-determined combination {best['expression']} = "
+            f"{best['value']:.5g} (+-{100 * best['rel_se']:.2g}% s.e.); least determined "
+            f"{worst['expression']} (+-{100 * worst['rel_se']:.2g}%)"
+        )
+    return out
+
+
+def _with_stable_substeps(cfg: GripperConfig, updates: dict, notes: list[str]) -> GripperConfig:
+    """The prior with ``updates``, its ``substeps`` raised when the fitted stiffness and damping
+    need smaller RK4 steps (the config's stability bound, ``GripperConfig.fastest_rate``)."""
+    from softtwin.config import RK4_LIMIT
+
+    trial = cfg.with_updates(updates | {"substeps": 1000})
+    rate = max(trial.fastest_rate(i) for i in range(trial.n_fingers))
+    need = max(cfg.substeps, math.ceil(trial.dt * rate / RK4_LIMIT))
+    if need > cfg.substeps:
+        notes.append(
+            f"substeps raised from {cfg.substeps} to {need}: the fitted fingers' fastest rate "
+            f"{rate:.4g} 1/s needs RK4 steps of at most {RK4_LIMIT / rate:.3g} s"
+        )
+    return cfg.with_updates(updates | {"substeps": need})
 
 
 def _offset_parameter(cfg, offsets, params, updates, notes) -> None:
@@ -853,22 +957,16 @@ def _finger_parameters(
             out[name] = prior
             continue
         v, se = ff.values[name], ff.se[name]
-        if not _determined(v, se):
-            add(
-                name,
-                unit,
-                prior,
-                None,
-                None,
-                "undetermined",
-                prior,
-                f"fit gave {v:.4g} with a 95% interval wider than the value; prior kept",
-            )
-            out[name] = prior
-            continue
         lo, hi = ff.intervals[name]
         n_own = sum(1 for tp in ff.trials if name in tp.values)
-        add(name, unit, v, lo, hi, "fitted", prior, f"mean of {n_own} trial fit(s)")
+        note = f"mean of {n_own} trial fit(s)"
+        if not _determined(v, se):
+            # written anyway: the fitted set is consistent, its combinations are determined
+            note += (
+                "; 95% interval wider than the value: correlated with the other parameters "
+                "(see correlations), written together with them"
+            )
+        add(name, unit, v, _finite(lo), _finite(hi), "fitted", prior, note)
         updates[f"{base}.{name}"] = v
         out[name] = v
     if fc.wn is None:
@@ -877,11 +975,16 @@ def _finger_parameters(
     # static gain
     r, se_r = ff.values["gain_ratio"], ff.se["gain_ratio"]
     g = r * fc.G
-    if _determined(r, se_r):
+    if np.isfinite(r) and r > 0:
+        # G's variance from the joint covariance (correlations of a0 and wn included), plus
+        # the trial-to-trial scatter of the nominal wn beyond the noise, propagated to G
+        nn, nv, nc = _nominal_cov(ff)
+        iw, ig = nn.index("wn"), nn.index("G")
+        extra = max(ff.se["wn"] ** 2 - float(nc[iw, iw]), 0.0) * (2.0 * g / nv[iw]) ** 2
+        se_r = math.sqrt(max(float(nc[ig, ig]), 0.0) + extra) / fc.G
         rel = math.hypot(se_r / r, b_rel_se if with_pressure else 0.0)
-        lo_r, hi_r = ff.intervals["gain_ratio"]
-        k = (hi_r - lo_r) / 2 / se_r if se_r > 0 else 1.96
-        lo, hi = g * (1 - k * rel), g * (1 + k * rel)
+        k = ff.lsq.quantile
+        lo, hi = _finite(g * (1 - k * rel)), _finite(g * (1 + k * rel))
         gb = g * b_used
         if with_pressure:
             add(
@@ -916,6 +1019,12 @@ def _finger_parameters(
             fc.G * b_prior,
             "static gain from motor travel to angle, G*B",
         )
+        if not _determined(r, se_r):
+            params[-2] = replace(
+                params[-2],
+                note=params[-2].note + "; 95% interval wider than the value: correlated with "
+                "the other parameters (see correlations), written together with them",
+            )
         updates[f"{base}.G"] = g
         out["G"] = g
     else:
@@ -1519,18 +1628,7 @@ def _identify_pressure(ds, cfg, holdout, seed, progress, session_of) -> Identifi
             for b in range(a + 1, len(names))
             if abs(corr[a, b]) > STRONG_CORRELATION
         ]
-        for a, b, c in strong:
-            notes.append(
-                f"finger {f}: {a} and {b} are correlated (corr {c:+.3f}); each is fitted "
-                f"jointly with the other and written together"
-            )
-        if combos:
-            best = combos[0]
-            notes.append(
-                f"finger {f}: best-determined combination {best['expression']} = "
-                f"{best['value']:.5g} (+-{100 * best['rel_se']:.2g}% s.e.); least determined "
-                f"{combos[-1]['expression']} (+-{100 * combos[-1]['rel_se']:.2g}%)"
-            )
+        notes.extend(_correlation_notes(f, correlations[f]))
         base = f"fingers.{f}"
         for name, unit, prior_v in (
             ("wn", "rad/s", fc.resolved_wn),
@@ -1730,7 +1828,7 @@ def _identify_pressure(ds, cfg, holdout, seed, progress, session_of) -> Identifi
     updates["name"] = f"{cfg.name}-identified"
     label = " (SYNTHETIC data)" if ds.synthetic else ""
     updates["description"] = f"Identified by softtwin identify from {ds.source}{label}"
-    fitted = cfg.with_updates(updates)
+    fitted = _with_stable_substeps(cfg, updates, notes)
     out_train = [_replay_fit(fitted, tr, "train") for tr in train]
     out_test = [_replay_fit(fitted, tr, "holdout") for tr in test]
     tick()
