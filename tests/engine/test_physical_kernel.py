@@ -13,6 +13,7 @@ from softtwin.config import load_config
 from softtwin.engine.physical import PhysicalState, physical_advance
 from softtwin.model.mechanics import PhysicalArrays, physical_substeps
 from softtwin.model.pneumatics import air_content
+from softtwin.model.source import regulator_pressure
 
 
 def _cfg(updates=None):
@@ -26,16 +27,17 @@ def _profile(n_t: int, dt: float) -> np.ndarray:
     return np.where(t < 1.0, 6.0, np.where(t < 2.5, 2.0, np.where(t < 3.5, 0.0, -4.0)))[None]
 
 
-@pytest.mark.parametrize("regulator", [False, True])
+@pytest.mark.parametrize("regulator", [None, 0.05, 0.0])
 def test_kernel_matches_reference(regulator):
     updates = {"physical.pneumatics.leak_conductance": 2e-9, "physical.material.recovery_time": 3.0}
-    if regulator:
-        updates |= {"pumps.0.source": "regulator", "pumps.0.tau": 0.05, "pumps.0.rate_limit": 400.0}
+    if regulator is not None:  # a regulator with this lag, s
+        updates |= {"pumps.0.source": "regulator", "pumps.0.tau": regulator,
+                    "pumps.0.rate_limit": 400.0}  # fmt: skip
     cfg = _cfg(updates)
     pa = PhysicalArrays.from_config(cfg)
     dt, n_t, n_s = 0.01, 450, 5
     u = _profile(n_t, dt)
-    if regulator:
+    if regulator is not None:
         u = np.minimum(np.cumsum(10.9 * u * dt, axis=1).clip(0), 120.0)
     goal = np.where(u >= 0, 28.0, 0.0)
     xi = np.random.default_rng(3).standard_normal((n_s, 2, 2))
@@ -173,3 +175,20 @@ def test_substeps_follow_the_fastest_rate():
     fast = PhysicalArrays.from_config(_cfg({"physical.pneumatics.conductance": 2.2e-5}))
     assert physical_substeps(fast, 0.01) > 10 * physical_substeps(pa, 0.01)
     assert physical_substeps(pa, 0.01, least=7) == max(7, physical_substeps(pa, 0.01))
+
+
+@pytest.mark.parametrize("tau", [0.0, 0.1])
+def test_regulator_line_follows_the_exact_lag_and_rate_limit(tau):
+    cfg = _cfg({"pumps.0.source": "regulator", "pumps.0.tau": tau, "pumps.0.rate_limit": 150.0})
+    pa = PhysicalArrays.from_config(cfg)
+    dt, n_t = 0.01, 400
+    t = dt * np.arange(n_t)
+    u = np.where(t < 1.0, 90.0, np.where(t < 2.0, 40.0, np.where(t < 3.0, 200.0, -20.0)))
+    state = PhysicalState.initial(1, pa)
+    _, _, pl, _ = physical_advance(pa, np.zeros((1, 2, 2)), state, u[None, None],
+                                   np.zeros((1, 1, n_t)), dt, 4, record=True)  # fmt: skip
+    # the regulator source's own exact solution (set point held over each step, kept in
+    # [0, max_pressure])
+    want = regulator_pressure(t, u, tau=tau, rate_limit=150.0, max_pressure=150.0)
+    np.testing.assert_allclose(pl[0, 0], want, atol=1e-9 if tau == 0 else 2e-3)
+    assert state.pump[0, 0, 2] > 0  # the slew drives the rate memory

@@ -89,11 +89,14 @@ def _rhs(pp, fp, glob, ts, tk, tc, xi, ps, fs, u, cap, dps, dfs, st, sk, sc):
                 out += fp[i, _G] * (ps[j, 1] - fs[i, 0])
         if pp[j, _REG] != 0.0:
             rate = 0.0
+            slew = cap[j]
             if pp[j, _TAU] > 0:
-                rate = _regulator_rate(min(u[j], pp[j, _PMAX]), ps[j, 1], pp[j, _TAU], pp[j, _RATE])
+                u_j = min(max(u[j], 0.0), pp[j, _PMAX])
+                rate = _regulator_rate(u_j, ps[j, 1], pp[j, _TAU], pp[j, _RATE])
+                slew = rate
             dps[st, j, 0] = 0.0
             dps[st, j, 1] = rate
-            sig = abs(rate) / pp[j, _B]
+            sig = abs(slew) / pp[j, _B]
         else:
             w = _motor_speed(u[j], ps[j, 1], pp[j, _AL], pp[j, _STALL], pp[j, _W0])
             if u[j] > 0:
@@ -199,10 +202,16 @@ def physical_run(
                 uk[j] = u[row, j, k]
             for _ in range(n_sub):
                 for j in range(n_p):
-                    if pp[j, _REG] != 0.0 and pp[j, _TAU] <= 0:
-                        p_s[j, 1] = min(uk[j], pp[j, _PMAX])
                     g = min(max(goal[row, j, k], 0.0), pp[j, _STROKE])
                     cap[j] = (g - p_s[j, 0]) / h
+                    if pp[j, _REG] != 0.0 and pp[j, _TAU] <= 0:
+                        # a regulator without lag: the substep's slew at its start, exact at
+                        # the substep's end; cap carries the slew rate to the rate memory
+                        aim = min(max(uk[j], 0.0), pp[j, _PMAX]) - p_s[j, 1]
+                        if pp[j, _RATE] > 0:
+                            aim = min(max(aim, -pp[j, _RATE] * h), pp[j, _RATE] * h)
+                        p_s[j, 1] += aim
+                        cap[j] = aim / h
                 for st in range(4):
                     a = 0.0 if st == 0 else (h if st == 3 else h / 2)
                     for j in range(n_p):

@@ -51,7 +51,8 @@ def physical_rhs(pump_p, finger_p, glob, tables, xi, ps, fs, u, cap):
     u : ndarray, (S, P)
         Command: motor speed, rad/s (syringe) or set point, kPa (regulator).
     cap : ndarray, (S, P)
-        Travel to the goal over the substep, rad/s (bounds a syringe's speed).
+        Travel to the goal over the substep, rad/s (bounds a syringe's speed); for a
+        regulator without lag, its slew over the substep, kPa/s (drives the rate memory).
 
     Returns
     -------
@@ -71,12 +72,15 @@ def physical_rhs(pump_p, finger_p, glob, tables, xi, ps, fs, u, cap):
         row = pump_p[j]
         mine = pump_of == j
         if row[_P["regulator"]]:
-            u_j = np.minimum(u[:, j], row[_P["max_pressure"]])
-            rate = regulator_rate(u_j, pl[:, j], row[_P["tau"]], row[_P["rate_limit"]])
-            if row[_P["tau"]] <= 0:
-                rate = np.zeros_like(rate)
+            if row[_P["tau"]] > 0:
+                u_j = np.clip(u[:, j], 0.0, row[_P["max_pressure"]])
+                rate = regulator_rate(u_j, pl[:, j], row[_P["tau"]], row[_P["rate_limit"]])
+                slew = rate
+            else:  # no lag: the line was set at the substep's start, at the slew in cap
+                rate = np.zeros(ps.shape[0])
+                slew = cap[:, j]
             dps[:, j, 1] = rate
-            sig = np.abs(rate) / row[_P["B"]]
+            sig = np.abs(slew) / row[_P["B"]]
         else:
             w = motor_speed(
                 u[:, j],
@@ -181,10 +185,16 @@ def physical_rollout_reference(
         u_k = np.broadcast_to(u[:, :, k], (n_s, u.shape[1]))
         g_k = np.broadcast_to(goal[:, :, k], (n_s, goal.shape[1]))
         for _ in range(n_sub):
+            cap = (np.clip(g_k, 0.0, stroke) - ps[..., 0]) / h
             for j in range(pump_p.shape[0]):
                 if pump_p[j, _P["regulator"]] and pump_p[j, _P["tau"]] <= 0:
-                    ps[:, j, 1] = np.minimum(u_k[:, j], pump_p[j, _P["max_pressure"]])
-            cap = (np.clip(g_k, 0.0, stroke) - ps[..., 0]) / h
+                    # no lag: the substep's slew applied at its start; cap carries its rate
+                    aim = np.clip(u_k[:, j], 0.0, pump_p[j, _P["max_pressure"]]) - ps[:, j, 1]
+                    rate_limit = pump_p[j, _P["rate_limit"]]
+                    if rate_limit > 0:
+                        aim = np.clip(aim, -rate_limit * h, rate_limit * h)
+                    ps[:, j, 1] += aim
+                    cap[:, j] = aim / h
             args = (pump_p, finger_p, glob, tables, xi)
             k1p, k1f = physical_rhs(*args, ps, fs, u_k, cap)
             k2p, k2f = physical_rhs(*args, ps + h / 2 * k1p, fs + h / 2 * k1f, u_k, cap)
