@@ -14,6 +14,9 @@ $(STAMP): pyproject.toml
 	# (Stable-Baselines3) then installs nothing more of torch
 	$(BIN)/python -m pip install --quiet "torch==2.13.0"
 	$(BIN)/python -m pip install --quiet -e ".[test,rl,sweep,dev]"
+	# compile every numba kernel into the cache once (a few minutes), so that a first
+	# gym.make or reproduce loads compiled code (docs/performance.md, "Cold start")
+	$(BIN)/softtwin warmup --quiet
 	touch $(STAMP)
 
 venv: $(STAMP)

@@ -9,7 +9,8 @@ when imported here:
 - :mod:`.animate`: ``animate``;
 - :mod:`.sweep`: ``sweep``, ``sweep-plot``;
 - :mod:`.sysid`: ``identify``;
-- :mod:`.validate`: ``validate``.
+- :mod:`.validate`: ``validate``;
+- :mod:`.warmup`: ``warmup``.
 
 ``softtwin --version`` prints the installed version, ``--install-completion`` and
 ``--show-completion`` give shell completion, and ``python -m softtwin`` runs the same program.
@@ -25,7 +26,16 @@ from typing import Optional
 
 import typer
 
-from softtwin.cli import animate, grasp, reproduce, simulate, sweep, sysid, validate  # noqa: F401
+from softtwin.cli import (  # noqa: F401
+    animate,
+    grasp,
+    reproduce,
+    simulate,
+    sweep,
+    sysid,
+    validate,
+    warmup,
+)
 from softtwin.cli.common import app
 
 __all__ = ["app", "main", "run"]
