@@ -440,6 +440,9 @@ class RunResult:
     gain : ndarray, (fingers,) or None
         The sampled static gain G of each finger, rad/kPa, when the config has a between-session
         gain spread (``uncertainty.sigma_gain``) and the run is sampled; else None.
+    chamber_pressure : ndarray, (fingers, n_steps) or None
+        Each finger's chamber pressure, kPa, on the physical tier (where ``pressure`` is the
+        shared line's); None on the paper tier, where the fingers feel the pump's pressure.
     """
 
     t: np.ndarray
@@ -458,6 +461,7 @@ class RunResult:
     pressure_measured: np.ndarray | None = None
     sensors: dict | None = None
     gain: np.ndarray | None = None
+    chamber_pressure: np.ndarray | None = None
 
     @property
     def steady_state_error(self) -> np.ndarray | None:
@@ -1029,11 +1033,18 @@ def _physical_simulate(
             release,
         )  # fmt: skip
         u, goal, tgt, spd = plan.w_cmd, plan.goal, plan.target, plan.speed
+    n_rec = (2 * pa.n_fingers + 2 * pa.n_pumps) * u.shape[1]
+    work_budget(
+        "duration" if duration is not None or motor_speed is not None else "speed",
+        steps=u.shape[1],
+        fingers=pa.n_fingers,
+        stored_bytes=16.0 * n_rec,
+    )
     seed = _resolve_seed(seed, nominal)
     xi = _draws(seed, 0, 1, pa.n_fingers)
     state = _physical_start(g, pa, 1)
     n_sub = physical_substeps(pa, dt, cfg.substeps)
-    th, _, pl, x_rec = physical_advance(
+    th, pc, pl, x_rec = physical_advance(
         pa, xi, state, u[None], goal[None], dt, n_sub, record=True, backend=backend
     )
     _finite_result(theta=th, pressure=pl, final=state.theta)
@@ -1046,6 +1057,16 @@ def _physical_simulate(
     motor = np.zeros_like(pressure)
     motor[:, :-1] = np.diff(x, axis=1) / dt
     motor[:, -1] = motor[:, -2] if motor.shape[1] > 1 else 0.0
+    chamber = np.concatenate([pc[0], state.finger[0, :, 0][:, None]], axis=1)
+    regulator = pa.col("regulator") != 0
+    setpoint = None
+    if regulator.any():  # a regulator row's set point, a syringe row's own line pressure
+        setpoint = pressure.copy()
+        held = np.clip(u, 0.0, pa.col("max_pressure")[:, None])
+        setpoint[regulator, :-1] = held[regulator]
+        setpoint[regulator, -1] = held[regulator, -1]
+    sensors = cfg.sensors
+    rng = sensor_rng(seed)
     return RunResult(
         t=t,
         theta=theta,
@@ -1058,6 +1079,11 @@ def _physical_simulate(
         softening=_physical_softening(pa, g.__dict__["_phys_memory"]),
         max_spread=float(state.spread[0]),
         config_name=cfg.name,
+        setpoint=setpoint,
+        theta_measured=sense_angle(t, theta, sensors, rng),
+        pressure_measured=sense_pressure(pressure, sensors, rng),
+        sensors=None if sensors.ideal else sensors.model_dump(),
+        chamber_pressure=chamber,
     )
 
 
@@ -1083,25 +1109,39 @@ def _physical_monte_carlo(
     )
     n_f = pa.n_fingers
     n_t = plan.w_cmd.shape[1]
+    kept = (
+        samples * n_f * (8 + (n_t + 1 if trajectories else 0)) + min(samples, chunk_size) * n_f * 8
+    )
+    work_budget("samples", steps=n_t, samples=samples, fingers=n_f, stored_bytes=8.0 * kept)
     n_sub = physical_substeps(pa, dt, cfg.substeps)
     final = np.empty((samples, n_f))
     spread = np.zeros(samples)
     xi_all = np.empty((samples, n_f, 2))
     traj = np.empty((samples, n_f, n_t + 1)) if trajectories else None
+    sensed = not cfg.sensors.ideal
+    final_true = np.empty((samples, n_f)) if sensed else final
+    # the delayed angle sensor reads the state angle_delay before the end (as the paper tier)
+    cuts, sense_at = _delay_cuts(n_t, dt, cfg.sensors.angle_delay if sensed else 0.0)
     for lo in range(0, samples, chunk_size):
         hi = min(samples, lo + chunk_size)
         xi = _draws(seed, lo, hi, n_f)
         state = _physical_start(g, pa, hi - lo)
-        th, _, _, _ = physical_advance(
-            pa, xi, state, plan.w_cmd[None], plan.goal[None], dt, n_sub, record=trajectories,
-            backend=backend,
-        )  # fmt: skip
+        snaps = {0: state.theta.copy()}
+        for k0, k1 in zip(cuts[:-1], cuts[1:]):
+            th, _, _, _ = physical_advance(
+                pa, xi, state, plan.w_cmd[None, :, k0:k1], plan.goal[None, :, k0:k1], dt,
+                n_sub, record=trajectories, backend=backend,
+            )  # fmt: skip
+            snaps[k1] = state.theta.copy()
+            if traj is not None:
+                traj[lo:hi, :, k0:k1] = th
         _finite_result(final=state.theta)
         spread[lo:hi] = state.spread
-        final[lo:hi] = state.theta
+        final_true[lo:hi] = state.theta
+        if sensed:
+            final[lo:hi] = _sensed_final(snaps, sense_at, cfg.sensors, seed, lo, hi)
         xi_all[lo:hi] = xi
         if traj is not None:
-            traj[lo:hi, :, :-1] = th
             traj[lo:hi, :, -1] = state.theta
         if progress is not None:
             progress(hi, samples)
@@ -1130,4 +1170,5 @@ def _physical_monte_carlo(
         trajectories=traj,
         config_name=cfg.name,
         extra={"tier": "physical", "substeps": n_sub},
+        final_theta_true=final_true if sensed else None,
     )

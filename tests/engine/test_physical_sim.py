@@ -104,3 +104,21 @@ def test_physical_simulate_matches_a_sample_of_the_step_api():
         physical_advance(pa, xi, state, plan.w_cmd[None, :, sl], plan.goal[None, :, sl],
                          cfg.dt, n_sub)  # fmt: skip
     np.testing.assert_allclose(state.theta[0], run.theta[:, -1], rtol=1e-13)
+
+
+def test_sensors_report_the_physical_tier_as_the_paper_tier():
+    cfg = load_config("pneumatic").with_updates(
+        {"sensors.pressure_offset": 2.0, "sensors.pressure_gain": 1.1, "sensors.angle_delay": 0.2}
+    )
+    run = st.simulate(cfg, speed=np.pi, nominal=True)
+    np.testing.assert_allclose(run.pressure_measured, 1.1 * run.pressure + 2.0, rtol=1e-12)
+    k = int(round(0.2 / cfg.dt))
+    np.testing.assert_allclose(run.theta_measured[:, k:], run.theta[:, :-k], atol=1e-12)
+    assert run.chamber_pressure.shape == run.theta.shape
+    # at rest the chambers hold the line's pressure
+    np.testing.assert_allclose(run.chamber_pressure[:, -1], run.pressure[0, -1], atol=0.05)
+    mc = st.monte_carlo(cfg, speed=np.pi, samples=8, seed=1)
+    ideal = st.monte_carlo("pneumatic", speed=np.pi, samples=8, seed=1)
+    np.testing.assert_allclose(mc.final_theta_true, ideal.final_theta, rtol=1e-12)
+    assert np.all(mc.final_theta != mc.final_theta_true)  # read 0.2 s before the end
+    np.testing.assert_allclose(mc.final_theta, mc.final_theta_true, atol=2e-3)
