@@ -1023,6 +1023,7 @@ def _physical_simulate(
     if motor_speed is not None:
         if target is not None or speed is not None or release:
             raise ConfigError("motor_speed: give either a profile or target/speed, not both")
+        profile_inputs(g.arrays, motor_speed)  # the paper tier's checks: shape, finite, max_speed
         u, goal = physical_profile_inputs(pa, motor_speed, dt)
         tgt, spd = None, None
     else:

@@ -43,6 +43,10 @@ def test_monte_carlo_on_the_physical_tier():
         st.monte_carlo("pneumatic", speed=7.0, samples=2, seed=0)
     with pytest.raises(ConfigError, match="max_pressure|stroke"):
         st.simulate("pneumatic", target=2.7, speed=1.0, nominal=True)
+    with pytest.raises(ConfigError, match="max_speed"):
+        st.simulate("pneumatic", motor_speed=np.full((1, 10), 7.0), nominal=True)
+    with pytest.raises(ConfigError, match="NaN"):
+        st.simulate("pneumatic", motor_speed=np.full((1, 10), np.nan), nominal=True)
 
 
 def test_the_gripper_remembers_its_strain():
