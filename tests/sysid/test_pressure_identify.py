@@ -204,3 +204,17 @@ def test_cli_identify_json_has_warnings_and_sessions(tmp_path, logs, capsys):
     assert doc["warnings"] == [] and "correlations" in doc and "session_gains" in doc
     assert load_data(logs).trials[0].pressure_command is not None
     assert load_config(out).pumps[0].source == "regulator"
+
+
+def test_plot_replay_draws_measured_against_replayed(logs, result):
+    from softtwin.plotting.sysid import plot_replay
+
+    r = validate(result.config, logs).trials[0]
+    fig = plot_replay(r)
+    top, res = fig.axes[:2]
+    assert r.label in top.get_title() and "pressure" in top.get_title()
+    sim_line = top.get_lines()[0]
+    np.testing.assert_allclose(sim_line.get_ydata(), np.degrees(r.simulated[0]))
+    np.testing.assert_allclose(
+        res.get_lines()[0].get_ydata(), np.degrees(r.measured[0] - r.simulated[0])
+    )
