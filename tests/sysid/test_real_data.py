@@ -232,3 +232,14 @@ def test_validate_cli_on_the_real_data(jan10_4, tmp_path, capsys):
     np.testing.assert_allclose(
         [float(r[2]) for r in rows[1 : 1 + first["t"].size]], first["theta_0"], atol=1e-6
     )
+
+
+def test_one_day_two_sessions_one_config_fits_both(tmp_path):
+    """jan10-4 and jan10-5 (same day): two sessions by file-name stem, gains within 1%, a small
+    sigma_gain, and the written config within 10 points of every trial's own fit."""
+    res = identify(session_copy(tmp_path, "jan10-4", "jan10-5"), "one-finger")
+    assert sorted(sg.session for sg in res.session_gains) == ["R15_jan10-4", "R15_jan10-5"]
+    assert 0.0 < res.config.uncertainty.sigma_gain < 0.02
+    assert len(res.trial_fits) == 6 and not res.warnings
+    for tf in res.trial_fits:
+        assert tf.fit_percent[0] >= tf.fit_percent_own[0] - 10.0 and tf.fit_percent[0] > 85.0
