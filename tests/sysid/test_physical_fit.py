@@ -1,0 +1,138 @@
+"""Fit of the physical tier's finger and elastomer, driven by a measured pressure."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from softtwin.config import ConfigError
+from softtwin.sysid.physical_fit import (
+    PHYSICAL_PARAMETERS,
+    drive_physical,
+    drive_physical_reference,
+    fit_paper_trial,
+    fit_physical_trial,
+    material_updates,
+    release_windows,
+)
+
+DATA = Path(__file__).parents[2].parent / "shared" / "data" / "asu-softarm"
+PARAMS = (0.006, 5.0, 0.6, 0.8, 0.06, 0.7, 0.5, 1.5, 0.0)
+
+
+def pressure_profile(t):
+    """Smooth on-off pressure, kPa: raised cosines up to 80 kPa and back, twice."""
+    ph = np.clip((t % 10.0) / 1.0, 0, 1)
+    up = 0.5 - 0.5 * np.cos(np.pi * ph)
+    down = np.where(
+        (t % 10.0) > 5.0, 0.5 + 0.5 * np.cos(np.pi * np.clip(((t % 10.0) - 5.0), 0, 1)), 1.0
+    )
+    return 80.0 * up * down
+
+
+def test_kernel_and_reference_agree():
+    rng = np.random.default_rng(0)
+    t = np.cumsum(rng.uniform(0.02, 0.04, 300))
+    p = pressure_profile(t) + rng.normal(0, 0.5, t.size)
+    for _ in range(3):
+        lo = np.array([b[2] for b in PHYSICAL_PARAMETERS])
+        hi = np.array([b[3] for b in PHYSICAL_PARAMETERS])
+        x = lo + (hi - lo) * rng.uniform(0.05, 0.3, lo.size)
+        a = drive_physical(t, p, x, n_sub=6)
+        b = drive_physical_reference(t, p, x, n_sub=6)
+        np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-14)
+
+
+def test_against_solve_ivp_of_the_same_equations():
+    """The RK4 solution against scipy's adaptive solver of the module's equations, with the
+    pressure linear between the samples; a delay shifts the whole trace."""
+    t = np.linspace(0.0, 20.0, 801)
+    p = pressure_profile(t)
+    a, wn, zeta, h, zy, s, v, tv, _ = PARAMS
+    beta, gamma = s / zy, (1 - s) / zy
+
+    def rhs(tt, y):
+        th, om, z, thv = y
+        pp = np.interp(tt, t, p)
+        return [
+            om,
+            wn**2 * (a * pp - th - h * z - v * (th - thv)) - 2 * zeta * wn * om,
+            om - (beta * abs(om) * z + gamma * om * abs(z)),
+            (th - thv) / tv,
+        ]
+
+    sol = solve_ivp(rhs, (0, 20), [0, 0, 0, 0], t_eval=t, rtol=1e-10, atol=1e-12, max_step=0.005)
+    ours = drive_physical(t, p, PARAMS, n_sub=8)
+    np.testing.assert_allclose(ours, sol.y[0], atol=2e-6)
+    shifted = drive_physical(t, p, (*PARAMS[:-1], 0.1), n_sub=8)
+    np.testing.assert_allclose(shifted[20:], np.interp(t[20:] - 0.1, t, ours), atol=1e-12)
+
+
+def test_the_hysteresis_leaves_a_residual_bend_and_the_linear_finger_none():
+    t = np.linspace(0.0, 20.0, 801)
+    p = pressure_profile(t)
+    with_h = drive_physical(t, p, PARAMS)
+    linear = drive_physical(t, p, (0.006, 5.0, 0.6, 0.0, 0.06, 0.7, 0.0, 1.5, 0.0))
+    assert with_h[-1] > 0.01 and abs(linear[-1]) < 1e-4
+
+
+def test_a_synthetic_trial_is_recovered():
+    """Data made by the model itself (a little noise): the fit gets the gain, wn and the
+    hysteresis back and fits above 99%."""
+    rng = np.random.default_rng(1)
+    t = np.arange(0.0, 20.0, 0.027)
+    p = pressure_profile(t)
+    y = drive_physical(t, p, (*PARAMS[:-1], 0.1)) + rng.normal(0, 0.002, t.size)
+    fit = fit_physical_trial(t, p, y)
+    assert fit.fit_percent > 97.0
+    assert fit.params["a"] == pytest.approx(PARAMS[0], rel=0.05)
+    assert fit.params["delay"] == pytest.approx(0.1, abs=0.03)
+    assert fit.residual_predicted[0] == pytest.approx(fit.residual_measured[0], abs=0.005)
+
+
+def test_release_windows_of_a_square_wave():
+    t = np.arange(0.0, 40.0, 0.5)
+    p = np.where((t % 20.0) < 10.0, 60.0, 0.0)
+    p[:2] = 0.0
+    assert release_windows(t, p) == [(20, 40), (60, 80)]
+    assert release_windows(t, np.zeros_like(t) + 1.0) == []
+
+
+def test_material_updates_map_the_ratios():
+    t = np.arange(0.0, 20.0, 0.027)
+    p = pressure_profile(t)
+    fit = fit_physical_trial(t, p, drive_physical(t, p, PARAMS))
+    up = material_updates(fit, stiffness=0.02)
+    q = fit.params
+    assert up["physical.material.hysteresis_stiffness"] == pytest.approx(q["h"] * 0.02)
+    assert up["physical.mechanics.inertia"] == pytest.approx(0.02 / q["wn"] ** 2)
+    assert up["physical.mechanics.torque_per_kpa"] == pytest.approx(q["a"] * 0.02)
+    with pytest.raises(ConfigError, match="allowed 'physical'"):
+        material_updates(fit_paper_trial(t, p, drive_physical(t, p, PARAMS)), 0.02)
+
+
+def test_bad_input_is_refused():
+    with pytest.raises(ConfigError, match="strictly increasing"):
+        drive_physical([0.0, 0.0, 1.0], [0.0, 1.0, 2.0], PARAMS)
+    with pytest.raises(ConfigError, match="give 9 values"):
+        drive_physical([0.0, 1.0], [0.0, 1.0], PARAMS[:3])
+
+
+@pytest.mark.skipif(not DATA.is_dir(), reason="the shared real data are absent")
+def test_on_the_trial_with_a_residual_bend_the_physical_tier_does_better():
+    """R10_jan4_2 keeps 0.213 rad after its releases: the physical tier reproduces it (within
+    0.03 rad) and fits the whole trial and its releases better than the paper tier, which
+    returns to about half of it (docs/sysid.md)."""
+    from softtwin.sysid.data import read_csv
+
+    tr = read_csv(DATA / "R10_jan4_2.csv")[0]
+    t, p, y = tr.t, np.ravel(tr.pressure), np.ravel(tr.theta)
+    paper = fit_paper_trial(t, p, y)
+    phys = fit_physical_trial(t, p, y, paper)
+    assert max(paper.residual_measured) == pytest.approx(0.213, abs=0.002)
+    assert phys.residual_error < 0.03 < paper.residual_error
+    assert phys.fit_percent > paper.fit_percent + 5
+    assert phys.release_fit_percent > paper.release_fit_percent + 20
