@@ -155,18 +155,24 @@ def test_air_is_conserved_without_leak():
     cfg = _cfg()
     pa = PhysicalArrays.from_config(cfg)
     pn = cfg.physical.pneumatics
-    st = PhysicalState.initial(2, pa)
+    st = PhysicalState.initial(3, pa)
     u = _profile(400, 0.01)
-    physical_advance(pa, np.zeros((2, 2, 2)), st, u[None], np.where(u >= 0, 28.0, 0.0)[None],
-                     0.01, 4)  # fmt: skip
+    hold = np.full((3, 2), np.inf)
+    hold[1, 0] = 0.2  # sample 1: a finger held by an object
+    hold[2] = 0.0  # sample 2: both fingers held straight
+    physical_advance(pa, np.zeros((3, 2, 2)), st, u[None], np.where(u >= 0, 28.0, 0.0)[None],
+                     0.01, 4, hold=hold)  # fmt: skip
     a = pn.piston_area * pn.lead
     vols = np.concatenate(
         [pn.syringe_volume + pn.dead_volume - a * st.pump[:, :, 0],
          pn.chamber_volume + pn.chamber_growth * st.finger[:, :, 1]], axis=1)  # fmt: skip
     press = np.concatenate([st.pump[:, :, 1], st.finger[:, :, 0]], axis=1)
     v0 = pn.syringe_volume + pn.dead_volume + 2 * pn.chamber_volume
-    np.testing.assert_allclose(air_content(vols, press, pn.ambient_pressure,
-                                           pn.polytropic_index), v0, rtol=1e-9)  # fmt: skip
+    kept = air_content(vols, press, pn.ambient_pressure, pn.polytropic_index)
+    np.testing.assert_allclose(kept[[0, 2]], v0, rtol=1e-9)
+    # the substep in which a finger reaches its stop integrates a little growth past it (the
+    # stop is applied after the substep): 1e-6 of the air here
+    np.testing.assert_allclose(kept[1], v0, rtol=1e-5)
     assert st.pump[0, 0, 1] > 5.0  # the air is still compressed
 
 

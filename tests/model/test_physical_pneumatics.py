@@ -83,3 +83,27 @@ def test_static_law_and_equilibrium_travel():
     assert air_content(vols, [80.0] * 3, pn.ambient_pressure, pn.polytropic_index) == (
         pytest.approx(v0, rel=1e-12)
     )
+
+
+def test_leak_empties_a_closed_isothermal_system_at_the_closed_form_rate():
+    cfg = load_config("pneumatic").with_updates(
+        {"physical.pneumatics.polytropic_index": 1.0, "physical.pneumatics.leak_conductance": 2e-9}
+    )
+    pn = cfg.physical.pneumatics
+    pa = PhysicalArrays.from_config(cfg)
+    state = PhysicalState.initial(1, pa)
+    state.pump[0, 0, 1] = 50.0  # line and chambers at 50 kPa, the fingers held straight
+    state.finger[0, :, 0] = 50.0
+    n_t = 2000
+    u = np.zeros((1, 1, n_t))
+    _, pc, pl, _ = physical_advance(pa, np.zeros((1, 2, 2)), state, u, u, DT, 1,
+                                    hold=np.zeros((1, 2)), record=True)  # fmt: skip
+    # n = 1 and equal pressures: (V_line + 2 V_c) p' = -p_a 2 C_leak p, an exponential
+    v_tot = pn.syringe_volume + pn.dead_volume + 2 * pn.chamber_volume
+    tau = v_tot / (2 * pn.ambient_pressure * pn.leak_conductance)
+    t = DT * np.arange(n_t)
+    slope = np.polyfit(t[100:], np.log(pl[0, 0, 100:]), 1)[0]
+    # the restriction's drop (C_leak / C of the pressure) moves the rate by about 1e-2
+    assert -1 / slope == pytest.approx(tau, rel=0.02)
+    assert pl[0, 0, -1] == pytest.approx(50.0 * np.exp(-t[-1] / tau), rel=0.02)
+    assert np.all(pc[0, :, 50:] < pl[0, 0, 50:])  # the chambers leak, the line feeds them

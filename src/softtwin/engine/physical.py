@@ -78,7 +78,7 @@ def _sigma(v, ts, tv):
 
 
 @njit(cache=True)
-def _rhs(pp, fp, glob, ts, tk, tc, xi, ps, fs, u, cap, dps, dfs, st, sk, sc):
+def _rhs(pp, fp, glob, ts, tk, tc, xi, ps, fs, u, cap, dps, dfs, st, sk, sc, hold):
     """Rates of one sample's state (pump (P, 3), finger (F, 7)) into dps[st], dfs[st]."""
     n, p_amb, t_mem = glob[0], glob[1], glob[2]
     n_p, n_f = pp.shape[0], fp.shape[0]
@@ -116,6 +116,12 @@ def _rhs(pp, fp, glob, ts, tk, tc, xi, ps, fs, u, cap, dps, dfs, st, sk, sc):
         j = int(fp[i, _PUMP])
         pc, th, om, z = fs[i, 0], fs[i, 1], fs[i, 2], fs[i, 3]
         thv, m, f = fs[i, 4], fs[i, 5], fs[i, 6]
+        # no velocity into a stop the finger rests on (model.mechanics.stop_constraint)
+        top = min(fp[i, _TMAX], hold[i])
+        if th >= top:
+            om = min(om, 0.0)
+        if th <= 0.0:
+            om = max(om, 0.0)
         kappa = 1.0 + sk[j] * fp[i, _SC] * xi[i, 0]
         c_s = fp[i, _C] * (1.0 + sc[j] * fp[i, _SC] * xi[i, 1])
         q = fp[i, _G] * (ps[j, 1] - pc) - fp[i, _GL] * pc
@@ -128,7 +134,13 @@ def _rhs(pp, fp, glob, ts, tk, tc, xi, ps, fs, u, cap, dps, dfs, st, sk, sc):
         s = 1.0 - fp[i, _D1] * frac - f
         tq = _torque(th, z, thv, s * kappa, fp[i, _KE], fp[i, _KH], fp[i, _KV])
         dfs[st, i, 1] = om
-        dfs[st, i, 2] = _accel(pc, tq, om, fp[i, _J], fp[i, _TP], c_s)
+        acc = _accel(pc, tq, om, fp[i, _J], fp[i, _TP], c_s)
+        if om == 0.0:  # held on a stop while pushed into it (model.mechanics.held_acceleration)
+            if th >= top:
+                acc = min(acc, 0.0)
+            if th <= 0.0:
+                acc = max(acc, 0.0)
+        dfs[st, i, 2] = acc
         dfs[st, i, 3] = _bouc_wen(z, om, fp[i, _ZY], fp[i, _SH])
         dfs[st, i, 4] = _maxwell(th, thv, fp[i, _TV])
         dfs[st, i, 5] = _memory(th, m, fp[i, _TM], fp[i, _TR])
@@ -220,7 +232,10 @@ def physical_run(
                     for i in range(n_f):
                         for c in range(7):
                             tf[i, c] = f_s[i, c] + (a * k1f[st - 1, i, c] if st > 0 else 0.0)
-                    _rhs(pp, fp, glob, ts, tk, tc, x_s, tp, tf, uk, cap, k1p, k1f, st, sk, sc)
+                    _rhs(
+                        pp, fp, glob, ts, tk, tc, x_s, tp, tf, uk, cap, k1p, k1f, st, sk, sc,
+                        hold[s],
+                    )  # fmt: skip
                 for j in range(n_p):
                     for c in range(3):
                         p_s[j, c] += (

@@ -19,7 +19,13 @@ from softtwin.model.material import (
     memory_rate,
     mullins_factor,
 )
-from softtwin.model.mechanics import FINGER_COLUMNS, PUMP_COLUMNS, angular_acceleration
+from softtwin.model.mechanics import (
+    FINGER_COLUMNS,
+    PUMP_COLUMNS,
+    angular_acceleration,
+    held_acceleration,
+    stop_constraint,
+)
 from softtwin.model.pneumatics import local_flow, motor_speed, pressure_rate, regulator_rate
 from softtwin.model.uncertainty import sigma_at
 
@@ -29,7 +35,7 @@ _P = {name: k for k, name in enumerate(PUMP_COLUMNS)}
 _F = {name: k for k, name in enumerate(FINGER_COLUMNS)}
 
 
-def physical_rhs(pump_p, finger_p, glob, tables, xi, ps, fs, u, cap):
+def physical_rhs(pump_p, finger_p, glob, tables, xi, ps, fs, u, cap, top):
     """Time derivatives of the physical tier's state, vectorised over samples.
 
     Parameters
@@ -53,6 +59,8 @@ def physical_rhs(pump_p, finger_p, glob, tables, xi, ps, fs, u, cap):
     cap : ndarray, (S, P)
         Travel to the goal over the substep, rad/s (bounds a syringe's speed); for a
         regulator without lag, its slew over the substep, kPa/s (drives the rate memory).
+    top : ndarray, (S, F)
+        Upper stop of each finger, rad.
 
     Returns
     -------
@@ -65,6 +73,7 @@ def physical_rhs(pump_p, finger_p, glob, tables, xi, ps, fs, u, cap):
     pump_of = finger_p[:, _F["pump"]].astype(np.int64)
     x, pl, r = ps[..., 0], ps[..., 1], ps[..., 2]
     pc, th, om, z, thv, m, f = (fs[..., k] for k in range(7))
+    om = stop_constraint(th, om, top)
     fp = {k: finger_p[:, v] for k, v in _F.items()}
     q = fp["conductance"] * (pl[:, pump_of] - pc)
     q_leak = fp["leak_conductance"] * pc
@@ -116,7 +125,8 @@ def physical_rhs(pump_p, finger_p, glob, tables, xi, ps, fs, u, cap):
         fp["viscous_stiffness"],
     )
     dfs[..., 1] = om
-    dfs[..., 2] = angular_acceleration(pc, torque, om, fp["inertia"], fp["torque_per_kpa"], c_s)
+    acc = angular_acceleration(pc, torque, om, fp["inertia"], fp["torque_per_kpa"], c_s)
+    dfs[..., 2] = held_acceleration(th, om, acc, top)
     dfs[..., 3] = bouc_wen_rate(z, om, fp["yield_angle"], fp["hysteresis_share"])
     dfs[..., 4] = maxwell_rate(th, thv, fp["viscous_time"])
     dfs[..., 5] = memory_rate(th, m, fp["memory_time"], fp["recovery_time"])
@@ -176,6 +186,7 @@ def physical_rollout_reference(
     n_t = u.shape[2]
     h = dt / n_sub
     stroke = pump_p[:, _P["stroke"]]
+    top = np.minimum(finger_p[:, _F["theta_max"]], hold)
     for k in range(n_t):
         if record:
             rec[0][:, :, k] = fs[..., 1]
@@ -196,10 +207,10 @@ def physical_rollout_reference(
                     ps[:, j, 1] += aim
                     cap[:, j] = aim / h
             args = (pump_p, finger_p, glob, tables, xi)
-            k1p, k1f = physical_rhs(*args, ps, fs, u_k, cap)
-            k2p, k2f = physical_rhs(*args, ps + h / 2 * k1p, fs + h / 2 * k1f, u_k, cap)
-            k3p, k3f = physical_rhs(*args, ps + h / 2 * k2p, fs + h / 2 * k2f, u_k, cap)
-            k4p, k4f = physical_rhs(*args, ps + h * k3p, fs + h * k3f, u_k, cap)
+            k1p, k1f = physical_rhs(*args, ps, fs, u_k, cap, top)
+            k2p, k2f = physical_rhs(*args, ps + h / 2 * k1p, fs + h / 2 * k1f, u_k, cap, top)
+            k3p, k3f = physical_rhs(*args, ps + h / 2 * k2p, fs + h / 2 * k2f, u_k, cap, top)
+            k4p, k4f = physical_rhs(*args, ps + h * k3p, fs + h * k3f, u_k, cap, top)
             ps += h / 6 * (k1p + 2 * k2p + 2 * k3p + k4p)
             fs += h / 6 * (k1f + 2 * k2f + 2 * k3f + k4f)
             _project(pump_p, finger_p, ps, fs, hold)

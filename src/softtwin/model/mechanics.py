@@ -23,6 +23,8 @@ __all__ = [
     "FINGER_COLUMNS",
     "PhysicalArrays",
     "angular_acceleration",
+    "stop_constraint",
+    "held_acceleration",
     "static_pressure",
     "static_angle",
     "physical_substeps",
@@ -96,6 +98,54 @@ def angular_acceleration(p_chamber, torque, omega, inertia, torque_per_kpa, damp
     float or ndarray
     """
     return (torque_per_kpa * p_chamber - torque - damping * omega) / inertia
+
+
+def stop_constraint(theta, omega, top):
+    """Velocity of a finger at its stops: none into a stop it rests on.
+
+    At the upper stop (theta >= top) the velocity is min(omega, 0); at the lower one (theta
+    <= 0) max(omega, 0). A finger that rests on a stop (that velocity 0) is held there while
+    its acceleration points into the stop (:func:`held_acceleration`), so the chamber's volume,
+    the Bouc-Wen element and the cyclic softening see no motion that the stop prevents.
+
+    Parameters
+    ----------
+    theta, omega : ndarray
+        Angle (rad) and velocity (rad/s).
+    top : ndarray
+        Upper stop, rad (theta_max, or lower where an object holds the finger).
+
+    Returns
+    -------
+    omega_eff : ndarray
+        rad/s.
+    """
+    up = np.where(theta >= top, np.minimum(omega, 0.0), omega)
+    return np.where(theta <= 0.0, np.maximum(up, 0.0), up)
+
+
+def held_acceleration(theta, omega_eff, accel, top):
+    """Acceleration of a finger resting on a stop: none into it.
+
+    Parameters
+    ----------
+    theta : ndarray
+        Angle, rad.
+    omega_eff : ndarray
+        Velocity after :func:`stop_constraint`, rad/s.
+    accel : ndarray
+        Free acceleration, rad/s^2.
+    top : ndarray
+        Upper stop, rad.
+
+    Returns
+    -------
+    ndarray
+        rad/s^2.
+    """
+    rest = omega_eff == 0.0
+    a = np.where(rest & (theta >= top), np.minimum(accel, 0.0), accel)
+    return np.where(rest & (theta <= 0.0), np.maximum(a, 0.0), a)
 
 
 @dataclass(frozen=True)
