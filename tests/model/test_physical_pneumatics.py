@@ -37,12 +37,12 @@ def test_a_blocked_finger_pressure_rises_faster_and_its_neighbour_bends_more():
     rate_held = pc[1, 0, after] - pc[1, 0, after - 1]
     assert np.all(rate_held > rate_free)
     # the restriction's drop falls to the held finger's small inflow: its pressure runs up to
-    # the line's, ahead of the bending finger (by about 1.2 kPa here)
+    # the line's, ahead of the bending finger (by about 4 kPa here)
     gap = pc[1, 0] - pc[0, 0]
-    assert gap[k0 : k0 + 100].max() > 1.0 and np.all(gap[k0 + 1 :] > 0)
+    assert gap[k0 : k0 + 100].max() > 3.0 and np.all(gap[k0 + 1 :] > 0)
     # less air goes into the held finger: the line and the other finger get more
     assert pl[1, 0, -1] > pl[0, 0, -1]
-    assert th[1, 1, -1] > th[0, 1, -1] + 0.01
+    assert th[1, 1, -1] > th[0, 1, -1] + 0.03
 
 
 def test_the_motor_slows_as_the_air_loads_it():
