@@ -198,3 +198,40 @@ def test_regulator_line_follows_the_exact_lag_and_rate_limit(tau):
     want = regulator_pressure(t, u, tau=tau, rate_limit=150.0, max_pressure=150.0)
     np.testing.assert_allclose(pl[0, 0], want, atol=1e-9 if tau == 0 else 2e-3)
     assert state.pump[0, 0, 2] > 0  # the slew drives the rate memory
+
+
+def test_thread_split_and_block_ranges_match_one_call():
+    from softtwin.engine import threads as engine_threads
+    from softtwin.engine.physical import _args, physical_run
+    from softtwin.engine.threads import BLOCK
+
+    pa = PhysicalArrays.from_config(_cfg())
+    n, n_t = 8 * BLOCK + 3, 12
+    u = np.full((1, 1, n_t), 5.0)
+    goal = np.full_like(u, 28.0)
+    xi = np.random.default_rng(4).standard_normal((n, 2, 2))
+    before = engine_threads.get_num_threads()
+    out = []
+    try:
+        for threads in (1, 2):
+            engine_threads.set_num_threads(threads)
+            assert (engine_threads.split_bounds(n, n_t) is None) == (threads == 1)
+            state = PhysicalState.initial(n, pa)
+            rec = physical_advance(pa, xi, state, u, goal, 0.01, 2, record=True)
+            out.append((state, rec))
+    finally:
+        engine_threads.set_num_threads(before)
+    (s1, r1), (s2, r2) = out
+    np.testing.assert_array_equal(s1.finger, s2.finger)
+    np.testing.assert_array_equal(s1.pump, s2.pump)
+    for x, y in zip(r1, r2):
+        np.testing.assert_array_equal(x, y)
+    # two sample ranges of the kernel give the same numbers as the whole batch
+    state = PhysicalState.initial(n, pa)
+    pp, fp, glob, tab = _args(pa)
+    recs = [np.zeros((n, 2, 0)), np.zeros((n, 2, 0)), np.zeros((n, 1, 0)), np.zeros((n, 1, 0))]
+    hold = np.full((n, 2), np.inf)
+    for lo, hi in ((BLOCK, n), (0, BLOCK)):
+        physical_run(pp, fp, glob, tab, xi, state.pump, state.finger, u, goal, hold, 0.01, 2,
+                     False, *recs, state.spread, lo, hi)  # fmt: skip
+    np.testing.assert_array_equal(state.finger, s1.finger)
