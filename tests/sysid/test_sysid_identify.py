@@ -24,7 +24,7 @@ from softtwin.config import ConfigError, load_config
 from softtwin.model.params import GripperArrays
 from softtwin.model.stiffness import restoring_curve
 from softtwin.model.uncertainty import sampled_parameters, standard_draws
-from softtwin.sysid import identify, load_data
+from softtwin.sysid import DataError, identify, load_data
 from softtwin.sysid.synthetic import (
     SensorModel,
     cyclic_profile,
@@ -566,3 +566,35 @@ def test_overdamped_fingers_are_written_as_a_consistent_correlated_set(tmp_path)
         for f in tf.fingers:
             assert tf.fit_percent[f] >= tf.fit_percent_own[f] - 1.0
     assert not res.warnings
+
+
+def test_sessions_of_motor_speed_logs_get_their_own_gain_and_sigma_gain(tmp_path):
+    """Two session folders, the second rig's fingers 25% stiffer in gain: each session's G per
+    finger, and their spread as uncertainty.sigma_gain."""
+    other = TRUE.with_updates(
+        {"fingers.0.G": 1.25 * TRUE.fingers[0].G, "fingers.1.G": 1.25 * TRUE.fingers[1].G}
+    )
+    write_trials(tmp_path / "monday", "mon.csv", step_trials(TRUE, SPEEDS[:2], noise0=50))
+    write_trials(tmp_path / "tuesday", "tue.csv", step_trials(other, SPEEDS[:2], noise0=60))
+    res = identify(tmp_path, "paper")
+    gains = {(sg.session, sg.finger): sg.gain for sg in res.session_gains}
+    for i in (0, 1):
+        g = TRUE.fingers[i].G
+        assert gains[("monday", i)] == pytest.approx(g, rel=0.03)
+        assert gains[("tuesday", i)] == pytest.approx(1.25 * g, rel=0.03)
+        # the nominal G is the mean of the sessions'
+        assert res.config.fingers[i].G == pytest.approx(1.125 * g, rel=0.03)
+    expect = np.std([1.0, 1.25], ddof=1) / 1.125
+    assert res.config.uncertainty.sigma_gain == pytest.approx(expect, rel=0.1)
+    assert res.parameter("uncertainty.sigma_gain").status == "fitted"
+    assert res.parameter("sessions.tuesday.fingers.1.G").status == "derived"
+    json.dumps(res.to_dict(), allow_nan=False)
+
+
+def test_two_trials_of_one_name_are_refused_in_one_line(tmp_path):
+    for day in ("monday", "tuesday"):
+        write_trials(tmp_path / day, "steps.csv", step_trials(TRUE, SPEEDS[:1], noise0=70))
+    with pytest.raises(DataError) as e:
+        identify(tmp_path, "paper")
+    msg = str(e.value)
+    assert "\n" not in msg and "steps.csv#trial0" in msg and "distinct names" in msg

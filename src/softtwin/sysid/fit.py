@@ -970,6 +970,9 @@ class FingerFit:
         The prior's G, rad/kPa.
     a0 : float
         The fitted input gain wn_nom^2 G, (rad/s^2)/kPa.
+    session_gains : dict of str to float, optional
+        With several sessions, each session's G = a0_s / wn^2, rad/kPa ("-" for trials
+        without a session).
     """
 
     finger: int
@@ -982,6 +985,7 @@ class FingerFit:
     noise: float
     g_prior: float
     a0: float
+    session_gains: dict[str, float] = field(default_factory=dict)
 
     @property
     def gain(self) -> float:
@@ -1109,6 +1113,7 @@ def fit_finger(
     shared: list[str],
     g_prior: float,
     theta_max: float,
+    sessions: list | None = None,
 ) -> FingerFit:
     """Fit one finger over all its trials at once, in the twin's uncertainty model.
 
@@ -1119,6 +1124,10 @@ def fit_finger(
     zero mean), G = a0 / wn^2. A nominal value's 95% interval is the larger of the one from the
     Jacobian (the mean's covariance) and the one from the trial-to-trial scatter (Student t over
     the trials, when there are at least 3).
+
+    With ``sessions`` naming at least two distinct sessions, each session has its own input
+    gain (``<session>:input_ratio``): the nominal a0 is their mean, and
+    :attr:`FingerFit.session_gains` holds each session's G = a0_s / wn^2.
 
     The loss is robust (soft L1) with a scale of three times the estimated sensor noise.
 
@@ -1140,6 +1149,8 @@ def fit_finger(
         The prior's G, rad/kPa.
     theta_max : float
         The finger's largest angle, rad (bounds k2 so the restoring curve stays monotonic).
+    sessions : list of str or None, optional
+        The session of each trial (None: no session); default one session.
 
     Returns
     -------
@@ -1157,14 +1168,18 @@ def fit_finger(
         {n: bounds[n] for n in ("wn", "zeta_load", "zeta_unload", "gain_ratio")},
     )
     a0_prior = prior["wn"] ** 2 * g_prior
-    shared_names = ["input_ratio"] + [n for n in ("delay", "k2", "k3") if n in shared]
+    keys = ["-" if v is None else str(v) for v in (sessions or [None] * len(inputs))]
+    per_session = sorted(set(keys)) if len(set(keys)) >= 2 else []
+    ratio_names = [f"{k}:input_ratio" for k in per_session] or ["input_ratio"]
+    rest = [n for n in ("delay", "k2", "k3") if n in shared]
+    shared_names = ["input_ratio"] + rest
     start = dict(guess, input_ratio=guess["wn"] ** 2 * guess["gain_ratio"] * g_prior / a0_prior)
-    names = list(shared_names)
-    x0 = [start[n] for n in shared_names]
+    names = ratio_names + rest
+    x0 = [start["input_ratio"]] * len(ratio_names) + [start[n] for n in rest]
     blocks: list[Block] = []
     own_idx: list[list[int]] = []
     any_defl = False
-    for inp, base in zip(inputs, bases):
+    for inp, base, key in zip(inputs, bases, keys):
         own = ["wn", "zeta_load"] + (["zeta_unload"] if inp.has_deflation else [])
         any_defl |= inp.has_deflation
         idx = list(range(len(names), len(names) + len(own)))
@@ -1174,9 +1189,11 @@ def fit_finger(
         free = shared_names + own
         fixed = {k: v for k, v in start.items() if k not in free and k in FINGER_PARAMS}
         model = _FingerModel(inp, base, free, fixed, g_prior, a0_prior)
+        ratio_col = names.index(f"{key}:input_ratio") if per_session else 0
+        shared_cols = [ratio_col] + [len(ratio_names) + k for k in range(len(rest))]
         blocks.append(
             (
-                np.array(list(range(len(shared_names))) + idx),
+                np.array(shared_cols + idx),
                 model,
                 np.asarray(inp.trial.theta_of(finger), dtype=float),
             )
@@ -1226,11 +1243,16 @@ def fit_finger(
         intervals[name] = (mean - hw, mean + hw)
         ses[name] = math.sqrt(var) if np.isfinite(var) else np.inf
         var_mean[name] = var
-    ratio = lsq.value("input_ratio")
+    ridx = [names.index(n) for n in ratio_names]
+    ratio = float(np.mean(lsq.x[ridx]))
+    ratio_se = math.sqrt(max(float(np.sum(lsq.cov[np.ix_(ridx, ridx)])) / len(ridx) ** 2, 0.0))
     a0 = ratio * a0_prior
     wn = values["wn"]
     g = a0 / wn**2
-    rel = math.sqrt((lsq.stderr("input_ratio") / ratio) ** 2 + 4 * var_mean["wn"] / wn**2)
+    rel = math.sqrt((ratio_se / ratio) ** 2 + 4 * var_mean["wn"] / wn**2)
+    session_gains = {
+        k: float(lsq.x[names.index(f"{k}:input_ratio")]) * a0_prior / wn**2 for k in per_session
+    }
     values["gain_ratio"] = g / g_prior
     ses["gain_ratio"] = rel * values["gain_ratio"]
     intervals["gain_ratio"] = (
@@ -1247,4 +1269,6 @@ def fit_finger(
         + ["gain_ratio"]
         + shared_names[1:]
     )
-    return FingerFit(finger, values, intervals, ses, free, lsq, trials, noise, g_prior, a0)
+    return FingerFit(
+        finger, values, intervals, ses, free, lsq, trials, noise, g_prior, a0, session_gains
+    )

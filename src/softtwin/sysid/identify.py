@@ -448,6 +448,9 @@ def identify(
     deadband = non_negative(deadband, "deadband", "rad/s")
     ds = data if isinstance(data, Dataset) else load_data(data)
     _check_structure(ds, cfg)
+    from softtwin.sysid.validate import unique_labels
+
+    unique_labels(ds)
     for tr in ds.trials:
         if tr.motor_speed is None and tr.pressure is None:
             raise DataError(
@@ -467,10 +470,12 @@ def identify(
     with serial():
         if pressure_driven:
             return _identify_pressure(ds, cfg, holdout, seed, progress, session_of)
-        return _identify(ds, cfg, holdout, seed, nonlinear, deadband, progress)
+        return _identify(ds, cfg, holdout, seed, nonlinear, deadband, progress, session_of)
 
 
-def _identify(ds, cfg, holdout, seed, nonlinear, deadband, progress) -> IdentificationResult:
+def _identify(
+    ds, cfg, holdout, seed, nonlinear, deadband, progress, session_of=None
+) -> IdentificationResult:
     notes: list[str] = []
     params: list[ParameterEstimate] = []
     updates: dict[str, object] = {}
@@ -639,7 +644,17 @@ def _identify(ds, cfg, holdout, seed, nonlinear, deadband, progress) -> Identifi
             "k2": fc.k2,
             "k3": fc.k3,
         }
-        ff = fit_finger(mine, [bases[f]] * len(mine), f, start, shared, fc.G, fc.theta_max)
+        sess = dict(zip((t.label for t in ds.trials), session_of or [None] * len(ds.trials)))
+        ff = fit_finger(
+            mine,
+            [bases[f]] * len(mine),
+            f,
+            start,
+            shared,
+            fc.G,
+            fc.theta_max,
+            sessions=[sess.get(inp.trial.label) for inp in mine],
+        )
         finger_fits[f] = ff
         tick()
         by_label = {inp.trial.label: inp for inp in mine}
@@ -675,6 +690,7 @@ def _identify(ds, cfg, holdout, seed, nonlinear, deadband, progress) -> Identifi
                 "speed rebuilt from the pressure adds an error of about 1% (docs/sysid.md)",
             )
     correlations = {f: _motor_correlations(ff) for f, ff in finger_fits.items()}
+    session_gains = _motor_session_gains(cfg, finger_fits, params, updates)
     for f, c in correlations.items():
         notes.extend(_correlation_notes(f, c))
     # ---- spread table
@@ -734,8 +750,68 @@ def _identify(ds, cfg, holdout, seed, nonlinear, deadband, progress) -> Identifi
         source=ds.source,
         synthetic=ds.synthetic,
         finger_fits=finger_fits,
+        session_gains=session_gains,
         correlations=correlations,
     )
+
+
+def _motor_session_gains(cfg, finger_fits, params, updates) -> list[SessionGain]:
+    """Each session's gain per finger (one input gain per session in the joint fit) and the
+    between-session spread as ``uncertainty.sigma_gain``."""
+    out: list[SessionGain] = []
+    spreads = []
+    for f, ff in finger_fits.items():
+        if not ff.session_gains:
+            continue
+        gains = ff.session_gains
+        for key, g in gains.items():
+            labels = [tp.label for tp in ff.trials]
+            out.append(SessionGain(key, f, g, {}, float("nan")))
+            params.append(
+                ParameterEstimate(
+                    f"sessions.{key}.fingers.{f}.G",
+                    g,
+                    None,
+                    None,
+                    "rad/kPa",
+                    "derived",
+                    None,
+                    f"the session's input gain over the nominal wn^2 ({len(labels)} trials fitted)",
+                )
+            )
+        vals = list(gains.values())
+        spreads.append((float(np.std(vals, ddof=1) / np.mean(vals)), f, len(vals)))
+    prior = cfg.uncertainty.sigma_gain
+    if not spreads:
+        params.append(
+            ParameterEstimate(
+                "uncertainty.sigma_gain",
+                prior,
+                None,
+                None,
+                "",
+                "undetermined",
+                prior,
+                "one session: no between-session spread to measure; prior kept",
+            )
+        )
+        return out
+    sig = float(np.mean([s[0] for s in spreads]))
+    params.append(
+        ParameterEstimate(
+            "uncertainty.sigma_gain",
+            sig,
+            None,
+            None,
+            "",
+            "fitted",
+            prior,
+            f"relative spread of the session gains over {spreads[0][2]} sessions"
+            + (f", mean over {len(spreads)} fingers" if len(spreads) > 1 else ""),
+        )
+    )
+    updates["uncertainty.sigma_gain"] = min(sig, 1.0)
+    return out
 
 
 def _nominal_cov(ff: FingerFit) -> tuple[list[str], np.ndarray, np.ndarray]:
@@ -754,6 +830,12 @@ def _nominal_cov(ff: FingerFit) -> tuple[list[str], np.ndarray, np.ndarray]:
             row[idx] = 1.0 / len(idx)
             rows.append(row)
             out_names.append(name)
+    ratios = [k for k, n in enumerate(names) if n.endswith(":input_ratio")]
+    if ratios:  # one input gain per session: the nominal one is their mean
+        row = np.zeros(len(names))
+        row[ratios] = 1.0 / len(ratios)
+        rows.append(row)
+        out_names.append("input_ratio")
     for n in [n for n in names if ":" not in n]:
         row = np.zeros(len(names))
         row[names.index(n)] = 1.0

@@ -34,7 +34,7 @@ from softtwin.sysid.data import DataError, Dataset, Trial, load_data
 from softtwin.sysid.driven_fit import sensed_angle, substeps_for
 from softtwin.sysid.fit import fit_percent
 
-__all__ = ["Replay", "ValidationResult", "replay_trial", "validate"]
+__all__ = ["Replay", "ValidationResult", "replay_trial", "unique_labels", "validate"]
 
 
 @dataclass
@@ -251,6 +251,30 @@ def _check(cfg: GripperConfig, trial: Trial) -> None:
             )
 
 
+def unique_labels(ds: Dataset) -> None:
+    """Refuse a data set in which two trials share a label (the name every result uses).
+
+    Parameters
+    ----------
+    ds : Dataset
+        The data.
+
+    Raises
+    ------
+    DataError
+        Naming both files, when two trials have the same label (files of one name in two
+        session folders).
+    """
+    seen: dict[str, str] = {}
+    for tr in ds.trials:
+        if tr.label in seen:
+            raise DataError(
+                f"{tr.source}: trial {tr.label!r} has the name of a trial of {seen[tr.label]}; "
+                f"give the files distinct names (the results name trials by file name)"
+            )
+        seen[tr.label] = tr.source
+
+
 def validate(config: str | Path | GripperConfig, data: str | Path | Dataset) -> ValidationResult:
     """Replay every trial of a data set through a config.
 
@@ -279,5 +303,6 @@ def validate(config: str | Path | GripperConfig, data: str | Path | Dataset) -> 
     """
     cfg = load_config(config)
     ds = data if isinstance(data, Dataset) else load_data(data)
+    unique_labels(ds)
     with serial():
         return ValidationResult(cfg, ds.source, [replay_trial(cfg, tr) for tr in ds.trials])
