@@ -707,7 +707,10 @@ class MaterialConfig(_Model):
         0.02, "time constant of the strain memory following a new maximum, s", gt=0, le=10.0
     )
     recovery_time: float = _si(
-        0.0, "recovery time constant of the softening below the memory, s; 0: none", ge=0
+        0.0,
+        "recovery time constant of the softening below the memory, s; 0: none",
+        ge=0,
+        le=1e12,
     )
 
     @model_validator(mode="after")
