@@ -690,7 +690,8 @@ def _identify(
                 "speed rebuilt from the pressure adds an error of about 1% (docs/sysid.md)",
             )
     correlations = {f: _motor_correlations(ff) for f, ff in finger_fits.items()}
-    session_gains = _motor_session_gains(cfg, finger_fits, params, updates)
+    session_of_label = dict(zip((t.label for t in ds.trials), session_of or []))
+    session_gains = _motor_session_gains(cfg, finger_fits, params, updates, session_of_label)
     for f, c in correlations.items():
         notes.extend(_correlation_notes(f, c))
     # ---- spread table
@@ -755,9 +756,10 @@ def _identify(
     )
 
 
-def _motor_session_gains(cfg, finger_fits, params, updates) -> list[SessionGain]:
-    """Each session's gain per finger (one input gain per session in the joint fit) and the
-    between-session spread as ``uncertainty.sigma_gain``."""
+def _motor_session_gains(cfg, finger_fits, params, updates, session_of) -> list[SessionGain]:
+    """Each session's gain per finger (one input gain per session in the joint fit; the trials
+    of a session share it, so their own gains are not fitted: NaN) and the between-session
+    spread as ``uncertainty.sigma_gain``."""
     out: list[SessionGain] = []
     spreads = []
     for f, ff in finger_fits.items():
@@ -765,8 +767,8 @@ def _motor_session_gains(cfg, finger_fits, params, updates) -> list[SessionGain]
             continue
         gains = ff.session_gains
         for key, g in gains.items():
-            labels = [tp.label for tp in ff.trials]
-            out.append(SessionGain(key, f, g, {}, float("nan")))
+            labels = [tp.label for tp in ff.trials if (session_of.get(tp.label) or "-") == key]
+            out.append(SessionGain(key, f, g, dict.fromkeys(labels, float("nan")), float("nan")))
             params.append(
                 ParameterEstimate(
                     f"sessions.{key}.fingers.{f}.G",
