@@ -19,6 +19,8 @@ from pathlib import Path
 from softtwin.config import ConfigError
 
 __all__ = [
+    "MAX_EPISODES",
+    "MAX_SAMPLES",
     "MAX_STEPS",
     "MAX_WORK",
     "available_memory",
@@ -303,6 +305,11 @@ MAX_STEPS = 10**8
 #: Largest number of finger-steps (steps x samples x fingers) one call may integrate: about
 #: half an hour of the compiled kernel on one core.
 MAX_WORK = 10**11
+#: Largest count a command-line flag of trials may ask for (``--samples``, ``--grasps``,
+#: ``--grasp-samples``); each call's work is also held to :data:`MAX_WORK`.
+MAX_SAMPLES = 10**7
+#: Largest number of Q-learning episodes one command may ask for.
+MAX_EPISODES = 10**5
 #: Share of the available memory one request may claim for its arrays.
 MEMORY_SHARE = 0.5
 

@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from softtwin.checks import step_budget, work_budget
 from softtwin.config import ConfigError, GripperConfig, load_config
 from softtwin.contact.objects import Box, Cylinder, GraspTask, make_object, make_task
 from softtwin.contact.params import contact_arrays
@@ -142,8 +143,11 @@ def _phases(cfg: GripperConfig, arrays: GripperArrays, task: GraspTask, speed: f
         settle = task.close_settle
     else:  # five time constants of the slowest nominal finger
         settle = 0.5 * settle_time(arrays, speed, n_sigma=0.0)
-    n_close = int(round((probe.t_stop + settle) / dt))
+    close = probe.t_stop + settle
+    step_budget(close / dt, "speed", f"speed = {speed:g} rad/s closes in {close:.4g} s")
+    n_close = int(round(close / dt))
     plan = plan_grasp(arrays, target, speed, dt, duration=n_close * dt)
+    step_budget(task.hold_time / dt, "hold", f"hold = {task.hold_time:g} s, dt = {dt:g} s")
     up = lift_profile(task, dt)
     n_hold = int(round(task.hold_time / dt))
     n_after = up.size + n_hold
@@ -388,6 +392,13 @@ def grasp_success(
     seed = np.random.SeedSequence() if seed is None else seed
     phases = _phases(cfg, arrays, task, speed)
     n_f = arrays.n_fingers
+    work_budget(
+        "samples",
+        steps=phases.w_cmd.shape[1],
+        samples=samples,
+        fingers=n_f,
+        stored_bytes=8.0 * samples * (n_f + 4) + 64.0 * min(samples, int(chunk_size)) * n_f,
+    )
     outcome = np.empty(samples, dtype=np.int64)
     fmax = np.empty((samples, n_f))
     lift_z = np.empty(samples)

@@ -69,7 +69,7 @@ def test_version(python):
 
 def test_python_m_softtwin_runs_the_command_line():
     done = softtwin("simulate", "--speed", "9", python=True)
-    assert done.returncode == 2 and done.stderr.startswith("softtwin: error: speed = 9")
+    assert done.returncode == 2 and done.stderr.startswith("softtwin: error: --speed = 9")
 
 
 def test_shell_completion():

@@ -21,6 +21,7 @@ import typer
 
 from softtwin.checks import output_file, parse_speed, whole_number
 from softtwin.cli.common import (
+    SPEED_FLAG,
     ConfigOpt,
     PresetOpt,
     QuietOpt,
@@ -53,7 +54,7 @@ def animate(
     quiet: bool = QuietOpt,
 ) -> None:
     """Write a GIF of the fingers over a grasp command or over a policy's episode."""
-    with user_errors():
+    with user_errors(SPEED_FLAG):
         output_file(out, "--out", (".gif",))
         if not (math.isfinite(fps) and 0 < fps <= 50):
             raise ConfigError(f"--fps = {fps}: allowed 0 < fps <= 50")
@@ -78,6 +79,18 @@ def animate(
         typer.echo(f"{summary}; {len(frames)} frames at {fps_used:g} fps -> {out}")
 
 
+#: Most frames one GIF may hold (a few hundred MB of images at the default size).
+MAX_FRAMES = 2000
+
+
+def _frame_budget(frames: int) -> None:
+    if frames > MAX_FRAMES:
+        raise ConfigError(
+            f"duration: the GIF would hold {frames} frames; allowed at most {MAX_FRAMES} "
+            "(a shorter --duration or a lower --fps)"
+        )
+
+
 def _grasp_frames(cfg, speed, target, seed, duration, fps, update):
     from softtwin.plotting.drawing import GripperDrawing
     from softtwin.sim import simulate
@@ -96,6 +109,7 @@ def _grasp_frames(cfg, speed, target, seed, duration, fps, update):
         title=cfg.name,
     )
     steps = range(0, run.t.size, stride)
+    _frame_budget(len(steps))
     frames = []
     try:
         for k in steps:
@@ -133,6 +147,7 @@ def _policy_frames(cfg, policy_path, target, seed, duration, fps, update):
             raise ConfigError(
                 f"duration = {duration} s: shorter than one control period {period} s"
             )
+        _frame_budget(n_steps // max(1, int(round(1.0 / (fps * period)))) + 1)
         options = None if target is None else {"target": target}
         obs, _ = env.reset(seed=0 if seed is None else seed, options=options)
         stride = max(1, int(round(1.0 / (fps * period))))

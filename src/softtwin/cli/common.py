@@ -29,6 +29,7 @@ from softtwin.io import atomic_write
 __all__ = [
     "FLAGS",
     "PROGRESS_SECONDS",
+    "SPEED_FLAG",
     "ConfigOpt",
     "CsvOpt",
     "JsonOpt",
@@ -96,14 +97,18 @@ PROGRESS_ENV = "SOFTTWIN_PROGRESS_SECONDS"
 #: not to flood the log.
 PROGRESS_SECONDS = 5.0
 
+#: The speed flag of the commands that have one (simulate, montecarlo, grasp, animate).
+SPEED_FLAG = {"speed": "--speed"}
+
 #: The flag of each library parameter whose name begins a library message (``out x.parquet:
-#: ...``, ``samples = 0: ...``); every command takes it under that flag.
+#: ...``, ``samples = 0: ...``); every command takes it under that flag. A command adds its own
+#: (``speed`` is ``--speed`` where a command has that flag) through :func:`user_errors`.
 FLAGS = {
     "dt": "--dt",
     "duration": "--duration",
+    "hold": "--hold",
     "out": "--out",
     "samples": "--samples",
-    "speed": "--speed",
     "target": "--target",
     "workers": "--workers",
 }
@@ -126,13 +131,15 @@ def fail(message: str) -> None:
     raise typer.Exit(2)
 
 
-def flag_message(text: str) -> str:
+def flag_message(text: str, flags: Optional[dict[str, str]] = None) -> str:
     """The first line of a library message, with a parameter that begins it written as its flag.
 
     Parameters
     ----------
     text : str
         The library's message; only its first line is kept.
+    flags : dict of str to str, optional
+        The command's parameter-to-flag names; default :data:`FLAGS`.
 
     Returns
     -------
@@ -144,31 +151,41 @@ def flag_message(text: str) -> str:
     >>> flag_message("out r.csv: must end in .parquet")
     '--out r.csv: must end in .parquet'
     """
+    flags = FLAGS if flags is None else flags
     line = text.splitlines()[0] if text.strip() else ""
     head, space, rest = line.partition(" ")
     name = head.removesuffix(":")
-    if not space or name not in FLAGS:
+    if not space or name not in flags:
         return line
-    return f"{FLAGS[name]}{head[len(name) :]} {rest}"
+    return f"{flags[name]}{head[len(name) :]} {rest}"
 
 
 @contextmanager
-def user_errors() -> Iterator[None]:
+def user_errors(flags: Optional[dict[str, str]] = None) -> Iterator[None]:
     """Turn the library's input errors into one line on stderr and exit status 2.
 
-    A :class:`~softtwin.config.ConfigError`, any other ``ValueError`` and an ``OSError`` raised
-    inside the block end the command through :func:`fail`, their message passed through
-    :func:`flag_message`.
+    A :class:`~softtwin.config.ConfigError`, any other ``ValueError``, an ``OSError`` and a
+    ``MemoryError`` (an allocation the budget checks did not foresee) raised inside the block
+    end the command through :func:`fail`, their message passed through :func:`flag_message`.
+
+    Parameters
+    ----------
+    flags : dict of str to str, optional
+        Parameter-to-flag names of this command, added to :data:`FLAGS`
+        (``{"speed": "--speed"}``).
 
     Raises
     ------
     typer.Exit
         With exit code 2, for an input error raised in the block.
     """
+    names = FLAGS if not flags else {**FLAGS, **flags}
     try:
         yield
     except (ConfigError, ValueError, OSError) as err:
-        fail(flag_message(str(err)) or type(err).__name__)
+        fail(flag_message(str(err), names) or type(err).__name__)
+    except MemoryError:
+        fail("out of memory: the request is larger than this machine holds; ask for less")
 
 
 def resolve_config(preset: str, config: Optional[Path]) -> GripperConfig:

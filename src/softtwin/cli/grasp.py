@@ -7,8 +7,9 @@ from typing import Optional
 
 import typer
 
-from softtwin.checks import output_file, parse_speed, whole_number
+from softtwin.checks import MAX_SAMPLES, output_file, parse_speed, whole_number
 from softtwin.cli.common import (
+    SPEED_FLAG,
     ConfigOpt,
     CsvOpt,
     JsonOpt,
@@ -102,7 +103,7 @@ def grasp(
     from softtwin.contact.objects import make_object, make_task
     from softtwin.grasp import grasp_run, grasp_success
 
-    with user_errors():
+    with user_errors(SPEED_FLAG):
         try:
             cfg = resolve_config(preset, config)
             v = parse_speed(speed, "--speed")
@@ -135,6 +136,7 @@ def grasp(
             if plot is not None:
                 output_file(plot, "--plot", (".png",))
             csv_path(csv)
+            whole_number(samples, "--samples", low=1, high=MAX_SAMPLES)
             chunk = max(1, min(4096, samples // 20 or 1))
             with progress("grasp", quiet) as update:
                 res = grasp_success(

@@ -9,7 +9,14 @@ from typing import Optional
 import numpy as np
 import typer
 
-from softtwin.checks import output_file, output_folder, parse_speed, whole_number
+from softtwin.checks import (
+    MAX_EPISODES,
+    MAX_SAMPLES,
+    output_file,
+    output_folder,
+    parse_speed,
+    whole_number,
+)
 from softtwin.cli.common import (
     ConfigOpt,
     JsonOpt,
@@ -61,7 +68,8 @@ def train_q(
 
     with user_errors():
         cfg = resolve_config(preset, config)
-        whole_number(episodes, "--episodes", low=1)
+        whole_number(episodes, "--episodes", low=1, high=MAX_EPISODES)
+        whole_number(samples, "--samples", low=2, high=MAX_SAMPLES)  # a sigma needs two
         whole_number(seed, "--seed")
         if out is not None:
             output_file(out, "--out", (".npz", ".json"))
@@ -140,6 +148,10 @@ def reproduce(
     with user_errors():
         cfg = resolve_config(preset, config)
         whole_number(seed, "--seed")
+        whole_number(samples, "--samples", low=2, high=MAX_SAMPLES)
+        whole_number(episodes, "--episodes", low=1, high=MAX_EPISODES)
+        whole_number(grasps, "--grasps", low=1, high=MAX_EPISODES)
+        whole_number(grasp_samples, "--grasp-samples", low=0, high=MAX_SAMPLES)
         output_folder(out, "--out", parents=True)
         with progress("reproduce", quiet) as update:
             summary = run_reproduce(

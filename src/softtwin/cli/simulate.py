@@ -11,6 +11,7 @@ import typer
 
 from softtwin.checks import output_file, parse_speed, whole_number
 from softtwin.cli.common import (
+    SPEED_FLAG,
     ConfigOpt,
     CsvOpt,
     JsonOpt,
@@ -63,7 +64,7 @@ def simulate(
     """
     from softtwin import sim
 
-    with user_errors():
+    with user_errors(SPEED_FLAG):
         cfg = resolve_config(preset, config)
         v = parse_speed(speed, "--speed")
         tgt = parse_angles(target, "--target")
@@ -163,7 +164,7 @@ def montecarlo(
     """
     from softtwin import sim
 
-    with user_errors():
+    with user_errors(SPEED_FLAG):
         cfg = resolve_config(preset, config)
         v = parse_speed(speed, "--speed")
         tgt = parse_angles(target, "--target")

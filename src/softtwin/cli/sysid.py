@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import os
+import shutil
+import tempfile
 import warnings
 from pathlib import Path
 from typing import Optional
@@ -79,9 +82,7 @@ def identify(
                 )
         for w in caught:
             typer.echo(f"softtwin: warning: {str(w.message).splitlines()[0]}", err=True)
-        if report is not None:
-            result.write_report(report)
-        result.write_config(out)
+        _write_outputs(result, out, report)
     if as_json:
         where = {"out": str(out), "report": None if report is None else str(report)}
         write_json(result.to_dict() | where)
@@ -124,3 +125,27 @@ def identify(
         if w not in shown:
             console.print(f"[bold]warning:[/bold] {w}")
     console.print(f"config: {out}" + (f"; report: {report}" if report is not None else ""))
+
+
+def _write_outputs(result, out: Path, report: Optional[Path]) -> None:
+    """The config and the report, both or neither: each is written under a temporary name
+    beside its target and moved in place only once both are complete."""
+    folder = out.absolute().parent
+    fd, name = tempfile.mkstemp(prefix=f".{out.stem}.", suffix=".toml", dir=folder)
+    os.close(fd)
+    tmp_out = Path(name)
+    tmp_report = None
+    try:
+        result.write_config(tmp_out)
+        if report is not None:
+            parent = report.absolute().parent
+            tmp_report = Path(tempfile.mkdtemp(prefix=f".{report.name}.", dir=parent))
+            result.write_report(tmp_report)
+            report.mkdir(exist_ok=True)
+            for f in sorted(tmp_report.iterdir()):
+                os.replace(f, report / f.name)
+        os.replace(tmp_out, out)
+    finally:
+        tmp_out.unlink(missing_ok=True)
+        if tmp_report is not None:
+            shutil.rmtree(tmp_report, ignore_errors=True)

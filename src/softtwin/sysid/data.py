@@ -31,24 +31,61 @@ the logged times). A ``session`` column and a session folder must agree.
 Errors are :class:`DataError` (a ``ValueError``) with one line naming the file, the column
 and the first bad line of the file (line 1 is the first line of the file, so the header's
 line when there are no comments).
+
+Values must also be plausible (:data:`LIMITS`): ``|t|`` at most 1e6 s, ``|motor_speed|`` 1e4
+rad/s, ``|pressure|`` and ``|pressure_command|`` 1e5 kPa, ``|theta_i|`` 100 rad; a trial
+lasts at most :data:`MAX_TRIAL_SECONDS` (time logged in milliseconds is refused), and no gap
+between two time stamps exceeds both 5 s and 100 times the trial's median interval (a
+mistyped stamp). Files are read as a stream, row by row into typed columns, so a log needs
+about its own size in memory, never a copy of its text per cell.
 """
 
 from __future__ import annotations
 
 import csv
-import io
 import math
 import re
 import warnings
+from array import array
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-__all__ = ["MIN_ROWS", "DataError", "DataWarning", "Dataset", "Trial", "load_data", "read_csv"]
+__all__ = [
+    "LIMITS",
+    "MAX_GAP_RATIO",
+    "MAX_GAP_SECONDS",
+    "MAX_TRIAL_SECONDS",
+    "MIN_ROWS",
+    "DataError",
+    "DataWarning",
+    "Dataset",
+    "Trial",
+    "load_data",
+    "read_csv",
+]
 
 #: Fewest rows a trial needs to be fitted.
 MIN_ROWS = 30
+
+#: Largest magnitude of each column's values, with its unit; ``theta`` stands for every
+#: ``theta_<i>``. Beyond them a value is a logging error, not a measurement.
+LIMITS = {
+    "t": (1e6, "s"),
+    "motor_speed": (1e4, "rad/s"),
+    "pressure": (1e5, "kPa"),
+    "pressure_command": (1e5, "kPa"),
+    "theta": (100.0, "rad"),
+    "trial": (1e9, ""),
+    "pump": (1e3, ""),
+}
+#: Longest trial, s (an hour; time logged in milliseconds makes a 4 s trial 4000 "s").
+MAX_TRIAL_SECONDS = 3600.0
+#: A gap between two time stamps longer than this many median intervals of its trial...
+MAX_GAP_RATIO = 100.0
+#: ... and longer than this, s, is refused as a mistyped time stamp.
+MAX_GAP_SECONDS = 5.0
 
 _THETA = re.compile(r"^theta_(\d+)$")
 _KNOWN = ("t", "motor_speed", "pressure", "pressure_command", "trial", "pump", "session")
@@ -281,44 +318,15 @@ def _read(path: Path, notes: list[str], folder_session: str | None) -> list[Tria
     if path.suffix.lower() != ".csv":
         raise DataError(f"{src}: not a CSV file (expected a .csv file or a folder of them)")
     try:
-        text = path.read_bytes().decode("utf-8-sig")
+        with open(path, encoding="utf-8-sig", newline="") as fh:
+            parsed = _parse(fh, src, notes)
     except UnicodeDecodeError:
         raise DataError(f"{src}: not a CSV file (not UTF-8 text)") from None
     except OSError as err:
         raise DataError(f"{src}: cannot be read ({err.strerror or err})") from None
-    if "\x00" in text:
-        raise DataError(f"{src}: not a CSV file (binary content)")
-    rows, comments = _rows(text, src)
-    synthetic = any("synthetic" in c.lower() for c in comments)
-    if not rows:
-        raise DataError(f"{src}: no header line (the file is empty)")
-    header_line, header = rows[0]
-    columns = _header(header, header_line, src, notes)
-    body = rows[1:]
-    if not body:
-        raise DataError(f"{src}: column 't', line {header_line}: no data rows after the header")
-    values = _cells(body, header, columns, src)
-    return _split_trials(values, body, columns, src, synthetic, folder_session)
-
-
-def _rows(text: str, src: str) -> tuple[list[tuple[int, list[str]]], list[str]]:
-    rows: list[tuple[int, list[str]]] = []
-    comments: list[str] = []
-    reader = csv.reader(io.StringIO(text))
-    line = 0
-    try:
-        for row in reader:
-            start = line + 1
-            line = reader.line_num
-            if not row or all(not c.strip() for c in row):
-                continue
-            if row[0].lstrip().startswith("#"):
-                comments.append(",".join(row))
-                continue
-            rows.append((start, row))
-    except csv.Error as err:
-        raise DataError(f"{src}: line {reader.line_num}: not valid CSV ({err})") from None
-    return rows, comments
+    values, lines, columns, synthetic = parsed
+    _plausible(values, lines, src)
+    return _split_trials(values, lines, columns, src, synthetic, folder_session)
 
 
 def _header(header: list[str], line: int, src: str, notes: list[str]) -> dict[str, int]:
@@ -363,65 +371,131 @@ def _header(header: list[str], line: int, src: str, notes: list[str]) -> dict[st
     return used
 
 
-def _cells(body, header, columns: dict[str, int], src: str) -> dict[str, np.ndarray]:
-    n_cols = len(header)
-    out: dict[str, np.ndarray] = {
-        name: np.empty(len(body), dtype=object if name in _TEXT else np.float64) for name in columns
-    }
-    order = sorted(columns.items(), key=lambda kv: kv[1])
-    for r, (line, row) in enumerate(body):
-        if len(row) < n_cols:
-            missing = header[len(row)].strip()
-            raise DataError(
-                f"{src}: column {missing!r}, line {line}: row has {len(row)} cells, "
-                f"the header has {n_cols}"
-            )
-        if len(row) > n_cols:
-            raise DataError(
-                f"{src}: column {n_cols + 1} (no name), line {line}: row has "
-                f"{len(row)} cells, the header has {n_cols}"
-            )
-        for name, k in order:
-            cell = row[k].strip()
-            if not cell:
-                need = "a name" if name in _TEXT else "a number"
-                raise DataError(
-                    f"{src}: column {name!r}, line {line}: empty cell; every cell must be {need}"
-                )
-            if name in _TEXT:
-                out[name][r] = cell
+def _text_lines(fh, src: str):
+    """The file's lines, refusing binary content (a NUL character) where it appears."""
+    for text in fh:
+        if "\x00" in text:
+            raise DataError(f"{src}: not a CSV file (binary content)")
+        yield text
+
+
+class _Columns:
+    """Typed columns filled row by row: floats in ``array('d')``, a text column as indices
+    into its distinct values, the file line of each row in ``array('q')``."""
+
+    def __init__(self, columns: dict[str, int]):
+        self.numbers = {name: array("d") for name in columns if name not in _TEXT}
+        self.texts = {name: array("q") for name in columns if name in _TEXT}
+        self.names: dict[str, dict[str, int]] = {name: {} for name in self.texts}
+        self.lines = array("q")
+
+    def arrays(self) -> tuple[dict[str, np.ndarray], np.ndarray]:
+        out: dict[str, np.ndarray] = {
+            name: np.frombuffer(col, dtype=np.float64) for name, col in self.numbers.items()
+        }
+        for name, col in self.texts.items():
+            distinct = np.empty(len(self.names[name]), dtype=object)
+            distinct[:] = list(self.names[name])
+            out[name] = distinct[np.frombuffer(col, dtype=np.int64)]
+        return out, np.frombuffer(self.lines, dtype=np.int64)
+
+
+def _parse(fh, src: str, notes: list[str]):
+    """Read the rows one at a time into typed columns; the first bad cell ends the read."""
+    reader = csv.reader(_text_lines(fh, src))
+    line = 0
+    synthetic = False
+    header: list[str] | None = None
+    store: _Columns | None = None
+    try:
+        for row in reader:
+            start = line + 1
+            line = reader.line_num
+            if not row or all(not c.strip() for c in row):
                 continue
-            try:
-                v = float(cell)
-            except ValueError:
-                raise DataError(
-                    f"{src}: column {name!r}, line {line}: {cell!r} is not a number"
-                ) from None
-            if not math.isfinite(v):
-                raise DataError(
-                    f"{src}: column {name!r}, line {line}: {cell!r} is not a finite "
-                    f"number (NaN or infinite)"
-                )
-            out[name][r] = v
-    for name in ("trial", "pump"):
-        if name in out:
-            vals = out[name]
-            bad = np.flatnonzero((vals != np.round(vals)) | (vals < 0))
-            if bad.size:
-                r = int(bad[0])
-                cell = body[r][1][columns[name]].strip()
-                raise DataError(
-                    f"{src}: column {name!r}, line {body[r][0]}: {cell!r} is not a "
-                    f"whole number >= 0"
-                )
-    return out
+            if row[0].lstrip().startswith("#"):
+                synthetic = synthetic or "synthetic" in ",".join(row).lower()
+                continue
+            if header is None:
+                header_line, header = start, row
+                columns = _header(header, header_line, src, notes)
+                order = sorted(columns.items(), key=lambda kv: kv[1])
+                store = _Columns(columns)
+                continue
+            assert store is not None
+            _row(row, start, header, order, store, src)
+    except csv.Error as err:
+        raise DataError(f"{src}: line {reader.line_num}: not valid CSV ({err})") from None
+    if header is None or store is None:
+        raise DataError(f"{src}: no header line (the file is empty)")
+    if not store.lines:
+        raise DataError(f"{src}: column 't', line {header_line}: no data rows after the header")
+    values, lines = store.arrays()
+    return values, lines, columns, synthetic
+
+
+def _row(row: list[str], line: int, header: list[str], order, store: _Columns, src: str) -> None:
+    n_cols = len(header)
+    if len(row) < n_cols:
+        missing = header[len(row)].strip()
+        raise DataError(
+            f"{src}: column {missing!r}, line {line}: row has {len(row)} cells, "
+            f"the header has {n_cols}"
+        )
+    if len(row) > n_cols:
+        raise DataError(
+            f"{src}: column {n_cols + 1} (no name), line {line}: row has "
+            f"{len(row)} cells, the header has {n_cols}"
+        )
+    for name, k in order:
+        cell = row[k].strip()
+        if not cell:
+            need = "a name" if name in _TEXT else "a number"
+            raise DataError(
+                f"{src}: column {name!r}, line {line}: empty cell; every cell must be {need}"
+            )
+        if name in _TEXT:
+            distinct = store.names[name]
+            store.texts[name].append(distinct.setdefault(cell, len(distinct)))
+            continue
+        try:
+            v = float(cell)
+        except ValueError:
+            raise DataError(
+                f"{src}: column {name!r}, line {line}: {cell!r} is not a number"
+            ) from None
+        if not math.isfinite(v):
+            raise DataError(
+                f"{src}: column {name!r}, line {line}: {cell!r} is not a finite "
+                f"number (NaN or infinite)"
+            )
+        if name in ("trial", "pump") and (v != round(v) or v < 0):
+            raise DataError(
+                f"{src}: column {name!r}, line {line}: {cell!r} is not a whole number >= 0"
+            )
+        store.numbers[name].append(v)
+    store.lines.append(line)
+
+
+def _plausible(values: dict[str, np.ndarray], lines: np.ndarray, src: str) -> None:
+    """Refuse values beyond :data:`LIMITS`, naming the first one's column and line."""
+    for name, col in values.items():
+        if name in _TEXT:
+            continue
+        limit, unit = LIMITS["theta" if _THETA.match(name) else name]
+        bad = np.flatnonzero(np.abs(col) > limit)
+        if bad.size:
+            k = int(bad[0])
+            raise DataError(
+                f"{src}: column {name!r}, line {lines[k]}: {col[k]:g} is not plausible; "
+                f"allowed |{name}| <= {limit:g}{' ' + unit if unit else ''}"
+            )
 
 
 def _split_trials(
-    values, body, columns, src: str, synthetic: bool, folder_session: str | None
+    values, lines, columns, src: str, synthetic: bool, folder_session: str | None
 ) -> list[Trial]:
-    lines = np.array([line for line, _ in body])
-    n = len(body)
+    n = len(lines)
     if "trial" in values:
         ids = values["trial"].astype(np.int64)
         starts = [0] + [k for k in range(1, n) if ids[k] != ids[k - 1]]
@@ -462,6 +536,7 @@ def _split_trials(
                 f"does not increase (previous {values['t'][k - 1]:g} s); t must be "
                 f"strictly increasing within a trial"
             )
+        _time_span(t, step, lines[lo:hi], src, where)
         pump = 0
         if "pump" in values:
             p = values["pump"][lo:hi]
@@ -491,6 +566,26 @@ def _split_trials(
             )
         )
     return trials
+
+
+def _time_span(t: np.ndarray, step: np.ndarray, lines: np.ndarray, src: str, where: str) -> None:
+    """Refuse a trial longer than an hour or with a gap that can only be a mistyped stamp."""
+    span = float(t[-1] - t[0])
+    if span > MAX_TRIAL_SECONDS:
+        raise DataError(
+            f"{src}: column 't', line {lines[-1]}: {where}the trial spans {span:g} s; allowed "
+            f"at most {MAX_TRIAL_SECONDS:g} s (time logged in milliseconds? t is in seconds)"
+        )
+    median = float(np.median(step))
+    gap = np.flatnonzero((step > MAX_GAP_RATIO * median) & (step > MAX_GAP_SECONDS))
+    if gap.size:
+        k = int(gap[0]) + 1
+        raise DataError(
+            f"{src}: column 't', line {lines[k]}: {where}time {t[k]:g} s comes {step[k - 1]:g} s "
+            f"after the previous stamp, {step[k - 1] / median:.0f} times the median interval "
+            f"{median:g} s; a mistyped time stamp? (allowed gaps up to {MAX_GAP_SECONDS:g} s "
+            f"or {MAX_GAP_RATIO:g} median intervals)"
+        )
 
 
 def _session(values, lines, lo: int, hi: int, src: str, where: str, folder: str | None):
