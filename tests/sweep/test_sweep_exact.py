@@ -5,6 +5,7 @@ failed rows, foreign tables refused, and a local cluster that only its own clien
 from __future__ import annotations
 
 import asyncio
+import math
 import os
 import sys
 import urllib.error
@@ -13,6 +14,8 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 pytest.importorskip("distributed", reason="the sweep extra is installed by `make test`")
 pytest.importorskip("cryptography", reason="the local cluster's TLS needs cryptography")
@@ -233,3 +236,30 @@ async def _call_worker(address, security):
         await comm.read()
     finally:
         await comm.close()
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    wns=st.lists(
+        st.one_of(
+            st.floats(1.0, 3.0),
+            st.integers(1, 3),
+            st.sampled_from(["1.9", True, None, float("nan"), 1e9]),
+        ),
+        min_size=1,
+        max_size=4,
+    ),
+    seeds=st.one_of(st.integers(1, 3), st.lists(st.integers(0, 5), min_size=1, max_size=3)),
+)
+def test_any_spec_is_refused_or_has_unique_normalised_points(wns, seeds):
+    try:
+        s = spec({"fingers.0.wn": wns}, seeds=seeds)
+    except ConfigError as err:
+        assert "\n" not in str(err) and str(err).startswith("spec.toml")
+        return
+    ids = [p.point_id for p in s.points]
+    assert len(ids) == len(set(ids))
+    assert [p.index for p in s.points] == list(range(len(ids)))
+    for p in s.points:
+        v = p.values["fingers.0.wn"]
+        assert type(v) is float and math.isfinite(v)
