@@ -256,3 +256,34 @@ def test_every_refusal_is_a_value_error():
         positive(-1, "x")
     with pytest.raises(ValueError):
         parse_speed("fast")
+
+
+def test_budgets_refuse_what_exceeds_the_limits_naming_the_parameter():
+    import os
+
+    from softtwin.checks import (
+        MAX_STEPS,
+        MAX_WORK,
+        available_memory,
+        memory_budget,
+        step_budget,
+        work_budget,
+        worker_budget,
+    )
+
+    assert step_budget(MAX_STEPS, "duration") == MAX_STEPS
+    for steps in (MAX_STEPS + 1, float("inf"), float("nan")):
+        with pytest.raises(ConfigError, match="^duration: the request needs"):
+            step_budget(steps, "duration")
+    work_budget("samples", steps=MAX_WORK // 4, samples=2, fingers=2)
+    with pytest.raises(ConfigError, match="^samples: .* finger-steps; allowed at most 1e\\+11"):
+        work_budget("samples", steps=MAX_WORK // 4, samples=2, fingers=3)
+    free = available_memory()
+    assert free > 0
+    memory_budget("samples", 0.05 * free)  # wide margins: free memory moves between calls
+    with pytest.raises(ConfigError, match="^samples: the request needs .* MiB"):
+        memory_budget("samples", 1.5 * free)
+    assert worker_budget(os.cpu_count() or 1) == (os.cpu_count() or 1)
+    for bad in (0, (os.cpu_count() or 1) + 1, 1.0, True, "2"):
+        with pytest.raises(ConfigError, match="^workers = "):
+            worker_budget(bad)
