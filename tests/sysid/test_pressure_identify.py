@@ -218,3 +218,11 @@ def test_plot_replay_draws_measured_against_replayed(logs, result):
     np.testing.assert_allclose(
         res.get_lines()[0].get_ydata(), np.degrees(r.measured[0] - r.simulated[0])
     )
+
+
+def test_holdout_trials_are_replayed_apart(logs):
+    res = identify(logs, "one-finger", holdout=0.34, seed=3)
+    assert len(res.trial_fits) == 2 and len(res.holdout_fits) == 1
+    held = res.holdout_fits[0]
+    assert held.role == "holdout" and held.label not in res.pressure_fits[0].gains
+    assert held.fit_percent[0] > 97.0

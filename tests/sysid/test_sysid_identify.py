@@ -598,3 +598,20 @@ def test_two_trials_of_one_name_are_refused_in_one_line(tmp_path):
         identify(tmp_path, "paper")
     msg = str(e.value)
     assert "\n" not in msg and "steps.csv#trial0" in msg and "distinct names" in msg
+
+
+def test_validate_replays_motor_speed_logs_as_identify_does(nominal, nominal_trials, tmp_path):
+    from softtwin.sysid import validate
+
+    # with the pressure logged too, validate drives the fingers by it; without, by the motor
+    logs = write_trials(tmp_path / "motor", "steps.csv", drop(nominal_trials, "pressure"))
+    replay = validate(nominal.config, logs)
+    assert [r.input for r in replay.trials] == ["motor_speed"] * len(replay.trials)
+    by_label = {tf.label: tf for tf in nominal.trial_fits + nominal.holdout_fits}
+    for r in replay.trials:
+        tf = by_label[r.label]
+        np.testing.assert_allclose(r.simulated, tf.simulated, atol=1e-12)
+        assert r.fit == pytest.approx([tf.fit_percent[f] for f in r.fingers], abs=1e-9)
+    regulator = nominal.config.with_updates({"pumps.0.source": "regulator"})
+    with pytest.raises(DataError, match="motor speed drives a syringe"):
+        validate(regulator, logs)

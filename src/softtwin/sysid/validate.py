@@ -205,6 +205,7 @@ def replay_trial(cfg: GripperConfig, trial: Trial) -> Replay:
             [max(f.zeta_load, f.zeta_unload) for f in fc],
         )
         theta = drive_fingers(cfg, t, rows, substeps=sub)[list(fingers)]
+        sim = sensed_angle(t, theta, sens.angle_delay)
     else:
         if pump.source != "syringe":
             raise DataError(
@@ -212,24 +213,25 @@ def replay_trial(cfg: GripperConfig, trial: Trial) -> Replay:
                 f"pumps.{trial.pump}.source is {pump.source!r} in {cfg.name!r}; log the "
                 f"pressure or the set point"
             )
-        theta = _syringe(cfg, trial, t)
+        sim = _syringe(cfg, trial)
         source = "motor_speed"
-    sim = sensed_angle(t, theta, sens.angle_delay)
     meas = np.asarray(trial.theta, dtype=float)
     fit = [fit_percent(meas[a], sim[a]) for a in range(len(fingers))]
     return Replay(trial.label, source, fingers, t, meas, sim, fit, trial.session)
 
 
-def _syringe(cfg: GripperConfig, trial: Trial, t: np.ndarray) -> np.ndarray:
+def _syringe(cfg: GripperConfig, trial: Trial) -> np.ndarray:
+    """The syringe run on the engine grid of :func:`softtwin.sysid.fit.prepare_trial`, read at
+    the logged times less the angle delay (as identify replays its trials)."""
     from softtwin.sim import simulate
-    from softtwin.sysid.fit import prepare_trial
+    from softtwin.sysid.fit import delayed, prepare_trial
 
     inp = prepare_trial(trial, cfg, cfg.pumps[trial.pump].B)
     profile = np.zeros((cfg.n_pumps, inp.n_steps))
     profile[inp.pump] = inp.w
     run = simulate(cfg, motor_speed=profile, dt=inp.dt, nominal=True)
     grid = np.asarray(run.theta)[list(trial.fingers)]
-    return np.stack([np.interp(t, inp.grid, row) for row in grid])
+    return delayed(inp, grid, cfg.sensors.angle_delay)
 
 
 def _check(cfg: GripperConfig, trial: Trial) -> None:
