@@ -153,3 +153,20 @@ def test_documented_slopes_are_the_computed_ones():
             for x in found:
                 assert x == round(value, digits), (where, label, x, value)
     assert _numbers_after(docs, "f'(theta_max)") == [round(slope(tmax), 2)]
+
+
+def test_the_open_loop_policy_reaches_the_nonlinear_target_in_the_env():
+    """OpenLoopGrasp plans with the same travel: the nominal stiffening fingers settle within 1%
+    of the target in GripperControl-v0 (at pi/3, whose half-step travel error is 0.3%)."""
+    import gymnasium as gym
+
+    from softtwin.policies import OpenLoopGrasp
+
+    env = gym.make("softtwin/GripperControl-v0", config="nonlinear", domain_randomization=False)
+    policy = OpenLoopGrasp(env.unwrapped.settings, np.pi / 3)
+    for target in (0.7, 1.2):
+        obs, info = env.reset(seed=0, options={"target": target, "new_gripper": True})
+        policy.reset(info["target"])
+        for _ in range(600):  # 30 s: the travel takes up to 10 s at pi/3, then it settles
+            obs, *_ = env.step(policy(obs))
+        np.testing.assert_allclose(obs[:2], target, rtol=0.01)
