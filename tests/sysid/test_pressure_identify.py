@@ -41,7 +41,7 @@ def true_config(**changes):
     return load_config("one-finger").with_updates(TRUE | changes)
 
 
-def make_trial(cfg, seed, levels=(80.0, 50.0), on=4.0, off=4.0):
+def make_trial(cfg, seed, levels=(80.0, 50.0), on=4.0, off=4.0, substeps=8):
     """Set-point steps through the regulator, fingers and sensors; irregular 20-40 ms samples."""
     rng = np.random.default_rng(seed)
     t = np.concatenate([[0.0], np.cumsum(rng.uniform(0.02, 0.04, size=2000))])
@@ -52,7 +52,7 @@ def make_trial(cfg, seed, levels=(80.0, 50.0), on=4.0, off=4.0):
         u[(t >= start) & (t < start + on)] = level
     pump = cfg.pumps[0]
     p = regulator_pressure(t, u, tau=pump.tau, rate_limit=pump.rate_limit)
-    theta = drive_fingers(cfg, t, p, substeps=8)
+    theta = drive_fingers(cfg, t, p, substeps=substeps)
     return {
         "t": t,
         "pressure": sense_pressure(p, cfg.sensors, rng),
@@ -226,3 +226,14 @@ def test_holdout_trials_are_replayed_apart(logs):
     held = res.holdout_fits[0]
     assert held.role == "holdout" and held.label not in res.pressure_fits[0].gains
     assert held.fit_percent[0] > 97.0
+
+
+def test_a_parameter_at_a_bound_of_its_search_is_a_warning(tmp_path):
+    """An unloading far slower than any damping the search allows: zeta_unload ends on its
+    upper bound (20), and identify says so."""
+    cfg = true_config(**{"fingers.0.zeta_unload": 60.0, "substeps": 20})
+    for k in range(2):
+        write(tmp_path, f"slow_{k}.csv", make_trial(cfg, 30 + k, substeps=80))
+    res = identify(tmp_path, "one-finger")
+    assert any("zeta_unload sits at a bound of its search (20)" in w for w in res.warnings)
+    assert any("zeta_unload" in w for w in res.to_dict()["warnings"])

@@ -1890,6 +1890,9 @@ def _identify_pressure(ds, cfg, holdout, seed, progress, session_of) -> Identifi
             f"plateau is {reg.steady_ratio:.4g} of the set point"
         )
         for name in reg.lsq.at_bound():
+            if name == "tau" and reg.tau <= 0.0:
+                notes.append(f"pumps.{j}.tau is at its physical limit, 0 s (no lag)")
+                continue
             warn.append(
                 f"pumps.{j}.{name} sits at a bound of its search ({reg.lsq.value(name):.4g})"
             )
