@@ -1,5 +1,5 @@
 """The reproduce figures say what is lag and what is hysteresis, and the paper preset's
-summary.json stays as it was (a frozen copy of the run before the labels, timings aside)."""
+summary.json equals a frozen copy of the run before the labels (timings aside)."""
 
 from __future__ import annotations
 
