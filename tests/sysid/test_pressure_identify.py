@@ -237,3 +237,20 @@ def test_a_parameter_at_a_bound_of_its_search_is_a_warning(tmp_path):
     res = identify(tmp_path, "one-finger")
     assert any("zeta_unload sits at a bound of its search (20)" in w for w in res.warnings)
     assert any("zeta_unload" in w for w in res.to_dict()["warnings"])
+
+
+def test_an_offset_the_data_do_not_pin_down_keeps_the_prior_and_says_so(logs, monkeypatch):
+    """With a resolution finer than the fit's interval, the offset counts as undetermined: a
+    note says so, the prior (0) is written and the fit is repeated without it."""
+    import sys
+
+    # the module, not the function of the same name that softtwin.sysid exports
+    monkeypatch.setattr(sys.modules["softtwin.sysid.identify"], "OFFSET_RESOLUTION", 1e-6)
+    res = identify(logs, "one-finger")
+    p = res.parameter("sensors.pressure_offset")
+    assert p.status == "undetermined" and p.value == 0.0 and p.low is None
+    assert res.config.sensors.pressure_offset == 0.0
+    assert any("do not determine the pressure offset" in n for n in res.notes)
+    assert "offset" not in res.pressure_fits[0].names
+    # the delay is still fitted, and the refit without the offset absorbs 3 kPa into the fit
+    assert res.parameter("sensors.angle_delay").status == "fitted"
