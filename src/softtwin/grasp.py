@@ -20,8 +20,16 @@ from softtwin.config import ConfigError, GripperConfig, load_config
 from softtwin.contact.objects import Box, Cylinder, GraspTask, make_object, make_task
 from softtwin.contact.params import contact_arrays
 from softtwin.contact.state import OBJ_RECORDED, OBJ_X, OBJ_Y, OBJ_Z, ContactState
+from softtwin.engine.physical import PhysicalState
+from softtwin.engine.physical_contact import physical_contact_advance
 from softtwin.engine.rollout import GripperState, advance
 from softtwin.model.command import check_speed, plan_grasp, settle_time
+from softtwin.model.mechanics import (
+    PhysicalArrays,
+    physical_settle_time,
+    physical_substeps,
+    plan_physical_grasp,
+)
 from softtwin.model.params import GripperArrays
 from softtwin.model.uncertainty import standard_draws
 
@@ -138,15 +146,28 @@ class _Phases:
 def _phases(cfg: GripperConfig, arrays: GripperArrays, task: GraspTask, speed: float) -> _Phases:
     dt = cfg.dt
     target = cfg.default_target if task.target is None else task.target
-    probe = plan_grasp(arrays, target, speed, dt, duration=dt)
-    if task.close_settle is not None:
-        settle = task.close_settle
-    else:  # five time constants of the slowest nominal finger
-        settle = 0.5 * settle_time(arrays, speed, n_sigma=0.0)
+    if cfg.physical is None:
+
+        def plan_for(duration):
+            return plan_grasp(arrays, target, speed, dt, duration=duration)
+
+        def full_settle():  # the slowest nominal finger's settle time
+            return settle_time(arrays, speed, n_sigma=0.0)
+    else:  # the physical tier plans with its own static law and settles by its creep
+        parr = PhysicalArrays.from_config(cfg)
+
+        def plan_for(duration):
+            return plan_physical_grasp(cfg, parr, target, speed, dt, duration=duration)
+
+        def full_settle():
+            return physical_settle_time(parr)
+
+    probe = plan_for(dt)
+    settle = task.close_settle if task.close_settle is not None else 0.5 * full_settle()
     close = probe.t_stop + settle
     step_budget(close / dt, "speed", f"speed = {speed:g} rad/s closes in {close:.4g} s")
     n_close = int(round(close / dt))
-    plan = plan_grasp(arrays, target, speed, dt, duration=n_close * dt)
+    plan = plan_for(n_close * dt)
     step_budget(task.hold_time / dt, "hold", f"hold = {task.hold_time:g} s, dt = {dt:g} s")
     up = lift_profile(task, dt)
     n_hold = int(round(task.hold_time / dt))
@@ -191,7 +212,56 @@ def _setup(cfg, obj, task, speed):
     return cfg, obj, task, arrays, speed, carr
 
 
+def _run_physical(cfg, carr, phases, xi, record, backend):
+    """:func:`_run` on the physical tier (real finger inertia, one air state per chamber)."""
+    parr = PhysicalArrays.from_config(cfg)
+    n_sub = physical_substeps(parr, cfg.dt, least=cfg.substeps)
+    p_state = PhysicalState.initial(xi.shape[0], parr)
+    c_state = ContactState.initial(xi.shape[0], carr)
+    nc = phases.n_close
+    outs, recs = [], []
+    force_close = None
+    for cut in (slice(0, nc), slice(nc, None)):
+        outs.append(
+            physical_contact_advance(
+                parr,
+                xi,
+                p_state,
+                c_state,
+                phases.w_cmd[None, :, cut],
+                phases.goal[None, :, cut],
+                phases.lift[None, cut],
+                cfg.dt,
+                n_sub,
+                record=record,
+                backend=backend,
+            )
+        )
+        recs.append((c_state.obj_out, c_state.force_out))
+        if force_close is None:
+            force_close = c_state.force.copy()
+    rec = None
+    if record:
+        fin = p_state.finger
+        rec = {
+            "theta": np.concatenate([outs[0][0], outs[1][0], fin[:, :, 1, None]], axis=2),
+            "chamber_pressure": np.concatenate(
+                [outs[0][1], outs[1][1], fin[:, :, 0, None]], axis=2
+            ),
+            "pressure": np.concatenate(
+                [outs[0][2], outs[1][2], p_state.pump[:, :, 1, None]], axis=2
+            ),
+            "object": np.concatenate(
+                [recs[0][0], recs[1][0], c_state.obj[:, list(OBJ_RECORDED), None]], axis=2
+            ),
+            "force": np.concatenate([recs[0][1], recs[1][1], c_state.force[:, :, None]], axis=2),
+        }
+    return p_state, c_state, force_close, rec
+
+
 def _run(cfg, arrays, carr, phases, xi, record, backend):
+    if cfg.physical is not None:
+        return _run_physical(cfg, carr, phases, xi, record, backend)
     n = xi.shape[0]
     g_state = GripperState.initial(n, arrays)
     c_state = ContactState.initial(n, carr)
@@ -465,6 +535,9 @@ class GraspRun:
         The palm's y in the grasp plane, m (None: no palm).
     config_name : str
         Name of the config.
+    chamber_pressure : ndarray, (F, T) or None
+        Each finger's chamber pressure on the physical tier, kPa (``pressure`` is then the
+        pump line's); None on the paper tier.
     """
 
     t: np.ndarray
@@ -480,6 +553,7 @@ class GraspRun:
     shape: Cylinder | Box
     palm_y: float | None
     config_name: str = ""
+    chamber_pressure: np.ndarray | None = None
 
     def plot(self, ax=None, time: float | None = None):
         """Fingers and object in the grasp plane.
@@ -601,6 +675,7 @@ def grasp_run(
         shape=obj,
         palm_y=cfg.contact.palm_y,
         config_name=cfg.name,
+        chamber_pressure=rec["chamber_pressure"][0] if "chamber_pressure" in rec else None,
     )
 
 
