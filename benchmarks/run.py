@@ -8,27 +8,34 @@ Usage::
     python benchmarks/run.py --output benchmarks/results.json   # also write them to a file
 
 Workloads (issue 7). Every baseline runs in the same process and the same run as the figure it
-is compared with, so on a shared machine both see the same load; each time is the best of a few
-repeats.
+is compared with, so on a shared machine both see the same load; each time is the median of a
+few repeats (of every step, for the environments).
 
 1. Monte Carlo, paper preset, linear model: 20,000 samples x 2 fingers until settled at
-   dt = 0.01 s, summaries only (``softtwin.monte_carlo``), in finger-steps per second. Baselines:
+   dt = 0.01 s, summaries only (``softtwin.monte_carlo``), in finger-steps per second, through
+   the exact steps (``integrator="exact"``) and through RK4. Baselines:
    a loop of ``control.forced_response`` over 200 of the same trials and a loop of
    ``scipy.integrate.solve_ivp`` over 20 of them.
 2. The same with every effect on: load/unload hysteresis switching (grasp then release), cycle
    counting and softening, nonlinear stiffness, both hard stops, pump leak and recovery; against
    the ``forced_response`` loop of workload 1 (which can do none of these).
-3. The native vector environment, 4,096 copies, random actions, in env-steps per second,
-   against Gymnasium's native vector CartPole in the same run.
+3. The native vector environment, 4,096 copies, random actions, in env-steps per second (the
+   median step), against Gymnasium's native vector CartPole measured the same way, with no other
+   load, with one CPU-bound process beside and with two (started and stopped here).
 4. One environment through ``gymnasium.make``, step by step, against ``CartPole-v1``.
 5. Scaling: time against samples (1e3 .. 1e6) and against fingers (2 .. 16), and the peak
    memory of a 1,000,000-sample Monte Carlo with summaries only (in a subprocess).
 6. Start-up: ``import softtwin`` (subprocess), the first call with a cold numba cache
-   (subprocess with an empty cache folder), ``softtwin reproduce`` end to end with a warm cache.
+   (subprocess with an empty cache folder), ``softtwin reproduce`` end to end with a warm cache;
+   the first ``gym.make`` plus a step and the first ``reproduce`` with an empty cache and after
+   ``softtwin warmup`` (the install step).
 7. Grasp prediction: ``softtwin.grasp_success`` of 500 sampled grippers at two speeds.
 8. Rendering: ``render()`` of ``softtwin/GripperControl-v0`` at 400 x 400 in frames per second,
    alone and with a step per frame (an evaluation recorded frame by frame), against stepping
    alone; ``softtwin/Grasp-v0``'s frames too.
+9. Stable-Baselines3 PPO over the native vector env at 64 copies: the share of ``learn()``'s wall
+   time spent in the environment's steps.
+10. Monte Carlo of the physical tier (preset ``pneumatic``) against the forced_response loop.
 
 Nothing outside a temporary folder is written unless ``--output`` is given.
 """
@@ -60,12 +67,13 @@ PI = math.pi
 class Sizes:
     """Problem sizes of one mode of the suite."""
 
-    repeat: int  # timed repeats of each measurement (the best is kept)
+    repeat: int  # timed repeats of each measurement (the median is kept)
     mc_samples: int  # workloads 1 and 2
     fr_samples: int  # forced_response loop
     ivp_samples: int  # solve_ivp loop
     vec_envs: int  # workload 3
     vec_steps: int
+    vec_warm: int
     single_steps: int  # workload 4
     scale_samples: tuple[int, ...]  # workload 5
     scale_fingers: tuple[int, ...]
@@ -75,6 +83,8 @@ class Sizes:
     reproduce_args: tuple[str, ...]
     grasp_samples: int  # workload 7
     render_frames: int  # workload 8
+    ppo_envs: int  # workload 9
+    ppo_timesteps: int
 
 
 FULL = Sizes(
@@ -84,6 +94,7 @@ FULL = Sizes(
     ivp_samples=20,
     vec_envs=4096,
     vec_steps=300,
+    vec_warm=210,
     single_steps=20_000,
     scale_samples=(1_000, 10_000, 100_000, 1_000_000),
     scale_fingers=(2, 4, 8, 16),
@@ -93,6 +104,8 @@ FULL = Sizes(
     reproduce_args=(),
     grasp_samples=500,
     render_frames=2000,
+    ppo_envs=64,
+    ppo_timesteps=16_384,
 )
 QUICK = Sizes(
     repeat=1,
@@ -101,6 +114,7 @@ QUICK = Sizes(
     ivp_samples=2,
     vec_envs=256,
     vec_steps=20,
+    vec_warm=5,
     single_steps=1_000,
     scale_samples=(1_000, 10_000),
     scale_fingers=(2, 4),
@@ -119,12 +133,21 @@ QUICK = Sizes(
     ),
     grasp_samples=20,
     render_frames=100,
+    ppo_envs=64,
+    ppo_timesteps=2_048,
 )
 
 TARGETS = {
-    "mc_linear_vs_forced_response": 1000.0,
+    "mc_linear_finger_steps_per_s": 4e8,
+    "mc_linear_vs_forced_response": 2500.0,
     "mc_all_effects_vs_forced_response": 300.0,
     "vector_env_vs_cartpole": 1.0,
+    "vector_env_one_busy_vs_cartpole": 1.0,
+    "vector_env_max_over_median": 10.0,
+    "ppo_env_fraction": 0.2,
+    "first_env_step_s": 5.0,
+    "first_reproduce_s": 30.0,
+    "mc_physical_vs_forced_response": 300.0,
     "single_env_vs_cartpole": 0.5,
     "import_s": 0.5,
     "memory_peak_mb": 1000.0,
@@ -137,14 +160,14 @@ def log(msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)
 
 
-def best_time(fn: Callable[[], object], repeat: int) -> tuple[float, object]:
-    """Smallest wall time of ``repeat`` calls of ``fn`` (s) and the last result."""
-    best, out = math.inf, None
+def median_time(fn: Callable[[], object], repeat: int) -> tuple[float, object]:
+    """Median wall time of ``repeat`` calls of ``fn`` (s) and the last result."""
+    times, out = [], None
     for _ in range(repeat):
         t0 = time.perf_counter()
         out = fn()
-        best = min(best, time.perf_counter() - t0)
-    return best, out
+        times.append(time.perf_counter() - t0)
+    return float(np.median(times)), out
 
 
 def machine() -> dict:
@@ -210,7 +233,7 @@ def forced_response_loop(cfg, mc, t, u, n: int) -> dict:
                 resp = control.forced_response(control.tf(num, den), T=t, U=u)
                 final[s, i] = np.ravel(resp.outputs)[-1]
 
-    elapsed, _ = best_time(loop, 1)
+    elapsed, _ = median_time(loop, 1)
     steps = n * a.n_fingers * (len(t) - 1)
     return {
         "samples": n,
@@ -245,7 +268,7 @@ def solve_ivp_loop(cfg, mc, t, speed: float, t_stop: float, n: int) -> dict:
             sol = solve_ivp(rhs, (t[0], t[-1]), np.zeros(1 + 2 * f), t_eval=t, rtol=1e-6, atol=1e-9)
             final[s] = sol.y[1 : 1 + f, -1]
 
-    elapsed, _ = best_time(loop, 1)
+    elapsed, _ = median_time(loop, 1)
     steps = n * f * (len(t) - 1)
     return {
         "samples": n,
@@ -260,11 +283,16 @@ def workload_mc_linear(sz: Sizes) -> dict:
 
     cfg = st.load_config("paper")
     target, speed = 1.0, 2 * PI
-    st.monte_carlo(cfg, target=target, speed=speed, samples=256, seed=0)  # load the compiled kernel
-    elapsed, mc = best_time(
-        lambda: st.monte_carlo(cfg, target=target, speed=speed, samples=sz.mc_samples, seed=0),
-        sz.repeat,
-    )
+
+    def run(integrator: str, samples: int):
+        return st.monte_carlo(
+            cfg, target=target, speed=speed, samples=samples, seed=0, integrator=integrator
+        )
+
+    run("exact", 256)  # load the compiled kernels
+    run("rk4", 256)
+    elapsed, mc = median_time(lambda: run("exact", sz.mc_samples), sz.repeat)
+    elapsed_rk4, mc_rk4 = median_time(lambda: run("rk4", sz.mc_samples), sz.repeat)
     n_t = int(round(mc.duration / mc.dt))
     steps = sz.mc_samples * cfg.n_fingers * n_t
     t, u = _trial_inputs(cfg, target, speed)
@@ -275,18 +303,61 @@ def workload_mc_linear(sz: Sizes) -> dict:
     log(f"    solve_ivp loop over {sz.ivp_samples} samples ...")
     ivp = solve_ivp_loop(cfg, mc, t, speed, travel / speed, sz.ivp_samples)
     rate = steps / elapsed
+    rate_rk4 = steps / elapsed_rk4
     return {
         "samples": sz.mc_samples,
         "fingers": cfg.n_fingers,
         "steps": n_t,
         "dt_s": mc.dt,
+        "integrator": "exact",
         "seconds": elapsed,
         "finger_steps_per_s": rate,
         "sigma_ess_rad": mc.sigma_ess.tolist(),
+        "rk4": {
+            "substeps": cfg.substeps,
+            "seconds": elapsed_rk4,
+            "finger_steps_per_s": rate_rk4,
+            "max_abs_final_angle_difference_from_exact_rad": float(
+                np.max(np.abs(mc.final_theta - mc_rk4.final_theta))
+            ),
+        },
         "baseline_forced_response": fr,
         "baseline_solve_ivp": ivp,
         "ratio_vs_forced_response": rate / fr["finger_steps_per_s"],
         "ratio_vs_solve_ivp": rate / ivp["finger_steps_per_s"],
+        "rk4_ratio_vs_forced_response": rate_rk4 / fr["finger_steps_per_s"],
+    }
+
+
+def workload_mc_physical(sz: Sizes, fr_rate: float) -> dict:
+    """Monte Carlo of the physical tier (preset ``pneumatic``) against the forced_response
+    loop of workload 1 (issue 15)."""
+    import softtwin as st
+
+    try:
+        cfg = st.load_config("pneumatic")
+    except Exception as err:  # the physical tier is written separately
+        return {"available": False, "reason": f"{type(err).__name__}: {err}"}
+    if getattr(cfg, "physical", None) is None:
+        return {"available": False, "reason": "the pneumatic preset has no physical block"}
+    speed = 2 * PI
+
+    def run(samples: int):
+        return st.monte_carlo(cfg, speed=speed, samples=samples, seed=0)
+
+    run(256)  # load the compiled kernel
+    samples = max(sz.mc_samples // 4, 256)
+    elapsed, mc = median_time(lambda: run(samples), sz.repeat)
+    n_t = int(round(mc.duration / mc.dt))
+    rate = samples * cfg.n_fingers * n_t / elapsed
+    return {
+        "available": True,
+        "samples": samples,
+        "fingers": cfg.n_fingers,
+        "steps": n_t,
+        "seconds": elapsed,
+        "finger_steps_per_s": rate,
+        "ratio_vs_forced_response": rate / fr_rate,
     }
 
 
@@ -340,7 +411,9 @@ def workload_mc_all_effects(sz: Sizes, fr_rate: float) -> dict:
     plan = plan_grasp(a, 1.0, 2 * PI, cfg.dt, release=True)
     n_t = plan.w_cmd.shape[1]
     _run_batch(cfg, plan, 256, 0)
-    elapsed, (cycles, _, _) = best_time(lambda: _run_batch(cfg, plan, sz.mc_samples, 0), sz.repeat)
+    elapsed, (cycles, _, _) = median_time(
+        lambda: _run_batch(cfg, plan, sz.mc_samples, 0), sz.repeat
+    )
     steps = sz.mc_samples * a.n_fingers * n_t
     # evidence that the effects are engaged, from a recorded batch of the same trials
     _, _, theta = _run_batch(cfg, plan, 500, 0, record=True)
@@ -364,7 +437,26 @@ def workload_mc_all_effects(sz: Sizes, fr_rate: float) -> dict:
 
 
 # --------------------------------------------------------------------------- workloads 3, 4
-def _vector_rate(env_id: str, n: int, steps: int, repeat: int) -> float:
+_BUSY_SCRIPT = "while True:\n    pass\n"
+
+
+@contextlib.contextmanager
+def busy_processes(n: int):
+    """``n`` CPU-bound processes beside this one (each spins one core) while inside."""
+    procs = [subprocess.Popen([sys.executable, "-c", _BUSY_SCRIPT]) for _ in range(n)]
+    try:
+        time.sleep(0.5 if n else 0.0)  # let the scheduler see them
+        yield
+    finally:
+        for proc in procs:
+            proc.kill()
+        for proc in procs:
+            proc.wait()
+
+
+def _vector_step_times(env_id: str, n: int, steps: int, warm: int) -> np.ndarray:
+    """Wall time of each of ``steps`` steps (s) of a native vector env of ``n`` copies under
+    random actions, after ``warm`` steps (an episode, so that a reset of every copy has run)."""
     import gymnasium as gym
 
     env = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point")
@@ -372,17 +464,28 @@ def _vector_rate(env_id: str, n: int, steps: int, repeat: int) -> float:
         env.reset(seed=0)
         env.action_space.seed(0)
         actions = [env.action_space.sample() for _ in range(steps)]
-        for act in actions[: min(10, steps)]:
+        for act in actions[: min(warm, steps)]:
             env.step(act)
-
-        def loop():
-            for act in actions:
-                env.step(act)
-
-        elapsed, _ = best_time(loop, repeat)
+        for _ in range(warm - min(warm, steps)):
+            env.step(actions[0])
+        times = np.empty(steps)
+        for k, act in enumerate(actions):
+            t0 = time.perf_counter()
+            env.step(act)
+            times[k] = time.perf_counter() - t0
     finally:
         env.close()
-    return n * steps / elapsed
+    return times
+
+
+def _step_summary(n: int, times: np.ndarray) -> dict:
+    med = float(np.median(times))
+    return {
+        "env_steps_per_s": n / med,
+        "median_step_s": med,
+        "max_step_s": float(times.max()),
+        "max_over_median": float(times.max() / med),
+    }
 
 
 def _single_rate(env_id: str, steps: int, repeat: int) -> float:
@@ -402,7 +505,7 @@ def _single_rate(env_id: str, steps: int, repeat: int) -> float:
                     env.reset()
 
         loop()  # warm up (compiled helpers, caches)
-        elapsed, _ = best_time(loop, repeat)
+        elapsed, _ = median_time(loop, repeat)
     finally:
         env.close()
     return steps / elapsed
@@ -423,19 +526,85 @@ def _env_available() -> str | None:
     return None
 
 
+#: Conditions of workload 3: CPU-bound processes started beside the benchmark.
+LOADS = {"idle": 0, "one_busy": 1, "both_busy": 2}
+
+
 def workload_vector_env(sz: Sizes) -> dict:
     reason = _env_available()
     if reason:
         return {"available": False, "reason": reason}
-    rate = _vector_rate("softtwin/GripperControl-v0", sz.vec_envs, sz.vec_steps, sz.repeat)
-    cart = _vector_rate("CartPole-v1", sz.vec_envs, sz.vec_steps, sz.repeat)
+    n, steps, warm = sz.vec_envs, sz.vec_steps, sz.vec_warm
+    res: dict = {"available": True, "num_envs": n, "steps": steps, "warm_up_steps": warm}
+    for name, busy in LOADS.items():
+        log(f"    {name}: {busy} CPU-bound process(es) beside ...")
+        with busy_processes(busy):
+            ours = _step_summary(
+                n, _vector_step_times("softtwin/GripperControl-v0", n, steps, warm)
+            )
+            cart = _step_summary(n, _vector_step_times("CartPole-v1", n, steps, warm))
+        res[name] = {
+            "busy_processes": busy,
+            "softtwin": ours,
+            "cartpole": cart,
+            "ratio_vs_cartpole": ours["env_steps_per_s"] / cart["env_steps_per_s"],
+        }
+    idle, both = res["idle"], res["both_busy"]
+    res["both_busy_over_idle"] = {
+        "softtwin": both["softtwin"]["env_steps_per_s"] / idle["softtwin"]["env_steps_per_s"],
+        "cartpole": both["cartpole"]["env_steps_per_s"] / idle["cartpole"]["env_steps_per_s"],
+    }
+    # the headline figures of earlier runs: the quiet machine's
+    res["env_steps_per_s"] = idle["softtwin"]["env_steps_per_s"]
+    res["baseline_cartpole_vector_env_steps_per_s"] = idle["cartpole"]["env_steps_per_s"]
+    res["ratio_vs_cartpole"] = idle["ratio_vs_cartpole"]
+    return res
+
+
+def workload_ppo(sz: Sizes) -> dict:
+    """SB3 PPO over the native vector env (``softtwin.envs.sb3.make_vec_env``): the share of
+    ``learn()``'s wall time spent in the environment's steps."""
+    try:
+        import stable_baselines3 as sb3
+        import torch
+
+        from softtwin.envs.sb3 import make_vec_env
+    except ImportError as err:
+        return {"available": False, "reason": f"{type(err).__name__}: {err}"}
+    n = sz.ppo_envs
+    venv = make_vec_env(n, seed=0)  # in SB3's VecMonitor, as a user gets it
+    spent = [0.0, 0]
+
+    def timed(fn):
+        def call(*args, **kwargs):
+            t0 = time.perf_counter()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                spent[0] += time.perf_counter() - t0
+                spent[1] += 1
+
+        return call
+
+    # what SB3's rollout calls, VecEnv.step = step_async + step_wait, monitor included
+    venv.step_async = timed(venv.step_async)
+    venv.step_wait = timed(venv.step_wait)
+    n_steps = 32  # 64 envs x 32 steps: SB3's default rollout of 2048 transitions
+    model = sb3.PPO("MlpPolicy", venv, n_steps=n_steps, seed=0, device="cpu", verbose=0)
+    t0 = time.perf_counter()
+    model.learn(total_timesteps=sz.ppo_timesteps)
+    total = time.perf_counter() - t0
+    venv.close()
     return {
         "available": True,
-        "num_envs": sz.vec_envs,
-        "steps": sz.vec_steps,
-        "env_steps_per_s": rate,
-        "baseline_cartpole_vector_env_steps_per_s": cart,
-        "ratio_vs_cartpole": rate / cart,
+        "num_envs": n,
+        "n_steps": n_steps,
+        "timesteps": int(model.num_timesteps),
+        "torch_threads": torch.get_num_threads(),
+        "learn_s": total,
+        "env_step_s": spent[0],
+        "env_step_calls": spent[1] // 2,
+        "env_fraction": spent[0] / total,
     }
 
 
@@ -493,7 +662,7 @@ def workload_scaling(sz: Sizes) -> dict:
     for n in sz.scale_samples:
         rep = sz.repeat if n <= 100_000 else 1
         log(f"    {n} samples ...")
-        elapsed, mc = best_time(
+        elapsed, mc = median_time(
             lambda: st.monte_carlo(cfg, target=1.0, speed=2 * PI, samples=n, seed=0), rep
         )
         n_t = int(round(mc.duration / mc.dt))
@@ -510,7 +679,7 @@ def workload_scaling(sz: Sizes) -> dict:
         cfg_f = _fingers_config(f)
         st.monte_carlo(cfg_f, target=1.0, speed=2 * PI, samples=64, seed=0)
         log(f"    {f} fingers ...")
-        elapsed, mc = best_time(
+        elapsed, mc = median_time(
             lambda: st.monte_carlo(cfg_f, target=1.0, speed=2 * PI, samples=n, seed=0), sz.repeat
         )
         n_t = int(round(mc.duration / mc.dt))
@@ -572,6 +741,55 @@ print(t1 - t0, t2 - t1, t3 - t2)
 """
 
 
+_FIRST_STEP_SCRIPT = r"""
+import time
+t0 = time.perf_counter()
+import gymnasium as gym, softtwin
+env = gym.make("softtwin/GripperControl-v0")
+env.reset(seed=0)
+env.step(env.action_space.sample())
+print(time.perf_counter() - t0)
+"""
+
+
+def _timed_run(cmd: list[str], env: dict | None = None) -> dict:
+    """Wall time of a subprocess (s), its exit status and, on failure, its last lines."""
+    t0 = time.perf_counter()
+    proc = subprocess.run(cmd, capture_output=True, text=True, env=env)
+    out = {"seconds": time.perf_counter() - t0, "returncode": proc.returncode}
+    if proc.returncode:
+        out["stderr_tail"] = proc.stderr.strip().splitlines()[-3:]
+    return out
+
+
+def cold_start(script: str | None, reproduce_args: tuple[str, ...]) -> dict:
+    """First ``gym.make`` plus one step and first ``softtwin reproduce``, each a fresh process:
+    with an empty numba cache (everything compiles) and after ``softtwin warmup`` filled an
+    empty one (what ``make venv`` does at install time; pip users run it once)."""
+    res: dict = {}
+    with tempfile.TemporaryDirectory(prefix="softtwin-numba-") as root:
+        caches = {k: Path(root) / k for k in ("env", "reproduce", "installed")}
+        for folder in caches.values():
+            folder.mkdir()
+        envs = {k: dict(os.environ, NUMBA_CACHE_DIR=str(v)) for k, v in caches.items()}
+        first_step = [sys.executable, "-c", _FIRST_STEP_SCRIPT]
+        log("    empty cache: first gym.make + one step ...")
+        res["empty_cache_first_env_step"] = _timed_run(first_step, envs["env"])
+        if script is None:
+            return res
+        with tempfile.TemporaryDirectory(prefix="softtwin-reproduce-") as out_dir:
+            reproduce = [script, "reproduce", "--out", out_dir, "-q", *reproduce_args]
+            log("    empty cache: first softtwin reproduce ...")
+            res["empty_cache_first_reproduce"] = _timed_run(reproduce, envs["reproduce"])
+            log("    softtwin warmup into an empty cache (the install step) ...")
+            res["warmup"] = _timed_run([script, "warmup", "--quiet"], envs["installed"])
+            log("    after install: first gym.make + one step, first softtwin reproduce ...")
+            res["installed_first_env_step"] = _timed_run(first_step, envs["installed"])
+            res["installed_first_reproduce"] = _timed_run(reproduce, envs["installed"])
+    res["reproduce_args"] = list(reproduce_args)
+    return res
+
+
 def _softtwin_script() -> str | None:
     here = Path(sys.executable).parent / "softtwin"
     return str(here) if here.exists() else shutil.which("softtwin")
@@ -585,7 +803,7 @@ def workload_startup(sz: Sizes) -> dict:
         ).stdout.split()
         times.append(float(out[0]))
         numba_loaded |= bool(int(out[1]))
-    res = {"import_s": min(times), "numba_imported_by_import": numba_loaded}
+    res = {"import_s": float(np.median(times)), "numba_imported_by_import": numba_loaded}
     out = subprocess.run(
         [sys.executable, "-c", _FIRST_CALL_SCRIPT], capture_output=True, text=True, check=True
     ).stdout.split()
@@ -613,6 +831,7 @@ def workload_startup(sz: Sizes) -> dict:
     else:
         res["cold_cache"] = None
     script = _softtwin_script()
+    res["cold_start"] = cold_start(script, sz.reproduce_args) if sz.cold_cache else None
     if script is None:
         res["reproduce"] = {"available": False, "reason": "softtwin console script not found"}
     else:
@@ -647,7 +866,7 @@ def workload_grasp(sz: Sizes) -> dict:
     warm = time.perf_counter() - t0
     out = {"samples": sz.grasp_samples, "object": obj, "first_call_s": warm, "speeds": []}
     for v in (2 * PI, PI / 3):
-        secs, res = best_time(
+        secs, res = median_time(
             lambda v=v: grasp_success("paper", obj=obj, speed=v, samples=sz.grasp_samples, seed=0),
             sz.repeat,
         )
@@ -688,9 +907,9 @@ def _render_rates(env_id: str, frames: int, repeat: int) -> dict:
                 if terminated or truncated:
                     env.reset()
 
-        t_render, _ = best_time(renders, repeat)
-        t_both, _ = best_time(lambda: episode(True), repeat)
-        t_steps, _ = best_time(lambda: episode(False), repeat)
+        t_render, _ = median_time(renders, repeat)
+        t_both, _ = median_time(lambda: episode(True), repeat)
+        t_steps, _ = median_time(lambda: episode(False), repeat)
     finally:
         env.close()
     return {
@@ -753,9 +972,19 @@ def table_rows(results: dict) -> list[dict]:
     w = results.get("1")
     if w:
         fr, ivp = w["baseline_forced_response"], w["baseline_solve_ivp"]
+        what = (
+            f"MC linear, exact steps, {w['samples']} x {w['fingers']} fingers x {w['steps']} steps"
+        )
         row(
             1,
-            f"MC linear, {w['samples']} x {w['fingers']} fingers x {w['steps']} steps",
+            what,
+            w["finger_steps_per_s"],
+            "finger-steps/s",
+            target=TARGETS["mc_linear_finger_steps_per_s"],
+        )
+        row(
+            1,
+            "  vs forced_response loop",
             w["finger_steps_per_s"],
             "finger-steps/s",
             fr["finger_steps_per_s"],
@@ -769,6 +998,14 @@ def table_rows(results: dict) -> list[dict]:
             "finger-steps/s",
             ivp["finger_steps_per_s"],
             w["ratio_vs_solve_ivp"],
+        )
+        row(
+            1,
+            f"  RK4 path ({w['rk4']['substeps']} substeps), vs forced_response",
+            w["rk4"]["finger_steps_per_s"],
+            "finger-steps/s",
+            fr["finger_steps_per_s"],
+            w["rk4_ratio_vs_forced_response"],
         )
     w = results.get("2")
     if w:
@@ -786,14 +1023,40 @@ def table_rows(results: dict) -> list[dict]:
     w = results.get("3")
     if w:
         if w["available"]:
+            for name in LOADS:
+                c = w[name]
+                label = {
+                    "idle": "no other load",
+                    "one_busy": "1 CPU-bound process beside",
+                    "both_busy": "2 CPU-bound processes beside",
+                }[name]
+                row(
+                    3,
+                    f"vector env, {w['num_envs']} copies, median step, {label}",
+                    c["softtwin"]["env_steps_per_s"],
+                    "env-steps/s",
+                    c["cartpole"]["env_steps_per_s"],
+                    c["ratio_vs_cartpole"],
+                    TARGETS["vector_env_one_busy_vs_cartpole"] if name == "one_busy" else None,
+                )
+                cart_max = _fmt(c["cartpole"]["max_over_median"])
+                row(
+                    3,
+                    f"  slowest step / median ({name}; CartPole {cart_max})",
+                    c["softtwin"]["max_over_median"],
+                    "",
+                    target=TARGETS["vector_env_max_over_median"] if name == "one_busy" else None,
+                    higher=False,
+                )
+            d = w["both_busy_over_idle"]
             row(
                 3,
-                f"vector env, {w['num_envs']} copies, random actions",
-                w["env_steps_per_s"],
-                "env-steps/s",
-                w["baseline_cartpole_vector_env_steps_per_s"],
-                w["ratio_vs_cartpole"],
-                TARGETS["vector_env_vs_cartpole"],
+                "  both cores busy / idle, against CartPole's",
+                d["softtwin"],
+                "",
+                d["cartpole"],
+                d["softtwin"] / d["cartpole"],
+                1.0,
             )
         else:
             row(3, f"vector env: not available ({w['reason'][:60]})", None, "")
@@ -839,6 +1102,38 @@ def table_rows(results: dict) -> list[dict]:
                 "s",
             )
         row(6, "first MC call, warm cache", w["warm_cache"]["first_monte_carlo_1000_s"], "s")
+        cs = w.get("cold_start")
+        if cs:
+            row(
+                6,
+                "first gym.make + step, empty numba cache",
+                cs["empty_cache_first_env_step"]["seconds"],
+                "s",
+            )
+            if "installed_first_env_step" in cs:
+                row(
+                    6,
+                    "first softtwin reproduce, empty numba cache",
+                    cs["empty_cache_first_reproduce"]["seconds"],
+                    "s",
+                )
+                row(6, "softtwin warmup (install step), empty cache", cs["warmup"]["seconds"], "s")
+                row(
+                    6,
+                    "first gym.make + step after install (warmup)",
+                    cs["installed_first_env_step"]["seconds"],
+                    "s",
+                    target=TARGETS["first_env_step_s"],
+                    higher=False,
+                )
+                row(
+                    6,
+                    "first softtwin reproduce after install (warmup)",
+                    cs["installed_first_reproduce"]["seconds"],
+                    "s",
+                    target=TARGETS["first_reproduce_s"],
+                    higher=False,
+                )
         rep = w["reproduce"]
         if rep.get("available"):
             extra = " " + " ".join(rep["args"]) if rep["args"] else ""
@@ -885,6 +1180,35 @@ def table_rows(results: dict) -> list[dict]:
             )
         else:
             row(8, f"rendering: not available ({w['reason'][:60]})", None, "")
+    w = results.get("9")
+    if w:
+        if w["available"]:
+            row(
+                9,
+                f"SB3 PPO, {w['num_envs']} envs, share of learn() in env steps",
+                w["env_fraction"],
+                "",
+                target=TARGETS["ppo_env_fraction"],
+                higher=False,
+            )
+        else:
+            row(9, f"SB3 PPO: not available ({w['reason'][:60]})", None, "")
+    w = results.get("10")
+    if w:
+        if w["available"]:
+            row(
+                10,
+                f"MC physical tier, {w['samples']} x {w['fingers']} x {w['steps']}",
+                w["finger_steps_per_s"],
+                "finger-steps/s",
+                results["1"]["baseline_forced_response"]["finger_steps_per_s"]
+                if "1" in results
+                else None,
+                w["ratio_vs_forced_response"],
+                TARGETS["mc_physical_vs_forced_response"],
+            )
+        else:
+            row(10, f"MC physical tier: not available ({w['reason'][:60]})", None, "")
     return rows
 
 
@@ -915,6 +1239,8 @@ WORKLOADS = {
     "6": ("start-up", workload_startup),
     "7": ("grasp prediction", workload_grasp),
     "8": ("rendering", workload_render),
+    "9": ("SB3 PPO over the native vector env", workload_ppo),
+    "10": ("Monte Carlo, physical tier", workload_mc_physical),
 }
 
 
@@ -937,7 +1263,10 @@ def parse_args(argv=None) -> argparse.Namespace:
     only = [w.strip() for w in args.only.split(",") if w.strip()]
     bad = [w for w in only if w not in WORKLOADS]
     if bad:
-        p.error(f"--only {args.only!r}: unknown workload(s) {', '.join(bad)}; allowed 1..8")
+        p.error(
+            f"--only {args.only!r}: unknown workload(s) {', '.join(bad)}; "
+            f"allowed 1..{len(WORKLOADS)}"
+        )
     args.only = only or list(WORKLOADS)
     if args.output is not None and not args.output.parent.is_dir():
         p.error(f"--output {args.output}: folder {args.output.parent} does not exist")
@@ -961,7 +1290,7 @@ def main(argv=None) -> int:
         name, fn = WORKLOADS[wid]
         log(f"[{wid}] {name} ...")
         t0 = time.perf_counter()
-        if wid == "2":
+        if wid in ("2", "10"):
             fr = (
                 results["1"]["baseline_forced_response"]["finger_steps_per_s"]
                 if "1" in results

@@ -44,7 +44,7 @@ def test_every_workload_reports(quick):
     doc, saved, folder = quick
     assert saved == doc  # --output writes what --json prints
     assert doc["mode"] == "quick"
-    assert set(doc["workloads"]) == {"1", "2", "3", "4", "5", "6", "7", "8"}
+    assert set(doc["workloads"]) == {str(k) for k in range(1, 11)}
     m = doc["machine"]
     for key in ("cpu", "usable_cpus", "python", "numpy", "numba"):
         assert m[key]
@@ -70,6 +70,10 @@ def test_monte_carlo_figures_and_baselines(quick):
     assert ivp["max_abs_final_angle_difference_rad"] < 1e-3
     # the paper's spread at 2pi rad/s
     assert all(0.03 < s < 0.1 for s in w1["sigma_ess_rad"])
+    # the exact path and RK4 ran the same trials: they agree far below the model's spread
+    assert w1["integrator"] == "exact"
+    assert w1["rk4"]["max_abs_final_angle_difference_from_exact_rad"] < 1e-8
+    assert positive(w1["rk4"]["finger_steps_per_s"])
     w2 = doc["workloads"]["2"]
     assert positive(w2["finger_steps_per_s"])
     assert w2["mean_cycles_per_finger"] == pytest.approx(1.0)  # grasp + release: one cycle
@@ -89,6 +93,25 @@ def test_environment_and_scaling_workloads(quick):
             assert w["ratio_vs_cartpole"] == pytest.approx(w["env_steps_per_s"] / w[base])
         else:
             assert w["reason"]
+    w3 = doc["workloads"]["3"]
+    if w3["available"]:
+        for name, busy in (("idle", 0), ("one_busy", 1), ("both_busy", 2)):
+            c = w3[name]
+            assert c["busy_processes"] == busy
+            for who in ("softtwin", "cartpole"):
+                assert positive(c[who]["env_steps_per_s"]) and c[who]["max_over_median"] >= 1.0
+            assert c["ratio_vs_cartpole"] == pytest.approx(
+                c["softtwin"]["env_steps_per_s"] / c["cartpole"]["env_steps_per_s"]
+            )
+    w9 = doc["workloads"]["9"]
+    if w9["available"]:
+        assert w9["timesteps"] >= 2048 and w9["env_step_calls"] >= w9["timesteps"] // 64
+        assert w9["env_fraction"] == pytest.approx(w9["env_step_s"] / w9["learn_s"])
+        assert 0.0 < w9["env_fraction"] < 1.0
+    else:
+        assert w9["reason"]
+    w10 = doc["workloads"]["10"]
+    assert positive(w10["finger_steps_per_s"]) if w10["available"] else w10["reason"]
     w5 = doc["workloads"]["5"]
     assert [r["samples"] for r in w5["against_samples"]] == [1_000, 10_000]
     assert all(positive(r["seconds"]) for r in w5["against_samples"] + w5["against_fingers"])
@@ -108,7 +131,7 @@ def test_environment_and_scaling_workloads(quick):
 def test_table_rows_match_the_figures(quick):
     doc = quick[0]
     rows = doc["table"]
-    assert {r["workload"] for r in rows} == {1, 2, 3, 4, 5, 6, 7, 8}
+    assert {r["workload"] for r in rows} == set(range(1, 11))
     for r in rows:
         assert r["met"] in (None, True, False)
         if r["met"] is not None:
@@ -119,7 +142,7 @@ def test_table_rows_match_the_figures(quick):
 @pytest.mark.parametrize(
     "args, message",
     [
-        (["--only", "9"], "--only '9'"),
+        (["--only", "11"], "--only '11'"),
         (["--threads", "0", "--only", "6"], "--threads 0"),
         (["--output", "/nonexistent-folder/x.json"], "does not exist"),
     ],
