@@ -254,3 +254,17 @@ def test_an_offset_the_data_do_not_pin_down_keeps_the_prior_and_says_so(logs, mo
     assert "offset" not in res.pressure_fits[0].names
     # the delay is still fitted, and the refit without the offset absorbs 3 kPa into the fit
     assert res.parameter("sensors.angle_delay").status == "fitted"
+
+
+def test_report_of_a_pressure_driven_fit(tmp_path, result):
+    written = result.write_report(tmp_path / "report")
+    names = sorted(p.name for p in written)
+    assert names == ["report.json", "report.md"] + [f"trial_0{k}_train.png" for k in range(3)]
+    text = (tmp_path / "report" / "report.md").read_text()
+    for heading in ("## Sessions", "## Correlations of finger 0", "## Notes"):
+        assert heading in text
+    assert "Step metrics" not in text and "## Warnings" not in text
+    assert "driven by each trial's logged pressure" in text
+    assert "not fitted on the pressure-driven path" in text
+    doc = json.loads((tmp_path / "report" / "report.json").read_text())
+    assert doc["warnings"] == [] and doc["correlations"]["0"]["names"][0] == "wn"

@@ -1896,7 +1896,13 @@ def _identify_pressure(ds, cfg, holdout, seed, progress, session_of) -> Identifi
             warn.append(
                 f"pumps.{j}.{name} sits at a bound of its search ({reg.lsq.value(name):.4g})"
             )
+    start = len(params)
     _spread_parameters(cfg, None, params, updates, notes, [])
+    for k in range(start, len(params)):
+        params[k] = replace(
+            params[k],
+            note=params[k].note.replace("no trial fits", "not fitted on the pressure-driven path"),
+        )
     _softening_parameters(cfg, None, params, updates, notes, False)
     for j, pc in enumerate(cfg.pumps):
         need = [float(np.max(tr.pressure)) for tr in trials if tr.pump == j]

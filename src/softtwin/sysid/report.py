@@ -87,8 +87,13 @@ def markdown(result) -> str:
             )
     lines += [
         "",
-        "Fit = 100 (1 - ||y - y_sim|| / ||y - mean(y)||), 100% is perfect; simulated "
-        "by `softtwin.simulate` with the fitted config.",
+        "Fit = 100 (1 - ||y - y_sim|| / ||y - mean(y)||), 100% is perfect; "
+        + (
+            "the fitted config driven by each trial's logged pressure "
+            "(`softtwin.engine.driven.drive_fingers`, as `softtwin validate` replays it)."
+            if result.pressure_fits
+            else "simulated by `softtwin.simulate` with the fitted config."
+        ),
         "",
         "## Parameters",
         "",
@@ -129,7 +134,6 @@ def markdown(result) -> str:
         ["trial", "role", "finger", "speed (rad/s)", "fit (%)", "own fit (%)", "RMSE (rad)"], rows
     )
     lines += _sessions_and_correlations(result)
-    lines += ["", "## Step metrics, measured / simulated", ""]
     rows = []
     for tf in result.trial_fits + result.holdout_fits:
         for f, segs in tf.metrics.items():
@@ -142,18 +146,20 @@ def markdown(result) -> str:
                         for k in ("rise_time", "peak_time", "overshoot", "steady_state")
                     ]
                 )
-    lines += _table(
-        [
-            "trial",
-            "finger",
-            "segment",
-            "rise time (s)",
-            "peak time (s)",
-            "overshoot (%)",
-            "steady value (rad)",
-        ],
-        rows,
-    )
+    if rows:  # step metrics need the motor's segments (the motor-speed path)
+        lines += ["", "## Step metrics, measured / simulated", ""]
+        lines += _table(
+            [
+                "trial",
+                "finger",
+                "segment",
+                "rise time (s)",
+                "peak time (s)",
+                "overshoot (%)",
+                "steady value (rad)",
+            ],
+            rows,
+        )
     if result.softening is not None:
         lines += ["", "## Softening: stiffness per cycle", ""]
         rows = [
@@ -212,7 +218,13 @@ def _sessions_and_correlations(result) -> list[str]:
             ],
         )
         sig = result.config.uncertainty.sigma_gain
-        lines += ["", f"Between-session spread written as `uncertainty.sigma_gain = {sig:.4g}`."]
+        if len({sg.session for sg in result.session_gains}) > 1:
+            lines += [
+                "",
+                f"Between-session spread written as `uncertainty.sigma_gain = {sig:.4g}`.",
+            ]
+        else:
+            lines += ["", f"One session: `uncertainty.sigma_gain` keeps the prior's {sig:.4g}."]
     for f, c in result.correlations.items():
         names = c["names"]
         lines += ["", f"## Correlations of finger {f}", ""]
