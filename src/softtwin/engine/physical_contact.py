@@ -472,6 +472,7 @@ def physical_contact_run(
                         if fn[i] > cmax[s, i]:
                             cmax[s, i] = fn[i]
                         om0[i] = f_s[i, 2]
+                        wk[i] = 0.0  # contact_solve adds the step's friction work to it
                     fpl = dpl = rpl = 0.0
                     if palm > 0.0:
                         fpl, dpl, rpl = palm_contact(

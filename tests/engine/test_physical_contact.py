@@ -1,0 +1,96 @@
+"""The physical tier's grasp kernel: numba against its numpy reference, and without contact
+against the physical tier's own kernel."""
+
+import numpy as np
+import pytest
+
+from softtwin.config import load_config
+from softtwin.contact.objects import make_object
+from softtwin.contact.params import contact_arrays
+from softtwin.contact.state import ContactState
+from softtwin.engine.physical import PhysicalState, physical_advance
+from softtwin.engine.physical_contact import physical_contact_advance
+from softtwin.model.mechanics import PhysicalArrays, physical_substeps, plan_physical_grasp
+
+CFG = load_config("pneumatic")
+ARR = PhysicalArrays.from_config(CFG)
+N_SUB = physical_substeps(ARR, CFG.dt, least=CFG.substeps)
+XI = np.array([[[0.8, -1.1], [-0.5, 0.3]], [[0.0, 0.0], [1.2, 0.7]]])
+
+
+def _grasp(obj, steps, backend, lift=0.0):
+    plan = plan_physical_grasp(CFG, ARR, 1.0, 2 * np.pi, CFG.dt, duration=steps * CFG.dt)
+    carr = contact_arrays(CFG, make_object(obj))
+    p_state = PhysicalState.initial(XI.shape[0], ARR)
+    c_state = ContactState.initial(XI.shape[0], carr)
+    rec = physical_contact_advance(
+        ARR,
+        XI,
+        p_state,
+        c_state,
+        plan.w_cmd[None],
+        plan.goal[None],
+        np.full((1, steps), lift),
+        CFG.dt,
+        N_SUB,
+        record=True,
+        backend=backend,
+    )
+    return rec, p_state, c_state, plan
+
+
+def test_numba_matches_numpy_reference_through_the_impact():
+    # the fingers touch the 60 mm cylinder at about 1.85 s; 2.3 s covers the approach, the
+    # impact and the first part of the squeeze (contact micro-steps, friction solve)
+    obj = {"kind": "cylinder", "radius": 0.03, "mass": 0.03}
+    a, pa, ca, _ = _grasp(obj, 230, "numba")
+    b, pb, cb, _ = _grasp(obj, 230, "numpy")
+    assert ca.force_max.max() > 0.3  # the run reaches contact
+    for x, y in zip(a, b):
+        np.testing.assert_allclose(x, y, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(pa.finger, pb.finger, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(pa.pump, pb.pump, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(ca.obj, cb.obj, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(ca.force_max, cb.force_max, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(ca.work, cb.work, rtol=1e-7, atol=1e-12)
+    np.testing.assert_allclose(ca.obj_out, cb.obj_out, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(pa.spread, pb.spread, rtol=1e-9, atol=1e-12)
+
+
+def test_far_from_the_object_it_is_the_physical_tier():
+    # an object out of reach: every step is the physical tier's own RK4 step
+    obj = {"kind": "cylinder", "radius": 0.01, "mass": 0.03, "position": [0.0, 0.4]}
+    steps = 400
+    (th, pc, pl), p_state, c_state, plan = _grasp(obj, steps, "numba")
+    ref = PhysicalState.initial(XI.shape[0], ARR)
+    th2, pc2, pl2, _x = physical_advance(
+        ARR, XI, ref, plan.w_cmd[None], plan.goal[None], CFG.dt, N_SUB, record=True
+    )
+    assert th.max() > 0.9
+    assert c_state.force_max.max() == 0.0
+    np.testing.assert_allclose(th, th2, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(pc, pc2, rtol=1e-12, atol=1e-10)
+    np.testing.assert_allclose(pl, pl2, rtol=1e-12, atol=1e-10)
+    np.testing.assert_allclose(p_state.finger, ref.finger, rtol=1e-12, atol=1e-10)
+
+
+def test_refuses_a_regulator():
+    d = CFG.model_dump()
+    d["pumps"][0]["source"] = "regulator"
+    from softtwin.config import ConfigError, GripperConfig
+
+    cfg = GripperConfig.model_validate(d)
+    arr = PhysicalArrays.from_config(cfg)
+    carr = contact_arrays(cfg, make_object({"kind": "cylinder", "radius": 0.03, "mass": 0.03}))
+    with pytest.raises(ConfigError, match="syringe"):
+        physical_contact_advance(
+            arr,
+            np.zeros((1, 2, 2)),
+            PhysicalState.initial(1, arr),
+            ContactState.initial(1, carr),
+            np.zeros((1, 1, 3)),
+            np.zeros((1, 1, 3)),
+            np.zeros((1, 3)),
+            CFG.dt,
+            1,
+        )
