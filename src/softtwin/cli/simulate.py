@@ -61,6 +61,11 @@ def simulate(
     motor_speed_j (rad/s, the mean over [t, t + dt)), one row per output step; then
     setpoint_j (kPa) when a pump is a regulator, and theta_i_measured (rad) and
     pressure_j_measured (kPa) when the config's sensors are not ideal.
+
+    With sensors that are not ideal the text also shows what they read at the end, and
+    ``--json`` adds ``sensors`` (the model), ``final_theta_measured`` and
+    ``steady_state_error_measured`` (rad, per finger), ``final_pressure`` and
+    ``final_pressure_measured`` (kPa, per pump); the state's values keep their keys.
     """
     from softtwin import sim
 
@@ -90,6 +95,7 @@ def simulate(
         if csv is not None:
             _trajectory_csv(csv, run)
     ess = run.steady_state_error
+    sensed = _sensed_summary(run)
     if as_json:
         write_json(
             {
@@ -101,6 +107,7 @@ def simulate(
                 "max_spread_deg": float(np.degrees(run.max_spread)),
                 "duration": float(run.t[-1]),
                 "cycles": run.cycles.tolist(),
+                **sensed,
             }
         )
         return
@@ -109,12 +116,34 @@ def simulate(
         f"{run.t[-1]:.2f} s simulated"
     )
     for i in range(cfg.n_fingers):
-        typer.echo(f"  finger {i}: final {run.theta[i, -1]:.5f} rad, e_ss {ess[i]:+.5f} rad")
+        line = f"  finger {i}: final {run.theta[i, -1]:.5f} rad, e_ss {ess[i]:+.5f} rad"
+        if sensed:
+            line += f", sensor reads {sensed['final_theta_measured'][i]:.5f} rad"
+        typer.echo(line)
+    if sensed:
+        for j, (p, m) in enumerate(
+            zip(sensed["final_pressure"], sensed["final_pressure_measured"])
+        ):
+            typer.echo(f"  pump {j}: final pressure {p:.3f} kPa, sensor reads {m:.3f} kPa")
     typer.echo(f"  max finger spread: {np.degrees(run.max_spread):.3f} deg")
     if plot is not None:
         typer.echo(f"  plot: {plot}")
     if csv is not None:
         typer.echo(f"  trajectory: {csv}")
+
+
+def _sensed_summary(run) -> dict:
+    """What non-ideal sensors read at the run's end, JSON-ready; empty with ideal sensors
+    (the summary keeps its keys)."""
+    if run.sensors is None:
+        return {}
+    return {
+        "sensors": dict(run.sensors),
+        "final_theta_measured": run.theta_measured[:, -1].tolist(),
+        "steady_state_error_measured": (run.target - run.theta_measured[:, -1]).tolist(),
+        "final_pressure": run.pressure[:, -1].tolist(),
+        "final_pressure_measured": run.pressure_measured[:, -1].tolist(),
+    }
 
 
 def _trajectory_csv(path: Path, run) -> None:
@@ -161,6 +190,10 @@ def montecarlo(
 
     ``--csv`` writes one row per trial: its sampled zeta_load_i, zeta_unload_i (1) and wn_i
     (rad/s) and its final_theta_i, steady_state_error_i and max_spread (rad).
+
+    The final angles and e_ss are those the angle sensors read ([sensors]: delay, noise). With
+    sensors that are not ideal the text adds the state's sigma and mean e_ss, and ``--json``
+    adds ``sensors`` (the model), ``sigma_ess_true`` and ``mean_ess_true`` (rad, per finger).
     """
     from softtwin import sim
 
@@ -186,6 +219,11 @@ def montecarlo(
         if csv is not None:
             _samples_csv(csv, mc)
     summary = mc.to_dict()
+    if mc.final_theta_true is not None:  # e_ss above are the sensors' readings
+        true_ess = mc.target - mc.final_theta_true
+        summary["sensors"] = cfg.sensors.model_dump()
+        summary["sigma_ess_true"] = true_ess.std(axis=0, ddof=1).tolist()
+        summary["mean_ess_true"] = true_ess.mean(axis=0).tolist()
     if as_json:
         write_json(summary)
         return
@@ -202,6 +240,14 @@ def montecarlo(
     for i in range(cfg.n_fingers):
         table.add_row(str(i), f"{mc.sigma_ess[i]:.4f}", f"{mc.mean_ess[i]:+.4f}")
     print_table(table)
+    if "sensors" in summary:
+        typer.echo(
+            "e_ss as the sensors read the final angles; the state's: sigma "
+            + ", ".join(f"{x:.4f}" for x in summary["sigma_ess_true"])
+            + " rad, mean "
+            + ", ".join(f"{x:+.4f}" for x in summary["mean_ess_true"])
+            + " rad"
+        )
     s = mc.spread_deg()
     console = Console()
     console.print(

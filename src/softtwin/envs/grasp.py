@@ -31,6 +31,7 @@ from softtwin.engine.rollout import GripperState, advance
 from softtwin.envs.gripper_control import check_render_mode, check_render_size
 from softtwin.envs.inputs import checked_actions, no_options
 from softtwin.envs.physical import refuse_physical
+from softtwin.envs.sensors import ObservationSensors, check_sources, delay_steps, noise_with_sensors
 from softtwin.model.params import GripperArrays
 
 __all__ = ["GraspEnv", "GRASP_REWARD_TERMS", "DEFAULT_GRASP_WEIGHTS"]
@@ -66,6 +67,7 @@ class _Settings:
     weights: dict
     low: np.ndarray
     high: np.ndarray
+    sensor_noise: np.ndarray | None  # (2F + P,) std devs of the [sensors] noise, or None
 
 
 def _settings(
@@ -81,6 +83,7 @@ def _settings(
 ) -> _Settings:
     cfg = load_config(config)
     refuse_physical(cfg, "softtwin/Grasp-v0")
+    check_sources(cfg)  # the actions are motor speeds: syringe pumps only
     arrays = GripperArrays.from_config(cfg)
     obj = make_object(obj if obj is not None else dict(kind="cylinder", radius=0.03, mass=0.05))
     task = make_task(task)
@@ -135,6 +138,8 @@ def _settings(
             np.full(f, carr.force_scale),
         ]
     )
+    zeros = np.zeros(2 * f + p)
+    noise = noise_with_sensors(zeros, cfg.sensors, f, p)
     return _Settings(
         cfg,
         arrays,
@@ -151,7 +156,19 @@ def _settings(
         weights,
         low.astype(np.float32),
         high.astype(np.float32),
+        None if not np.any(noise > 0) else noise,
     )
+
+
+def _observation_sensors(s: _Settings) -> ObservationSensors | None:
+    """The delay line, gain and offset of the config's sensors, None when they change nothing
+    there (ideal, or noise only)."""
+    sens = s.config.sensors
+    lagging = delay_steps(sens.angle_delay, s.control_period) > 0
+    if not lagging and sens.pressure_gain == 1.0 and sens.pressure_offset == 0.0:
+        return None
+    a = s.arrays
+    return ObservationSensors(sens, s.control_period, 1, a.n_fingers, a.n_pumps, s.low, s.high)
 
 
 class GraspEnv(gym.Env):
@@ -189,6 +206,15 @@ class GraspEnv(gym.Env):
     | 2F+P+3            | gripper's height                              | m     | 0, 2 lift_height |
     | 2F+P+4 .. 3F+P+3  | normal force of finger i on the object        | N     | 0, force scale   |
 
+    With a config whose ``[sensors]`` are not ideal, the angle, speed and pressure entries are
+    what the sensors report, as in ``GripperControl-v0`` (:mod:`softtwin.envs.sensors`): the
+    angle and speed of ``round(angle_delay / control_period)`` steps before (the first
+    observation held until the episode has run that long), ``pressure_gain * p +
+    pressure_offset``, and Gaussian noise of ``angle_noise`` rad on angles and
+    ``pressure_noise`` kPa on pressures, drawn from ``self.np_random`` at every observation. The
+    object, height and force entries are the state's. Ideal sensors leave the observations as
+    they are. A config with a regulator pump is refused (the actions are motor speeds).
+
     ## Rewards
 
     The sum of seven named terms, each in ``info["reward_<name>"]``, weights from
@@ -212,7 +238,7 @@ class GraspEnv(gym.Env):
     fingers' standard normal parameter draws xi (F, 2) (when ``domain_randomization``; the
     kernel scales them with the speed of each pump's last motion, paper eqs. 4-5), then the
     object's offset in the plane (normal, std ``position_noise`` m; redrawn while it would
-    overlap a finger).
+    overlap a finger); then, with sensor noise, the noise of the first observation.
 
     ## Episode End
 
@@ -304,6 +330,7 @@ class GraspEnv(gym.Env):
         self._started = False
         self._terminated = False
         self._drawing = None
+        self._sensors = _observation_sensors(s)
 
     # ------------------------------------------------------------------ API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
@@ -328,7 +355,9 @@ class GraspEnv(gym.Env):
         self._held = 0.0
         self._started = True
         self._terminated = False
-        return self._observe(), {"object_start": np.array(self._start)}
+        if self._sensors is not None:
+            self._sensors.restart(np.zeros(1, dtype=np.int64))
+        return self._observe(stepped=False), {"object_start": np.array(self._start)}
 
     def step(self, action):
         if not self._started:
@@ -402,7 +431,7 @@ class GraspEnv(gym.Env):
         )
         terminated = bool(crushed or lost or success)
         self._terminated = terminated
-        return self._observe(), float(sum(terms.values())), terminated, False, info
+        return self._observe(stepped=True), float(sum(terms.values())), terminated, False, info
 
     def render(self):
         if self.render_mode is None:
@@ -434,7 +463,10 @@ class GraspEnv(gym.Env):
         """Simulated time of one step, s (the control period)."""
         return self.settings.control_period
 
-    def _observe(self) -> np.ndarray:
+    def _observe(self, stepped: bool) -> np.ndarray:
+        """The observation: the state, then what the config's sensors report of its angle,
+        speed and pressure entries (noise, delay, gain and offset; :mod:`softtwin.envs.sensors`).
+        """
         g, c, s = self._gripper, self._contact, self.settings
         o = c.obj[0]
         obs = np.concatenate(
@@ -446,8 +478,14 @@ class GraspEnv(gym.Env):
                 c.force[0],
             ]
         )
+        if s.sensor_noise is not None:
+            n = s.sensor_noise.size
+            obs[:n] += s.sensor_noise * self.np_random.standard_normal(n)
         obs = np.nan_to_num(obs, nan=0.0)
-        return np.clip(obs.astype(np.float32), s.low, s.high)
+        obs = np.clip(obs.astype(np.float32), s.low, s.high)
+        if self._sensors is not None:
+            self._sensors.apply(obs[None], stepped=stepped)
+        return obs
 
     @property
     def gripper_state(self):

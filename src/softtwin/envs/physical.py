@@ -7,17 +7,19 @@ picks the batch: :class:`~softtwin.envs.batch.GripperBatch` on the paper tier,
 :class:`PhysicalBatch` on the physical one. Both have the same methods, draws and outputs, so
 ``GripperControl-v0``, its vector form and the Stable-Baselines3 adapter run on either tier.
 
-What the physical batch observes and rewards. The observation keeps its layout
-[theta (F), omega (F), pressure (P), target (F)]: the pressure entries are the line pressure of
-each pump (what a sensor at the syringe reads), kPa; the chamber pressures are on the state
-(``state.chamber_pressure``). Rewards, termination and the info keys are the paper tier's
+What the physical batch observes and rewards. The observation keeps its layout [theta (F), omega
+(F), pressure (P), target (F)]: the pressure entries are the line pressure of each pump (what a
+sensor at the syringe reads), kPa; the chamber pressures are on the state
+(``state.chamber_pressure``). The config's ``[sensors]`` turn these into the sensors' readings
+as on the paper tier (:mod:`softtwin.envs.sensors`: angle delay, pressure gain and offset,
+noise), regulator pumps included. Rewards, termination and the info keys are the paper tier's
 (:mod:`softtwin.envs.kernels`), computed from the same quantities. A reset brings a gripper to
 rest (straight fingers, ambient air, zero travel, no creep or hysteresis left) and keeps its
-Mullins damage (strain memory and cyclic softening) unless ``new_gripper``. Domain
-randomisation draws the tier's standard normals xi (F, 2): the stiffness and damping spreads
-of the physical uncertainty table. A regulator pump turns the action into a set point that
-ramps at ``B w`` within [0, max_pressure], kPa (as
-:func:`softtwin.model.mechanics.physical_profile_inputs` does).
+Mullins damage (strain memory and cyclic softening) unless ``new_gripper``. Domain randomisation
+draws the tier's standard normals xi (F, 2): the stiffness and damping spreads of the physical
+uncertainty table. A regulator pump turns the action into a set point that ramps at ``B w``
+within [0, max_pressure], kPa (as :func:`softtwin.model.mechanics.physical_profile_inputs`
+does).
 
 A step is three compiled calls (motor commands, the physical kernel over one control period,
 rewards and observations) rather than the paper tier's one.
@@ -266,6 +268,8 @@ class PhysicalBatch(GripperBatch):
             fs[rows, :, _CYC] = cyclic
         self._setpoint[rows] = 0.0
         self.elapsed[rows] = 0
+        if self.sensors is not None:  # the config's [sensors] start their delay line again
+            self.sensors.restart(rows)
         st.sync()
 
     # ------------------------------------------------------------------- step
@@ -371,11 +375,14 @@ class PhysicalBatch(GripperBatch):
             fs[rows, :, _MEM], fs[rows, :, _CYC], st.cycles[rows], st.armed[rows] = saved
             self.reset(rows, rngs)
         noise, pos = self._noise_for(rngs_of_rows)
-        return _vector_observe(
+        n_done = _vector_observe(
             st.theta, st.omega, st.pressure, self.target, noise, pos, s.noise_std, s.obs_low,
             s.obs_high, self.w_cmd, st.cycles, self.elapsed, max_steps, s.control_period,
             flags_reset, out.obs, out.values, out.flags, out.motor, out.cycles, done,
         )  # fmt: skip
+        if self.sensors is not None:  # what the config's [sensors] report (envs/sensors.py)
+            self.sensors.apply(out.obs, stepped=True)
+        return n_done
 
     def _commands(self) -> np.ndarray:
         """The kernel's command (N, P, 1): motor speeds, or regulator set points (kPa) ramping
