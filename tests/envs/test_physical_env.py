@@ -171,9 +171,10 @@ def test_open_loop_steps_count_the_slower_loaded_motor():
     assert steps[0] > plan.travel[0] / (2 * np.pi * s.control_period) + 1
 
 
-def test_grasp_env_refuses_the_physical_tier_in_one_line():
-    with pytest.raises(ConfigError, match="Grasp-v0 runs on the paper tier only"):
-        gym.make("softtwin/Grasp-v0", config="pneumatic")
+def test_grasp_env_runs_on_the_physical_tier():
+    # its steps against the physical grasp kernel: tests/envs/test_grasp_env_physical.py
+    env = gym.make("softtwin/Grasp-v0", config="pneumatic")
+    assert env.unwrapped.settings.physical is not None
 
 
 def test_pickle_round_trip_continues_identically():

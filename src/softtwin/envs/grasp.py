@@ -27,11 +27,13 @@ from softtwin.contact.state import (
     OBJ_ZB,
     ContactState,
 )
+from softtwin.engine.physical import PhysicalState
+from softtwin.engine.physical_contact import physical_contact_advance
 from softtwin.engine.rollout import GripperState, advance
 from softtwin.envs.gripper_control import check_render_mode, check_render_size
 from softtwin.envs.inputs import checked_actions, no_options
-from softtwin.envs.physical import refuse_physical
 from softtwin.envs.sensors import ObservationSensors, check_sources, delay_steps, noise_with_sensors
+from softtwin.model.mechanics import PhysicalArrays, physical_substeps
 from softtwin.model.params import GripperArrays
 
 __all__ = ["GraspEnv", "GRASP_REWARD_TERMS", "DEFAULT_GRASP_WEIGHTS"]
@@ -68,6 +70,7 @@ class _Settings:
     low: np.ndarray
     high: np.ndarray
     sensor_noise: np.ndarray | None  # (2F + P,) std devs of the [sensors] noise, or None
+    physical: PhysicalArrays | None = None  # the physical tier's parameters, None: paper tier
 
 
 def _settings(
@@ -82,7 +85,7 @@ def _settings(
     omega_limit,
 ) -> _Settings:
     cfg = load_config(config)
-    refuse_physical(cfg, "softtwin/Grasp-v0")
+    physical = PhysicalArrays.from_config(cfg) if cfg.physical is not None else None
     check_sources(cfg)  # the actions are motor speeds: syringe pumps only
     arrays = GripperArrays.from_config(cfg)
     obj = make_object(obj if obj is not None else dict(kind="cylinder", radius=0.03, mass=0.05))
@@ -115,6 +118,11 @@ def _settings(
         raise ConfigError(f"omega_limit = {omega_limit!r}: allowed > 0 rad/s")
     h = cfg.dt / cfg.substeps  # the twin's integration step
     substeps = max(1, int(round(control_period / h)))
+    force_scale = carr.force_scale
+    if physical is not None:  # the tier's own step bound; its pressure torque sets the force
+        substeps = physical_substeps(physical, float(control_period), least=substeps)
+        torque = physical.col("torque_per_kpa") * physical.col("max_pressure")[physical.pump_of]
+        force_scale = float(torque.max()) / (0.2 * cfg.contact.length)
     f, p = arrays.n_fingers, arrays.n_pumps
     reach = cfg.contact.length
     z_max = 2.0 * task.lift_height
@@ -135,7 +143,7 @@ def _settings(
             arrays.max_pressure,
             [reach, reach],
             [z_max, z_max],
-            np.full(f, carr.force_scale),
+            np.full(f, force_scale),
         ]
     )
     zeros = np.zeros(2 * f + p)
@@ -157,6 +165,7 @@ def _settings(
         low.astype(np.float32),
         high.astype(np.float32),
         None if not np.any(noise > 0) else noise,
+        physical,
     )
 
 
@@ -184,6 +193,12 @@ class GraspEnv(gym.Env):
     see docs/contact.md). Friction must carry the object's weight once the gripper rises; fingers
     that press unevenly push it sideways, too hard crush it. The underactuated case (the paper
     preset: two fingers of different stiffness on one pump) is the interesting one.
+
+    A config with a ``physical`` block (``config="pneumatic"``) steps the physical tier with
+    the object (:mod:`softtwin.engine.physical_contact`): the fingers' real inertia, the air
+    of the syringe line and of each chamber (a finger the object holds raises its own chamber
+    pressure), hysteresis, creep and softening. Its pressure entries are then the line pressure
+    of each pump (what a sensor at the syringe reads), kPa.
 
     ## Action Space
 
@@ -347,7 +362,10 @@ class GraspEnv(gym.Env):
                 if np.all(finger_gaps(s.contact.layout, s.obj, x0 + dx, y0 + dy) > 0.0):
                     x0, y0 = x0 + dx, y0 + dy
                     break
-        self._gripper = GripperState.initial(1, s.arrays)
+        if s.physical is None:
+            self._gripper = GripperState.initial(1, s.arrays)
+        else:
+            self._gripper = PhysicalState.initial(1, s.physical)
         self._contact = ContactState.initial(1, s.contact)
         self._contact.obj[0, OBJ_X], self._contact.obj[0, OBJ_Y] = x0, y0
         self._start = (x0, y0)
@@ -388,17 +406,23 @@ class GraspEnv(gym.Env):
         vbz = float(np.clip(a[p] * s.lift_speed, -zb / dt, (s.z_max - zb) / dt))
         self._lift[0, 0] = vbz
         z_old, gap_old = c.obj[0, OBJ_Z], zb - c.obj[0, OBJ_Z]
-        advance(
-            arr,
-            self._xi,
-            self._gripper,
-            self._w,
-            self._goal,
-            dt,
-            s.substeps,
-            contact=c,
-            lift=self._lift,
-        )
+        if s.physical is None:
+            advance(
+                arr,
+                self._xi,
+                self._gripper,
+                self._w,
+                self._goal,
+                dt,
+                s.substeps,
+                contact=c,
+                lift=self._lift,
+            )
+        else:
+            physical_contact_advance(
+                s.physical, self._xi, self._gripper, c, self._w, self._goal, self._lift, dt,
+                s.substeps,
+            )  # fmt: skip
         self._steps += 1
         z, zb = c.obj[0, OBJ_Z], c.obj[0, OBJ_ZB]
         task, w, h = s.task, s.weights, s.task.lift_height
@@ -472,8 +496,8 @@ class GraspEnv(gym.Env):
         obs = np.concatenate(
             [
                 g.theta[0],
-                g.omega[0],
-                g.pressure[0],
+                g.omega[0] if s.physical is None else g.finger[0, :, 2],
+                g.pressure[0] if s.physical is None else g.pump[0, :, 1],  # line pressure
                 [o[OBJ_X] - self._start[0], o[OBJ_Y] - self._start[1], o[OBJ_Z], o[OBJ_ZB]],
                 c.force[0],
             ]
