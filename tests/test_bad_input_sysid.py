@@ -81,6 +81,16 @@ def test_one_mistyped_time_stamp_is_refused(tmp_path):
     refused(path, "column 't'", "line 32", "mistyped time stamp")
 
 
+def test_a_dataset_of_more_logged_time_than_the_bound_is_refused(tmp_path):
+    # 28 files of almost an hour each (60 rows a minute apart): 28 x 3599 s > 1e5 s
+    for k in range(28):
+        log(tmp_path, dt=61.0, name=f"long_{k:02d}.csv")
+    with pytest.raises(DataError, match=r"long_27\.csv: the trials read so far span"):
+        load_data(tmp_path)
+    (tmp_path / "long_27.csv").unlink()
+    assert len(load_data(tmp_path).trials) == 27
+
+
 def test_irregular_but_plausible_stamps_are_read(tmp_path):
     rng = np.random.default_rng(0)
     stamps = np.cumsum(rng.uniform(0.01, 0.09, 60))

@@ -36,8 +36,9 @@ Values must also be plausible (:data:`LIMITS`): ``|t|`` at most 1e6 s, ``|motor_
 rad/s, ``|pressure|`` and ``|pressure_command|`` 1e5 kPa, ``|theta_i|`` 100 rad; a trial
 lasts at most :data:`MAX_TRIAL_SECONDS` (time logged in milliseconds is refused), and no gap
 between two time stamps exceeds both 5 s and 100 times the trial's median interval (a
-mistyped stamp). Files are read as a stream, row by row into typed columns, so a log needs
-about its own size in memory, never a copy of its text per cell.
+mistyped stamp); a dataset holds at most :data:`MAX_DATASET_SECONDS` of logged time (which
+bounds the work of identify). Files are read as a stream, row by row into typed columns, so
+a log needs about its own size in memory, never a copy of its text per cell.
 """
 
 from __future__ import annotations
@@ -56,6 +57,7 @@ __all__ = [
     "LIMITS",
     "MAX_GAP_RATIO",
     "MAX_GAP_SECONDS",
+    "MAX_DATASET_SECONDS",
     "MAX_TRIAL_SECONDS",
     "MIN_ROWS",
     "DataError",
@@ -82,6 +84,9 @@ LIMITS = {
 }
 #: Longest trial, s (an hour; time logged in milliseconds makes a 4 s trial 4000 "s").
 MAX_TRIAL_SECONDS = 3600.0
+#: Most logged time one dataset may hold, s (about 28 hours): identify simulates every trial
+#: many times, so this bounds its work.
+MAX_DATASET_SECONDS = 1e5
 #: A gap between two time stamps longer than this many median intervals of its trial...
 MAX_GAP_RATIO = 100.0
 #: ... and longer than this, s, is refused as a mistyped time stamp.
@@ -274,9 +279,17 @@ def load_data(path: str | Path) -> Dataset:
     else:
         raise DataError(f"{path}: no such file or folder")
     trials: list[Trial] = []
+    total = 0.0
     for session, files in groups:
         for file in files:
             trials.extend(_read(file, notes, session))
+            total = sum(t.duration for t in trials)
+            if total > MAX_DATASET_SECONDS:
+                raise DataError(
+                    f"{file}: the trials read so far span {total:g} s of logged time; allowed "
+                    f"at most {MAX_DATASET_SECONDS:g} s per dataset (identify simulates each "
+                    "trial many times): split the data"
+                )
     return Dataset(source=str(path), trials=tuple(trials), warnings=tuple(notes))
 
 
