@@ -235,3 +235,35 @@ def test_thread_split_and_block_ranges_match_one_call():
         physical_run(pp, fp, glob, tab, xi, state.pump, state.finger, u, goal, hold, 0.01, 2,
                      False, *recs, state.spread, lo, hi)  # fmt: skip
     np.testing.assert_array_equal(state.finger, s1.finger)
+
+
+@pytest.mark.parametrize("n", [1.0, 1.2, 1.4])
+def test_anchored_series_match_exp_and_log(n):
+    from softtwin.engine.physical import (
+        DECAY_REACH,
+        ROOT_REACH,
+        _decay,
+        _decay_series,
+        _inv_root,
+        _root_series,
+    )
+
+    rng = np.random.default_rng(5)
+    rc, dc = _root_series(n), _decay_series()
+    used = 0
+    for p_c in (1.0, 101.325, 180.0, 260.0):
+        anc = np.array([[p_c, math.exp(math.log(101.325 / p_c) / n)]])
+        for p in p_c * (1.0 + ROOT_REACH * rng.uniform(-1.5, 1.5, 200)):
+            want = math.exp(math.log(101.325 / max(p, 1.0)) / n)
+            got = _inv_root(p, 101.325, n, rc, anc, 0)
+            assert abs(got - want) <= 2e-15 * want  # exp(log(.)/n) itself rounds to ~1e-15
+            used += anc[0, 0] == p_c
+            anc[0] = p_c, math.exp(math.log(101.325 / p_c) / n)
+    assert used > 400  # most points took the series
+    for m_c in (0.0, 0.3, 1.4):
+        anc = np.array([[m_c, math.exp(-m_c / 0.7)]])
+        for m in m_c + 0.7 * DECAY_REACH * rng.uniform(-1.5, 1.5, 200):
+            want = math.exp(-max(m, 0.0) / 0.7)
+            got = _decay(m, 0.7, 1 / 0.7, dc, anc, 0)
+            assert abs(got - want) <= 1e-15
+            anc[0] = m_c, math.exp(-m_c / 0.7)

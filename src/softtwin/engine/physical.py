@@ -25,8 +25,6 @@ import numpy as np
 from numba import njit
 
 from softtwin.engine.threads import BLOCK, run_blocks
-from softtwin.model import material as _mat
-from softtwin.model import mechanics as _mech
 from softtwin.model import pneumatics as _pn
 from softtwin.model.mechanics import FINGER_COLUMNS, PUMP_COLUMNS, PhysicalArrays
 
@@ -43,16 +41,6 @@ PUMP_STATE = ("travel", "p_line", "rate_memory")
 #: Names of the finger state's last axis.
 FINGER_STATE = ("p_chamber", "theta", "omega", "z", "theta_v", "memory", "cyclic")
 
-_local_flow = njit(cache=True)(_pn.local_flow)
-_pressure_rate = njit(cache=True)(_pn.pressure_rate)
-_motor_speed = njit(cache=True)(_pn.motor_speed)
-_regulator_rate = njit(cache=True)(_pn.regulator_rate)
-_bouc_wen = njit(cache=True)(_mat.bouc_wen_rate)
-_maxwell = njit(cache=True)(_mat.maxwell_rate)
-_memory = njit(cache=True)(_mat.memory_rate)
-_torque = njit(cache=True)(_mat.material_torque)
-_accel = njit(cache=True)(_mech.angular_acceleration)
-
 (_REG, _AL, _VL, _TAU, _RATE, _PMAX, _STROKE, _STALL, _W0, _B) = range(len(PUMP_COLUMNS))
 (
     _PUMP, _J, _TP, _KE, _C, _KH, _ZY, _SH, _KV, _TV, _VC, _DV, _G, _GL,
@@ -60,93 +48,205 @@ _accel = njit(cache=True)(_mech.angular_acceleration)
 ) = range(len(FINGER_COLUMNS))  # fmt: skip
 
 
+#: Largest relative step from an anchor at which :func:`_inv_root` uses its series.
+ROOT_REACH = 0.005
+#: Largest step from an anchor (in units of the strain scale) at which :func:`_decay` uses
+#: its series.
+DECAY_REACH = 0.02
+#: Degree of both series: at their reach the first term left out is below 3e-16 of the value
+#: (|binomial coefficient| <= 1 for n >= 1: 0.005^7; 0.02^7 / 7!).
+SERIES_DEGREE = 6
+
+
 @njit(cache=True)
-def _sigma(v, ts, tv):
-    """The speed-to-spread table at |v| (as :func:`softtwin.model.uncertainty.sigma_at`)."""
+def _root_series(n):
+    """Coefficients of (1 + d)^(-1/n) in powers of d (binomial series), lowest first."""
+    c = np.empty(SERIES_DEGREE + 1)
+    c[0] = 1.0
+    for k in range(1, SERIES_DEGREE + 1):
+        c[k] = c[k - 1] * (-1.0 / n - (k - 1)) / k
+    return c
+
+
+@njit(cache=True)
+def _decay_series():
+    """Coefficients of exp(-d) in powers of d, lowest first."""
+    c = np.empty(SERIES_DEGREE + 1)
+    c[0] = 1.0
+    for k in range(1, SERIES_DEGREE + 1):
+        c[k] = -c[k - 1] / k
+    return c
+
+
+@njit(cache=True, inline="always")
+def _horner(c, d):
+    s = c[SERIES_DEGREE]
+    for m in range(SERIES_DEGREE - 1, -1, -1):
+        s = s * d + c[m]
+    return s
+
+
+@njit(cache=True, inline="always")
+def _inv_root(p_abs, p_amb, n, coef, anchor, k):
+    """(p_amb / p)^(1/n) with p = max(p_abs, ABS_FLOOR), the density factor of
+    :func:`softtwin.model.pneumatics.local_flow`.
+
+    Near the anchor pair (p_c, r_c) in ``anchor[k]`` (an exact value of the same expression)
+    it is r_c (1 + d)^(-1/n), d = p / p_c - 1, by its binomial series; farther than
+    :data:`ROOT_REACH` it is evaluated with exp and log and becomes the anchor. The series
+    is exact to about 3e-16 of the value, so the kernel follows the reference's expression
+    while calling exp and log only where the pressure has moved (a few times per transient).
+    """
+    p = max(p_abs, _pn.ABS_FLOOR)
+    d = p / anchor[k, 0] - 1.0
+    if abs(d) <= ROOT_REACH:
+        return anchor[k, 1] * _horner(coef, d)
+    r = np.exp(np.log(p_amb / p) / n)
+    anchor[k, 0] = p
+    anchor[k, 1] = r
+    return r
+
+
+@njit(cache=True, inline="always")
+def _decay(m, scale, inv_scale, coef, anchor, k):
+    """exp(-max(m, 0) / scale), the strain term of the Mullins factor, as :func:`_inv_root`:
+    e_c exp(-(m - m_c) / scale) by its Taylor series within :data:`DECAY_REACH` of the
+    anchor (m_c, e_c), else exactly (and m becomes the anchor)."""
+    m = max(m, 0.0)
+    d = (m - anchor[k, 0]) * inv_scale
+    if abs(d) <= DECAY_REACH:
+        return anchor[k, 1] * _horner(coef, d)
+    e = np.exp(-m / scale)
+    anchor[k, 0] = m
+    anchor[k, 1] = e
+    return e
+
+
+@njit(cache=True, inline="always")
+def _sigma2(v, ts, tk, tc):
+    """Both spreads of the speed-to-spread table at |v| (as
+    :func:`softtwin.model.uncertainty.sigma_at`): stiffness and damping."""
     v = abs(v)
     k = ts.size
     if k >= 2 and v < ts[0]:
-        return max(tv[0] + (tv[1] - tv[0]) / (ts[1] - ts[0]) * (v - ts[0]), 0.0)
+        t = (v - ts[0]) / (ts[1] - ts[0])
+        return max(tk[0] + (tk[1] - tk[0]) * t, 0.0), max(tc[0] + (tc[1] - tc[0]) * t, 0.0)
     if v <= ts[0]:
-        return tv[0]
+        return tk[0], tc[0]
     if v >= ts[k - 1]:
-        return tv[k - 1]
+        return tk[k - 1], tc[k - 1]
     i = 1
     while ts[i] < v:
         i += 1
-    return tv[i - 1] + (tv[i] - tv[i - 1]) * (v - ts[i - 1]) / (ts[i] - ts[i - 1])
+    t = (v - ts[i - 1]) / (ts[i] - ts[i - 1])
+    return tk[i - 1] + (tk[i] - tk[i - 1]) * t, tc[i - 1] + (tc[i] - tc[i - 1]) * t
 
 
 @njit(cache=True)
-def _rhs(pp, fp, glob, ts, tk, tc, xi, ps, fs, u, cap, dps, dfs, st, sk, sc, hold):
-    """Rates of one sample's state (pump (P, 3), finger (F, 7)) into dps[st], dfs[st]."""
+def _reciprocals(fp):
+    """Per-finger reciprocals of the rates' time and angle scales (divisions hoisted out of
+    the steps): 1/J, beta = share/z_y, gamma = (1-share)/z_y, 1/tau_v, 1/tau_m, 1/Theta_f,
+    1/tau_rec (0 without recovery), 1/theta_s."""
+    n_f = fp.shape[0]
+    fd = np.empty((n_f, 8))
+    for i in range(n_f):
+        zy, share, tr = fp[i, _ZY], fp[i, _SH], fp[i, _TR]
+        fd[i, 0] = 1.0 / fp[i, _J]
+        fd[i, 1] = share / zy
+        fd[i, 2] = (1.0 - share) / zy
+        fd[i, 3] = 1.0 / fp[i, _TV]
+        fd[i, 4] = 1.0 / fp[i, _TM]
+        fd[i, 5] = 1.0 / fp[i, _TF]
+        fd[i, 6] = 1.0 / tr if tr > 0 else 0.0
+        fd[i, 7] = 1.0 / fp[i, _TS]
+    return fd
+
+
+@njit(cache=True, inline="always")
+def _rhs(pp, fp, fd, pidx, glob, ts, tk, tc, xi, ps, fs, u, cap, dps, dfs, st, sk, sc, top, rc,
+         dc, anc):  # fmt: skip
+    """Rates of one sample's state (pump (P, 3), finger (F, 7)) into dps[st], dfs[st].
+
+    ``fd`` holds per-finger reciprocals (:func:`_reciprocals`), ``top`` each finger's upper
+    stop, ``rc``/``dc`` the series coefficients and ``anc`` the anchors of the density
+    factors (pumps, then fingers) and of the Mullins terms (after them).
+    """
     n, p_amb, t_mem = glob[0], glob[1], glob[2]
     n_p, n_f = pp.shape[0], fp.shape[0]
     for j in range(n_p):
-        out = 0.0
-        for i in range(n_f):
-            if int(fp[i, _PUMP]) == j:
-                out += fp[i, _G] * (ps[j, 1] - fs[i, 0])
+        pl = ps[j, 1]
         if pp[j, _REG] != 0.0:
             rate = 0.0
             slew = cap[j]
             if pp[j, _TAU] > 0:
                 u_j = min(max(u[j], 0.0), pp[j, _PMAX])
-                rate = _regulator_rate(u_j, ps[j, 1], pp[j, _TAU], pp[j, _RATE])
+                rate = (u_j - pl) / pp[j, _TAU]
+                lim = pp[j, _RATE]
+                if lim > 0:
+                    rate = min(max(rate, -lim), lim)
                 slew = rate
             dps[st, j, 0] = 0.0
             dps[st, j, 1] = rate
             sig = abs(slew) / pp[j, _B]
         else:
-            w = _motor_speed(u[j], ps[j, 1], pp[j, _AL], pp[j, _STALL], pp[j, _W0])
-            if u[j] > 0:
+            out = 0.0
+            for i in range(n_f):
+                if pidx[i] == j:
+                    out += fp[i, _G] * (pl - fs[i, 0])
+            # motor speed under the air's load (model.pneumatics.motor_speed)
+            uj = u[j]
+            direction = 1.0 if uj > 0 else (-1.0 if uj < 0 else 0.0)
+            load = 1e3 * pl * pp[j, _AL] * direction
+            limit = pp[j, _W0] * max(1.0 - load / pp[j, _STALL], 0.0)
+            w = direction * min(abs(uj), limit)
+            if uj > 0:
                 w = min(w, max(cap[j], 0.0))
-            elif u[j] < 0:
+            elif uj < 0:
                 w = max(w, min(cap[j], 0.0))
             vol = pp[j, _VL] - pp[j, _AL] * ps[j, 0]
-            q = _local_flow(out, ps[j, 1] + p_amb, p_amb, n)
+            p_abs = pl + p_amb
+            q = out * _inv_root(p_abs, p_amb, n, rc, anc, j)
             dps[st, j, 0] = w
-            dps[st, j, 1] = _pressure_rate(ps[j, 1] + p_amb, vol, -q, -pp[j, _AL] * w, n)
+            dps[st, j, 1] = n * max(p_abs, _pn.ABS_FLOOR) * (-q + pp[j, _AL] * w) / vol
             sig = abs(w)
         dps[st, j, 2] = sig * (sig - ps[j, 2]) / t_mem
         # the spreads at the pump's rate memory, shared by its fingers
-        sk[j] = _sigma(ps[j, 2], ts, tk)
-        sc[j] = _sigma(ps[j, 2], ts, tc)
+        sk[j], sc[j] = _sigma2(ps[j, 2], ts, tk, tc)
     for i in range(n_f):
-        j = int(fp[i, _PUMP])
+        j = pidx[i]
         pc, th, om, z = fs[i, 0], fs[i, 1], fs[i, 2], fs[i, 3]
         thv, m, f = fs[i, 4], fs[i, 5], fs[i, 6]
         # no velocity into a stop the finger rests on (model.mechanics.stop_constraint)
-        top = min(fp[i, _TMAX], hold[i])
-        if th >= top:
+        tp_i = top[i]
+        if th >= tp_i:
             om = min(om, 0.0)
         if th <= 0.0:
             om = max(om, 0.0)
         kappa = 1.0 + sk[j] * fp[i, _SC] * xi[i, 0]
         c_s = fp[i, _C] * (1.0 + sc[j] * fp[i, _SC] * xi[i, 1])
         q = fp[i, _G] * (ps[j, 1] - pc) - fp[i, _GL] * pc
-        q_c = _local_flow(q, pc + p_amb, p_amb, n)
+        p_abs = pc + p_amb
+        q_c = q * _inv_root(p_abs, p_amb, n, rc, anc, n_p + i)
         vol = fp[i, _VC] + fp[i, _DV] * th
-        dfs[st, i, 0] = _pressure_rate(pc + p_amb, vol, q_c, fp[i, _DV] * om, n)
+        dfs[st, i, 0] = n * max(p_abs, _pn.ABS_FLOOR) * (q_c - fp[i, _DV] * om) / vol
         # the Mullins factor and the cyclic part's aim share one exponential (the expressions
         # of model.material.mullins_factor and cyclic_rate, in their order)
-        frac = 1.0 - np.exp(-max(m, 0.0) / fp[i, _TS])
-        s = 1.0 - fp[i, _D1] * frac - f
-        tq = _torque(th, z, thv, s * kappa, fp[i, _KE], fp[i, _KH], fp[i, _KV])
+        frac = 1.0 - _decay(m, fp[i, _TS], fd[i, 7], dc, anc, n_p + n_f + i)
+        s = (1.0 - fp[i, _D1] * frac - f) * kappa
+        tq = s * (fp[i, _KE] * th + fp[i, _KH] * z + fp[i, _KV] * (th - thv))
         dfs[st, i, 1] = om
-        acc = _accel(pc, tq, om, fp[i, _J], fp[i, _TP], c_s)
+        acc = (fp[i, _TP] * pc - tq - c_s * om) * fd[i, 0]
         if om == 0.0:  # held on a stop while pushed into it (model.mechanics.held_acceleration)
-            if th >= top:
+            if th >= tp_i:
                 acc = min(acc, 0.0)
             if th <= 0.0:
                 acc = max(acc, 0.0)
         dfs[st, i, 2] = acc
-        dfs[st, i, 3] = _bouc_wen(z, om, fp[i, _ZY], fp[i, _SH])
-        dfs[st, i, 4] = _maxwell(th, thv, fp[i, _TV])
-        dfs[st, i, 5] = _memory(th, m, fp[i, _TM], fp[i, _TR])
-        tr = fp[i, _TR]
-        rec = f / max(tr, 1e-300) * (tr > 0)
-        dfs[st, i, 6] = abs(om) * (fp[i, _DC] * frac - f) / fp[i, _TF] - rec
+        dfs[st, i, 3] = om - (fd[i, 1] * abs(om) * z + fd[i, 2] * om * abs(z))
+        dfs[st, i, 4] = (th - thv) * fd[i, 3]
+        gap = th - m
+        dfs[st, i, 5] = max(gap, 0.0) * fd[i, 4] + min(gap, 0.0) * fd[i, 6]
+        dfs[st, i, 6] = abs(om) * (fp[i, _DC] * frac - f) * fd[i, 5] - f * fd[i, 6]
 
 
 @njit(cache=True, nogil=True)
@@ -190,78 +290,109 @@ def physical_run(
     n_t = u.shape[2]
     h = dt / n_sub
     shared = u.shape[0] == 1
-    k1p = np.empty((4, n_p, 3))
-    k1f = np.empty((4, n_f, 7))
+    kp = np.empty((4, n_p, 3))
+    kf = np.empty((4, n_f, 7))
+    yp = np.empty((n_p, 3))
+    yf = np.empty((n_f, 7))
     tp = np.empty((n_p, 3))
     tf = np.empty((n_f, 7))
     uk = np.empty(n_p)
+    gk = np.empty(n_p)
     cap = np.empty(n_p)
+    top = np.empty(n_f)
+    pidx = np.empty(n_f, dtype=np.int64)
+    for i in range(n_f):
+        pidx[i] = int(fp[i, _PUMP])
+    fd = _reciprocals(fp)
     ts, tk, tc = tab[0].copy(), tab[1].copy(), tab[2].copy()
     sk = np.empty(n_p)
     sc = np.empty(n_p)
+    rc = _root_series(glob[0])
+    dc = _decay_series()
+    anc = np.empty((n_p + 2 * n_f, 2))
     for s in range(lo, hi):
         row = 0 if shared else s
-        p_s, f_s, x_s = ps[s], fs[s], xi[s]
+        x_s = xi[s]
+        # every sample starts without anchors, so its numbers do not depend on the others
+        anc[:, 0] = -1.0
+        anc[:, 1] = 0.0
+        anc[n_p + n_f :, 0] = -np.inf
+        for j in range(n_p):
+            for c in range(3):
+                yp[j, c] = ps[s, j, c]
+        for i in range(n_f):
+            top[i] = min(fp[i, _TMAX], hold[s, i])
+            for c in range(7):
+                yf[i, c] = fs[s, i, c]
+        wide = spread[s]
         for k in range(n_t):
             if record:
                 for i in range(n_f):
-                    th_rec[s, i, k] = f_s[i, 1]
-                    pc_rec[s, i, k] = f_s[i, 0]
+                    th_rec[s, i, k] = yf[i, 1]
+                    pc_rec[s, i, k] = yf[i, 0]
                 for j in range(n_p):
-                    pl_rec[s, j, k] = p_s[j, 1]
-                    x_rec[s, j, k] = p_s[j, 0]
+                    pl_rec[s, j, k] = yp[j, 1]
+                    x_rec[s, j, k] = yp[j, 0]
             for j in range(n_p):
                 uk[j] = u[row, j, k]
+                gk[j] = min(max(goal[row, j, k], 0.0), pp[j, _STROKE])
             for _ in range(n_sub):
                 for j in range(n_p):
-                    g = min(max(goal[row, j, k], 0.0), pp[j, _STROKE])
-                    cap[j] = (g - p_s[j, 0]) / h
+                    cap[j] = (gk[j] - yp[j, 0]) / h
                     if pp[j, _REG] != 0.0 and pp[j, _TAU] <= 0:
                         # a regulator without lag: the substep's slew at its start, exact at
                         # the substep's end; cap carries the slew rate to the rate memory
-                        aim = min(max(uk[j], 0.0), pp[j, _PMAX]) - p_s[j, 1]
+                        aim = min(max(uk[j], 0.0), pp[j, _PMAX]) - yp[j, 1]
                         if pp[j, _RATE] > 0:
                             aim = min(max(aim, -pp[j, _RATE] * h), pp[j, _RATE] * h)
-                        p_s[j, 1] += aim
+                        yp[j, 1] += aim
                         cap[j] = aim / h
                 for st in range(4):
-                    a = 0.0 if st == 0 else (h if st == 3 else h / 2)
+                    if st == 0:
+                        _rhs(
+                            pp, fp, fd, pidx, glob, ts, tk, tc, x_s, yp, yf, uk, cap, kp, kf, st,
+                            sk, sc, top, rc, dc, anc,
+                        )  # fmt: skip
+                        continue
+                    a = h if st == 3 else h / 2
                     for j in range(n_p):
                         for c in range(3):
-                            tp[j, c] = p_s[j, c] + (a * k1p[st - 1, j, c] if st > 0 else 0.0)
+                            tp[j, c] = yp[j, c] + a * kp[st - 1, j, c]
                     for i in range(n_f):
                         for c in range(7):
-                            tf[i, c] = f_s[i, c] + (a * k1f[st - 1, i, c] if st > 0 else 0.0)
+                            tf[i, c] = yf[i, c] + a * kf[st - 1, i, c]
                     _rhs(
-                        pp, fp, glob, ts, tk, tc, x_s, tp, tf, uk, cap, k1p, k1f, st, sk, sc,
-                        hold[s],
+                        pp, fp, fd, pidx, glob, ts, tk, tc, x_s, tp, tf, uk, cap, kp, kf, st, sk,
+                        sc, top, rc, dc, anc,
                     )  # fmt: skip
                 for j in range(n_p):
                     for c in range(3):
-                        p_s[j, c] += (
-                            h
-                            / 6
-                            * (k1p[0, j, c] + 2 * k1p[1, j, c] + 2 * k1p[2, j, c] + k1p[3, j, c])
+                        yp[j, c] += (
+                            h / 6 * (kp[0, j, c] + 2 * kp[1, j, c] + 2 * kp[2, j, c] + kp[3, j, c])
                         )
-                    p_s[j, 0] = min(max(p_s[j, 0], 0.0), pp[j, _STROKE])
+                    yp[j, 0] = min(max(yp[j, 0], 0.0), pp[j, _STROKE])
                 lo_th, hi_th = np.inf, -np.inf
                 for i in range(n_f):
                     for c in range(7):
-                        f_s[i, c] += (
-                            h
-                            / 6
-                            * (k1f[0, i, c] + 2 * k1f[1, i, c] + 2 * k1f[2, i, c] + k1f[3, i, c])
+                        yf[i, c] += (
+                            h / 6 * (kf[0, i, c] + 2 * kf[1, i, c] + 2 * kf[2, i, c] + kf[3, i, c])
                         )
-                    top = min(fp[i, _TMAX], hold[s, i])
-                    th, om = f_s[i, 1], f_s[i, 2]
-                    if th >= top and om > 0:
-                        f_s[i, 2] = 0.0
+                    th, om = yf[i, 1], yf[i, 2]
+                    if th >= top[i] and om > 0:
+                        yf[i, 2] = 0.0
                     elif th <= 0.0 and om < 0:
-                        f_s[i, 2] = 0.0
-                    f_s[i, 1] = min(max(th, 0.0), top)
-                    lo_th = min(lo_th, f_s[i, 1])
-                    hi_th = max(hi_th, f_s[i, 1])
-                spread[s] = max(spread[s], hi_th - lo_th)
+                        yf[i, 2] = 0.0
+                    yf[i, 1] = min(max(th, 0.0), top[i])
+                    lo_th = min(lo_th, yf[i, 1])
+                    hi_th = max(hi_th, yf[i, 1])
+                wide = max(wide, hi_th - lo_th)
+        spread[s] = wide
+        for j in range(n_p):
+            for c in range(3):
+                ps[s, j, c] = yp[j, c]
+        for i in range(n_f):
+            for c in range(7):
+                fs[s, i, c] = yf[i, c]
 
 
 @dataclass
