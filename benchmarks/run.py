@@ -346,7 +346,7 @@ def workload_mc_physical(sz: Sizes, fr_rate: float) -> dict:
         return st.monte_carlo(cfg, speed=speed, samples=samples, seed=0)
 
     run(256)  # load the compiled kernel
-    samples = max(sz.mc_samples // 4, 256)
+    samples = max(sz.mc_samples // 10, 256)
     elapsed, mc = median_time(lambda: run(samples), sz.repeat)
     n_t = int(round(mc.duration / mc.dt))
     rate = samples * cfg.n_fingers * n_t / elapsed
