@@ -1031,7 +1031,7 @@ def _physical_simulate(
             raise ConfigError("speed: required (rad/s) unless motor_speed is given")
         plan = plan_physical_grasp(
             cfg, pa, cfg.default_target if target is None else target, speed, dt, duration,
-            release,
+            release, g.__dict__.get("_phys_memory"),
         )  # fmt: skip
         u, goal, tgt, spd = plan.w_cmd, plan.goal, plan.target, plan.speed
     n_rec = (2 * pa.n_fingers + 2 * pa.n_pumps) * u.shape[1]
@@ -1045,9 +1045,11 @@ def _physical_simulate(
     xi = _draws(seed, 0, 1, pa.n_fingers)
     state = _physical_start(g, pa, 1)
     n_sub = physical_substeps(pa, dt, cfg.substeps)
+    gain = _gain_draws(seed, 0, 1, cfg)
     th, pc, pl, x_rec = physical_advance(
-        pa, xi, state, u[None], goal[None], dt, n_sub, record=True, backend=backend
-    )
+        pa, xi, state, u[None], goal[None], dt, n_sub, record=True, backend=backend,
+        gain=None if gain is None else gain[:, pa.pump_of],
+    )  # fmt: skip
     _finite_result(theta=th, pressure=pl, final=state.theta)
     g.__dict__["_phys_memory"] = state.finger[0, :, 5:7].copy()
     t = dt * np.arange(u.shape[1] + 1)
@@ -1084,6 +1086,7 @@ def _physical_simulate(
         theta_measured=sense_angle(t, theta, sensors, rng),
         pressure_measured=sense_pressure(pressure, sensors, rng),
         sensors=None if sensors.ideal else sensors.model_dump(),
+        gain=None if gain is None else g.arrays.gain * gain[0][pa.pump_of],
         chamber_pressure=chamber,
     )
 
@@ -1092,7 +1095,8 @@ def _physical_monte_carlo(
     g: Gripper, target, speed, samples, seed, nominal, duration, dt, trajectories, chunk_size,
     progress, backend,
 ) -> MonteCarloResult:  # fmt: skip
-    """:meth:`Gripper.monte_carlo` on the physical tier (the gripper is not aged)."""
+    """:meth:`Gripper.monte_carlo` on the physical tier (the gripper is not aged; the command
+    is planned for its fingers as they are, as on the paper tier)."""
     from softtwin.engine.physical import physical_advance
     from softtwin.model.mechanics import physical_substeps, plan_physical_grasp
     from softtwin.model.uncertainty import sigma_at
@@ -1106,8 +1110,9 @@ def _physical_monte_carlo(
     chunk_size = _check_count(chunk_size, "chunk_size")
     dt = _check_dt(cfg.dt if dt is None else dt)
     plan = plan_physical_grasp(
-        cfg, pa, cfg.default_target if target is None else target, float(speed), dt, duration
-    )
+        cfg, pa, cfg.default_target if target is None else target, float(speed), dt, duration,
+        memory=g.__dict__.get("_phys_memory"),
+    )  # fmt: skip
     n_f = pa.n_fingers
     n_t = plan.w_cmd.shape[1]
     kept = (
@@ -1123,15 +1128,21 @@ def _physical_monte_carlo(
     final_true = np.empty((samples, n_f)) if sensed else final
     # the delayed angle sensor reads the state angle_delay before the end (as the paper tier)
     cuts, sense_at = _delay_cuts(n_t, dt, cfg.sensors.angle_delay if sensed else 0.0)
+    # the between-session gain: one draw per sample and pump scales its fingers' torque scale
+    gain_all = np.ones((samples, pa.n_pumps))
     for lo in range(0, samples, chunk_size):
         hi = min(samples, lo + chunk_size)
         xi = _draws(seed, lo, hi, n_f)
+        gain = _gain_draws(seed, lo, hi, cfg)
+        if gain is not None:
+            gain_all[lo:hi] = gain
         state = _physical_start(g, pa, hi - lo)
         snaps = {0: state.theta.copy()}
         for k0, k1 in zip(cuts[:-1], cuts[1:]):
             th, _, _, _ = physical_advance(
                 pa, xi, state, plan.w_cmd[None, :, k0:k1], plan.goal[None, :, k0:k1], dt,
                 n_sub, record=trajectories, backend=backend,
+                gain=None if gain is None else gain[:, pa.pump_of],
             )  # fmt: skip
             snaps[k1] = state.theta.copy()
             if traj is not None:
@@ -1172,4 +1183,9 @@ def _physical_monte_carlo(
         config_name=cfg.name,
         extra={"tier": "physical", "substeps": n_sub},
         final_theta_true=final_true if sensed else None,
+        gain=(
+            g.arrays.gain * gain_all[:, pa.pump_of]
+            if cfg.uncertainty.sigma_gain > 0 and seed is not None
+            else None
+        ),
     )

@@ -232,8 +232,8 @@ def test_thread_split_and_block_ranges_match_one_call():
     recs = [np.zeros((n, 2, 0)), np.zeros((n, 2, 0)), np.zeros((n, 1, 0)), np.zeros((n, 1, 0))]
     hold = np.full((n, 2), np.inf)
     for lo, hi in ((BLOCK, n), (0, BLOCK)):
-        physical_run(pp, fp, glob, tab, xi, state.pump, state.finger, u, goal, hold, 0.01, 2,
-                     False, *recs, state.spread, lo, hi)  # fmt: skip
+        physical_run(pp, fp, glob, tab, xi, state.pump, state.finger, u, goal, hold,
+                     np.ones((n, 2)), 0.01, 2, False, *recs, state.spread, lo, hi)  # fmt: skip
     np.testing.assert_array_equal(state.finger, s1.finger)
 
 

@@ -53,12 +53,32 @@ def test_the_gripper_remembers_its_strain():
     g = st.Gripper("pneumatic")
     first = g.simulate(target=1.5, speed=np.pi, nominal=True, release=True)
     assert np.all(first.softening < 0.9)
+    memory = g.__dict__["_phys_memory"].copy()
     second = g.simulate(target=1.0, speed=np.pi, nominal=True)
-    # the softened finger overshoots a plan made for a fresh one
-    assert np.all(second.theta[:, -1] > 1.01)
+    # the plan is made for the softened fingers (as the paper tier plans with its softening):
+    # they reach the target with less travel than a fresh gripper needs
+    np.testing.assert_allclose(second.theta[:, -1], 1.0, atol=2e-3)
+    pa = PhysicalArrays.from_config(g.config)
+    used = plan_physical_grasp(g.config, pa, 1.0, np.pi, 0.01, memory=memory)
+    fresh = plan_physical_grasp(g.config, pa, 1.0, np.pi, 0.01)
+    assert used.travel[0] < fresh.travel[0] - 0.1
+    # driven by each plan (step API), a softened finger reaches the target only with its own
+    # plan; a fresh one with the fresh plan
+    n_sub = physical_substeps(pa, 0.01, 1)
+    for plan, mem, want in ((used, memory, 1.0), (fresh, memory, 1.0168), (used, None, 0.9825)):
+        state = PhysicalState.initial(1, pa)
+        if mem is not None:
+            state.finger[0, :, 5:7] = mem
+        physical_advance(pa, np.zeros((1, 2, 2)), state, plan.w_cmd[None], plan.goal[None],
+                         0.01, n_sub)  # fmt: skip
+        np.testing.assert_allclose(state.theta[0], want, atol=1e-3)
     g.reset()
     np.testing.assert_allclose(g.simulate(target=1.0, speed=np.pi, nominal=True).theta[:, -1],
                                1.0, atol=2e-3)  # fmt: skip
+    mc = st.Gripper("pneumatic")
+    mc.simulate(target=1.5, speed=np.pi, nominal=True, release=True)
+    res = mc.monte_carlo(target=1.0, speed=np.pi, nominal=True, samples=2)
+    np.testing.assert_allclose(res.final_theta, 1.0, atol=2e-3)
 
 
 def _settled(cfg_name: str, twitch: bool, seeds: int = 200) -> np.ndarray:
@@ -126,3 +146,39 @@ def test_sensors_report_the_physical_tier_as_the_paper_tier():
     np.testing.assert_allclose(mc.final_theta_true, ideal.final_theta, rtol=1e-12)
     assert np.all(mc.final_theta != mc.final_theta_true)  # read 0.2 s before the end
     np.testing.assert_allclose(mc.final_theta, mc.final_theta_true, atol=2e-3)
+
+
+def test_sigma_gain_scales_the_torque_of_a_pumps_fingers():
+    cfg = load_config("pneumatic").with_updates({"uncertainty.sigma_gain": 0.2})
+    mc = st.monte_carlo(cfg, speed=np.pi, samples=6, seed=3)
+    g0 = np.array([f.G for f in cfg.fingers])
+    factor = mc.gain / g0
+    np.testing.assert_allclose(factor[:, 0], factor[:, 1], rtol=1e-15)  # one draw per pump
+    assert factor[:, 0].std() > 0.05
+    # oracle: each sample with its torque scale T_p set to the drawn factor in the config and
+    # no gain spread, under the same command
+    pa = PhysicalArrays.from_config(cfg)
+    plan = plan_physical_grasp(cfg, pa, cfg.default_target, np.pi, cfg.dt)
+    n_sub = physical_substeps(pa, cfg.dt, cfg.substeps)
+    t_p = cfg.physical.mechanics.torque_per_kpa
+    for k in range(6):
+        scaled = cfg.with_updates({"physical.mechanics.torque_per_kpa": t_p * factor[k, 0],
+                                   "uncertainty.sigma_gain": 0.0})  # fmt: skip
+        state = PhysicalState.initial(1, pa)
+        physical_advance(PhysicalArrays.from_config(scaled), standard_draws(3, k, k + 1, 2),
+                         state, plan.w_cmd[None], plan.goal[None], cfg.dt, n_sub)  # fmt: skip
+        np.testing.assert_allclose(mc.final_theta[k], state.theta[0], rtol=1e-12)
+    # a single run is sample 0 of the Monte Carlo, with its gain
+    run = st.simulate(cfg, speed=np.pi, seed=3)
+    np.testing.assert_allclose(run.theta[:, -1], mc.final_theta[0], rtol=1e-12)
+    np.testing.assert_allclose(run.gain, mc.gain[0], rtol=1e-15)
+    # the shared draw widens the spread and moves a pump's fingers together
+    wide = st.monte_carlo(cfg, speed=np.pi, samples=200, seed=1)
+    plain = st.monte_carlo("pneumatic", speed=np.pi, samples=200, seed=1)
+    assert wide.sigma_ess.mean() > 1.3 * plain.sigma_ess.mean()
+    dev = wide.final_theta - wide.final_theta.mean(axis=0)
+    assert (
+        np.corrcoef(dev.T)[0, 1]
+        > np.corrcoef((plain.final_theta - plain.final_theta.mean(0)).T)[0, 1] + 0.2
+    )
+    assert plain.gain is None

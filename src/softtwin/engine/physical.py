@@ -163,13 +163,14 @@ def _reciprocals(fp):
 
 
 @njit(cache=True, inline="always")
-def _rhs(pp, fp, fd, pidx, glob, ts, tk, tc, xi, ps, fs, u, cap, dps, dfs, st, sk, sc, top, rc,
-         dc, anc):  # fmt: skip
+def _rhs(pp, fp, fd, pidx, glob, ts, tk, tc, xi, ps, fs, u, cap, dps, dfs, st, sk, sc, top, gain,
+         rc, dc, anc):  # fmt: skip
     """Rates of one sample's state (pump (P, 3), finger (F, 7)) into dps[st], dfs[st].
 
     ``fd`` holds per-finger reciprocals (:func:`_reciprocals`), ``top`` each finger's upper
-    stop, ``rc``/``dc`` the series coefficients and ``anc`` the anchors of the density
-    factors (pumps, then fingers) and of the Mullins terms (after them).
+    stop, ``gain`` each finger's factor on its torque scale T_p, ``rc``/``dc`` the series
+    coefficients and ``anc`` the anchors of the density factors (pumps, then fingers) and of
+    the Mullins terms (after them).
     """
     n, p_amb, t_mem = glob[0], glob[1], glob[2]
     n_p, n_f = pp.shape[0], fp.shape[0]
@@ -235,7 +236,7 @@ def _rhs(pp, fp, fd, pidx, glob, ts, tk, tc, xi, ps, fs, u, cap, dps, dfs, st, s
         s = (1.0 - fp[i, _D1] * frac - f) * kappa
         tq = s * (fp[i, _KE] * th + fp[i, _KH] * z + fp[i, _KV] * (th - thv))
         dfs[st, i, 1] = om
-        acc = (fp[i, _TP] * pc - tq - c_s * om) * fd[i, 0]
+        acc = (fp[i, _TP] * gain[i] * pc - tq - c_s * om) * fd[i, 0]
         if om == 0.0:  # held on a stop while pushed into it (model.mechanics.held_acceleration)
             if th >= tp_i:
                 acc = min(acc, 0.0)
@@ -251,8 +252,8 @@ def _rhs(pp, fp, fd, pidx, glob, ts, tk, tc, xi, ps, fs, u, cap, dps, dfs, st, s
 
 @njit(cache=True, nogil=True)
 def physical_run(
-    pp, fp, glob, tab, xi, ps, fs, u, goal, hold, dt, n_sub, record, th_rec, pc_rec, pl_rec,
-    x_rec, spread, lo, hi,
+    pp, fp, glob, tab, xi, ps, fs, u, goal, hold, gain, dt, n_sub, record, th_rec, pc_rec,
+    pl_rec, x_rec, spread, lo, hi,
 ):  # fmt: skip
     """Advance samples lo..hi-1 over every step of the command (in place).
 
@@ -272,6 +273,8 @@ def physical_run(
         Command (rad/s or kPa) and travel goal (rad).
     hold : ndarray, (S, F)
         Upper stop, rad.
+    gain : ndarray, (S, F)
+        Factor on each finger's torque scale T_p (the between-session gain draw; 1: nominal).
     dt : float
         Output step, s.
     n_sub : int
@@ -313,6 +316,7 @@ def physical_run(
     for s in range(lo, hi):
         row = 0 if shared else s
         x_s = xi[s]
+        g_s = gain[s]
         # every sample starts without anchors, so its numbers do not depend on the others
         anc[:, 0] = -1.0
         anc[:, 1] = 0.0
@@ -351,7 +355,7 @@ def physical_run(
                     if st == 0:
                         _rhs(
                             pp, fp, fd, pidx, glob, ts, tk, tc, x_s, yp, yf, uk, cap, kp, kf, st,
-                            sk, sc, top, rc, dc, anc,
+                            sk, sc, top, g_s, rc, dc, anc,
                         )  # fmt: skip
                         continue
                     a = h if st == 3 else h / 2
@@ -363,7 +367,7 @@ def physical_run(
                             tf[i, c] = yf[i, c] + a * kf[st - 1, i, c]
                     _rhs(
                         pp, fp, fd, pidx, glob, ts, tk, tc, x_s, tp, tf, uk, cap, kp, kf, st, sk,
-                        sc, top, rc, dc, anc,
+                        sc, top, g_s, rc, dc, anc,
                     )  # fmt: skip
                 for j in range(n_p):
                     for c in range(3):
@@ -457,6 +461,7 @@ def physical_advance(
     n_sub: int,
     *,
     hold: np.ndarray | None = None,
+    gain: np.ndarray | None = None,
     record: bool = False,
     backend: str = "numba",
 ):
@@ -480,6 +485,9 @@ def physical_advance(
         RK4 substeps per step (:func:`softtwin.model.mechanics.physical_substeps`).
     hold : ndarray, (S, F), optional
         Upper stop per sample and finger, rad (an object holding the finger); default none.
+    gain : ndarray, (S, F), optional
+        Factor on each finger's torque scale T_p per sample (the between-session gain draw of
+        ``uncertainty.sigma_gain``); default 1.
     record : bool, optional
         Return the records.
     backend : str, optional
@@ -501,6 +509,9 @@ def physical_advance(
     if hold is None:
         hold = np.full((n_s, arrays.n_fingers), np.inf)
     hold = np.ascontiguousarray(np.broadcast_to(hold, (n_s, arrays.n_fingers)), dtype=float)
+    if gain is None:
+        gain = np.ones((n_s, arrays.n_fingers))
+    gain = np.ascontiguousarray(np.broadcast_to(gain, (n_s, arrays.n_fingers)), dtype=float)
     xi = np.ascontiguousarray(xi, dtype=float)
     shape_t = n_t if record else 0
     rec = (
@@ -514,15 +525,15 @@ def physical_advance(
         from softtwin.engine.physical_reference import physical_rollout_reference
 
         physical_rollout_reference(
-            pp, fp, glob, tab, xi, state.pump, state.finger, u, goal, hold, float(dt),
+            pp, fp, glob, tab, xi, state.pump, state.finger, u, goal, hold, gain, float(dt),
             int(n_sub), bool(record), rec, state.spread,
         )  # fmt: skip
     elif backend == "numba":
 
         def job(blk_lo: int, blk_hi: int) -> None:
             physical_run(
-                pp, fp, glob, tab, xi, state.pump, state.finger, u, goal, hold, float(dt),
-                int(n_sub), bool(record), *rec, state.spread, blk_lo * BLOCK,
+                pp, fp, glob, tab, xi, state.pump, state.finger, u, goal, hold, gain,
+                float(dt), int(n_sub), bool(record), *rec, state.spread, blk_lo * BLOCK,
                 min(blk_hi * BLOCK, n_s),
             )  # fmt: skip
 

@@ -35,7 +35,7 @@ _P = {name: k for k, name in enumerate(PUMP_COLUMNS)}
 _F = {name: k for k, name in enumerate(FINGER_COLUMNS)}
 
 
-def physical_rhs(pump_p, finger_p, glob, tables, xi, ps, fs, u, cap, top):
+def physical_rhs(pump_p, finger_p, glob, tables, xi, ps, fs, u, cap, top, gain=1.0):
     """Time derivatives of the physical tier's state, vectorised over samples.
 
     Parameters
@@ -61,6 +61,8 @@ def physical_rhs(pump_p, finger_p, glob, tables, xi, ps, fs, u, cap, top):
         regulator without lag, its slew over the substep, kPa/s (drives the rate memory).
     top : ndarray, (S, F)
         Upper stop of each finger, rad.
+    gain : float or ndarray, (S, F), optional
+        Factor on each finger's torque scale T_p (the between-session gain draw).
 
     Returns
     -------
@@ -125,7 +127,7 @@ def physical_rhs(pump_p, finger_p, glob, tables, xi, ps, fs, u, cap, top):
         fp["viscous_stiffness"],
     )
     dfs[..., 1] = om
-    acc = angular_acceleration(pc, torque, om, fp["inertia"], fp["torque_per_kpa"], c_s)
+    acc = angular_acceleration(pc, torque, om, fp["inertia"], fp["torque_per_kpa"] * gain, c_s)
     dfs[..., 2] = held_acceleration(th, om, acc, top)
     dfs[..., 3] = bouc_wen_rate(z, om, fp["yield_angle"], fp["hysteresis_share"])
     dfs[..., 4] = maxwell_rate(th, thv, fp["viscous_time"])
@@ -154,8 +156,9 @@ def _project(pump_p, finger_p, ps, fs, hold):
 
 
 def physical_rollout_reference(
-    pump_p, finger_p, glob, tables, xi, ps, fs, u, goal, hold, dt, n_sub, record, rec, spread
-):
+    pump_p, finger_p, glob, tables, xi, ps, fs, u, goal, hold, gain, dt, n_sub, record, rec,
+    spread,
+):  # fmt: skip
     """Advance every sample over the command's steps (numpy reference of the kernel).
 
     Parameters
@@ -170,6 +173,8 @@ def physical_rollout_reference(
         Command (rad/s or kPa) and travel goal (rad) per step.
     hold : ndarray, (S, F)
         Upper stop per sample and finger, rad (a blocked finger; inf: none).
+    gain : ndarray, (S, F)
+        Factor on each finger's torque scale T_p (the between-session gain draw; 1: nominal).
     dt : float
         Output step, s.
     n_sub : int
@@ -207,10 +212,10 @@ def physical_rollout_reference(
                     ps[:, j, 1] += aim
                     cap[:, j] = aim / h
             args = (pump_p, finger_p, glob, tables, xi)
-            k1p, k1f = physical_rhs(*args, ps, fs, u_k, cap, top)
-            k2p, k2f = physical_rhs(*args, ps + h / 2 * k1p, fs + h / 2 * k1f, u_k, cap, top)
-            k3p, k3f = physical_rhs(*args, ps + h / 2 * k2p, fs + h / 2 * k2f, u_k, cap, top)
-            k4p, k4f = physical_rhs(*args, ps + h * k3p, fs + h * k3f, u_k, cap, top)
+            k1p, k1f = physical_rhs(*args, ps, fs, u_k, cap, top, gain)
+            k2p, k2f = physical_rhs(*args, ps + h / 2 * k1p, fs + h / 2 * k1f, u_k, cap, top, gain)
+            k3p, k3f = physical_rhs(*args, ps + h / 2 * k2p, fs + h / 2 * k2f, u_k, cap, top, gain)
+            k4p, k4f = physical_rhs(*args, ps + h * k3p, fs + h * k3f, u_k, cap, top, gain)
             ps += h / 6 * (k1p + 2 * k2p + 2 * k3p + k4p)
             fs += h / 6 * (k1f + 2 * k2f + 2 * k3f + k4f)
             _project(pump_p, finger_p, ps, fs, hold)

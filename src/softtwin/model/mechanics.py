@@ -284,18 +284,19 @@ class PhysicalArrays:
         )
 
 
-def _cyclic_after_loading(theta: float, col) -> float:
-    """Cyclic softening f after one monotonic loading from 0 to theta (RK4 in theta)."""
+def _cyclic_after_loading(theta: float, col, memory: float = 0.0, cyclic: float = 0.0) -> float:
+    """Cyclic softening f after one monotonic loading from 0 to theta (RK4 in theta), from a
+    strain memory ``memory`` (rad) and cyclic softening ``cyclic`` left by earlier loadings."""
     d_c, t_s, trav = col("mullins_cyclic"), col("mullins_strain"), col("mullins_travel")
     if d_c == 0 or theta <= 0:
-        return 0.0
+        return float(cyclic)
     steps = 64
     h = theta / steps
 
     def rate(x, f):
-        return (d_c * (1.0 - math.exp(-x / t_s)) - f) / trav
+        return (d_c * (1.0 - math.exp(-max(x, memory) / t_s)) - f) / trav
 
-    f = 0.0
+    f = float(cyclic)
     for k in range(steps):
         x = k * h
         k1 = rate(x, f)
@@ -306,11 +307,15 @@ def _cyclic_after_loading(theta: float, col) -> float:
     return f
 
 
-def static_pressure(arrays: PhysicalArrays, finger: int, theta: float) -> float:
-    """Chamber pressure that holds a fresh nominal finger at theta after a monotonic loading.
+def static_pressure(
+    arrays: PhysicalArrays, finger: int, theta: float, memory: float = 0.0, cyclic: float = 0.0
+) -> float:
+    """Chamber pressure that holds a nominal finger at theta after a monotonic loading from
+    straight.
 
-    At rest the Maxwell branch has relaxed, z sits on its virgin curve and the memory equals
-    theta: T_p p = s(theta) (k_e theta + k_h z_virgin(theta)).
+    At rest the Maxwell branch has relaxed, z sits on its virgin curve and the memory is the
+    larger of theta and the memory the finger had: T_p p = s (k_e theta + k_h z_virgin(theta))
+    with s the Mullins factor at that memory and the cyclic softening after the loading.
 
     Parameters
     ----------
@@ -320,6 +325,10 @@ def static_pressure(arrays: PhysicalArrays, finger: int, theta: float) -> float:
         Finger index.
     theta : float
         Angle, rad (>= 0).
+    memory : float, optional
+        Strain memory before the loading, rad (0: a fresh finger).
+    cyclic : float, optional
+        Cyclic softening before the loading, fraction (0: a fresh finger).
 
     Returns
     -------
@@ -330,8 +339,8 @@ def static_pressure(arrays: PhysicalArrays, finger: int, theta: float) -> float:
     def col(name):
         return float(arrays.col(name)[finger])
 
-    f = _cyclic_after_loading(theta, col)
-    s = mullins_factor(theta, f, col("mullins_first"), col("mullins_strain"))
+    f = _cyclic_after_loading(theta, col, memory, cyclic)
+    s = mullins_factor(max(theta, memory), f, col("mullins_first"), col("mullins_strain"))
     torque = s * (
         col("stiffness") * theta
         + col("hysteresis_stiffness") * bouc_wen_virgin(theta, col("yield_angle"))
@@ -339,7 +348,9 @@ def static_pressure(arrays: PhysicalArrays, finger: int, theta: float) -> float:
     return float(torque / col("torque_per_kpa"))
 
 
-def static_angle(arrays: PhysicalArrays, finger: int, p: float) -> float:
+def static_angle(
+    arrays: PhysicalArrays, finger: int, p: float, memory: float = 0.0, cyclic: float = 0.0
+) -> float:
     """Inverse of :func:`static_pressure` by bisection, rad (capped at theta_max).
 
     Parameters
@@ -350,17 +361,19 @@ def static_angle(arrays: PhysicalArrays, finger: int, p: float) -> float:
         Finger index.
     p : float
         Gauge pressure, kPa.
+    memory, cyclic : float, optional
+        Strain memory (rad) and cyclic softening before the loading (0: a fresh finger).
 
     Returns
     -------
     float
     """
     lo, hi = 0.0, float(arrays.col("theta_max")[finger])
-    if static_pressure(arrays, finger, hi) <= p:
+    if static_pressure(arrays, finger, hi, memory, cyclic) <= p:
         return hi
     for _ in range(60):
         mid = 0.5 * (lo + hi)
-        if static_pressure(arrays, finger, mid) <= p:
+        if static_pressure(arrays, finger, mid, memory, cyclic) <= p:
             lo = mid
         else:
             hi = mid
@@ -412,7 +425,20 @@ def physical_substeps(arrays: PhysicalArrays, dt: float, least: int = 1) -> int:
         float((1.0 / c("memory_time")).max()),
         float((OMEGA_BOUND / c("yield_angle")).max()),
     ]
-    return max(int(least), int(math.ceil(dt * max(lam))))
+    rate = max(lam)
+    n_sub = max(int(least), int(math.ceil(dt * rate))) if math.isfinite(rate) else math.inf
+    if n_sub > MAX_PHYSICAL_SUBSTEPS:
+        raise ConfigError(
+            f"physical: the tier's fastest rate {rate:.4g} 1/s needs {n_sub:.4g} substeps per "
+            f"step of {dt:g} s; allowed at most {MAX_PHYSICAL_SUBSTEPS} (a time constant, "
+            "yield angle or stiffness of [physical] is too extreme for the fixed-step RK4)"
+        )
+    return int(n_sub)
+
+
+#: Most RK4 substeps per output step the physical tier may need (a rate of 1e6 1/s at
+#: dt = 0.01 s); beyond, a run of a few seconds would take hours.
+MAX_PHYSICAL_SUBSTEPS = 10_000
 
 
 def _line_volume_at(arrays: PhysicalArrays, j: int, p: float) -> float:
@@ -450,10 +476,12 @@ def physical_settle_time(arrays: PhysicalArrays) -> float:
     return float(max(6.0 * creep, min(10.0 * mech, 60.0), 10.0 * fill))
 
 
-def _pump_pressure(arrays: PhysicalArrays, targets: np.ndarray, j: int) -> tuple[float, list]:
+def _pump_pressure(
+    arrays: PhysicalArrays, targets: np.ndarray, j: int, memory: np.ndarray
+) -> tuple[float, list]:
     mine = np.flatnonzero(arrays.pump_of == j)
-    p = float(np.mean([static_pressure(arrays, i, targets[i]) for i in mine]))
-    return p, [static_angle(arrays, i, p) for i in mine]
+    p = float(np.mean([static_pressure(arrays, i, targets[i], *memory[i]) for i in mine]))
+    return p, [static_angle(arrays, i, p, *memory[i]) for i in mine]
 
 
 def _check_target(arrays: PhysicalArrays, target) -> np.ndarray:
@@ -479,10 +507,12 @@ def plan_physical_grasp(
     dt: float,
     duration: float | None = None,
     release: bool = False,
+    memory=None,
 ) -> GraspPlan:
     """A grasp command planned with the physical tier's static law.
 
-    Each pump's pressure is the mean of the static pressures of its fingers' targets; a
+    Each pump's pressure is the mean of the static pressures of its fingers' targets (for
+    fingers with the given strain memory and cyclic softening); a
     syringe runs at ``speed`` to the travel that holds that pressure in the closed air
     (:func:`softtwin.model.pneumatics.equilibrium_travel`); a regulator's set point ramps
     at B speed to it. ``GraspPlan.w_cmd`` holds motor speeds (syringe) or set points in kPa
@@ -504,6 +534,9 @@ def plan_physical_grasp(
         Length, s; None: until settled (twice with a release).
     release : bool, optional
         After settling, run back (syringe to zero travel, regulator set point to 0).
+    memory : array_like, (F, 2), optional
+        Strain memory (rad) and cyclic softening of each finger before the grasp (a used
+        gripper, :class:`softtwin.sim.Gripper`); default a fresh gripper.
 
     Returns
     -------
@@ -522,11 +555,12 @@ def plan_physical_grasp(
     tgt = _check_target(arrays, target)
     c = arrays.col
     n_p = arrays.n_pumps
+    mem = np.zeros((arrays.n_fingers, 2)) if memory is None else np.asarray(memory, float)
     travel = np.zeros(n_p)
     p_req = np.zeros(n_p)
     t_move = np.zeros(n_p)
     for j in range(n_p):
-        p, angles = _pump_pressure(arrays, tgt, j)
+        p, angles = _pump_pressure(arrays, tgt, j, mem)
         p_req[j] = p
         if p > c("max_pressure")[j] * (1 + 1e-12):
             raise ConfigError(
