@@ -643,10 +643,10 @@ class PneumaticsConfig(_Model):
         "flow conductance of each finger's restriction from the shared line, m^3 of ambient "
         "air per s per kPa",
         gt=0,
-        le=1.0,
+        le=1e-4,
     )
     leak_conductance: float = _si(
-        0.0, "leak conductance of each chamber to ambient, m^3/(s kPa); 0: no leak", ge=0, le=1.0
+        0.0, "leak conductance of each chamber to ambient, m^3/(s kPa); 0: no leak", ge=0, le=1e-4
     )
     stall_torque: float = _si(
         0.2, "motor torque at zero speed (linear torque-speed curve), N m", gt=0, le=100.0
@@ -682,7 +682,7 @@ class MaterialConfig(_Model):
         0.004, "Bouc-Wen torque per rad of the hysteretic variable z, N m/rad", ge=0, le=100.0
     )
     yield_angle: float = _si(
-        0.1, "saturation value z_y of the hysteretic variable, rad", gt=0, le=10.0
+        0.1, "saturation value z_y of the hysteretic variable, rad", ge=1e-3, le=10.0
     )
     hysteresis_share: float = _si(
         0.5, "beta / (beta + gamma) of the Bouc-Wen element, fraction", ge=0, le=1.0
@@ -690,7 +690,9 @@ class MaterialConfig(_Model):
     viscous_stiffness: float = _si(
         0.006, "stiffness of the Maxwell (viscoelastic) branch, N m/rad", ge=0, le=100.0
     )
-    viscous_time: float = _si(2.0, "relaxation time tau_v of the Maxwell branch, s", gt=0, le=1e4)
+    viscous_time: float = _si(
+        2.0, "relaxation time tau_v of the Maxwell branch, s", ge=1e-4, le=1e4
+    )
     mullins_first: float = _si(
         0.15, "softening reached on the first loading to large strain, fraction", ge=0, lt=0.9
     )
@@ -704,7 +706,7 @@ class MaterialConfig(_Model):
         20.0, "angle travel over which the cyclic part builds up, rad", gt=0, le=1e6
     )
     memory_time: float = _si(
-        0.02, "time constant of the strain memory following a new maximum, s", gt=0, le=10.0
+        0.02, "time constant of the strain memory following a new maximum, s", ge=1e-4, le=10.0
     )
     recovery_time: float = _si(
         0.0,
