@@ -97,7 +97,8 @@ def grasp(
     """Predict the success rate of a grasp before executing it (Monte Carlo over the fingers).
 
     ``--csv`` writes one row per sampled gripper: its zeta_load_i, zeta_unload_i (1) and wn_i
-    (rad/s) at the closing speed, then its outcome, force_max_i (N), lift_z, final_x and
+    (rad/s) at the closing speed (on the physical tier its standard normal draws
+    xi_stiffness_i, xi_damping_i), then its outcome, force_max_i (N), lift_z, final_x and
     final_y (m).
     """
     from softtwin.contact.objects import make_object, make_task
@@ -187,8 +188,13 @@ def _samples_csv(path: Path, cfg, res) -> None:
     n_f = res.force_max.shape[1]
     # the draws grasp_success made: sample k of a seed is the same gripper everywhere
     xi = standard_draws(res.seed, 0, res.samples, n_f)
-    zl, zu, wn = sampled_parameters(GripperArrays.from_config(cfg), xi, res.speed)
-    blocks = {"zeta_load": zl, "zeta_unload": zu, "wn": wn}
+    if cfg.physical is None:
+        zl, zu, wn = sampled_parameters(GripperArrays.from_config(cfg), xi, res.speed)
+        blocks = {"zeta_load": zl, "zeta_unload": zu, "wn": wn}
+        units = "zeta 1, wn rad/s"
+    else:  # the tier scales these by the spread at each pump's rate memory, a state
+        blocks = {"xi_stiffness": xi[..., 0], "xi_damping": xi[..., 1]}
+        units = "xi standard normal"
     columns = (
         ["sample"]
         + [f"{name}_{i}" for name in blocks for i in range(n_f)]
@@ -210,6 +216,6 @@ def _samples_csv(path: Path, cfg, res) -> None:
     ]
     comment = (
         f"softtwin grasp {res.config_name}: speed {res.speed!r} rad/s, seed {res.seed}; "
-        "zeta 1, wn rad/s, force_max N, lift_z, final_x and final_y m"
+        f"{units}, force_max N, lift_z, final_x and final_y m"
     )
     write_csv(path, columns, rows, comment)
