@@ -24,8 +24,8 @@ __all__ = ["warm_up", "warmup"]
 
 def _steps() -> list[tuple[str, Callable[[], None]]]:
     """The warm-up's steps: (what, call), each a small run through one group of kernels."""
-    import softtwin as st
     from softtwin.engine import threads
+    from softtwin.sim import monte_carlo as run_monte_carlo
 
     def split(fn: Callable[[], None]) -> Callable[[], None]:
         """``fn`` with the batch split over two threads, so the split's kernels compile too."""
@@ -87,7 +87,7 @@ def _steps() -> list[tuple[str, Callable[[], None]]]:
 
     def monte_carlo() -> None:
         for integrator in ("rk4", "exact"):
-            st.monte_carlo("paper", speed=np.pi, samples=1024, seed=0, integrator=integrator)
+            run_monte_carlo("paper", speed=np.pi, samples=1024, seed=0, integrator=integrator)
 
     return [
         ("Monte Carlo (RK4 and exact, split over threads)", split(monte_carlo)),
