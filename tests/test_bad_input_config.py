@@ -127,6 +127,9 @@ def _field_of(path: str):
         if part.isdigit():
             continue
         field = cls.model_fields[part]
+        if part == "physical":  # annotated by a forward reference
+            cls = config_module.PhysicalConfig
+            continue
         inner = [a for a in typing.get_args(field.annotation) or (field.annotation,)]
         sub = [a for a in inner if isinstance(a, type) and issubclass(a, config_module._Model)]
         if sub:
@@ -186,6 +189,28 @@ def test_extreme_legal_values_give_finite_runs(path):
                 run.pressure <= np.array([p.max_pressure for p in cfg.pumps])[:, None] + 1e-9
             )
     assert tried or path.startswith("contact"), f"no legal end of {path} was tried"
+
+
+PNEUMATIC = load_config("pneumatic")
+PHYSICAL_PATHS = sorted(
+    p
+    for p in set(numeric_paths(PNEUMATIC.model_dump()))
+    if p.startswith("physical.") and not isinstance(value_at(PNEUMATIC, p), list)
+)
+
+
+@pytest.mark.parametrize("path", PHYSICAL_PATHS)
+def test_extreme_legal_physical_values_give_finite_runs(path):
+    tried = 0
+    for end in _ends(path):
+        try:
+            cfg = PNEUMATIC.with_updates({path: end})
+        except ConfigError:
+            continue
+        tried += 1
+        for run in _short_run(cfg):
+            assert np.isfinite(run.theta).all() and np.isfinite(run.pressure).all(), (path, end)
+    assert tried, f"no legal end of {path} was tried"
 
 
 def test_extreme_stiffening_and_table_values_give_finite_runs():

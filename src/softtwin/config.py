@@ -743,7 +743,7 @@ class PhysicalUncertaintyConfig(_Model):
         min_length=1, description="relative spread of the structural damping at each speed"
     )
     travel_memory: float = _si(
-        2.0, "motor travel over which the rate memory averages, rad", gt=0, le=1e4
+        2.0, "motor travel over which the rate memory averages, rad", ge=0.1, le=1e4
     )
 
     @model_validator(mode="after")
