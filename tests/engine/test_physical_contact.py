@@ -95,3 +95,57 @@ def test_refuses_a_regulator():
             CFG.dt,
             1,
         )
+
+
+@pytest.mark.slow
+def test_against_solve_ivp_of_the_same_equations_on_a_fixed_frictionless_object():
+    # without friction and with a fixed object the implicit solve leaves the predicted speeds,
+    # so a grasp is the ODE of the physical tier plus the normal contact torque Q / J: solved
+    # here by scipy's DOP853 with its own step control, the rates from the numpy functions
+    from scipy.integrate import solve_ivp
+
+    from softtwin.contact.forces import finger_contact_np
+    from softtwin.engine.physical_reference import physical_rhs
+    from softtwin.model.mechanics import held_acceleration, stop_constraint
+
+    obj = {"kind": "cylinder", "radius": 0.03, "mass": 0.03, "mu": 0.0, "fixed": True}
+    steps = 250  # touch at about 1.85 s; the motor runs (its goal is not reached) until 2.5 s
+    (th, pc, _pl), p_state, c_state, plan = _grasp(obj, steps, "numba")
+    assert c_state.force_max.min() > 0.3
+    carr = contact_arrays(CFG, make_object(obj))
+    lay = carr.layout
+    pp, fp = ARR.pump, ARR.finger
+    glob = np.array([ARR.n, ARR.p_amb, ARR.travel_memory])
+    tab = np.stack([ARR.table_speed, ARR.table_sigma_k, ARR.table_sigma_c])
+    top = ARR.col("theta_max")[None]
+    x0, y0 = carr.start
+    k_c, lam = carr.field("k"), carr.field("lam")
+    u = np.full((1, 1), 2 * np.pi)
+    cap = np.full((1, 1), 1e9)
+
+    def rhs(_t, y, s):
+        ps = y[:3].reshape(1, 1, 3).copy()
+        fs = y[3:].reshape(1, 2, 7).copy()
+        dps, dfs = physical_rhs(pp, fp, glob, tab, XI[s : s + 1], ps, fs, u, cap, top)
+        om = stop_constraint(fs[0, :, 1], fs[0, :, 2], top[0])
+        fn, _ux, _uy, jn, _jt, _d = finger_contact_np(
+            lay[:, 0], lay[:, 1], lay[:, 2], lay[:, 3], lay[:, 4], lay[:, 5], lay[:, 6],
+            lay[:, 7], lay[:, 8], fs[0, :, 1], om, 0, x0, y0, 0.0, 0.0, 0.03, 1.0, 0.0, 0.0, 0.0,
+            k_c, lam,
+        )  # fmt: skip
+        acc = dfs[0, :, 2] - fn * jn / fp[:, 1]
+        dfs[0, :, 2] = held_acceleration(fs[0, :, 1], om, acc, top[0])
+        return np.concatenate([dps.ravel(), dfs.ravel()])
+
+    t_end = steps * CFG.dt
+    for s in range(XI.shape[0]):
+        sol = solve_ivp(
+            rhs, (0.0, t_end), np.zeros(17), args=(s,), method="DOP853", rtol=1e-10,
+            atol=1e-10, max_step=2e-3, t_eval=CFG.dt * np.arange(steps),
+        )  # fmt: skip
+        theta = sol.y[3:].reshape(2, 7, -1)[:, 1]
+        p_ch = sol.y[3:].reshape(2, 7, -1)[:, 0]
+        # measured: 1.3e-7 rad and 1.5e-5 kPa apart (the kernel's RK4 error at 10 ms far from
+        # the object, its micro-steps in contact)
+        np.testing.assert_allclose(th[s], theta, atol=1e-6)
+        np.testing.assert_allclose(pc[s], p_ch, atol=1e-4)
