@@ -71,7 +71,7 @@ def test_impact_grows_with_the_inertia_as_the_hertz_law_predicts():
 
 
 def test_a_blocked_finger_raises_its_own_chamber_pressure():
-    # a fixed rod that only finger 0 reaches: it stops there while finger 1 closes freely
+    # an immovable rod that only finger 0 reaches: it stops there while finger 1 closes freely
     rod = {"kind": "cylinder", "radius": 0.008, "position": [-0.025, 0.05], "fixed": True}
     r = grasp_run("pneumatic", obj=rod | {"mass": 0.03}, speed=FAST, nominal=True)
     pc = r.chamber_pressure

@@ -99,7 +99,7 @@ def test_refuses_a_regulator():
 
 @pytest.mark.slow
 def test_against_solve_ivp_of_the_same_equations_on_a_fixed_frictionless_object():
-    # without friction and with a fixed object the implicit solve leaves the predicted speeds,
+    # without friction and with an immovable object the implicit solve leaves the predicted speeds,
     # so a grasp is the ODE of the physical tier plus the normal contact torque Q / J: solved
     # here by scipy's DOP853 with its own step control, the rates from the numpy functions
     from scipy.integrate import solve_ivp

@@ -370,7 +370,7 @@ def physical_contact_run(
     obj : ndarray, (S, 8)
         The object's state (``OBJ_*``).
     cforce, cmax : ndarray, (S, F)
-        Normal forces now and at most, N.
+        Current and largest normal forces, N.
     cwork : ndarray, (S, F, 2)
         Work of the contact taken from and given to each finger, J.
     record : bool

@@ -171,7 +171,7 @@ def physical_contact_reference(
     obj : ndarray, (S, 8)
         The object's state, advanced in place.
     cforce, cmax : ndarray, (S, F)
-        Normal forces now and at most, N.
+        Current and largest normal forces, N.
     cwork : ndarray, (S, F, 2)
         Contact work taken from and given to each finger, J.
     record : bool
