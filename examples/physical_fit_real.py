@@ -1,14 +1,18 @@
-"""Both tiers fitted to the real trials of ``../shared/data/asu-softarm``, driven by the measured
-pressure (:mod:`softtwin.sysid.physical_fit`).
+"""Both tiers fitted to the real trials of ``../shared/data/asu-softarm``, driven by the logged
+pressure (:func:`softtwin.sysid.physical_fit.identify_physical`, what ``softtwin identify
+--tier physical`` runs).
 
-For every trial: the paper tier's finger (gain, wn, zeta_load, zeta_unload, delay) and the
-physical tier's finger and elastomer (gain, wn, zeta, Bouc-Wen hysteresis, Maxwell branch,
-delay), each fitted alone by bounded least squares; printed and written to ``--out``
-(``physical_fit.json``) with fit % over the whole trial, fit % over the release windows and
-the residual bend at the end of each release, and a figure of the trial with the largest
-measured residual bend (``physical_fit.png``).
+For every trial: the paper tier's finger (gain, wn, zeta_load, zeta_unload, delay), the
+physical tier's finger and elastomer driven by the logged pressure as the chamber's (gain, wn,
+zeta, Bouc-Wen hysteresis, Maxwell branch, delay), and the same with the air path (the logged
+pressure as the line the chamber fills from through its restriction, the chamber growing with
+the bend), each fitted alone by bounded least squares; printed and written to ``--out``
+(``physical_fit.json``) with fit % over the whole trial, fit % over the release windows and the
+residual bend at the end of each release, the written config (``physical_fit.toml``) and a
+figure of the trial with the largest measured residual bend and of one without
+(``sysid_physical_fit.png``).
 
-Run (about one to two minutes)::
+Run (about ten minutes on a shared core)::
 
     python examples/physical_fit_real.py --out docs/figures
 """
@@ -18,76 +22,73 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-import numpy as np
-
+from softtwin.config import load_config
 from softtwin.io import write_json_atomic
-from softtwin.sysid.data import read_csv
-from softtwin.sysid.physical_fit import fit_paper_trial, fit_physical_trial, release_windows
+from softtwin.sysid.data import load_data
+from softtwin.sysid.physical_fit import identify_physical, release_windows
+from softtwin.sysid.toml_writer import write_config
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "asu-softarm"
 
 
 def main(data: Path, out: Path) -> list[dict]:
-    rows, runs = [], {}
-    for path in sorted(data.glob("*.csv")):
-        tr = read_csv(path)[0]
-        t, p, y = tr.t, np.ravel(tr.pressure), np.ravel(tr.theta)
-        paper = fit_paper_trial(t, p, y)
-        phys = fit_physical_trial(t, p, y, paper)
-        runs[path.stem] = (t, p, y, paper, phys)
-        row = {"trial": path.stem}
-        for fit in (paper, phys):
-            row[fit.tier] = {
-                "fit_percent": fit.fit_percent,
-                "release_fit_percent": fit.release_fit_percent,
-                "residual_predicted_rad": fit.residual_predicted,
-                "residual_error_rad": fit.residual_error,
-                "params": fit.params,
-            }
-        row["residual_measured_rad"] = paper.residual_measured
-        rows.append(row)
+    ds = load_data(data)
+    res = identify_physical(ds.trials, load_config("one-finger"))
+    for r in res.rows:
         print(
-            f"{path.stem:14s} fit % paper {paper.fit_percent:5.1f} physical {phys.fit_percent:5.1f}"
-            f" | release {paper.release_fit_percent:5.1f} {phys.release_fit_percent:5.1f}"
-            f" | residual bend measured {max(paper.residual_measured):6.3f} rad, paper "
-            f"{max(paper.residual_predicted):6.3f}, physical {max(phys.residual_predicted):6.3f}",
+            f"{r['trial']:14s} fit % paper {r['paper_fit']:5.1f} direct {r['direct_fit']:5.1f} "
+            f"air {r['physical_fit']:5.1f} (written {r['written_fit']:5.1f}) | release "
+            f"{r['paper_release']:5.1f} {r['direct_release']:5.1f} {r['physical_release']:5.1f}"
+            f" | residual measured {r['residual_measured']:6.3f} rad, paper "
+            f"{r['paper_residual']:6.3f}, direct {r['direct_residual']:6.3f}, air "
+            f"{r['physical_residual']:6.3f}",
             flush=True,
         )
+    print(f"written: the fit of {res.chosen}")
     out.mkdir(parents=True, exist_ok=True)
-    write_json_atomic(out / "physical_fit.json", rows)
-    worst = max(rows, key=lambda r: max(r["residual_measured_rad"]))["trial"]
-    _figure(worst, *runs[worst]).savefig(out / "physical_fit.png", dpi=110)
-    return rows
+    write_json_atomic(out / "physical_fit.json", {"chosen": res.chosen, "trials": res.rows})
+    write_config(out / "physical_fit.toml", res.config)
+    worst = max(range(len(res.rows)), key=lambda k: res.rows[k]["residual_measured"])
+    least = min(range(len(res.rows)), key=lambda k: abs(res.rows[k]["residual_measured"]))
+    _figure(ds.trials, res, (worst, least)).savefig(out / "sysid_physical_fit.png", dpi=110)
+    return res.rows
 
 
-def _figure(name, t, p, y, paper, phys):
+def _figure(trials, res, picks):
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    import numpy as np
 
-    fig, (ax, ax_rel) = plt.subplots(1, 2, figsize=(13, 4.4), layout="constrained")
-    for a in (ax, ax_rel):
-        a.plot(t, y, color="k", lw=1.4, label="measured")
-        a.plot(t, paper.prediction, color="tab:blue", lw=1.2,
-               label=f"paper tier (fit {paper.fit_percent:.1f}%)")  # fmt: skip
-        a.plot(t, phys.prediction, color="tab:red", lw=1.2,
-               label=f"physical tier (fit {phys.fit_percent:.1f}%)")  # fmt: skip
-        a.set_xlabel("time (s)")
-        a.set_ylabel("bending angle (rad)")
-    ax2 = ax.twinx()
-    ax2.plot(t, p, color="0.6", lw=0.8, ls="--", label="measured pressure")
-    ax2.set_ylabel("chamber pressure (kPa)")
-    ax.legend(loc="upper right", fontsize=8)
-    ax.set_title(f"{name}: both tiers driven by the measured pressure", fontsize=10)
-    lo, hi = release_windows(t, p)[0]
-    ax_rel.set_xlim(t[lo] - 1.0, t[hi - 1])
-    ax_rel.set_title(
-        f"First release: residual bend measured {paper.residual_measured[0]:.3f} rad, "
-        f"paper {paper.residual_predicted[0]:.3f}, physical {phys.residual_predicted[0]:.3f}",
-        fontsize=10,
-    )
-    ax_rel.legend(loc="upper right", fontsize=8)
+    fig, axes = plt.subplots(2, 2, figsize=(13, 8), layout="constrained")
+    for row, k in zip(axes, picks):
+        tr = trials[k]
+        t, p, y = tr.t - tr.t[0], np.ravel(tr.pressure), np.asarray(tr.theta)[0]
+        paper, direct, air = res.fits[k]
+        for ax in row:
+            ax.plot(t, y, color="k", lw=1.4, label="measured")
+            for fit, col, what in (
+                (paper, "tab:blue", "paper tier"),
+                (direct, "tab:orange", "physical, logged p in the chamber"),
+                (air, "tab:red", "physical, chamber filled through the restriction"),
+            ):
+                ax.plot(t, fit.prediction, color=col, lw=1.1,
+                        label=f"{what} (fit {fit.fit_percent:.1f}%)")  # fmt: skip
+            ax.set_xlabel("time (s)")
+            ax.set_ylabel("bending angle (rad)")
+        ax2 = row[0].twinx()
+        ax2.plot(t, p, color="0.6", lw=0.8, ls="--")
+        ax2.set_ylabel("logged pressure (kPa, dashed)")
+        row[0].legend(loc="upper right", fontsize=7)
+        row[0].set_title(f"{tr.label}: each tier fitted alone", fontsize=10)
+        lo, hi = release_windows(t, p)[0]
+        row[1].set_xlim(t[lo] - 1.0, t[hi - 1])
+        row[1].set_title(
+            f"first release: residual bend measured {paper.residual_measured[0]:.3f} rad, "
+            f"paper {paper.residual_predicted[0]:.3f}, air {air.residual_predicted[0]:.3f}",
+            fontsize=10,
+        )
     return fig
 
 

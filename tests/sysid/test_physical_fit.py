@@ -10,12 +10,16 @@ from scipy.integrate import solve_ivp
 
 from softtwin.config import ConfigError
 from softtwin.sysid.physical_fit import (
+    AIR_PARAMETERS,
     PHYSICAL_PARAMETERS,
+    TierFit,
+    config_parameters,
     drive_physical,
     drive_physical_reference,
     fit_paper_trial,
     fit_physical_trial,
     material_updates,
+    physical_updates,
     release_windows,
 )
 
@@ -136,3 +140,128 @@ def test_on_the_trial_with_a_residual_bend_the_physical_tier_does_better():
     assert phys.residual_error < 0.03 < paper.residual_error
     assert phys.fit_percent > paper.fit_percent + 5
     assert phys.release_fit_percent > paper.release_fit_percent + 20
+
+
+AIR = (*PARAMS, 0.05, 1.0)  # restriction: time constant about 1 / (1.2 * 101 * 0.05) = 0.16 s
+
+
+def test_kernel_and_reference_agree_through_the_air_path():
+    rng = np.random.default_rng(2)
+    t = np.cumsum(rng.uniform(0.02, 0.04, 300))
+    p = pressure_profile(t) + rng.normal(0, 0.5, t.size)
+    bounds = PHYSICAL_PARAMETERS + AIR_PARAMETERS
+    lo = np.array([b[2] for b in bounds])
+    hi = np.array([b[3] for b in bounds])
+    for _ in range(3):
+        x = lo + (hi - lo) * rng.uniform(0.05, 0.3, lo.size)
+        a = drive_physical(t, p, x, n_sub=30)
+        b = drive_physical_reference(t, p, x, n_sub=30)
+        np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-14)
+
+
+def test_air_path_against_solve_ivp():
+    """The chamber filled from the line pressure through the linear restriction, with its
+    volume growing with the bend (docs/model.md's chamber equation divided by V_c), against
+    scipy's adaptive solver; the chamber lags the line on the rise and on the release."""
+    t = np.linspace(0.0, 20.0, 801)
+    p = pressure_profile(t)
+    a, wn, zeta, h, zy, s, v, tv, _, r, g = AIR
+    beta, gamma, n, pa = s / zy, (1 - s) / zy, 1.2, 101.325
+
+    def rhs(tt, y):
+        th, om, z, thv, pc = y
+        pl = np.interp(tt, t, p)
+        big_p = pc + pa
+        q = r * (pl - pc) * (pa / big_p) ** (1 / n)
+        return [
+            om,
+            wn**2 * (a * pc - th - h * z - v * (th - thv)) - 2 * zeta * wn * om,
+            om - (beta * abs(om) * z + gamma * om * abs(z)),
+            (th - thv) / tv,
+            n * big_p * (q - g * om) / (1 + g * th),
+        ]
+
+    sol = solve_ivp(rhs, (0, 20), [0, 0, 0, 0, 0], t_eval=t, rtol=1e-10, atol=1e-12, max_step=0.005)
+    ours, pc = drive_physical(t, p, AIR, n_sub=10, chamber=True)
+    np.testing.assert_allclose(ours, sol.y[0], atol=5e-6)
+    np.testing.assert_allclose(pc, sol.y[4], atol=1e-3)
+    rise, fall = np.searchsorted(t, 0.5), np.searchsorted(t, 5.5)
+    assert pc[rise] < p[rise] - 5.0 and pc[fall] > p[fall] + 5.0
+
+
+def test_a_fast_restriction_is_the_direct_drive():
+    """A restriction of time constant tau (about 1 / (n p_amb r) = 10 ms) lags the chamber by
+    about tau: the angle differs from the direct drive's by at most about tau times its rate."""
+    t = np.linspace(0.0, 20.0, 801)
+    p = pressure_profile(t)
+    direct = drive_physical(t, p, PARAMS)
+    fast = drive_physical(t, p, (*PARAMS, 0.8, 0.0))
+    tau = 1.0 / (1.2 * 101.325 * 0.8)
+    bound = 1.5 * tau * np.abs(np.gradient(direct, t)).max()
+    assert np.abs(fast - direct).max() < bound
+    assert np.abs(fast - direct).max() > 0.1 * bound
+
+
+def test_the_written_config_replays_the_fit():
+    """physical_updates then config_parameters give the fit's parameters back, so the written
+    config's replay (softtwin validate) is the fit."""
+    from softtwin.config import load_config
+
+    fit = TierFit("physical", dict(zip([b[0] for b in PHYSICAL_PARAMETERS + AIR_PARAMETERS], AIR)),
+                  0.0, 0.0)  # fmt: skip
+    cfg = load_config("pneumatic")
+    cfg = cfg.with_updates(physical_updates(fit, cfg))
+    prm, n_idx, p_amb = config_parameters(cfg)
+    np.testing.assert_allclose(prm, AIR, rtol=1e-12)
+    assert (n_idx, p_amb) == (1.2, 101.325)
+    assert cfg.physical.material.mullins_first == 0.0
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not DATA.is_dir(), reason="the shared real data are absent")
+def test_identify_physical_tier_on_jan4_2_and_validate_replays_it(tmp_path, capsys):
+    """``softtwin identify --tier physical`` on R10_jan4_2 (0.213 rad of residual bend) writes a
+    physical config whose ``softtwin validate`` replay keeps the residual bend (within 0.03 rad)
+    and fits better than the paper tier's config; the notes give both tiers' fit %."""
+    import json
+    import shutil
+
+    from softtwin.cli import main
+    from softtwin.config import load_config
+    from softtwin.sysid.validate import validate
+
+    data = tmp_path / "data"
+    data.mkdir()
+    shutil.copy(DATA / "R10_jan4_2.csv", data)
+    out = tmp_path / "phys.toml"
+    code = main(["identify", str(data), "--preset", "one-finger", "--out", str(out),
+                 "--tier", "physical", "--json", "--quiet"])  # fmt: skip
+    text, err = capsys.readouterr()
+    assert code == 0, err
+    notes = [n for n in json.loads(text)["notes"] if n.startswith("physical tier on")]
+    assert len(notes) == 1 and "fit % paper" in notes[0] and ", physical" in notes[0]
+    cfg = load_config(out)
+    assert cfg.physical is not None
+    paper_cfg = cfg.model_copy(update={"physical": None})
+    phys = validate(cfg, data).trials[0]
+    paper = validate(paper_cfg, data).trials[0]
+
+    def residual(rep):
+        p = np.ravel(read_pressure(data / "R10_jan4_2.csv"))
+        out = []
+        for lo, hi in release_windows(rep.t, p):
+            tail = np.arange(lo, hi)[rep.t[lo:hi] >= rep.t[hi - 1] - 1.0]
+            out.append((rep.measured[0][tail].mean(), rep.simulated[0][tail].mean()))
+        return np.array(out)
+
+    r_phys, r_paper = residual(phys), residual(paper)
+    assert r_phys[:, 0].max() == pytest.approx(0.213, abs=0.002)
+    assert np.abs(r_phys[:, 1] - r_phys[:, 0]).max() < 0.03
+    assert np.abs(r_paper[:, 1] - r_paper[:, 0]).max() > 0.05
+    assert phys.fit[0] > paper.fit[0] + 5
+
+
+def read_pressure(path):
+    from softtwin.sysid.data import read_csv
+
+    return read_csv(path)[0].pressure

@@ -23,6 +23,7 @@ from softtwin.cli.common import (
     user_errors,
     write_json,
 )
+from softtwin.config import ConfigError
 
 __all__ = ["identify"]
 
@@ -51,6 +52,12 @@ def identify(
         "--sessions",
         help="sessions: auto (session column or folders, else file-name stems), stem, none",
     ),
+    tier: str = typer.Option(
+        "paper",
+        "--tier",
+        help="paper, or physical: also fit the physical tier's finger, elastomer and air path "
+        "to logged-pressure trials and write its block (docs/sysid.md)",
+    ),
     as_json: bool = JsonOpt,
     quiet: bool = QuietOpt,
 ) -> None:
@@ -65,6 +72,8 @@ def identify(
         output_file(out, "--out", (".toml",))
         if report is not None:
             output_folder(report, "--report")
+        if tier not in ("paper", "physical"):
+            raise ConfigError(f"--tier = {tier!r}: allowed 'paper' or 'physical'")
         band = parse_speed(deadband, "--deadband")
         prior = resolve_config(preset, config)
         with warnings.catch_warnings(record=True) as caught:
@@ -80,6 +89,8 @@ def identify(
                     progress=update,
                     sessions=sessions,
                 )
+        if tier == "physical":
+            _physical_tier(result, data, quiet)
         for w in caught:
             typer.echo(f"softtwin: warning: {str(w.message).splitlines()[0]}", err=True)
         _write_outputs(result, out, report)
@@ -125,6 +136,19 @@ def identify(
         if w not in shown:
             console.print(f"[bold]warning:[/bold] {w}")
     console.print(f"config: {out}" + (f"; report: {report}" if report is not None else ""))
+
+
+def _physical_tier(result, data: Path, quiet: bool) -> None:
+    """The physical tier fitted to the logged-pressure trials on top of the paper tier's
+    identification: its block goes into the written config, its per-trial scores (both tiers'
+    fit %) into the notes."""
+    from softtwin.sysid.data import load_data
+    from softtwin.sysid.physical_fit import identify_physical
+
+    with progress("Fitting the physical tier", quiet) as update:
+        phys = identify_physical(load_data(data).trials, result.config, progress=update)
+    result.config = phys.config
+    result.notes.extend(phys.notes())
 
 
 def _write_outputs(result, out: Path, report: Optional[Path]) -> None:

@@ -27,14 +27,19 @@ from numba import njit
 from softtwin.config import ConfigError
 
 __all__ = [
+    "AIR_PARAMETERS",
     "PAPER_PARAMETERS",
     "PHYSICAL_PARAMETERS",
     "TierFit",
     "drive_physical",
     "drive_physical_reference",
     "fit_paper_trial",
+    "PhysicalIdentification",
+    "config_parameters",
     "fit_physical_trial",
+    "identify_physical",
     "material_updates",
+    "physical_updates",
     "release_windows",
 ]
 
@@ -51,6 +56,14 @@ PHYSICAL_PARAMETERS = (
     ("delay", "s", 0.0, 0.5),
 )
 
+#: Parameters of the air path between the measured (line) pressure and the chamber: r, the
+#: restriction's conductance over the straight chamber's volume (its filling time constant is
+#: about 1 / (n p_amb r)), and g, the chamber volume added per rad of bend over that volume.
+AIR_PARAMETERS = (
+    ("r", "1/(s kPa)", 8e-4, 0.8),
+    ("g", "1/rad", 0.0, 30.0),
+)
+
 #: Parameters of the paper tier's fit: name, unit, lower and upper bound.
 PAPER_PARAMETERS = (
     ("G", "rad/kPa", 1e-4, 0.05),
@@ -61,33 +74,49 @@ PAPER_PARAMETERS = (
 )
 
 
-def _substeps(t, wn, z_y) -> int:
-    """RK4 substeps per sample interval: h wn <= 0.3 and h |w| / z_y <= 0.3 for the bending
-    speeds of the trials (|w| up to about 2 rad/s)."""
+def _substeps(t, wn, z_y, air_rate=0.0) -> int:
+    """RK4 substeps per sample interval: h wn <= 0.3, h |w| / z_y <= 0.3 for the bending
+    speeds of the trials (|w| up to about 2 rad/s) and h times the chamber's filling rate
+    <= 0.3."""
     dt = float(np.max(np.diff(t)))
-    rate = max(wn, 2.0 / max(z_y, 1e-3))
-    return int(min(max(np.ceil(dt * rate / 0.3), 1), 200))
+    rate = max(wn, 2.0 / max(z_y, 1e-3), air_rate)
+    return int(min(max(np.ceil(dt * rate / 0.3), 1), 400))
 
 
-def _rates(th, om, z, tv, p, a, wn, zeta, h, beta, gamma, v, tau_v):
+def _rates(th, om, z, tv, pc, pl, air, a, wn, zeta, h, beta, gamma, v, tau_v, r, g, n, p_amb):
+    # air: the chamber pressure pc is a state filled from the line pressure pl through a linear
+    # restriction (r = conductance / chamber volume) into a volume V0 (1 + g theta) of
+    # polytropic air; otherwise the finger is driven by pl itself.
+    p = pc if air else pl
     acc = wn * wn * (a * p - th - h * z - v * (th - tv)) - 2.0 * zeta * wn * om
     dz = om - (beta * abs(om) * z + gamma * om * abs(z))
-    return om, acc, dz, (th - tv) / tau_v
+    dpc = 0.0
+    if air:
+        p_abs = max(pc + p_amb, 1.0)
+        vol = max(1.0 + g * th, 0.1)
+        q = r * (pl - pc) * np.exp(np.log(p_amb / p_abs) / n)
+        dpc = n * p_abs * (q - g * om) / vol
+    return om, acc, dz, (th - tv) / tau_v, dpc
 
 
 _rates_nb = njit(cache=True)(_rates)
 
 
 @njit(cache=True)
-def _drive_physical(t, p, prm, n_sub, out):  # pragma: no cover - numba
-    """theta at every sample of t under pressure p (linear between samples), into out."""
+def _drive_physical(t, p, prm, air, n_idx, p_amb, n_sub, out, out_pc):  # pragma: no cover
+    """theta and the chamber pressure at every sample of t under line pressure p (linear
+    between samples), into out and out_pc."""
     a, wn, zeta, h, z_y, share, v, tau_v = (
         prm[0], prm[1], prm[2], prm[3], prm[4], prm[5], prm[6], prm[7],
     )  # fmt: skip
+    r = prm[9] if air else 0.0
+    g = prm[10] if air else 0.0
     beta = share / z_y
     gamma = (1.0 - share) / z_y
     th = om = z = tv = 0.0
+    pc = p[0]
     out[0] = th
+    out_pc[0] = pc
     for k in range(t.shape[0] - 1):
         dt = t[k + 1] - t[k]
         hs = dt / n_sub
@@ -96,24 +125,32 @@ def _drive_physical(t, p, prm, n_sub, out):  # pragma: no cover - numba
             p0 = p[k] + (p[k + 1] - p[k]) * f0
             p1 = p[k] + (p[k + 1] - p[k]) * (f0 + 0.5 / n_sub)
             p2 = p[k] + (p[k + 1] - p[k]) * (f0 + 1.0 / n_sub)
-            k1 = _rates_nb(th, om, z, tv, p0, a, wn, zeta, h, beta, gamma, v, tau_v)
+            k1 = _rates_nb(
+                th, om, z, tv, pc, p0, air, a, wn, zeta, h, beta, gamma, v, tau_v, r, g,
+                n_idx, p_amb,
+            )  # fmt: skip
             k2 = _rates_nb(
                 th + 0.5 * hs * k1[0], om + 0.5 * hs * k1[1], z + 0.5 * hs * k1[2],
-                tv + 0.5 * hs * k1[3], p1, a, wn, zeta, h, beta, gamma, v, tau_v,
+                tv + 0.5 * hs * k1[3], pc + 0.5 * hs * k1[4], p1, air, a, wn, zeta, h, beta,
+                gamma, v, tau_v, r, g, n_idx, p_amb,
             )  # fmt: skip
             k3 = _rates_nb(
                 th + 0.5 * hs * k2[0], om + 0.5 * hs * k2[1], z + 0.5 * hs * k2[2],
-                tv + 0.5 * hs * k2[3], p1, a, wn, zeta, h, beta, gamma, v, tau_v,
+                tv + 0.5 * hs * k2[3], pc + 0.5 * hs * k2[4], p1, air, a, wn, zeta, h, beta,
+                gamma, v, tau_v, r, g, n_idx, p_amb,
             )  # fmt: skip
             k4 = _rates_nb(
-                th + hs * k3[0], om + hs * k3[1], z + hs * k3[2], tv + hs * k3[3], p2, a, wn,
-                zeta, h, beta, gamma, v, tau_v,
+                th + hs * k3[0], om + hs * k3[1], z + hs * k3[2], tv + hs * k3[3],
+                pc + hs * k3[4], p2, air, a, wn, zeta, h, beta, gamma, v, tau_v, r, g, n_idx,
+                p_amb,
             )  # fmt: skip
             th += hs / 6.0 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
             om += hs / 6.0 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
             z += hs / 6.0 * (k1[2] + 2 * k2[2] + 2 * k3[2] + k4[2])
             tv += hs / 6.0 * (k1[3] + 2 * k2[3] + 2 * k3[3] + k4[3])
+            pc += hs / 6.0 * (k1[4] + 2 * k2[4] + 2 * k3[4] + k4[4])
         out[k + 1] = th
+        out_pc[k + 1] = pc if air else p[k + 1]
 
 
 def _check(t, p):
@@ -126,11 +163,36 @@ def _check(t, p):
     return t, p
 
 
+def _params(params):
+    prm = np.ascontiguousarray(params, dtype=float)
+    n_direct, n_air = len(PHYSICAL_PARAMETERS), len(PHYSICAL_PARAMETERS) + len(AIR_PARAMETERS)
+    if prm.shape not in ((n_direct,), (n_air,)):
+        raise ConfigError(
+            f"params: give {n_direct} values (driven by the chamber pressure) or {n_air} "
+            f"(through the restriction); got {prm.shape}"
+        )
+    return prm, prm.size == n_air
+
+
+def _air_rate(p, prm, air, n_idx, p_amb) -> float:
+    """Largest filling rate of the chamber, 1/s (n p_abs r at the highest pressure)."""
+    return float(n_idx * (max(float(np.max(p)), 0.0) + p_amb) * prm[9]) if air else 0.0
+
+
 def _delayed(t, theta, delay):
     return np.interp(t - delay, t, theta, left=0.0)
 
 
-def drive_physical(t, pressure, params, *, n_sub: int | None = None) -> np.ndarray:
+def drive_physical(
+    t,
+    pressure,
+    params,
+    *,
+    n_sub: int | None = None,
+    polytropic_index: float = 1.2,
+    ambient_pressure: float = 101.325,
+    chamber: bool = False,
+):
     """The physical finger's sensed angle under a measured pressure (the module's equations).
 
     Parameters
@@ -138,29 +200,43 @@ def drive_physical(t, pressure, params, *, n_sub: int | None = None) -> np.ndarr
     t : array_like, (T,)
         Sample times, s, strictly increasing.
     pressure : array_like, (T,)
-        Chamber pressure, kPa (gauge), linear between samples.
+        Measured pressure, kPa (gauge), linear between samples: the chamber pressure itself
+        (9 params) or the line pressure the chamber fills from (11 params).
     params : sequence of float
         The :data:`PHYSICAL_PARAMETERS` in order (a rad/kPa, wn rad/s, zeta, h, z_y rad, share,
-        v, tau_v s, delay s).
+        v, tau_v s, delay s), optionally followed by the :data:`AIR_PARAMETERS` (r 1/(s kPa),
+        g 1/rad).
     n_sub : int, optional
-        RK4 substeps per sample interval (default: from wn and z_y).
+        RK4 substeps per sample interval (default: from wn, z_y and the chamber's rate).
+    polytropic_index : float, optional
+        Polytropic index n of the chamber's air (11 params only).
+    ambient_pressure : float, optional
+        Ambient pressure, kPa absolute (11 params only).
+    chamber : bool, optional
+        Also return the chamber pressure, kPa (undelayed).
 
     Returns
     -------
-    ndarray, (T,)
-        Angle, rad, delayed by ``delay`` (0 before the start).
+    ndarray, (T,) or tuple of two
+        Angle, rad, delayed by ``delay`` (0 before the start); with ``chamber``, also the
+        chamber pressure, kPa.
     """
     t, p = _check(t, pressure)
-    prm = np.ascontiguousarray(params, dtype=float)
-    if prm.shape != (len(PHYSICAL_PARAMETERS),):
-        raise ConfigError(f"params: give {len(PHYSICAL_PARAMETERS)} values; got {prm.shape}")
-    n = _substeps(t, prm[1], prm[4]) if n_sub is None else int(n_sub)
+    prm, air = _params(params)
+    n_idx, p_amb = float(polytropic_index), float(ambient_pressure)
+    if n_sub is None:
+        n_sub = _substeps(t, prm[1], prm[4], _air_rate(p, prm, air, n_idx, p_amb))
     out = np.empty(t.size)
-    _drive_physical(t, p, prm, n, out)
-    return _delayed(t, out, prm[8])
+    out_pc = np.empty(t.size)
+    _drive_physical(t, p, prm, air, n_idx, p_amb, int(n_sub), out, out_pc)
+    theta = _delayed(t, out, prm[8])
+    return (theta, out_pc) if chamber else theta
 
 
-def drive_physical_reference(t, pressure, params, *, n_sub: int) -> np.ndarray:
+def drive_physical_reference(
+    t, pressure, params, *, n_sub: int, polytropic_index: float = 1.2,
+    ambient_pressure: float = 101.325,
+) -> np.ndarray:  # fmt: skip
     """Plain Python form of :func:`drive_physical` (the same RK4), for testing the kernel.
 
     Parameters
@@ -168,11 +244,15 @@ def drive_physical_reference(t, pressure, params, *, n_sub: int) -> np.ndarray:
     t : array_like, (T,)
         Sample times, s.
     pressure : array_like, (T,)
-        Chamber pressure, kPa.
+        Chamber (9 params) or line (11 params) pressure, kPa.
     params : sequence of float
-        The :data:`PHYSICAL_PARAMETERS` in order.
+        The :data:`PHYSICAL_PARAMETERS` in order, optionally then the :data:`AIR_PARAMETERS`.
     n_sub : int
         RK4 substeps per sample interval.
+    polytropic_index : float, optional
+        Polytropic index n.
+    ambient_pressure : float, optional
+        Ambient pressure, kPa absolute.
 
     Returns
     -------
@@ -180,9 +260,12 @@ def drive_physical_reference(t, pressure, params, *, n_sub: int) -> np.ndarray:
         Angle, rad, delayed.
     """
     t, p = _check(t, pressure)
-    a, wn, zeta, h, z_y, share, v, tau_v, delay = (float(x) for x in params)
+    prm, air = _params(params)
+    a, wn, zeta, h, z_y, share, v, tau_v, delay = (float(x) for x in prm[:9])
+    r, g = (float(prm[9]), float(prm[10])) if air else (0.0, 0.0)
     beta, gamma = share / z_y, (1.0 - share) / z_y
-    y = np.zeros(4)
+    n_idx, p_amb = float(polytropic_index), float(ambient_pressure)
+    y = np.array([0.0, 0.0, 0.0, 0.0, p[0]])
     out = np.zeros(t.size)
     for k in range(t.size - 1):
         hs = (t[k + 1] - t[k]) / n_sub
@@ -191,7 +274,12 @@ def drive_physical_reference(t, pressure, params, *, n_sub: int) -> np.ndarray:
             pk = [p[k] + (p[k + 1] - p[k]) * f for f in (f0, f0 + 0.5 / n_sub, f0 + 1.0 / n_sub)]
 
             def f(state, pv):
-                return np.array(_rates(*state, pv, a, wn, zeta, h, beta, gamma, v, tau_v))
+                return np.array(
+                    _rates(
+                        *state, pv, air, a, wn, zeta, h, beta, gamma, v, tau_v, r, g, n_idx,
+                        p_amb,
+                    )
+                )  # fmt: skip
 
             k1 = f(y, pk[0])
             k2 = f(y + 0.5 * hs * k1, pk[1])
@@ -320,20 +408,35 @@ def _gain_guess(p, y) -> float:
     return float(np.clip(g, 2e-4, 0.04))
 
 
-def fit_physical_trial(t, pressure, theta, paper: TierFit | None = None) -> TierFit:
-    """Fit the physical finger and material (:data:`PHYSICAL_PARAMETERS`) to one trial.
+def fit_physical_trial(
+    t, pressure, theta, paper: TierFit | None = None, *, air: bool = False,
+    start: TierFit | None = None, polytropic_index: float = 1.2,
+    ambient_pressure: float = 101.325,
+) -> TierFit:  # fmt: skip
+    """Fit the physical finger and material (:data:`PHYSICAL_PARAMETERS`) to one trial,
+    with ``air`` also the restriction and the chamber's growth (:data:`AIR_PARAMETERS`).
 
     Parameters
     ----------
     t : array_like, (T,)
         Sample times, s.
     pressure : array_like, (T,)
-        Measured chamber pressure, kPa.
+        Measured pressure, kPa: the chamber's (``air`` False) or the line's the chamber fills
+        from (``air`` True).
     theta : array_like, (T,)
         Measured angle, rad.
     paper : TierFit, optional
         The paper tier's fit of the trial: one start is its linear finger (h = v = 0, zeta the
         mean of its two), so the fit starts no worse than that finger does.
+    air : bool, optional
+        Fit the air path between the measured pressure and the chamber as well.
+    start : TierFit, optional
+        A physical fit without the air path: with ``air``, one start is it with a fast
+        restriction (time constant 10 ms) and no growth, so the fit starts about as well as it.
+    polytropic_index : float, optional
+        Polytropic index n of the chamber's air.
+    ambient_pressure : float, optional
+        Ambient pressure, kPa absolute.
 
     Returns
     -------
@@ -342,19 +445,27 @@ def fit_physical_trial(t, pressure, theta, paper: TierFit | None = None) -> Tier
     t, p = _check(t, pressure)
     y = np.asarray(theta, dtype=float)
     g = _gain_guess(p, y)
-    n_sub = _substeps(t, PHYSICAL_PARAMETERS[1][3], PHYSICAL_PARAMETERS[4][2])
+    bounds = PHYSICAL_PARAMETERS + (AIR_PARAMETERS if air else ())
+    n_idx, p_amb = float(polytropic_index), float(ambient_pressure)
+    top = np.array([b[3] for b in bounds])
+    n_sub = _substeps(t, top[1], PHYSICAL_PARAMETERS[4][2], _air_rate(p, top, air, n_idx, p_amb))
 
-    def fun(x):
-        return drive_physical(t, p, x, n_sub=n_sub) - y
+    def run(x):
+        return drive_physical(t, p, x, n_sub=n_sub, polytropic_index=n_idx, ambient_pressure=p_amb)
 
     starts = [(g * 1.5, 4.0, 1.0, 0.5, 0.05, 0.7, 0.5, 1.0, 0.1)]
     if paper is not None:
         q = paper.params
         zeta = 0.5 * (q["zeta_load"] + q["zeta_unload"])
         starts.append((q["G"], q["wn"], zeta, 0.01, 0.05, 0.5, 0.01, 1.0, q["delay"]))
-    x = _least_squares(fun, starts, PHYSICAL_PARAMETERS)
-    names = [b[0] for b in PHYSICAL_PARAMETERS]
-    return _score("physical", names, x, t, p, y, drive_physical(t, p, x, n_sub=n_sub))
+    if air:
+        fast = 1.0 / (n_idx * p_amb * 0.01)
+        starts = [(*s, 1.0 / (n_idx * p_amb * 0.3), 1.0) for s in starts]
+        if start is not None:
+            starts.append((*(start.params[b[0]] for b in PHYSICAL_PARAMETERS), fast, 0.0))
+    x = _least_squares(lambda x: run(x) - y, starts, bounds)
+    names = [b[0] for b in bounds]
+    return _score("physical", names, x, t, p, y, run(x))
 
 
 def fit_paper_trial(t, pressure, theta, config="one-finger") -> TierFit:
@@ -429,3 +540,203 @@ def material_updates(fit: TierFit, stiffness: float) -> dict[str, float]:
         "physical.material.viscous_stiffness": q["v"] * stiffness,
         "physical.material.viscous_time": q["tau_v"],
     }
+
+
+def physical_updates(fit: TierFit, cfg) -> dict[str, float]:
+    """All config updates of a physical fit: :func:`material_updates` at the config's k_e, the
+    sensor delay, and (a fit with the air path) the restriction and the chamber's growth at
+    the config's straight chamber volume V_c (conductance r V_c, chamber_growth g V_c); the
+    Mullins terms are switched off, since the fit has none.
+
+    Parameters
+    ----------
+    fit : TierFit
+        A physical fit.
+    cfg : GripperConfig
+        A config with a physical block (k_e, V_c and the structure are kept).
+
+    Returns
+    -------
+    dict of str to float
+        Dotted config fields to values.
+    """
+    if cfg.physical is None:
+        raise ConfigError(f"cfg: {cfg.name!r} has no physical block; allowed a physical config")
+    ph = cfg.physical
+    up = material_updates(fit, ph.mechanics.stiffness)
+    up["sensors.angle_delay"] = fit.params["delay"]
+    up["physical.material.mullins_first"] = 0.0
+    up["physical.material.mullins_cyclic"] = 0.0
+    if "r" in fit.params:
+        v_c = ph.pneumatics.chamber_volume
+        up["physical.pneumatics.conductance"] = fit.params["r"] * v_c
+        up["physical.pneumatics.chamber_growth"] = fit.params["g"] * v_c
+        up["physical.pneumatics.leak_conductance"] = 0.0
+    return up
+
+
+def config_parameters(cfg) -> tuple[np.ndarray, float, float]:
+    """A physical config's finger, material, delay and air path as :func:`drive_physical`'s
+    11 params, with its polytropic index and ambient pressure (the inverse of
+    :func:`physical_updates`; Mullins softening and the leak are not part of them).
+
+    Parameters
+    ----------
+    cfg : GripperConfig
+        A config with a physical block.
+
+    Returns
+    -------
+    params : ndarray, (11,)
+    polytropic_index : float
+    ambient_pressure : float
+        kPa absolute.
+    """
+    if cfg.physical is None:
+        raise ConfigError(f"cfg: {cfg.name!r} has no physical block; allowed a physical config")
+    pn, me, ma = cfg.physical.pneumatics, cfg.physical.mechanics, cfg.physical.material
+    k_e, j = me.stiffness, me.inertia
+    prm = np.array(
+        [
+            me.torque_per_kpa / k_e,
+            np.sqrt(k_e / j),
+            me.damping / (2.0 * np.sqrt(k_e * j)),
+            ma.hysteresis_stiffness / k_e,
+            ma.yield_angle,
+            ma.hysteresis_share,
+            ma.viscous_stiffness / k_e,
+            ma.viscous_time,
+            cfg.sensors.angle_delay,
+            pn.conductance / pn.chamber_volume,
+            pn.chamber_growth / pn.chamber_volume,
+        ]
+    )
+    return prm, pn.polytropic_index, pn.ambient_pressure
+
+
+@dataclass
+class PhysicalIdentification:
+    """The physical tier identified from pressure-driven trials.
+
+    Attributes
+    ----------
+    config : GripperConfig
+        The prior config with the written physical block (:func:`physical_updates`).
+    chosen : str
+        The trial whose fit was written: the one whose parameters replay all the trials with
+        the best median fit %.
+    rows : list of dict
+        Per trial: label, fit % and release fit % of the paper tier's and the physical tier's
+        own fits (driven by the logged pressure as the chamber's, ``direct_*``, and through the
+        air path), of the written config's replay, and the residual bends, rad.
+    fits : list of tuple
+        Per trial: its (paper, direct, air) :class:`TierFit`.
+    """
+
+    config: object
+    chosen: str
+    rows: list
+    fits: list = field(default_factory=list, repr=False)
+
+    def notes(self) -> list[str]:
+        """One line per trial and one on the choice, for the identification's notes.
+
+        Returns
+        -------
+        list of str
+        """
+        out = [
+            f"physical tier: the fit of {self.chosen} is written (its parameters replay the "
+            f"trials with the best median fit %); the line pressure the chamber fills from is "
+            f"the logged pressure"
+        ]
+        for r in self.rows:
+            out.append(
+                f"physical tier on {r['trial']}: fit % paper {r['paper_fit']:.1f}, physical "
+                f"{r['physical_fit']:.1f} (written config {r['written_fit']:.1f}); release fit % "
+                f"{r['paper_release']:.1f}, {r['physical_release']:.1f}; residual bend measured "
+                f"{r['residual_measured']:.3f} rad, paper {r['paper_residual']:.3f}, physical "
+                f"{r['physical_residual']:.3f}"
+            )
+        return out
+
+
+def identify_physical(trials, prior, *, progress=None) -> PhysicalIdentification:
+    """Fit both tiers to each pressure-driven trial and write the physical tier into a config.
+
+    Each trial is fitted by :func:`fit_paper_trial`, :func:`fit_physical_trial` without and
+    with the air path (the logged pressure as the line pressure the chamber fills from, started
+    from the fit without it); the air fit of the trial whose parameters replay all trials with
+    the best median fit % goes into the config (:func:`physical_updates`).
+
+    Parameters
+    ----------
+    trials : sequence of Trial
+        Trials with a logged ``pressure``; the first finger of each is fitted.
+    prior : GripperConfig
+        The config to update; without a physical block, the ``pneumatic`` preset's is used.
+    progress : callable, optional
+        Called as ``progress(done, total)`` after each trial.
+
+    Returns
+    -------
+    PhysicalIdentification
+    """
+    from softtwin.config import load_config
+    from softtwin.sysid.fit import fit_percent
+
+    used = [tr for tr in trials if tr.pressure is not None]
+    if not used:
+        raise ConfigError("data: the physical tier is fitted from logged pressure; none logged")
+    if prior.physical is None:
+        prior = prior.with_updates({"physical": load_config("pneumatic").physical.model_dump()})
+    n_idx = prior.physical.pneumatics.polytropic_index
+    p_amb = prior.physical.pneumatics.ambient_pressure
+    data, fits = [], []
+    for k, tr in enumerate(used):
+        t = tr.t - tr.t[0]
+        p = np.ravel(np.asarray(tr.pressure, dtype=float))
+        y = np.asarray(tr.theta, dtype=float)[0]
+        paper = fit_paper_trial(t, p, y, prior if prior.n_fingers == 1 else "one-finger")
+        direct = fit_physical_trial(t, p, y, paper, polytropic_index=n_idx,
+                                    ambient_pressure=p_amb)  # fmt: skip
+        air = fit_physical_trial(t, p, y, paper, air=True, start=direct,
+                                 polytropic_index=n_idx, ambient_pressure=p_amb)  # fmt: skip
+        data.append((tr.label, t, p, y))
+        fits.append((paper, direct, air))
+        if progress is not None:
+            progress(k + 1, len(used))
+
+    def replay(x):
+        return [
+            drive_physical(t, p, x, polytropic_index=n_idx, ambient_pressure=p_amb)
+            for _, t, p, _ in data
+        ]
+
+    scores = []
+    for _, _, air in fits:
+        x = [air.params[b[0]] for b in PHYSICAL_PARAMETERS + AIR_PARAMETERS]
+        scores.append(float(np.median([fit_percent(d[3], yh) for d, yh in zip(data, replay(x))])))
+    best = int(np.argmax(scores))
+    cfg = prior.with_updates(physical_updates(fits[best][2], prior))
+    written = replay(config_parameters(cfg)[0])
+    rows = []
+    for (label, _, _, y), (paper, direct, air), yh in zip(data, fits, written):
+        rows.append(
+            {
+                "trial": label,
+                "paper_fit": paper.fit_percent,
+                "physical_fit": air.fit_percent,
+                "written_fit": fit_percent(y, yh),
+                "paper_release": paper.release_fit_percent,
+                "physical_release": air.release_fit_percent,
+                "residual_measured": max(paper.residual_measured, default=float("nan")),
+                "paper_residual": max(paper.residual_predicted, default=float("nan")),
+                "physical_residual": max(air.residual_predicted, default=float("nan")),
+                "direct_fit": direct.fit_percent,
+                "direct_release": direct.release_fit_percent,
+                "direct_residual": max(direct.residual_predicted, default=float("nan")),
+                "physical_params": air.params,
+            }
+        )
+    return PhysicalIdentification(cfg, data[best][0], rows, fits)

@@ -10,6 +10,11 @@ Each trial's logged input drives the twin, in this order of preference:
    the fingers;
 3. else the ``motor_speed``: the syringe pump and fingers of :func:`softtwin.simulate`.
 
+A config with a physical block replays a logged ``pressure`` on the physical tier instead: the
+pressure is the line the chamber fills from through its restriction, and the finger and
+elastomer are those :func:`softtwin.sysid.physical_fit.identify_physical` fits
+(:func:`softtwin.sysid.physical_fit.config_parameters`).
+
 The simulated angle is what the angle sensor reports: the angle ``sensors.angle_delay``
 seconds earlier (noise is not added: the replay is the nominal twin). Each finger's fit is
 100 (1 - ||y - y_sim|| / ||y - mean y||), percent.
@@ -196,6 +201,11 @@ def replay_trial(cfg: GripperConfig, trial: Trial) -> Replay:
                 max_pressure=pump.max_pressure,
             )
             source = "pressure_command"
+        if cfg.physical is not None and source == "pressure":
+            sim = _physical(cfg, t, p, len(fingers))
+            meas = np.asarray(trial.theta, dtype=float)
+            fit = [fit_percent(meas[a], sim[a]) for a in range(len(fingers))]
+            return Replay(trial.label, source, fingers, t, meas, sim, fit, trial.session)
         rows = np.zeros((cfg.n_pumps, t.size))
         rows[trial.pump] = p
         fc = [cfg.fingers[f] for f in fingers]
@@ -218,6 +228,18 @@ def replay_trial(cfg: GripperConfig, trial: Trial) -> Replay:
     meas = np.asarray(trial.theta, dtype=float)
     fit = [fit_percent(meas[a], sim[a]) for a in range(len(fingers))]
     return Replay(trial.label, source, fingers, t, meas, sim, fit, trial.session)
+
+
+def _physical(cfg: GripperConfig, t: np.ndarray, p: np.ndarray, n: int) -> np.ndarray:
+    """A physical config's finger driven through its air path by the logged pressure as the
+    line pressure (:func:`softtwin.sysid.physical_fit.drive_physical`, the equations
+    ``identify --tier physical`` fits; Mullins softening and the leak left out), one row per
+    logged finger."""
+    from softtwin.sysid.physical_fit import config_parameters, drive_physical
+
+    prm, n_idx, p_amb = config_parameters(cfg)
+    th = drive_physical(t, p, prm, polytropic_index=n_idx, ambient_pressure=p_amb)
+    return np.tile(th, (n, 1))
 
 
 def _syringe(cfg: GripperConfig, trial: Trial) -> np.ndarray:
