@@ -84,6 +84,9 @@ def test_a_blocked_finger_raises_its_own_chamber_pressure():
     assert abs(pc[0, -1] - pc[1, -1]) < 0.5 and abs(pc[0, -1] - r.pressure[0, -1]) < 0.5
     # the air the blocked chamber did not take bends the free finger past its target (1 rad)
     assert r.theta[1, -1] > 1.08
+    assert r.to_dict()["chamber_pressure"] == pc.tolist()
+    paper = grasp_run("paper", obj=rod | {"mass": 0.03}, speed=FAST, nominal=True)
+    assert paper.chamber_pressure is None and "chamber_pressure" not in paper.to_dict()
 
 
 def test_grasp_success_on_the_physical_tier_is_seeded_and_classifies():

@@ -595,8 +595,9 @@ class GraspRun:
         Returns
         -------
         dict
+            With ``chamber_pressure`` (kPa, per finger) on the physical tier.
         """
-        return {
+        out = {
             "config": self.config_name,
             "object": self.shape.model_dump(),
             "outcome": self.outcome,
@@ -609,6 +610,9 @@ class GraspRun:
             "object_trace": self.object.tolist(),
             "force": self.force.tolist(),
         }
+        if self.chamber_pressure is not None:
+            out["chamber_pressure"] = self.chamber_pressure.tolist()
+        return out
 
 
 def grasp_run(
