@@ -12,7 +12,7 @@ from softtwin.engine import threads
 
 # The tests that compare a split call with a serial one must split whatever the machine's load:
 # the engine's load probe would otherwise run them serially while other processes are busy.
-threads.set_load_policy("fixed")
+threads.set_load_policy("static")
 
 
 @pytest.fixture(scope="session")

@@ -18,7 +18,7 @@ def two_threads():
     before = threads.get_num_threads()
     policy = threads.get_load_policy()
     threads.set_num_threads(2)
-    threads.set_load_policy("fixed")  # the split must not depend on the test machine's load
+    threads.set_load_policy("static")  # the split must not depend on the test machine's load
     yield
     threads.set_num_threads(before)
     threads.set_load_policy(policy)
@@ -53,9 +53,9 @@ def test_the_own_threads_do_not_count_as_other_work(two_threads, monkeypatch):
     assert not threads.cores_busy()
 
 
-def test_the_fixed_policy_ignores_the_load(two_threads, monkeypatch):
+def test_the_static_policy_ignores_the_load(two_threads, monkeypatch):
     _fake_load(monkeypatch, running=5, own=1)
-    threads.set_load_policy("fixed")
+    threads.set_load_policy("static")
     assert not threads.cores_busy()
     assert threads.run_blocks(8 * threads.BLOCK, 10, lambda lo, hi: hi - lo) == [4, 4]
     with pytest.raises(ValueError, match="policy = 'sometimes'"):

@@ -39,7 +39,7 @@ def _steps() -> list[tuple[str, Callable[[], None]]]:
                 return
             try:
                 threads.set_num_threads(2)
-                threads.set_load_policy("fixed")
+                threads.set_load_policy("static")
                 fn()
             finally:
                 threads.set_num_threads(before)

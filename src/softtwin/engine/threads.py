@@ -98,7 +98,7 @@ _PROC_LOADAVG = "/proc/loadavg"
 
 
 def _running_tasks() -> int | None:
-    """Runnable tasks on the machine now (the kernel's count), or None where unknown."""
+    """Runnable tasks on the machine at this moment (the kernel's count), or None if unknown."""
     try:
         with open(_PROC_LOADAVG, "rb") as f:
             return int(f.read().split()[3].split(b"/")[0])
@@ -107,7 +107,7 @@ def _running_tasks() -> int | None:
 
 
 def _own_running_threads() -> int:
-    """This process's threads that are running or runnable now (at least the caller)."""
+    """This process's threads running or runnable at this moment (at least the caller)."""
     n = 0
     try:
         tids = os.listdir("/proc/self/task")
@@ -150,7 +150,7 @@ def cores_busy() -> bool:
     bool
         True when the runnable tasks outside this process (the kernel's count in
         ``/proc/loadavg``) leave no core free beside the calling thread's; False where the count
-        is not available or the load policy is ``"fixed"``. The answer is reused for
+        is not available or the load policy is ``"static"``. The answer is reused for
         :data:`LOAD_PROBE_INTERVAL` seconds.
     """
     if _load_policy != "adaptive":
@@ -169,7 +169,7 @@ def set_load_policy(policy: str) -> None:
     ----------
     policy : str
         ``"adaptive"`` (the default): a call that would be split runs on the calling thread
-        while :func:`cores_busy` finds no free core for its other slices. ``"fixed"``: the
+        while :func:`cores_busy` finds no free core for its other slices. ``"static"``: the
         split depends only on the call's size and the thread count.
 
     Raises
@@ -182,8 +182,8 @@ def set_load_policy(policy: str) -> None:
     Results do not depend on the policy, only the time they take.
     """
     global _load_policy
-    if policy not in ("adaptive", "fixed"):
-        raise ValueError(f"policy = {policy!r}: allowed 'adaptive' or 'fixed'")
+    if policy not in ("adaptive", "static"):
+        raise ValueError(f"policy = {policy!r}: allowed 'adaptive' or 'static'")
     _load_policy = policy
     _probe["t"] = -1.0
 
@@ -194,7 +194,7 @@ def get_load_policy() -> str:
     Returns
     -------
     str
-        ``"adaptive"`` or ``"fixed"``.
+        ``"adaptive"`` or ``"static"``.
     """
     return _load_policy
 
