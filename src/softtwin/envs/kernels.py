@@ -314,11 +314,55 @@ def _vector_reward_rows(
     """Phase 1 of a step (after the kernel): per gripper the reward terms, their sum, the
     tracking error and the spread into ``values`` (every row of :data:`VALUE_ROWS` but time),
     terminated, over_pressure and unstable into ``flags``; count the step in ``elapsed``.
-    Grippers with ``resetting[r]`` report zeros and False (their step is discarded)."""
-    for r in range(theta.shape[0]):
-        t0, t1, t2, t3, t4, e, spread, o, bad = _reward_row(
-            theta, omega, pressure, target, action, r, max_pressure, omega_limit, weights, dt
-        )
+    Grippers with ``resetting[r]`` report zeros and False (their step is discarded).
+
+    The numbers of :func:`_reward_row`, gripper by gripper and bit for bit (the same operations
+    in the same order), computed finger by finger and pump by pump over all grippers: loops
+    over the grippers vectorise, a gripper's few fingers do not."""
+    n, f = theta.shape
+    p = pressure.shape[1]
+    err = np.zeros(n)
+    lo = np.full(n, np.inf)
+    hi = np.full(n, -np.inf)
+    finite = np.ones(n, dtype=np.bool_)
+    fast = np.zeros(n, dtype=np.bool_)
+    for i in range(f):
+        for r in range(n):
+            th = theta[r, i]
+            om = omega[r, i]
+            finite[r] = finite[r] and np.isfinite(th) and np.isfinite(om)
+            err[r] += abs(th - target[r, i])
+            lo[r] = min(lo[r], th)
+            hi[r] = max(hi[r], th)
+            fast[r] = fast[r] or abs(om) > omega_limit
+    effort = np.zeros(n)
+    over = np.zeros(n, dtype=np.bool_)
+    for j in range(p):
+        pmax = max_pressure[j]
+        for r in range(n):
+            pj = pressure[r, j]
+            ok = np.isfinite(pj)
+            finite[r] = finite[r] and ok
+            over[r] = over[r] or (ok and pj >= pmax)
+            effort[r] += action[r, j] * action[r, j]
+    w_track = -weights[R_TRACKING] * dt
+    w_spread = -weights[R_SPREAD] * dt
+    w_effort = -weights[R_EFFORT] * dt
+    w_over = -weights[R_OVER_PRESSURE]
+    w_unstable = -weights[R_UNSTABLE]
+    for r in range(n):
+        e = err[r] / f
+        u = effort[r] / p
+        fin = finite[r]
+        e = e if fin else 0.0
+        spread = (hi[r] - lo[r]) if fin else 0.0
+        o = over[r]
+        bad = fast[r] or not fin
+        t0 = w_track * e
+        t1 = w_spread * spread
+        t2 = w_effort * u
+        t3 = w_over if o else 0.0
+        t4 = w_unstable if bad else 0.0
         elapsed[r] += 1
         if resetting[r]:
             for k in range(N_VALUES):
