@@ -162,92 +162,100 @@ def _reciprocals(fp):
     return fd
 
 
+#: Samples integrated together (interleaved, so that their independent chains overlap).
+LANES = 8
+
+
 @njit(cache=True, inline="always")
 def _rhs(pp, fp, fd, pidx, glob, ts, tk, tc, xi, ps, fs, u, cap, dps, dfs, st, sk, sc, top, gain,
-         rc, dc, anc):  # fmt: skip
-    """Rates of one sample's state (pump (P, 3), finger (F, 7)) into dps[st], dfs[st].
+         rc, dc, anc, nl):  # fmt: skip
+    """Rates of the first ``nl`` lanes' states (pump (P, 3, L), finger (F, 7, L)) into
+    dps[st], dfs[st].
 
-    ``fd`` holds per-finger reciprocals (:func:`_reciprocals`), ``top`` each finger's upper
-    stop, ``gain`` each finger's factor on its torque scale T_p, ``rc``/``dc`` the series
-    coefficients and ``anc`` the anchors of the density factors (pumps, then fingers) and of
-    the Mullins terms (after them).
+    ``fd`` holds per-finger reciprocals (:func:`_reciprocals`), ``top`` (F, L) each finger's
+    upper stop, ``gain`` (L, F) each finger's factor on its torque scale T_p, ``rc``/``dc`` the
+    series coefficients and ``anc`` (L, ...) each lane's anchors of the density factors (pumps,
+    then fingers) and of the Mullins terms (after them).
     """
     n, p_amb, t_mem = glob[0], glob[1], glob[2]
     n_p, n_f = pp.shape[0], fp.shape[0]
     for j in range(n_p):
-        pl = ps[j, 1]
-        if pp[j, _REG] != 0.0:
-            rate = 0.0
-            slew = cap[j]
-            if pp[j, _TAU] > 0:
-                u_j = min(max(u[j], 0.0), pp[j, _PMAX])
-                rate = (u_j - pl) / pp[j, _TAU]
-                lim = pp[j, _RATE]
-                if lim > 0:
-                    rate = min(max(rate, -lim), lim)
-                slew = rate
-            dps[st, j, 0] = 0.0
-            dps[st, j, 1] = rate
-            sig = abs(slew) / pp[j, _B]
-        else:
-            out = 0.0
-            for i in range(n_f):
-                if pidx[i] == j:
-                    out += fp[i, _G] * (pl - fs[i, 0])
-            # motor speed under the air's load (model.pneumatics.motor_speed)
-            uj = u[j]
-            direction = 1.0 if uj > 0 else (-1.0 if uj < 0 else 0.0)
-            load = 1e3 * pl * pp[j, _AL] * direction
-            limit = pp[j, _W0] * max(1.0 - load / pp[j, _STALL], 0.0)
-            w = direction * min(abs(uj), limit)
-            if uj > 0:
-                w = min(w, max(cap[j], 0.0))
-            elif uj < 0:
-                w = max(w, min(cap[j], 0.0))
-            vol = pp[j, _VL] - pp[j, _AL] * ps[j, 0]
-            p_abs = pl + p_amb
-            q = out * _inv_root(p_abs, p_amb, n, rc, anc, j)
-            dps[st, j, 0] = w
-            dps[st, j, 1] = n * max(p_abs, _pn.ABS_FLOOR) * (-q + pp[j, _AL] * w) / vol
-            sig = abs(w)
-        dps[st, j, 2] = sig * (sig - ps[j, 2]) / t_mem
-        # the spreads at the pump's rate memory, shared by its fingers
-        sk[j], sc[j] = _sigma2(ps[j, 2], ts, tk, tc)
+        reg = pp[j, _REG] != 0.0
+        for ln in range(nl):
+            pl = ps[j, 1, ln]
+            if reg:
+                rate = 0.0
+                slew = cap[j, ln]
+                if pp[j, _TAU] > 0:
+                    u_j = min(max(u[j, ln], 0.0), pp[j, _PMAX])
+                    rate = (u_j - pl) / pp[j, _TAU]
+                    lim = pp[j, _RATE]
+                    if lim > 0:
+                        rate = min(max(rate, -lim), lim)
+                    slew = rate
+                dps[st, j, 0, ln] = 0.0
+                dps[st, j, 1, ln] = rate
+                sig = abs(slew) / pp[j, _B]
+            else:
+                out = 0.0
+                for i in range(n_f):
+                    if pidx[i] == j:
+                        out += fp[i, _G] * (pl - fs[i, 0, ln])
+                uj = u[j, ln]
+                # motor speed under the air's load (model.pneumatics.motor_speed)
+                direction = 1.0 if uj > 0 else (-1.0 if uj < 0 else 0.0)
+                load = 1e3 * pl * pp[j, _AL] * direction
+                limit = pp[j, _W0] * max(1.0 - load / pp[j, _STALL], 0.0)
+                w = direction * min(abs(uj), limit)
+                if uj > 0:
+                    w = min(w, max(cap[j, ln], 0.0))
+                elif uj < 0:
+                    w = max(w, min(cap[j, ln], 0.0))
+                vol = pp[j, _VL] - pp[j, _AL] * ps[j, 0, ln]
+                p_abs = pl + p_amb
+                q = out * _inv_root(p_abs, p_amb, n, rc, anc[ln], j)
+                dps[st, j, 0, ln] = w
+                dps[st, j, 1, ln] = n * max(p_abs, _pn.ABS_FLOOR) * (-q + pp[j, _AL] * w) / vol
+                sig = abs(w)
+            dps[st, j, 2, ln] = sig * (sig - ps[j, 2, ln]) / t_mem
+            # the spreads at the pump's rate memory, shared by its fingers
+            sk[j, ln], sc[j, ln] = _sigma2(ps[j, 2, ln], ts, tk, tc)
     for i in range(n_f):
         j = pidx[i]
-        pc, th, om, z = fs[i, 0], fs[i, 1], fs[i, 2], fs[i, 3]
-        thv, m, f = fs[i, 4], fs[i, 5], fs[i, 6]
-        # no velocity into a stop the finger rests on (model.mechanics.stop_constraint)
-        tp_i = top[i]
-        if th >= tp_i:
-            om = min(om, 0.0)
-        if th <= 0.0:
-            om = max(om, 0.0)
-        kappa = 1.0 + sk[j] * fp[i, _SC] * xi[i, 0]
-        c_s = fp[i, _C] * (1.0 + sc[j] * fp[i, _SC] * xi[i, 1])
-        q = fp[i, _G] * (ps[j, 1] - pc) - fp[i, _GL] * pc
-        p_abs = pc + p_amb
-        q_c = q * _inv_root(p_abs, p_amb, n, rc, anc, n_p + i)
-        vol = fp[i, _VC] + fp[i, _DV] * th
-        dfs[st, i, 0] = n * max(p_abs, _pn.ABS_FLOOR) * (q_c - fp[i, _DV] * om) / vol
-        # the Mullins factor and the cyclic part's aim share one exponential (the expressions
-        # of model.material.mullins_factor and cyclic_rate, in their order)
-        frac = 1.0 - _decay(m, fp[i, _TS], fd[i, 7], dc, anc, n_p + n_f + i)
-        s = (1.0 - fp[i, _D1] * frac - f) * kappa
-        tq = s * (fp[i, _KE] * th + fp[i, _KH] * z + fp[i, _KV] * (th - thv))
-        dfs[st, i, 1] = om
-        acc = (fp[i, _TP] * gain[i] * pc - tq - c_s * om) * fd[i, 0]
-        if om == 0.0:  # held on a stop while pushed into it (model.mechanics.held_acceleration)
+        for ln in range(nl):
+            pc, th, om, z = fs[i, 0, ln], fs[i, 1, ln], fs[i, 2, ln], fs[i, 3, ln]
+            thv, m, f = fs[i, 4, ln], fs[i, 5, ln], fs[i, 6, ln]
+            # no velocity into a stop the finger rests on (model.mechanics.stop_constraint)
+            tp_i = top[i, ln]
             if th >= tp_i:
-                acc = min(acc, 0.0)
+                om = min(om, 0.0)
             if th <= 0.0:
-                acc = max(acc, 0.0)
-        dfs[st, i, 2] = acc
-        dfs[st, i, 3] = om - (fd[i, 1] * abs(om) * z + fd[i, 2] * om * abs(z))
-        dfs[st, i, 4] = (th - thv) * fd[i, 3]
-        gap = th - m
-        dfs[st, i, 5] = max(gap, 0.0) * fd[i, 4] + min(gap, 0.0) * fd[i, 6]
-        dfs[st, i, 6] = abs(om) * (fp[i, _DC] * frac - f) * fd[i, 5] - f * fd[i, 6]
+                om = max(om, 0.0)
+            kappa = 1.0 + sk[j, ln] * fp[i, _SC] * xi[ln, i, 0]
+            c_s = fp[i, _C] * (1.0 + sc[j, ln] * fp[i, _SC] * xi[ln, i, 1])
+            q = fp[i, _G] * (ps[j, 1, ln] - pc) - fp[i, _GL] * pc
+            p_abs = pc + p_amb
+            q_c = q * _inv_root(p_abs, p_amb, n, rc, anc[ln], n_p + i)
+            vol = fp[i, _VC] + fp[i, _DV] * th
+            dfs[st, i, 0, ln] = n * max(p_abs, _pn.ABS_FLOOR) * (q_c - fp[i, _DV] * om) / vol
+            # the Mullins factor and the cyclic part's aim share one exponential (the
+            # expressions of model.material.mullins_factor and cyclic_rate, in their order)
+            frac = 1.0 - _decay(m, fp[i, _TS], fd[i, 7], dc, anc[ln], n_p + n_f + i)
+            s = (1.0 - fp[i, _D1] * frac - f) * kappa
+            tq = s * (fp[i, _KE] * th + fp[i, _KH] * z + fp[i, _KV] * (th - thv))
+            dfs[st, i, 1, ln] = om
+            acc = (fp[i, _TP] * gain[ln, i] * pc - tq - c_s * om) * fd[i, 0]
+            if om == 0.0:  # held on a stop while pushed into it (mechanics.held_acceleration)
+                if th >= tp_i:
+                    acc = min(acc, 0.0)
+                if th <= 0.0:
+                    acc = max(acc, 0.0)
+            dfs[st, i, 2, ln] = acc
+            dfs[st, i, 3, ln] = om - (fd[i, 1] * abs(om) * z + fd[i, 2] * om * abs(z))
+            dfs[st, i, 4, ln] = (th - thv) * fd[i, 3]
+            gap = th - m
+            dfs[st, i, 5, ln] = max(gap, 0.0) * fd[i, 4] + min(gap, 0.0) * fd[i, 6]
+            dfs[st, i, 6, ln] = abs(om) * (fp[i, _DC] * frac - f) * fd[i, 5] - f * fd[i, 6]
 
 
 @njit(cache=True, nogil=True)
@@ -256,6 +264,10 @@ def physical_run(
     pl_rec, x_rec, spread, lo, hi,
 ):  # fmt: skip
     """Advance samples lo..hi-1 over every step of the command (in place).
+
+    :data:`LANES` samples at a time are integrated side by side, each on its own numbers (the
+    lanes only interleave independent work), so a sample's result does not depend on its
+    neighbours, the range or the split.
 
     Parameters
     ----------
@@ -293,110 +305,133 @@ def physical_run(
     n_t = u.shape[2]
     h = dt / n_sub
     shared = u.shape[0] == 1
-    kp = np.empty((4, n_p, 3))
-    kf = np.empty((4, n_f, 7))
-    yp = np.empty((n_p, 3))
-    yf = np.empty((n_f, 7))
-    tp = np.empty((n_p, 3))
-    tf = np.empty((n_f, 7))
-    uk = np.empty(n_p)
-    gk = np.empty(n_p)
-    cap = np.empty(n_p)
-    top = np.empty(n_f)
+    L = LANES
+    kp = np.empty((4, n_p, 3, L))
+    kf = np.empty((4, n_f, 7, L))
+    yp = np.empty((n_p, 3, L))
+    yf = np.empty((n_f, 7, L))
+    tp = np.empty((n_p, 3, L))
+    tf = np.empty((n_f, 7, L))
+    uk = np.empty((n_p, L))
+    gk = np.empty((n_p, L))
+    cap = np.empty((n_p, L))
+    top = np.empty((n_f, L))
+    xl = np.empty((L, n_f, 2))
+    gl = np.empty((L, n_f))
+    wide = np.empty(L)
     pidx = np.empty(n_f, dtype=np.int64)
     for i in range(n_f):
         pidx[i] = int(fp[i, _PUMP])
     fd = _reciprocals(fp)
     ts, tk, tc = tab[0].copy(), tab[1].copy(), tab[2].copy()
-    sk = np.empty(n_p)
-    sc = np.empty(n_p)
+    sk = np.empty((n_p, L))
+    sc = np.empty((n_p, L))
     rc = _root_series(glob[0])
     dc = _decay_series()
-    anc = np.empty((n_p + 2 * n_f, 2))
-    for s in range(lo, hi):
-        row = 0 if shared else s
-        x_s = xi[s]
-        g_s = gain[s]
+    anc = np.empty((L, n_p + 2 * n_f, 2))
+    rows = np.empty(L, dtype=np.int64)
+    for s0 in range(lo, hi, L):
+        nl = min(L, hi - s0)
         # every sample starts without anchors, so its numbers do not depend on the others
-        anc[:, 0] = -1.0
-        anc[:, 1] = 0.0
-        anc[n_p + n_f :, 0] = -np.inf
-        for j in range(n_p):
-            for c in range(3):
-                yp[j, c] = ps[s, j, c]
-        for i in range(n_f):
-            top[i] = min(fp[i, _TMAX], hold[s, i])
-            for c in range(7):
-                yf[i, c] = fs[s, i, c]
-        wide = spread[s]
+        anc[:, :, 0] = -1.0
+        anc[:, :, 1] = 0.0
+        anc[:, n_p + n_f :, 0] = -np.inf
+        for ln in range(nl):
+            s = s0 + ln
+            rows[ln] = 0 if shared else s
+            for i in range(n_f):
+                xl[ln, i, 0] = xi[s, i, 0]
+                xl[ln, i, 1] = xi[s, i, 1]
+                gl[ln, i] = gain[s, i]
+                top[i, ln] = min(fp[i, _TMAX], hold[s, i])
+                for c in range(7):
+                    yf[i, c, ln] = fs[s, i, c]
+            for j in range(n_p):
+                for c in range(3):
+                    yp[j, c, ln] = ps[s, j, c]
+            wide[ln] = spread[s]
         for k in range(n_t):
             if record:
-                for i in range(n_f):
-                    th_rec[s, i, k] = yf[i, 1]
-                    pc_rec[s, i, k] = yf[i, 0]
-                for j in range(n_p):
-                    pl_rec[s, j, k] = yp[j, 1]
-                    x_rec[s, j, k] = yp[j, 0]
+                for ln in range(nl):
+                    s = s0 + ln
+                    for i in range(n_f):
+                        th_rec[s, i, k] = yf[i, 1, ln]
+                        pc_rec[s, i, k] = yf[i, 0, ln]
+                    for j in range(n_p):
+                        pl_rec[s, j, k] = yp[j, 1, ln]
+                        x_rec[s, j, k] = yp[j, 0, ln]
             for j in range(n_p):
-                uk[j] = u[row, j, k]
-                gk[j] = min(max(goal[row, j, k], 0.0), pp[j, _STROKE])
+                for ln in range(nl):
+                    uk[j, ln] = u[rows[ln], j, k]
+                    gk[j, ln] = min(max(goal[rows[ln], j, k], 0.0), pp[j, _STROKE])
             for _ in range(n_sub):
                 for j in range(n_p):
-                    cap[j] = (gk[j] - yp[j, 0]) / h
-                    if pp[j, _REG] != 0.0 and pp[j, _TAU] <= 0:
-                        # a regulator without lag: the substep's slew at its start, exact at
-                        # the substep's end; cap carries the slew rate to the rate memory
-                        aim = min(max(uk[j], 0.0), pp[j, _PMAX]) - yp[j, 1]
-                        if pp[j, _RATE] > 0:
-                            aim = min(max(aim, -pp[j, _RATE] * h), pp[j, _RATE] * h)
-                        yp[j, 1] += aim
-                        cap[j] = aim / h
+                    no_lag = pp[j, _REG] != 0.0 and pp[j, _TAU] <= 0
+                    for ln in range(nl):
+                        cap[j, ln] = (gk[j, ln] - yp[j, 0, ln]) / h
+                        if no_lag:
+                            # a regulator without lag: the substep's slew at its start, exact
+                            # at the substep's end; cap carries the slew rate to the rate memory
+                            aim = min(max(uk[j, ln], 0.0), pp[j, _PMAX]) - yp[j, 1, ln]
+                            if pp[j, _RATE] > 0:
+                                aim = min(max(aim, -pp[j, _RATE] * h), pp[j, _RATE] * h)
+                            yp[j, 1, ln] += aim
+                            cap[j, ln] = aim / h
                 for st in range(4):
                     if st == 0:
                         _rhs(
-                            pp, fp, fd, pidx, glob, ts, tk, tc, x_s, yp, yf, uk, cap, kp, kf, st,
-                            sk, sc, top, g_s, rc, dc, anc,
+                            pp, fp, fd, pidx, glob, ts, tk, tc, xl, yp, yf, uk, cap, kp, kf, st,
+                            sk, sc, top, gl, rc, dc, anc, nl,
                         )  # fmt: skip
                         continue
                     a = h if st == 3 else h / 2
                     for j in range(n_p):
                         for c in range(3):
-                            tp[j, c] = yp[j, c] + a * kp[st - 1, j, c]
+                            for ln in range(nl):
+                                tp[j, c, ln] = yp[j, c, ln] + a * kp[st - 1, j, c, ln]
                     for i in range(n_f):
                         for c in range(7):
-                            tf[i, c] = yf[i, c] + a * kf[st - 1, i, c]
+                            for ln in range(nl):
+                                tf[i, c, ln] = yf[i, c, ln] + a * kf[st - 1, i, c, ln]
                     _rhs(
-                        pp, fp, fd, pidx, glob, ts, tk, tc, x_s, tp, tf, uk, cap, kp, kf, st, sk,
-                        sc, top, g_s, rc, dc, anc,
+                        pp, fp, fd, pidx, glob, ts, tk, tc, xl, tp, tf, uk, cap, kp, kf, st, sk,
+                        sc, top, gl, rc, dc, anc, nl,
                     )  # fmt: skip
                 for j in range(n_p):
                     for c in range(3):
-                        yp[j, c] += (
-                            h / 6 * (kp[0, j, c] + 2 * kp[1, j, c] + 2 * kp[2, j, c] + kp[3, j, c])
-                        )
-                    yp[j, 0] = min(max(yp[j, 0], 0.0), pp[j, _STROKE])
-                lo_th, hi_th = np.inf, -np.inf
-                for i in range(n_f):
-                    for c in range(7):
-                        yf[i, c] += (
-                            h / 6 * (kf[0, i, c] + 2 * kf[1, i, c] + 2 * kf[2, i, c] + kf[3, i, c])
-                        )
-                    th, om = yf[i, 1], yf[i, 2]
-                    if th >= top[i] and om > 0:
-                        yf[i, 2] = 0.0
-                    elif th <= 0.0 and om < 0:
-                        yf[i, 2] = 0.0
-                    yf[i, 1] = min(max(th, 0.0), top[i])
-                    lo_th = min(lo_th, yf[i, 1])
-                    hi_th = max(hi_th, yf[i, 1])
-                wide = max(wide, hi_th - lo_th)
-        spread[s] = wide
-        for j in range(n_p):
-            for c in range(3):
-                ps[s, j, c] = yp[j, c]
-        for i in range(n_f):
-            for c in range(7):
-                fs[s, i, c] = yf[i, c]
+                        for ln in range(nl):
+                            yp[j, c, ln] += h / 6 * (
+                                kp[0, j, c, ln] + 2 * kp[1, j, c, ln] + 2 * kp[2, j, c, ln]
+                                + kp[3, j, c, ln]
+                            )  # fmt: skip
+                    for ln in range(nl):
+                        yp[j, 0, ln] = min(max(yp[j, 0, ln], 0.0), pp[j, _STROKE])
+                for ln in range(nl):
+                    lo_th, hi_th = np.inf, -np.inf
+                    for i in range(n_f):
+                        for c in range(7):
+                            yf[i, c, ln] += h / 6 * (
+                                kf[0, i, c, ln] + 2 * kf[1, i, c, ln] + 2 * kf[2, i, c, ln]
+                                + kf[3, i, c, ln]
+                            )  # fmt: skip
+                        th, om = yf[i, 1, ln], yf[i, 2, ln]
+                        if th >= top[i, ln] and om > 0:
+                            yf[i, 2, ln] = 0.0
+                        elif th <= 0.0 and om < 0:
+                            yf[i, 2, ln] = 0.0
+                        yf[i, 1, ln] = min(max(th, 0.0), top[i, ln])
+                        lo_th = min(lo_th, yf[i, 1, ln])
+                        hi_th = max(hi_th, yf[i, 1, ln])
+                    wide[ln] = max(wide[ln], hi_th - lo_th)
+        for ln in range(nl):
+            s = s0 + ln
+            spread[s] = wide[ln]
+            for j in range(n_p):
+                for c in range(3):
+                    ps[s, j, c] = yp[j, c, ln]
+            for i in range(n_f):
+                for c in range(7):
+                    fs[s, i, c] = yf[i, c, ln]
 
 
 @dataclass
