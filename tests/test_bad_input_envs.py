@@ -12,6 +12,7 @@ from hypothesis import strategies as st
 
 import softtwin  # noqa: F401  (registers the environments)
 from softtwin.envs.gripper_vector import GripperControlVectorEnv
+from softtwin.envs.inputs import ACTION_TOLERANCE
 
 CONTROL = "softtwin/GripperControl-v0"
 GRASP = "softtwin/Grasp-v0"
@@ -154,16 +155,30 @@ def test_envs_without_options_refuse_them(env_id):
 
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(
-    st.lists(st.floats(allow_nan=False, allow_infinity=True, width=32), min_size=1, max_size=1).map(
+    st.lists(st.floats(allow_nan=True, allow_infinity=True, width=32), min_size=1, max_size=1).map(
         lambda v: np.array(v, np.float32)
     ),
     st.integers(1, 30),
 )
-def test_any_numeric_action_gives_a_finite_state_in_the_space(action, steps):
-    """Finite and infinite actions are clipped to [-1, 1] (the documented rule): the state
-    stays finite and the observation inside its space."""
+def test_any_numeric_action_is_taken_in_the_space_and_refused_outside(action, steps):
+    """An action in [-1, 1] gives a finite state and an observation in its space; one outside
+    (finite, infinite or NaN) raises ValueError before anything moves, and through
+    ``gymnasium.wrappers.ClipAction`` a finite or infinite one steps as its clipped value."""
     env = gym.make(CONTROL)
     obs, _ = env.reset(seed=0)
+    if not np.abs(action[0]) <= 1.0 + ACTION_TOLERANCE:
+        before = env.unwrapped.gripper_state.theta.copy()
+        with pytest.raises(ValueError, match=r"GripperControlEnv: action\[0\]"):
+            env.step(action)
+        np.testing.assert_array_equal(env.unwrapped.gripper_state.theta, before)
+        if np.isnan(action[0]):
+            return
+        wrapped = gym.wrappers.ClipAction(gym.make(CONTROL))
+        wrapped.reset(seed=0)
+        got, *_ = wrapped.step(action)
+        ref, *_ = env.step(np.clip(action, -1.0, 1.0))
+        np.testing.assert_array_equal(got, ref)
+        return
     for _ in range(steps):
         obs, reward, terminated, _, _ = env.step(action)
         assert np.isfinite(obs).all() and np.isfinite(reward)
@@ -171,10 +186,3 @@ def test_any_numeric_action_gives_a_finite_state_in_the_space(action, steps):
         assert np.isfinite(env.unwrapped.gripper_state.theta).all()
         if terminated:
             break
-    clipped = gym.make(CONTROL)
-    clipped.reset(seed=0)
-    ref, *_ = clipped.step(np.clip(action, -1.0, 1.0))
-    first = gym.make(CONTROL)
-    first.reset(seed=0)
-    got, *_ = first.step(action)
-    np.testing.assert_array_equal(got, ref)

@@ -106,7 +106,9 @@ def test_bad_actions_and_arguments():
         env.step(np.array([0.0, np.nan]))
     with pytest.raises(ValueError, match="shape"):
         env.step(np.zeros(3))
-    obs, *_ = env.step(np.array([5.0, -5.0]))  # clipped, not refused
+    with pytest.raises(ValueError, match=r"GraspEnv: action\[0\] = 5.0 is outside.*ClipAction"):
+        env.step(np.array([5.0, -5.0]))
+    obs, *_ = gym.wrappers.ClipAction(env).step(np.array([5.0, -5.0]))
     assert env.observation_space.contains(obs)
     for kwargs, name in (
         (dict(control_period=-1.0), "control_period"),

@@ -184,15 +184,20 @@ def test_domain_randomisation_draws_parameters_per_episode():
 
 
 # -------------------------------------------------------------------------------- actions
-def test_action_clipping_rule_and_nan_refused():
+def test_actions_outside_the_box_are_refused_and_clip_action_clips_them():
+    for a in ([7.5], [np.inf], [-np.inf], [-3.0], [1.00001]):
+        env = make()
+        env.reset(seed=0)
+        with pytest.raises(ValueError, match=r"GripperControlEnv: action\[0\] = .* outside"):
+            env.step(np.array(a, np.float32))
     outs = []
     for a in ([7.5], [1.0], [np.inf]):
-        env = make()
+        env = gym.wrappers.ClipAction(make())
         env.reset(seed=0)
         o, *_ = env.step(np.array(a, np.float32))
         outs.append(o)
     assert np.array_equal(outs[0], outs[1]) and np.array_equal(outs[1], outs[2])
-    env = make()
+    env = gym.wrappers.ClipAction(make())
     env.reset(seed=0)
     obs, _, _, _, info = env.step(np.array([-3.0], np.float32))
     assert info["motor_speed"][0] == -2 * np.pi  # commanded: clipped to -1, scaled

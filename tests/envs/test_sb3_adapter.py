@@ -43,12 +43,12 @@ def dummy(n, seed, action_mode="continuous", every=0, **kwargs):
 
 
 def bang_bang(rng, n, t, action_mode):
-    """Bend and release (softening, stops), with random stretches and out-of-box values."""
+    """Bend and release (softening, stops), with random stretches of values in the box."""
     if action_mode == "full-speed":
         base = 1 if t % 40 < 28 else 2
         return np.where(rng.random((n, 1)) < 0.2, rng.integers(0, 3, (n, 1)), base)
     base = 1.0 if t % 40 < 28 else -1.0
-    a = np.where(rng.random(n) < 0.15, rng.uniform(-1.5, 1.5, n), base)
+    a = np.where(rng.random(n) < 0.15, rng.uniform(-1.0, 1.0, n), base)
     return a[:, None].astype(np.float32)
 
 

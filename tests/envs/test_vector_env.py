@@ -24,10 +24,10 @@ def make_vec(n, **kwargs):
 
 
 def bang_bang(rng, n, t):
-    """Actions that bend and release the fingers (cycles), with random stretches and out-of-box
-    values (clipping), so that softening, stops and terminations all happen."""
+    """Actions that bend and release the fingers (cycles), with random stretches of random
+    values in the box, so that softening, stops and terminations all happen."""
     base = 1.0 if t % 80 < 55 else -1.0
-    a = np.where(rng.random(n) < 0.15, rng.uniform(-1.5, 1.5, n), base)
+    a = np.where(rng.random(n) < 0.15, rng.uniform(-1.0, 1.0, n), base)
     return a[:, None].astype(np.float32)
 
 
@@ -217,15 +217,42 @@ def test_seed_list_and_target_rows():
         env.reset(seed=[1, 2])
 
 
-def test_nan_action_names_the_sub_env_and_clipping_matches_single():
+def test_bad_actions_name_the_sub_env_and_vector_clip_action_matches_single():
     env = make_vec(3)
     env.reset(seed=0)
     acts = np.zeros((3, 1), np.float32)
     acts[2, 0] = np.nan
-    with pytest.raises(ValueError, match=r"action\[2, 0\] is NaN"):
+    with pytest.raises(ValueError, match=r"GripperControlVectorEnv: action\[2, 0\] is NaN"):
+        env.step(acts)
+    acts[2, 0] = 0.0
+    acts[1, 0] = -np.inf
+    with pytest.raises(
+        ValueError,
+        match=r"GripperControlVectorEnv: action\[1, 0\] = -inf is outside the action space "
+        r"\[-1, 1\]; .* gymnasium\.wrappers\.vector\.ClipAction",
+    ):
         env.step(acts)
     with pytest.raises(ValueError, match="expected shape"):
         env.step(np.zeros((2, 1), np.float32))
+    # wrapped, the same unbounded actions step as a single ClipAction env each
+    rng = np.random.default_rng(5)
+    wide = rng.uniform(-3.0, 3.0, (40, 3, 1)).astype(np.float32)
+    wide[3, 0, 0] = np.inf
+    clipped = gym.wrappers.vector.ClipAction(make_vec(3))
+    clipped.reset(seed=7)
+    singles = [gym.wrappers.ClipAction(gym.make(ENV_ID)) for _ in range(3)]
+    for i, e in enumerate(singles):
+        e.reset(seed=7 + i)
+    for a in wide:
+        obs, reward, terminated, truncated, _ = clipped.step(a)
+        for i, e in enumerate(singles):
+            o, r, term, trunc, _ = e.step(a[i])
+            np.testing.assert_array_equal(obs[i], o)
+            assert reward[i] == r and terminated[i] == term
+            if term or trunc:  # the vector env autoresets at its next step
+                break
+        if terminated.any() or truncated.any():
+            break
 
 
 def test_pickle_round_trip_and_close_twice():

@@ -204,8 +204,9 @@ class GraspEnv(gym.Env):
 
     ``Box(-1, 1, (P + 1,), float32)``: ``a_j`` (j < P) runs motor ``j`` at ``a_j * max_speed_j``
     rad/s (a motor stops at its stroke ends); ``a_P`` moves the gripper up (> 0) or down at
-    ``a_P * lift_speed`` m/s, its height kept in [0, 2 lift_height]. Components outside the box
-    are clipped to it; a NaN raises ``ValueError``.
+    ``a_P * lift_speed`` m/s, its height kept in [0, 2 lift_height]. A component outside the
+    box (past [-1, 1] by more than :data:`softtwin.envs.inputs.ACTION_TOLERANCE`, infinity or
+    NaN) raises ``ValueError``; ``gymnasium.wrappers.ClipAction`` clips unbounded actions.
 
     ## Observation Space
 
@@ -385,16 +386,8 @@ class GraspEnv(gym.Env):
                 "GraspEnv: the episode has terminated; call reset() before step()"
             )
         s = self.settings
-        a = checked_actions(action, (1, *self.action_space.shape))[0]
-        if a.shape != self.action_space.shape:
-            raise ValueError(
-                f"action: expected shape {self.action_space.shape}; got {np.shape(action)}"
-            )
-        if np.isnan(a).any():
-            raise ValueError(
-                f"action[{int(np.flatnonzero(np.isnan(a))[0])}] is NaN: allowed a "
-                f"value in [-1, 1] (larger ones are clipped)"
-            )
+        a = checked_actions(action, (1, *self.action_space.shape), "GraspEnv")[0]
+        # entries within ACTION_TOLERANCE past +-1 are taken as +-1
         a = np.clip(a, -1.0, 1.0)
         arr = s.arrays
         p = arr.n_pumps

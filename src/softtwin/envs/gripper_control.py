@@ -60,11 +60,12 @@ class GripperControlEnv(gym.Env):
 
     ``Box(-1, 1, (n_pumps,), float32)``: action ``a_j`` runs motor ``j`` at
     ``w_j = a_j * max_speed_j`` rad/s for the whole control period (zero-order hold); a motor
-    stops at the ends of its stroke [0, stroke]. Rule for actions outside the box: each component
-    is clipped to [-1, 1] on its own (``+inf`` counts as 1, ``-inf`` as -1); a NaN component
-    raises ``ValueError``. With ``action_deadband = d > 0``, a component with ``abs(a_j) < d``
-    stops motor ``j`` (a motor driver's minimum speed; it lets a policy stand still without
-    producing an exact zero).
+    stops at the ends of its stroke [0, stroke]. An action outside the box (a component past
+    [-1, 1] by more than :data:`softtwin.envs.inputs.ACTION_TOLERANCE`, infinity or NaN) raises
+    ``ValueError`` naming the component before anything moves; a policy with unbounded actions
+    is wrapped in ``gymnasium.wrappers.ClipAction``. With ``action_deadband = d > 0``, a
+    component with ``abs(a_j) < d`` stops motor ``j`` (a motor driver's minimum speed; it lets a
+    policy stand still without producing an exact zero).
 
     ## Observation Space
 
@@ -240,7 +241,12 @@ class GripperControlEnv(gym.Env):
                 "GripperControlEnv: the episode has terminated; call reset() before step()"
             )
         out = self._out
-        self._batch.step(checked_actions(action, self._action_shape), self._rngs, out, self._done)
+        self._batch.step(
+            checked_actions(action, self._action_shape, "GripperControlEnv"),
+            self._rngs,
+            out,
+            self._done,
+        )
         obs, values, flags, motor, cycles = out
         values = values[:, 0].tolist()
         flags = flags[:, 0].tolist()

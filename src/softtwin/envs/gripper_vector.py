@@ -63,6 +63,9 @@ class GripperControlVectorEnv(VectorEnv):
       or was truncated resets it (its action is ignored) and returns its first observation with
       reward 0 and ``terminated = truncated = False``. Softening carries over, as in the single
       environment.
+    - **Actions** outside the space are refused as in the single environment, the message
+      naming ``action[row, j]`` and pointing to ``gymnasium.wrappers.vector.ClipAction``; a row
+      being reset must give an action in the space too, although it is ignored.
     - **Seeding**: ``reset(seed=s)`` gives sub-environment i the generator that
       ``GripperControlEnv.reset(seed=s + i)`` would create (``gymnasium.utils.seeding.np_random(s
       + i)``), the rule of Gymnasium's ``SyncVectorEnv``; a list of N seeds sets them one by one.
@@ -229,7 +232,7 @@ class GripperControlVectorEnv(VectorEnv):
     def step(self, actions):
         if not self._started:
             raise RuntimeError("GripperControlVectorEnv: call reset() before step()")
-        acts = checked_actions(actions, self._action_shape)
+        acts = checked_actions(actions, self._action_shape, "GripperControlVectorEnv", vector=True)
         # fresh arrays every step (a caller may keep them)
         out = StepArrays.empty(*self._out_shape)
         if self._n_autoreset == 0:

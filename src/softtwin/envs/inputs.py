@@ -1,10 +1,15 @@
 """What the environments accept from a caller: action arrays and reset options, checked
 before they reach the batch.
 
-Only the type and shape are checked here, with one vectorised test per step: numbers (floats
-or integers; no strings, booleans, complex numbers or objects), the action space's shape. The
-values' rule (NaN refused, finite values clipped to [-1, 1], the deadband) stays in the step
-itself, which names the offending entry.
+An action must be numbers (floats or integers; no strings, booleans, complex numbers or
+objects) of the action space's shape, every entry inside the space's [-1, 1] up to
+:data:`ACTION_TOLERANCE`: an entry outside it (finite, infinite or NaN) raises a ValueError
+naming the environment, the entry, its value and the range, before anything moves. A policy
+whose actions are unbounded (a Gaussian's samples) is wrapped in
+``gymnasium.wrappers.ClipAction`` (``gymnasium.wrappers.vector.ClipAction`` for the vector
+environment), which clips them to the space in the open. The range test is one vectorised
+min and max per step (a loop in Python for a few entries, which is faster there); the deadband
+stays in the step itself.
 """
 
 from __future__ import annotations
@@ -15,7 +20,17 @@ import numpy as np
 
 from softtwin.envs.settings import check_actions
 
-__all__ = ["checked_actions", "checked_target_option", "no_options"]
+__all__ = ["ACTION_TOLERANCE", "checked_actions", "checked_target_option", "no_options"]
+
+#: How far past +-1 an action entry may lie and still be taken (as +-1): the rounding of a
+#: float32 cast or of float64 arithmetic near the bounds (1 + 1e-6 is about 8 float32 units in
+#: the last place at 1); anything farther is refused.
+ACTION_TOLERANCE = 1e-6
+#: The largest accepted magnitude of an action entry.
+_ACTION_LIMIT = 1.0 + ACTION_TOLERANCE
+#: Actions of at most this many entries are range-checked entry by entry, larger ones by one
+#: numpy min and max.
+_FEW = 16
 
 #: numpy kinds of the arrays an action may be: float, signed and unsigned integer.
 _NUMBER_KINDS = "fiu"
@@ -36,15 +51,23 @@ def _number_array(value, where: str) -> np.ndarray:
     return a
 
 
-def checked_actions(action, shape: tuple[int, ...]) -> np.ndarray:
+def checked_actions(
+    action, shape: tuple[int, ...], env: str = "GripperControlEnv", vector: bool = False
+) -> np.ndarray:
     """The actions as a float array of ``shape``, or a ValueError naming what is wrong.
 
     Parameters
     ----------
     action : array_like
-        The actions given to ``step``, normalised motor speeds (dimensionless).
+        The actions given to ``step``, normalised motor speeds (dimensionless), each entry in
+        [-1, 1] (up to :data:`ACTION_TOLERANCE`).
     shape : tuple of int
-        (N, P): grippers and pumps.
+        (N, P): grippers and entries of one gripper's action.
+    env : str, optional
+        The environment's name, put in the messages.
+    vector : bool, optional
+        True for a vector environment: entries are named ``action[row, j]`` and the message
+        points to ``gymnasium.wrappers.vector.ClipAction``.
 
     Returns
     -------
@@ -54,15 +77,43 @@ def checked_actions(action, shape: tuple[int, ...]) -> np.ndarray:
     Raises
     ------
     ValueError
-        If ``action`` is not numeric (strings, booleans, complex numbers, None) or does not
-        have N P entries.
+        If ``action`` is not numeric (strings, booleans, complex numbers, None), does not
+        have N P entries, or has an entry outside [-1, 1] (NaN and infinity included).
 
     Examples
     --------
     >>> checked_actions([0.5], (1, 1)).tolist()
     [[0.5]]
+    >>> checked_actions([1.5], (1, 1))
+    Traceback (most recent call last):
+    ...
+    ValueError: GripperControlEnv: action[0] = 1.5 is outside the action space [-1, 1]; \
+wrap the environment in gymnasium.wrappers.ClipAction to clip unbounded actions to it
     """
-    return check_actions(_number_array(action, "action"), shape)
+    a = check_actions(_number_array(action, "action"), shape)
+    # a NaN fails every comparison, so these tests refuse it too; a few entries are compared in
+    # Python, where one numpy reduction alone costs more than the whole test
+    if a.size <= _FEW:
+        ok = all(-_ACTION_LIMIT <= x <= _ACTION_LIMIT for x in a.ravel().tolist())
+    else:
+        ok = a.min() >= -_ACTION_LIMIT and a.max() <= _ACTION_LIMIT
+    if not ok:
+        _refuse_range(a, env, vector)
+    return a
+
+
+def _refuse_range(a: np.ndarray, env: str, vector: bool) -> None:
+    bad = int(np.flatnonzero(~(np.abs(a) <= _ACTION_LIMIT))[0])
+    r, j = divmod(bad, a.shape[1])
+    where = f"{env}: action[{r}, {j}]" if vector else f"{env}: action[{j}]"
+    value = a[r, j]
+    if np.isnan(value):  # clipping would not help: NaN stays NaN
+        raise ValueError(f"{where} is NaN: allowed a value in [-1, 1]")
+    wrapper = "gymnasium.wrappers.vector.ClipAction" if vector else "gymnasium.wrappers.ClipAction"
+    raise ValueError(
+        f"{where} = {value} is outside the action space [-1, 1]; wrap the environment in "
+        f"{wrapper} to clip unbounded actions to it"
+    )
 
 
 def checked_target_option(options):
