@@ -546,7 +546,8 @@ def physical_updates(fit: TierFit, cfg) -> dict[str, float]:
     """All config updates of a physical fit: :func:`material_updates` at the config's k_e, the
     sensor delay, and (a fit with the air path) the restriction and the chamber's growth at
     the config's straight chamber volume V_c (conductance r V_c, chamber_growth g V_c); the
-    Mullins terms are switched off, since the fit has none.
+    Mullins terms are switched off, since the fit has none, and the pressure sensor reads the
+    pressure as it is (offset 0, gain 1), as the fit does.
 
     Parameters
     ----------
@@ -565,6 +566,10 @@ def physical_updates(fit: TierFit, cfg) -> dict[str, float]:
     ph = cfg.physical
     up = material_updates(fit, ph.mechanics.stiffness)
     up["sensors.angle_delay"] = fit.params["delay"]
+    # the fit reads the logged pressure as it is: a pressure sensor model the paper tier's
+    # identification fitted (its offset) would shift the replay's drive
+    up["sensors.pressure_offset"] = 0.0
+    up["sensors.pressure_gain"] = 1.0
     up["physical.material.mullins_first"] = 0.0
     up["physical.material.mullins_cyclic"] = 0.0
     if "r" in fit.params:
@@ -648,7 +653,9 @@ class PhysicalIdentification:
         out = [
             f"physical tier: the fit of {self.chosen} is written (its parameters replay the "
             f"trials with the best median fit %); the line pressure the chamber fills from is "
-            f"the logged pressure"
+            f"the logged pressure, read as it is (sensors.pressure_offset 0, pressure_gain 1; "
+            f"the paper tier's fields in the config are the paper tier's fit, unused by the "
+            f"physical tier)"
         ]
         for r in self.rows:
             out.append(
