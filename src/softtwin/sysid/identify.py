@@ -32,12 +32,14 @@ from pathlib import Path
 
 import numpy as np
 
-from softtwin.checks import finite, non_negative, whole_number
+from softtwin.checks import finite, non_negative, whole_number, work_budget
 from softtwin.config import ConfigError, GripperConfig, load_config
 from softtwin.engine.threads import serial
 from softtwin.sim import simulate
 from softtwin.sysid.data import DataError, Dataset, load_data
 from softtwin.sysid.fit import (
+    SIM_STEP_MAX,
+    SUBSTEP_MAX,
     FingerFit,
     TrialInput,
     delayed,
@@ -52,6 +54,7 @@ from softtwin.sysid.softening_fit import CYCLIC_MIN_CYCLES, SofteningFit, fit_so
 from softtwin.sysid.spread import SPEED_TOLERANCE, SpreadTable, TrialEstimate, spread_table
 
 __all__ = [
+    "FIT_SIMULATIONS",
     "LARGE_AMPLITUDE",
     "ParameterEstimate",
     "TrialFit",
@@ -65,6 +68,10 @@ __all__ = [
 LARGE_AMPLITUDE = 1.2
 #: A cyclic run losing less stiffness than this (upper 95% bound) shows no softening.
 NO_SOFTENING = 0.02
+#: Simulations of each trial one fit may run, an upper estimate: scipy's least_squares stops
+#: after 200 evaluations (:func:`.fit.block_least_squares`), each a residual and a Jacobian of
+#: at most 7 candidates beyond the nominal one (input ratio, delay, k2, k3, wn, two zetas).
+FIT_SIMULATIONS = 200 * 8
 
 ProgressFn = Callable[[int, int], None]
 
@@ -364,6 +371,31 @@ def _finite(v):
     return v
 
 
+def _check_work(ds: Dataset, cfg: GripperConfig) -> None:
+    """Refuse, before any fit, data whose fits would exceed the engine's work or memory budget.
+
+    Each trial's engine grid is the one :func:`.fit.prepare_trial` builds (steps of at most
+    SIM_STEP_MAX s, RK4 substeps of at most SUBSTEP_MAX s); every trial is taken as simulated
+    :data:`FIT_SIMULATIONS` times for each finger of the config, and the longest trial's
+    candidate angles as the arrays kept.
+    """
+    substeps, longest = 0.0, 0.0
+    for tr in ds.trials:
+        interval = tr.sample_interval
+        m = max(1, math.ceil(interval / SIM_STEP_MAX - 1e-9))
+        dt = interval / m
+        n = max(1.0, math.ceil(tr.duration / dt - 1e-9))
+        substeps += n * max(1, math.ceil(dt / SUBSTEP_MAX - 1e-9))
+        longest = max(longest, n + 1.0)
+    work_budget(
+        f"data ({ds.source})",
+        steps=int(substeps),
+        samples=FIT_SIMULATIONS,
+        fingers=cfg.n_fingers,
+        stored_bytes=8.0 * 8 * longest,
+    )
+
+
 def _check_structure(ds: Dataset, cfg: GripperConfig) -> None:
     for tr in ds.trials:
         if tr.pump >= cfg.n_pumps:
@@ -448,6 +480,7 @@ def identify(
     deadband = non_negative(deadband, "deadband", "rad/s")
     ds = data if isinstance(data, Dataset) else load_data(data)
     _check_structure(ds, cfg)
+    _check_work(ds, cfg)
     from softtwin.sysid.validate import unique_labels
 
     unique_labels(ds)
