@@ -271,3 +271,13 @@ def read_pressure(path):
     from softtwin.sysid.data import read_csv
 
     return read_csv(path)[0].pressure
+
+
+def test_identify_refuses_an_unknown_tier(tmp_path, capsys):
+    from softtwin.cli import main
+
+    out = tmp_path / "x.toml"
+    code = main(["identify", str(tmp_path), "--out", str(out), "--tier", "pneumatic"])
+    err = capsys.readouterr().err
+    assert code == 2 and "--tier" in err and "allowed 'paper' or 'physical'" in err
+    assert len(err.strip().splitlines()) == 1 and not out.exists()
