@@ -168,14 +168,14 @@ LANES = 8
 
 @njit(cache=True, inline="always")
 def _rhs(pp, fp, fd, pidx, glob, ts, tk, tc, xi, ps, fs, u, cap, dps, dfs, st, sk, sc, top, gain,
-         rc, dc, anc, nl):  # fmt: skip
+         rc, dc, anc, nl, rr, ee):  # fmt: skip
     """Rates of the first ``nl`` lanes' states (pump (P, 3, L), finger (F, 7, L)) into
     dps[st], dfs[st].
 
     ``fd`` holds per-finger reciprocals (:func:`_reciprocals`), ``top`` (F, L) each finger's
     upper stop, ``gain`` (L, F) each finger's factor on its torque scale T_p, ``rc``/``dc`` the
     series coefficients and ``anc`` (L, ...) each lane's anchors of the density factors (pumps,
-    then fingers) and of the Mullins terms (after them).
+    then fingers) and of the Mullins terms (after them); ``rr``, ``ee`` (L,) are scratch.
     """
     n, p_amb, t_mem = glob[0], glob[1], glob[2]
     n_p, n_f = pp.shape[0], fp.shape[0]
@@ -222,40 +222,49 @@ def _rhs(pp, fp, fd, pidx, glob, ts, tk, tc, xi, ps, fs, u, cap, dps, dfs, st, s
             sk[j, ln], sc[j, ln] = _sigma2(ps[j, 2, ln], ts, tk, tc)
     for i in range(n_f):
         j = pidx[i]
+        # the two factors with a series first (exp and log only where a lane is far from its
+        # anchor), so that the arithmetic after them runs over the lanes without branches
+        for ln in range(nl):
+            rr[ln] = _inv_root(fs[i, 0, ln] + p_amb, p_amb, n, rc, anc[ln], n_p + i)
+            ee[ln] = _decay(fs[i, 5, ln], fp[i, _TS], fd[i, 7], dc, anc[ln], n_p + n_f + i)
+        sci, g_i, gl_i, vc, dv = fp[i, _SC], fp[i, _G], fp[i, _GL], fp[i, _VC], fp[i, _DV]
+        c_i, d1, dci, tpk = fp[i, _C], fp[i, _D1], fp[i, _DC], fp[i, _TP]
+        ke, kh, kv = fp[i, _KE], fp[i, _KH], fp[i, _KV]
+        inv_j, beta, gamma = fd[i, 0], fd[i, 1], fd[i, 2]
+        inv_tv, inv_tm, inv_tf, inv_tr = fd[i, 3], fd[i, 4], fd[i, 5], fd[i, 6]
         for ln in range(nl):
             pc, th, om, z = fs[i, 0, ln], fs[i, 1, ln], fs[i, 2, ln], fs[i, 3, ln]
             thv, m, f = fs[i, 4, ln], fs[i, 5, ln], fs[i, 6, ln]
             # no velocity into a stop the finger rests on (model.mechanics.stop_constraint)
             tp_i = top[i, ln]
-            if th >= tp_i:
-                om = min(om, 0.0)
-            if th <= 0.0:
-                om = max(om, 0.0)
-            kappa = 1.0 + sk[j, ln] * fp[i, _SC] * xi[ln, i, 0]
-            c_s = fp[i, _C] * (1.0 + sc[j, ln] * fp[i, _SC] * xi[ln, i, 1])
-            q = fp[i, _G] * (ps[j, 1, ln] - pc) - fp[i, _GL] * pc
+            up = th >= tp_i
+            down = th <= 0.0
+            om = min(om, 0.0) if up else om
+            om = max(om, 0.0) if down else om
+            kappa = 1.0 + sk[j, ln] * sci * xi[ln, i, 0]
+            c_s = c_i * (1.0 + sc[j, ln] * sci * xi[ln, i, 1])
+            q = g_i * (ps[j, 1, ln] - pc) - gl_i * pc
             p_abs = pc + p_amb
-            q_c = q * _inv_root(p_abs, p_amb, n, rc, anc[ln], n_p + i)
-            vol = fp[i, _VC] + fp[i, _DV] * th
-            dfs[st, i, 0, ln] = n * max(p_abs, _pn.ABS_FLOOR) * (q_c - fp[i, _DV] * om) / vol
+            q_c = q * rr[ln]
+            vol = vc + dv * th
+            dfs[st, i, 0, ln] = n * max(p_abs, _pn.ABS_FLOOR) * (q_c - dv * om) / vol
             # the Mullins factor and the cyclic part's aim share one exponential (the
             # expressions of model.material.mullins_factor and cyclic_rate, in their order)
-            frac = 1.0 - _decay(m, fp[i, _TS], fd[i, 7], dc, anc[ln], n_p + n_f + i)
-            s = (1.0 - fp[i, _D1] * frac - f) * kappa
-            tq = s * (fp[i, _KE] * th + fp[i, _KH] * z + fp[i, _KV] * (th - thv))
+            frac = 1.0 - ee[ln]
+            s = (1.0 - d1 * frac - f) * kappa
+            tq = s * (ke * th + kh * z + kv * (th - thv))
             dfs[st, i, 1, ln] = om
-            acc = (fp[i, _TP] * gain[ln, i] * pc - tq - c_s * om) * fd[i, 0]
-            if om == 0.0:  # held on a stop while pushed into it (mechanics.held_acceleration)
-                if th >= tp_i:
-                    acc = min(acc, 0.0)
-                if th <= 0.0:
-                    acc = max(acc, 0.0)
+            acc = (tpk * gain[ln, i] * pc - tq - c_s * om) * inv_j
+            # held on a stop while pushed into it (model.mechanics.held_acceleration)
+            rest = om == 0.0
+            acc = min(acc, 0.0) if (rest and up) else acc
+            acc = max(acc, 0.0) if (rest and down) else acc
             dfs[st, i, 2, ln] = acc
-            dfs[st, i, 3, ln] = om - (fd[i, 1] * abs(om) * z + fd[i, 2] * om * abs(z))
-            dfs[st, i, 4, ln] = (th - thv) * fd[i, 3]
+            dfs[st, i, 3, ln] = om - (beta * abs(om) * z + gamma * om * abs(z))
+            dfs[st, i, 4, ln] = (th - thv) * inv_tv
             gap = th - m
-            dfs[st, i, 5, ln] = max(gap, 0.0) * fd[i, 4] + min(gap, 0.0) * fd[i, 6]
-            dfs[st, i, 6, ln] = abs(om) * (fp[i, _DC] * frac - f) * fd[i, 5] - f * fd[i, 6]
+            dfs[st, i, 5, ln] = max(gap, 0.0) * inv_tm + min(gap, 0.0) * inv_tr
+            dfs[st, i, 6, ln] = abs(om) * (dci * frac - f) * inv_tf - f * inv_tr
 
 
 @njit(cache=True, nogil=True)
@@ -330,6 +339,8 @@ def physical_run(
     dc = _decay_series()
     anc = np.empty((L, n_p + 2 * n_f, 2))
     rows = np.empty(L, dtype=np.int64)
+    rr = np.empty(L)
+    ee = np.empty(L)
     for s0 in range(lo, hi, L):
         nl = min(L, hi - s0)
         # every sample starts without anchors, so its numbers do not depend on the others
@@ -381,7 +392,7 @@ def physical_run(
                     if st == 0:
                         _rhs(
                             pp, fp, fd, pidx, glob, ts, tk, tc, xl, yp, yf, uk, cap, kp, kf, st,
-                            sk, sc, top, gl, rc, dc, anc, nl,
+                            sk, sc, top, gl, rc, dc, anc, nl, rr, ee,
                         )  # fmt: skip
                         continue
                     a = h if st == 3 else h / 2
@@ -395,7 +406,7 @@ def physical_run(
                                 tf[i, c, ln] = yf[i, c, ln] + a * kf[st - 1, i, c, ln]
                     _rhs(
                         pp, fp, fd, pidx, glob, ts, tk, tc, xl, tp, tf, uk, cap, kp, kf, st, sk,
-                        sc, top, gl, rc, dc, anc, nl,
+                        sc, top, gl, rc, dc, anc, nl, rr, ee,
                     )  # fmt: skip
                 for j in range(n_p):
                     for c in range(3):
