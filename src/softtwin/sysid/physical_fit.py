@@ -1,20 +1,27 @@
-"""Fit of the physical tier's finger and material on trials driven by the measured pressure.
+"""Fit of the physical tier's finger, material and air path on trials driven by a measured pressure.
 
-The real data (``../shared/data/asu-softarm``) log the chamber pressure itself, so the air
-path is not needed: the finger is driven by the measured pressure p(t) (linear between samples)
-through the physical tier's mechanics and elastomer (docs/model.md, "Physical tier"), divided by
-its elastic stiffness k_e:
+The finger is driven by a pressure p(t) through the physical tier's mechanics and elastomer
+(docs/model.md, "Physical tier"), divided by its elastic stiffness k_e:
 
     theta'' = wn^2 (a p - theta - h z - v (theta - theta_v)) - 2 zeta wn theta'
     z'       = theta' - (beta |theta'| z + gamma theta' |z|),  beta = s / z_y, gamma = (1 - s) / z_y
     theta_v' = (theta - theta_v) / tau_v
 
 with a = T_p / k_e (rad/kPa), wn = sqrt(k_e / J), h = k_h / k_e and v = k_v / k_e; Mullins
-softening is left out (one trial barely moves it). The sensed angle lags by a delay d. The
+softening is left out (one trial barely moves it). p is either the measured pressure itself
+(linear between samples; the shared real data's README calls it the chamber's), or, with the
+air path, the chamber pressure p_c filled from the measured pressure p_l as the line's through
+the tier's linear restriction into a chamber growing with the bend, polytropic air:
+
+    p_c' = n P_c (r (p_l - p_c) (p_a / P_c)^(1/n) - g theta') / (1 + g theta),  P_c = p_c + p_a
+
+(r = conductance / V_c, g = chamber_growth / V_c). The sensed angle lags by a delay d. The
 paper tier's fit of the same trials (gain G, wn, zeta_load, zeta_unload, delay) runs through
-:func:`softtwin.engine.driven.drive_fingers`. Both are fitted per trial by bounded least
+:func:`softtwin.engine.driven.drive_fingers`. All are fitted per trial by bounded least
 squares (``scipy.optimize.least_squares``), and scored by fit % overall, fit % over the release
-windows (pressure off), and the residual bend left at the end of each release.
+windows (pressure off), and the residual bend left at the end of each release;
+:func:`identify_physical` writes one trial's air-path fit into a config
+(``softtwin identify --tier physical``).
 """
 
 from __future__ import annotations
