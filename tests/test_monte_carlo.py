@@ -7,6 +7,7 @@ import pytest
 from numpy.polynomial.hermite_e import hermegauss
 
 import softtwin as st
+from softtwin.model.params import WN_FLOOR_FRACTION
 from softtwin.model.uncertainty import sigma_at
 
 SAMPLES = 4000
@@ -128,12 +129,20 @@ def test_spread_table_interpolation(paper):
 
 
 def test_draws_stay_positive(paper):
-    """Huge spreads: the sampled zeta and wn are floored, never zero or negative."""
+    """Huge spreads: the sampled zeta and wn are floored, never zero or negative.
+
+    sigma_wn = 1 rad/s is about half the nominal wn (a draw below -1.8 sigma hits the floor) and
+    still inside the config's RK4 stability bound, which refuses spreads whose fastest draw would
+    make the step unstable.
+    """
     cfg = paper.with_updates(
-        {"uncertainty.sigma_wn": [3.0] * 6, "uncertainty.sigma_zeta": [2.0] * 6}
+        {"uncertainty.sigma_wn": [1.0] * 6, "uncertainty.sigma_zeta": [2.0] * 6}
     )
     mc = st.monte_carlo(cfg, target=0.5, speed=np.pi, samples=500, seed=0, duration=15.0)
     assert np.all(mc.wn > 0) and np.all(mc.zeta_load > 0) and np.all(mc.zeta_unload > 0)
+    floor = WN_FLOOR_FRACTION * np.array([f.resolved_wn for f in cfg.fingers])
+    assert np.any(np.isclose(mc.wn, floor)), "no draw reached the floor: the test proves nothing"
+    assert np.all(mc.wn >= floor * (1 - 1e-12))
     assert np.all(np.isfinite(mc.steady_state_error))
 
 

@@ -229,7 +229,7 @@ def test_each_experiment_is_one_call_giving_its_summary_entry(small_run):
         (["--speeds", "pi/3,7"], "allowed 0 <"),
         (["--episodes", "0"], "episodes"),
         (["--samples", "1"], "samples"),
-        (["--grasp-samples", "-1"], "grasp_samples"),
+        (["--grasp-samples", "-1"], "--grasp-samples"),
         (["--out", "afile"], "existing file"),
         (["--bogus"], "No such option"),
     ],

@@ -10,6 +10,7 @@ from scipy.integrate import solve_ivp
 import softtwin as st
 from softtwin.engine.rollout import GripperState, advance
 from softtwin.model.params import GripperArrays
+from softtwin.model.pump import travel_for_target
 
 LINEAR_PRESETS = ["paper", "three-finger", "four-finger-two-pump"]
 
@@ -75,11 +76,14 @@ def finger_rhs(cfg, finger, speed, t_stop):
 
 def test_nonlinear_stiffness_matches_solve_ivp():
     cfg = st.load_config("nonlinear")
-    speed, target = 2 * np.pi, 1.5
+    speed, target = 2 * np.pi, 1.3
     run = st.simulate(cfg, target=target, speed=speed, duration=12.0, nominal=True)
     a = GripperArrays.from_config(cfg)
+    travel = travel_for_target(a, target)[0]
+    # the stiffening is large enough to matter: the plan needs well over the linear law's travel
+    assert travel > 1.1 * target / (a.gain.mean() * a.B[0])
     for i in range(cfg.n_fingers):
-        t_stop = target / (a.gain[i] * a.B[0]) / speed
+        t_stop = travel / speed
         acc = finger_rhs(cfg, i, speed, t_stop)
         sol = solve_ivp(
             lambda t, y: [y[1], acc(t, y[0], y[1])],
@@ -92,8 +96,6 @@ def test_nonlinear_stiffness_matches_solve_ivp():
             max_step=0.01,
         )
         assert np.max(np.abs(run.theta[i] - sol.y[0])) < 1e-4
-        # the stiffening is large enough to matter: the final angle is well below the linear one
-        assert run.theta[i, -1] < target - 0.1
 
 
 def test_hard_stop_matches_event_driven_solve_ivp(paper):
