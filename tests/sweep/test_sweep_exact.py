@@ -120,6 +120,7 @@ def _dies_on_point_1(payload, batch, threads=None):
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(300)
 def test_a_task_whose_workers_die_becomes_failed_rows(tmp_path, monkeypatch):
     import cloudpickle
     import dask
