@@ -55,7 +55,6 @@ __all__ = [
     "is_physical",
     "make_batch",
     "open_loop_steps",
-    "refuse_physical",
 ]
 
 # Columns of the kernel's state (softtwin.engine.physical.FINGER_STATE / PUMP_STATE).
@@ -76,29 +75,6 @@ def is_physical(cfg: GripperConfig) -> bool:
     bool
     """
     return getattr(cfg, "physical", None) is not None
-
-
-def refuse_physical(cfg: GripperConfig, what: str) -> None:
-    """Refuse a physical-tier config where only the paper tier is modelled.
-
-    Parameters
-    ----------
-    cfg : GripperConfig
-        The gripper's config.
-    what : str
-        What refuses it (named in the message), e.g. ``"softtwin/Grasp-v0"``.
-
-    Raises
-    ------
-    ConfigError
-        If ``cfg`` has a ``physical`` block.
-    """
-    if is_physical(cfg):
-        raise ConfigError(
-            f"config {cfg.name!r}: {what} runs on the paper tier only (the contact model is "
-            f"not coupled to the physical tier's air and mechanics); give a config without a "
-            f"[physical] block, e.g. 'paper'"
-        )
 
 
 def make_batch(settings: ControlSettings, n: int) -> GripperBatch:
