@@ -11,6 +11,7 @@ from softtwin.config import GripperConfig, load_config
 from softtwin.engine.driven import drive_fingers
 from softtwin.model.source import regulator_pressure
 from softtwin.sim import monte_carlo, simulate
+from vector_env_checks import assert_vector_env_matches_singles
 
 SPEED = 5.0
 
@@ -279,45 +280,15 @@ def test_grasp_trials_refuse_a_regulator_pump():
 
 
 def test_vector_env_sensors_match_single_envs_through_autoresets():
-    import gymnasium as gym
-
     import softtwin.envs  # noqa: F401  (registers the environments)
 
-    env_id = "softtwin/GripperControl-v0"
     cfg = GripperConfig.model_validate(
         {
             **load_config("paper").model_dump(),
             "sensors": {"angle_delay": 0.15, "pressure_offset": -1.5, "angle_noise": 0.01},
         }
     )
-    n, seed, horizon = 3, 5, 23
-    venv = gym.make_vec(
-        env_id,
-        num_envs=n,
-        vectorization_mode="vector_entry_point",
-        max_episode_steps=horizon,
-        config=cfg,
-    )
-    singles = [gym.make(env_id, max_episode_steps=horizon, config=cfg) for _ in range(n)]
-    vo, _ = venv.reset(seed=seed)
-    so = [e.reset(seed=seed + i)[0] for i, e in enumerate(singles)]
-    np.testing.assert_array_equal(vo, np.stack(so))
-    rng = np.random.default_rng(1)
-    done = np.zeros(n, dtype=bool)
-    resets = 0
-    for _ in range(80):
-        acts = rng.uniform(-1.0, 1.0, (n, 1)).astype(np.float32)
-        vo, _, vterm, vtrunc, _ = venv.step(acts)
-        for i, e in enumerate(singles):
-            if done[i]:
-                o, _ = e.reset()
-                resets += 1
-                term = trunc = False
-            else:
-                o, _, term, trunc, _ = e.step(acts[i])
-            np.testing.assert_array_equal(o, vo[i])
-            done[i] = term or trunc
-    assert resets >= n
+    assert_vector_env_matches_singles("softtwin/GripperControl-v0", cfg, steps=80)
 
 
 def test_cli_simulate_csv_carries_set_points_and_sensor_readings(tmp_path):

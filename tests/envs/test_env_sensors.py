@@ -12,6 +12,7 @@ from softtwin.config import ConfigError, load_config
 from softtwin.envs.grasp import GraspEnv
 from softtwin.envs.speed_selection import SpeedSelectionEnv, sigma_levels
 from softtwin.sim import Gripper
+from vector_env_checks import assert_vector_env_matches_singles
 
 CONTROL = "softtwin/GripperControl-v0"
 
@@ -78,34 +79,7 @@ def test_physical_env_sensor_noise_comes_from_the_env_seed():
 
 def test_physical_vector_env_sensors_match_single_envs_through_autoresets():
     cfg = _with_sensors("pneumatic", angle_delay=0.1, pressure_offset=-1.5, angle_noise=0.01)
-    n, seed, horizon = 3, 5, 23
-    venv = gym.make_vec(
-        CONTROL,
-        num_envs=n,
-        vectorization_mode="vector_entry_point",
-        max_episode_steps=horizon,
-        config=cfg,
-    )
-    singles = [gym.make(CONTROL, max_episode_steps=horizon, config=cfg) for _ in range(n)]
-    vo, _ = venv.reset(seed=seed)
-    so = [e.reset(seed=seed + i)[0] for i, e in enumerate(singles)]
-    np.testing.assert_array_equal(vo, np.stack(so))
-    rng = np.random.default_rng(1)
-    done = np.zeros(n, dtype=bool)
-    resets = 0
-    for _ in range(60):
-        acts = rng.uniform(-1.0, 1.0, (n, 1)).astype(np.float32)
-        vo = venv.step(acts)[0]
-        for i, e in enumerate(singles):
-            if done[i]:
-                o, _ = e.reset()
-                resets += 1
-                term = trunc = False
-            else:
-                o, _, term, trunc, _ = e.step(acts[i])
-            np.testing.assert_array_equal(o, vo[i])
-            done[i] = term or trunc
-    assert resets >= n
+    assert_vector_env_matches_singles(CONTROL, cfg, steps=60)
 
 
 # --- Grasp-v0 -------------------------------------------------------------------------------
