@@ -116,6 +116,41 @@ def _acc(th, om, pf, a0, c_damp, k_stiff, k2, k3):
     return a0 * pf - c_damp * om - k_stiff * th * (1.0 + k2 * th + k3 * th * th)
 
 
+def _motor_step(phi, w_all, g_all, stroke, h, v_last, direction):
+    """The motors over ``h`` s from ``phi``, commanded ``w_all`` towards ``g_all``.
+
+    Returns (tau, w_eff): how long each runs before its goal or the stroke's end stops it (s,
+    in [0, h]) and the speed it runs at (0 where it stands); ``v_last`` and ``direction`` of
+    the moving ones are updated in place.
+    """
+    with np.errstate(divide="ignore", invalid="ignore"):
+        up = (np.minimum(g_all, stroke) - phi) / w_all
+        down = (phi - np.maximum(g_all, 0.0)) / -w_all
+    tau = np.where(w_all > 0, up, np.where(w_all < 0, down, 0.0))
+    tau = np.clip(np.nan_to_num(tau, nan=0.0, posinf=h, neginf=0.0), 0.0, h)
+    moving = tau > 0
+    v_last[:] = np.where(moving, np.abs(w_all), v_last)
+    direction[:] = np.where(moving, np.sign(w_all), direction).astype(np.int8)
+    return tau, np.where(moving, w_all, 0.0)
+
+
+def _stops(th, om, theta_max):
+    """The hard stops at 0 and ``theta_max``: (theta, omega), no speed into a stop."""
+    low, high = th <= 0.0, th >= theta_max
+    om = np.where(low, np.maximum(om, 0.0), np.where(high, np.minimum(om, 0.0), om))
+    return np.clip(th, 0.0, theta_max), om
+
+
+def _count_cycles(th, i, armed, cycles, n_eff, threshold):
+    """Finger ``i``'s cycle counting at angles ``th``, in place: armed above ``threshold``, a
+    cycle completed (``cycles`` and ``n_eff`` + 1) when an armed finger falls below half of it."""
+    arm = (armed[:, i] == 0) & (th > threshold)
+    done = (armed[:, i] == 1) & (th < 0.5 * threshold)
+    armed[:, i] = np.where(arm, 1, np.where(done, 0, armed[:, i]))
+    cycles[:, i] += done
+    n_eff[:, i] += done
+
+
 def _coefficients(z_nom, xi_z, xi_w, sz, sw, c, wn_nom, gain, soft):
     zeta = np.maximum(z_nom + sz * c * xi_z, ZETA_FLOOR_FRACTION * z_nom)
     wn = np.maximum(wn_nom + sw * c * xi_w, WN_FLOOR_FRACTION * wn_nom)
@@ -357,11 +392,7 @@ def _contact_substep(
         )
         cwork[rows, :, WORK_TAKEN] -= np.minimum(wk, 0.0)
         cwork[rows, :, WORK_GIVEN] += np.maximum(wk, 0.0)
-        th = th_star + u * (om_new - om_star)
-        low, high = th <= 0.0, th >= theta_max
-        om = np.where(low, np.maximum(om_new, 0.0), np.where(high, np.minimum(om_new, 0.0), om_new))
-        theta[rows] = np.clip(th, 0.0, theta_max)
-        omega[rows] = om
+        theta[rows], omega[rows] = _stops(th_star + u * (om_new - om_star), om_new, theta_max)
         if inv_m > 0.0:
             z_new = o[:, OBJ_Z] + u * vz
             landed = z_new < 0.0
@@ -476,17 +507,9 @@ def rollout_reference(
         w_all = np.broadcast_to(w_cmd[:, :, k], phi.shape)
         g_all = np.broadcast_to(goal[:, :, k], phi.shape)
         for _sub in range(substeps):
-            with np.errstate(divide="ignore", invalid="ignore"):
-                up = (np.minimum(g_all, stroke) - phi) / w_all
-                down = (phi - np.maximum(g_all, 0.0)) / -w_all
-            tau = np.where(w_all > 0, up, np.where(w_all < 0, down, 0.0))
-            tau = np.clip(np.nan_to_num(tau, nan=0.0, posinf=h, neginf=0.0), 0.0, h)
-            moving = tau > 0
-            v_last[:] = np.where(moving, np.abs(w_all), v_last)
-            direction[:] = np.where(moving, np.sign(w_all), direction).astype(np.int8)
+            tau, w_eff = _motor_step(phi, w_all, g_all, stroke, h, v_last, direction)
             sz = sigma_at(v_last, tab_v, tab_sz)
             sw = sigma_at(v_last, tab_v, tab_sw)
-            w_eff = np.where(moving, w_all, 0.0)
             coef = []
             for i in range(n_f):
                 j = pump_of[i]
@@ -564,15 +587,9 @@ def rollout_reference(
                 if contact:  # samples near the object have moved in contact already
                     th = np.where(near, theta[:, i], th)
                     om = np.where(near, omega[:, i], om)
-                low, high = th <= 0.0, th >= theta_max[i]
-                om = np.where(low, np.maximum(om, 0.0), np.where(high, np.minimum(om, 0.0), om))
-                th = np.clip(th, 0.0, theta_max[i])
+                th, om = _stops(th, om, theta_max[i])
                 theta[:, i], omega[:, i] = th, om
-                arm = (armed[:, i] == 0) & (th > cycle_threshold)
-                done = (armed[:, i] == 1) & (th < thr_lo)
-                armed[:, i] = np.where(arm, 1, np.where(done, 0, armed[:, i]))
-                cycles[:, i] += done
-                n_eff[:, i] += done
+                _count_cycles(th, i, armed, cycles, n_eff, cycle_threshold)
                 if inv_tau_rec > 0.0:
                     rest = (tau[:, j] == 0.0) & (th < thr_lo) & (n_eff[:, i] > 0)
                     n_eff[:, i] = np.where(
@@ -718,15 +735,7 @@ def rollout_exact_reference(
             p_out[:, :, k] = pressure
         w_all = np.broadcast_to(w_cmd[:, :, k], phi.shape)
         g_all = np.broadcast_to(goal[:, :, k], phi.shape)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            up = (np.minimum(g_all, stroke) - phi) / w_all
-            down = (phi - np.maximum(g_all, 0.0)) / -w_all
-        tau = np.where(w_all > 0, up, np.where(w_all < 0, down, 0.0))
-        tau = np.clip(np.nan_to_num(tau, nan=0.0, posinf=dt, neginf=0.0), 0.0, dt)
-        moving = tau > 0
-        v_last[:] = np.where(moving, np.abs(w_all), v_last)
-        direction[:] = np.where(moving, np.sign(w_all), direction).astype(np.int8)
-        w_eff = np.where(moving, w_all, 0.0)
+        tau, w_eff = _motor_step(phi, w_all, g_all, stroke, dt, v_last, direction)
         q = B * w_eff
         p0 = pressure.copy()
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -761,15 +770,8 @@ def rollout_exact_reference(
             )
             th, om = _piece_np(theta[:, i], omega[:, i], d1[:, j], p0[:, j], q[:, j], a0, c, kk)
             th, om = _piece_np(th, om, dt - d1[:, j], pressure[:, j], 0.0, a0, c, kk)
-            om = np.where(
-                th <= 0, np.maximum(om, 0.0), np.where(th >= theta_max[i], np.minimum(om, 0.0), om)
-            )
-            th = np.clip(th, 0.0, theta_max[i])
-            done = (armed[:, i] == 1) & (th < 0.5 * thr)
-            arm = (armed[:, i] == 0) & (th > thr)
-            armed[:, i] = np.where(done, 0, np.where(arm, 1, armed[:, i])).astype(np.int8)
-            cycles[:, i] += done
-            n_eff[:, i] += done
+            th, om = _stops(th, om, theta_max[i])
+            _count_cycles(th, i, armed, cycles, n_eff, thr)
             theta[:, i] = th
             omega[:, i] = om
     soft[:] = softening_factor(n_eff, d_inf, n_c)
