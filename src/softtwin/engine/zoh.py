@@ -145,20 +145,72 @@ def _piece(th, om, d, p0, q, a0, c, k):  # pragma: no cover - numba
     return g * (p0 + q * d) - g * c * q / k + f11 * y + f12 * v, g * q + f21 * y + f22 * v
 
 
-@njit(cache=True)
-def _coefficients(c, k, a0, d, out):  # pragma: no cover - numba
-    """A whole step's coefficients (module docstring) into ``out`` (8,)."""
+@njit(cache=True, inline="always")
+def _step_coefficients(c, k, a0, d):  # pragma: no cover - numba
+    """A whole step's coefficients (module docstring), in the columns' order _F11 .. _HQ."""
     f11, f12, f21, f22 = transition(c, k, d)
     g = a0 / k
     gc = g * c / k
-    out[_F11] = f11
-    out[_F12] = f12
-    out[_GP] = g * (1.0 - f11)
-    out[_GQ] = g * d - gc + f11 * gc - f12 * g
-    out[_F21] = f21
-    out[_F22] = f22
-    out[_HP] = -f21 * g
-    out[_HQ] = g + f21 * gc - f22 * g
+    return (
+        f11,
+        f12,
+        g * (1.0 - f11),
+        g * d - gc + f11 * gc - f12 * g,
+        f21,
+        f22,
+        -f21 * g,
+        g + f21 * gc - f22 * g,
+    )
+
+
+@njit(cache=True)
+def _coefficients(c, k, a0, d, out):  # pragma: no cover - numba
+    """A whole step's coefficients (module docstring) into ``out`` (8,)."""
+    cf = _step_coefficients(c, k, a0, d)
+    for r in range(8):
+        out[r] = cf[r]
+
+
+@njit(cache=True, inline="always")
+def _pump_motion(w, g, ph, p0, stroke, b, max_pressure, dt):  # pragma: no cover - numba
+    """One pump over an output step of ``dt`` s from travel ``ph`` and pressure ``p0``, its
+    motor commanded ``w`` towards the goal ``g``.
+
+    Returns (aw, t, moving, sg, we, q, d1): the commanded speed |w|, how long the motor runs
+    before the goal or the stroke's end stops it, whether it runs, the direction of the
+    command, the speed it runs at (0 if it stands), the pressure's slope B we and how long the
+    pressure ramps before a limit (0 or ``max_pressure``) stops it.
+    """
+    room = (min(g, stroke) - ph) if w > 0.0 else (ph - max(g, 0.0))
+    aw = abs(w)
+    t = min(max(room / aw, 0.0), dt) if aw > 0.0 else 0.0
+    moving = t > 0.0
+    sg = 1.0 if w > 0.0 else -1.0
+    we = w if moving else 0.0
+    q = b * we
+    d1 = t
+    if q > 0.0 and p0 + q * t > max_pressure:
+        d1 = min(max((max_pressure - p0) / q, 0.0), t)
+    elif q < 0.0 and p0 + q * t < 0.0:
+        d1 = min(max(-p0 / q, 0.0), t)
+    return aw, t, moving, sg, we, q, d1
+
+
+@njit(cache=True, inline="always")
+def _damping_stiffness(
+    s, i, z_nom, sig_zeta, sig_wn, fpar, spar, xi, n_eff, soft_key, soft
+):  # pragma: no cover - numba
+    """(c, k) of sample ``s``'s finger ``i``: 2 zeta wn and soft wn^2, with its nominal damping
+    ratio ``z_nom`` (loading or unloading) and the spreads of zeta and wn at its pump's speed;
+    refreshes the softening cache ``soft`` where ``soft_key`` no longer matches ``n_eff``."""
+    if soft_key[s, i] != n_eff[s, i]:
+        soft[s, i] = 1.0 - spar[SCALAR_D_INF] * (1.0 - math.exp(-n_eff[s, i] / spar[SCALAR_N_C]))
+        soft_key[s, i] = n_eff[s, i]
+    c_i = fpar[FINGER_SPREAD_SCALE, i]
+    wn0 = fpar[FINGER_WN_NOM, i]
+    zeta = max(z_nom + sig_zeta * c_i * xi[s, i, XI_ZETA], ZETA_FLOOR_FRACTION * z_nom)
+    wn = max(wn0 + sig_wn * c_i * xi[s, i, XI_WN], WN_FLOOR_FRACTION * wn0)
+    return 2.0 * zeta * wn, soft[s, i] * wn * wn
 
 
 @njit(cache=True)
@@ -217,14 +269,9 @@ def _rollout_scalar(
         fpar[FINGER_ZETA_LOAD],
         fpar[FINGER_ZETA_UNLOAD],
     )
-    gain, theta_max, spread_scale = (
-        fpar[FINGER_GAIN],
-        fpar[FINGER_THETA_MAX],
-        fpar[FINGER_SPREAD_SCALE],
-    )
+    gain, theta_max = fpar[FINGER_GAIN], fpar[FINGER_THETA_MAX]
     B, max_pressure, stroke = ppar[PUMP_B], ppar[PUMP_MAX_PRESSURE], ppar[PUMP_STROKE]
     tab_v, tab_sz, tab_sw = table[TABLE_SPEED], table[TABLE_SIGMA_ZETA], table[TABLE_SIGMA_WN]
-    d_inf, n_c = spar[SCALAR_D_INF], spar[SCALAR_N_C]
     thr = spar[SCALAR_CYCLE_THRESHOLD]
     thr_lo = 0.5 * thr
     n_f = theta.shape[1]
@@ -263,26 +310,22 @@ def _rollout_scalar(
                     p_out[s, j, k] = pressure[s, j]
             # ---- pumps: motion, parameters' inputs, the pressure's ramp and where it ends
             for j in range(n_p):
-                w = w_cmd[s * stride, j, k]
-                g = goal[s * stride, j, k]
                 ph = phi[s, j]
-                room = (min(g, stroke[j]) - ph) if w > 0.0 else (ph - max(g, 0.0))
-                aw = abs(w)
-                t = min(max(room / aw, 0.0), dt) if aw > 0.0 else 0.0
-                moving = t > 0.0
-                sg = 1.0 if w > 0.0 else -1.0
+                p0 = pressure[s, j]
+                aw, t, moving, sg, we, q, d1 = _pump_motion(
+                    w_cmd[s * stride, j, k],
+                    goal[s * stride, j, k],
+                    ph,
+                    p0,
+                    stroke[j],
+                    B[j],
+                    max_pressure[j],
+                    dt,
+                )
                 changed[j] = moving and (v_last[s, j] != aw or direction[s, j] != sg)
                 if moving:
                     v_last[s, j] = aw
                     direction[s, j] = np.int8(sg)
-                we = w if moving else 0.0
-                p0 = pressure[s, j]
-                q = B[j] * we
-                d1 = t
-                if q > 0.0 and p0 + q * t > max_pressure[j]:
-                    d1 = min(max((max_pressure[j] - p0) / q, 0.0), t)
-                elif q < 0.0 and p0 + q * t < 0.0:
-                    d1 = min(max(-p0 / q, 0.0), t)
                 p_st[j] = p0
                 slope[j] = q if d1 > 0.0 else 0.0
                 ramp[j] = d1
@@ -297,22 +340,20 @@ def _rollout_scalar(
                 j = pump_of[i]
                 if not (dirty[i] or changed[j]):
                     continue
-                if soft_key[s, i] != n_eff[s, i]:
-                    soft[s, i] = 1.0 - d_inf * (1.0 - math.exp(-n_eff[s, i] / n_c))
-                    soft_key[s, i] = n_eff[s, i]
                 v = v_last[s, j]
-                z_nom = zeta_load[i] if direction[s, j] > 0 else zeta_unload[i]
-                c_i = spread_scale[i]
-                zeta = max(
-                    z_nom + _sigma(v, tab_v, tab_sz) * c_i * xi[s, i, XI_ZETA],
-                    ZETA_FLOOR_FRACTION * z_nom,
+                cd[i], ks[i] = _damping_stiffness(
+                    s,
+                    i,
+                    zeta_load[i] if direction[s, j] > 0 else zeta_unload[i],
+                    _sigma(v, tab_v, tab_sz),
+                    _sigma(v, tab_v, tab_sw),
+                    fpar,
+                    spar,
+                    xi,
+                    n_eff,
+                    soft_key,
+                    soft,
                 )
-                wn = max(
-                    wn_nom[i] + _sigma(v, tab_v, tab_sw) * c_i * xi[s, i, XI_WN],
-                    WN_FLOOR_FRACTION * wn_nom[i],
-                )
-                cd[i] = 2.0 * zeta * wn
-                ks[i] = soft[s, i] * wn * wn
                 _coefficients(cd[i], ks[i], a0[i], dt, coef[i])
                 dirty[i] = False
             # ---- fingers: one exact step, or two pieces split where the ramp ends
@@ -380,24 +421,13 @@ def _pump_track(s, ppar, table, phi, pressure, direction, v_last, w_cmd, goal, d
         vl = v_last[s, j]
         di = direction[s, j]
         for k in range(w_cmd.shape[2]):
-            w = w_cmd[0, j, k]
-            g = goal[0, j, k]
-            room = (min(g, stroke[j]) - ph) if w > 0.0 else (ph - max(g, 0.0))
-            aw = abs(w)
-            t = min(max(room / aw, 0.0), dt) if aw > 0.0 else 0.0
-            moving = t > 0.0
-            sg = 1.0 if w > 0.0 else -1.0
+            aw, t, moving, sg, we, q, d1 = _pump_motion(
+                w_cmd[0, j, k], goal[0, j, k], ph, p0, stroke[j], B[j], max_pressure[j], dt
+            )
             changed = moving and (vl != aw or di != sg)
             if moving:
                 vl = aw
                 di = np.int8(sg)
-            we = w if moving else 0.0
-            q = B[j] * we
-            d1 = t
-            if q > 0.0 and p0 + q * t > max_pressure[j]:
-                d1 = min(max((max_pressure[j] - p0) / q, 0.0), t)
-            elif q < 0.0 and p0 + q * t < 0.0:
-                d1 = min(max(-p0 / q, 0.0), t)
             out[0, j, k] = p0
             out[1, j, k] = q if d1 > 0.0 else 0.0
             out[2, j, k] = d1
@@ -429,27 +459,13 @@ def _finish(th, om, ar, tmax, thr, thr_lo):  # pragma: no cover - numba
 def _finger_params(s, i, trk_k, j, fpar, spar, xi, n_eff, soft_key, soft, a0, coef, dt, b):
     """Sample ``s``'s finger ``i`` coefficients for a step (``trk_k`` the pump's track at that
     step, column ``b`` of ``coef`` (8, F, ZOH_BLOCK)); returns (c, k)."""  # pragma: no cover
-    if soft_key[s, i] != n_eff[s, i]:
-        soft[s, i] = 1.0 - spar[SCALAR_D_INF] * (1.0 - math.exp(-n_eff[s, i] / spar[SCALAR_N_C]))
-        soft_key[s, i] = n_eff[s, i]
     z_nom = fpar[FINGER_ZETA_LOAD, i] if trk_k[7, j] > 0.0 else fpar[FINGER_ZETA_UNLOAD, i]
-    c_i = fpar[FINGER_SPREAD_SCALE, i]
-    wn0 = fpar[FINGER_WN_NOM, i]
-    zeta = max(z_nom + trk_k[5, j] * c_i * xi[s, i, XI_ZETA], ZETA_FLOOR_FRACTION * z_nom)
-    wn = max(wn0 + trk_k[6, j] * c_i * xi[s, i, XI_WN], WN_FLOOR_FRACTION * wn0)
-    cd = 2.0 * zeta * wn
-    ks = soft[s, i] * wn * wn
-    f11, f12, f21, f22 = transition(cd, ks, dt)
-    g = a0 / ks
-    gc = g * cd / ks
-    coef[_F11, i, b] = f11
-    coef[_F12, i, b] = f12
-    coef[_GP, i, b] = g * (1.0 - f11)
-    coef[_GQ, i, b] = g * dt - gc + f11 * gc - f12 * g
-    coef[_F21, i, b] = f21
-    coef[_F22, i, b] = f22
-    coef[_HP, i, b] = -f21 * g
-    coef[_HQ, i, b] = g + f21 * gc - f22 * g
+    cd, ks = _damping_stiffness(
+        s, i, z_nom, trk_k[5, j], trk_k[6, j], fpar, spar, xi, n_eff, soft_key, soft
+    )
+    cf = _step_coefficients(cd, ks, a0, dt)
+    for r in range(8):
+        coef[r, i, b] = cf[r]
     return cd, ks
 
 
