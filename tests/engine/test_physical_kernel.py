@@ -202,7 +202,7 @@ def test_regulator_line_follows_the_exact_lag_and_rate_limit(tau):
 
 def test_thread_split_and_block_ranges_match_one_call():
     from softtwin.engine import threads as engine_threads
-    from softtwin.engine.physical import _args, physical_run
+    from softtwin.engine.physical import LANES, _args, physical_run
     from softtwin.engine.threads import BLOCK
 
     pa = PhysicalArrays.from_config(_cfg())
@@ -233,7 +233,8 @@ def test_thread_split_and_block_ranges_match_one_call():
     hold = np.full((n, 2), np.inf)
     for lo, hi in ((BLOCK, n), (0, BLOCK)):
         physical_run(pp, fp, glob, tab, xi, state.pump, state.finger, u, goal, hold,
-                     np.ones((n, 2)), 0.01, 2, False, *recs, state.spread, lo, hi)  # fmt: skip
+                     np.ones((n, 2)), 0.01, 2, False, *recs, state.spread, lo, hi,
+                     LANES)  # fmt: skip
     np.testing.assert_array_equal(state.finger, s1.finger)
 
 

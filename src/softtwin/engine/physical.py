@@ -2,9 +2,9 @@
 
 The kernel integrates the same equations as :mod:`softtwin.engine.physical_reference` (RK4,
 ``n_sub`` substeps per output step, chosen by
-:func:`softtwin.model.mechanics.physical_substeps`), one sample at a time, each sample
-independent of the others, so a batch may be split over threads
-(:func:`softtwin.engine.threads.run_blocks`) with the same numbers bit for bit.
+:func:`softtwin.model.mechanics.physical_substeps`), :data:`LANES` samples side by side in
+vector instructions, each sample independent of the others, so a batch may be split over
+threads (:func:`softtwin.engine.threads.run_blocks`) with the same numbers bit for bit.
 
 Step API::
 
@@ -79,17 +79,21 @@ def _decay_series():
 
 
 @njit(cache=True, inline="always")
-def _horner(c, d):
-    s = c[SERIES_DEGREE]
-    for m in range(SERIES_DEGREE - 1, -1, -1):
-        s = s * d + c[m]
-    return s
+def _horner(d, c0, c1, c2, c3, c4, c5, c6):
+    """c0 + c1 d + ... + c6 d^6 by Horner's rule (the coefficients as scalars: no array
+    reaches the kernel's lane loops, which then compile to vector instructions)."""
+    return (((((c6 * d + c5) * d + c4) * d + c3) * d + c2) * d + c1) * d + c0
 
 
 @njit(cache=True, inline="always")
+def _root_exact(p, p_amb, n):
+    return np.exp(np.log(p_amb / p) / n)
+
+
+@njit(cache=True)
 def _inv_root(p_abs, p_amb, n, coef, anchor, k):
     """(p_amb / p)^(1/n) with p = max(p_abs, ABS_FLOOR), the density factor of
-    :func:`softtwin.model.pneumatics.local_flow`.
+    :func:`softtwin.model.pneumatics.local_flow`, as the kernel evaluates it.
 
     Near the anchor pair (p_c, r_c) in ``anchor[k]`` (an exact value of the same expression)
     it is r_c (1 + d)^(-1/n), d = p / p_c - 1, by its binomial series; farther than
@@ -100,14 +104,15 @@ def _inv_root(p_abs, p_amb, n, coef, anchor, k):
     p = max(p_abs, _pn.ABS_FLOOR)
     d = p / anchor[k, 0] - 1.0
     if abs(d) <= ROOT_REACH:
-        return anchor[k, 1] * _horner(coef, d)
-    r = np.exp(np.log(p_amb / p) / n)
+        return anchor[k, 1] * _horner(d, coef[0], coef[1], coef[2], coef[3], coef[4], coef[5],
+                                      coef[6])  # fmt: skip
+    r = _root_exact(p, p_amb, n)
     anchor[k, 0] = p
     anchor[k, 1] = r
     return r
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _decay(m, scale, inv_scale, coef, anchor, k):
     """exp(-max(m, 0) / scale), the strain term of the Mullins factor, as :func:`_inv_root`:
     e_c exp(-(m - m_c) / scale) by its Taylor series within :data:`DECAY_REACH` of the
@@ -115,31 +120,12 @@ def _decay(m, scale, inv_scale, coef, anchor, k):
     m = max(m, 0.0)
     d = (m - anchor[k, 0]) * inv_scale
     if abs(d) <= DECAY_REACH:
-        return anchor[k, 1] * _horner(coef, d)
+        return anchor[k, 1] * _horner(d, coef[0], coef[1], coef[2], coef[3], coef[4], coef[5],
+                                      coef[6])  # fmt: skip
     e = np.exp(-m / scale)
     anchor[k, 0] = m
     anchor[k, 1] = e
     return e
-
-
-@njit(cache=True, inline="always")
-def _sigma2(v, ts, tk, tc):
-    """Both spreads of the speed-to-spread table at |v| (as
-    :func:`softtwin.model.uncertainty.sigma_at`): stiffness and damping."""
-    v = abs(v)
-    k = ts.size
-    if k >= 2 and v < ts[0]:
-        t = (v - ts[0]) / (ts[1] - ts[0])
-        return max(tk[0] + (tk[1] - tk[0]) * t, 0.0), max(tc[0] + (tc[1] - tc[0]) * t, 0.0)
-    if v <= ts[0]:
-        return tk[0], tc[0]
-    if v >= ts[k - 1]:
-        return tk[k - 1], tc[k - 1]
-    i = 1
-    while ts[i] < v:
-        i += 1
-    t = (v - ts[i - 1]) / (ts[i] - ts[i - 1])
-    return tk[i - 1] + (tk[i] - tk[i - 1]) * t, tc[i - 1] + (tc[i] - tc[i - 1]) * t
 
 
 @njit(cache=True)
@@ -162,121 +148,25 @@ def _reciprocals(fp):
     return fd
 
 
-#: Samples integrated together (interleaved, so that their independent chains overlap).
-LANES = 8
+#: Samples integrated together, each in its own lane of every working array (lane-last and
+#: contiguous), so that the loops over the lanes compile to vector instructions.
+LANES = 64
 
 
-@njit(cache=True, inline="always")
-def _rhs(pp, fp, fd, pidx, glob, ts, tk, tc, xi, ps, fs, u, cap, dps, dfs, st, sk, sc, top, gain,
-         rc, dc, anc, nl, rr, ee):  # fmt: skip
-    """Rates of the first ``nl`` lanes' states (pump (P, 3, L), finger (F, 7, L)) into
-    dps[st], dfs[st].
-
-    ``fd`` holds per-finger reciprocals (:func:`_reciprocals`), ``top`` (F, L) each finger's
-    upper stop, ``gain`` (L, F) each finger's factor on its torque scale T_p, ``rc``/``dc`` the
-    series coefficients and ``anc`` (L, ...) each lane's anchors of the density factors (pumps,
-    then fingers) and of the Mullins terms (after them); ``rr``, ``ee`` (L,) are scratch.
-    """
-    n, p_amb, t_mem = glob[0], glob[1], glob[2]
-    n_p, n_f = pp.shape[0], fp.shape[0]
-    for j in range(n_p):
-        reg = pp[j, _REG] != 0.0
-        for ln in range(nl):
-            pl = ps[j, 1, ln]
-            if reg:
-                rate = 0.0
-                slew = cap[j, ln]
-                if pp[j, _TAU] > 0:
-                    u_j = min(max(u[j, ln], 0.0), pp[j, _PMAX])
-                    rate = (u_j - pl) / pp[j, _TAU]
-                    lim = pp[j, _RATE]
-                    if lim > 0:
-                        rate = min(max(rate, -lim), lim)
-                    slew = rate
-                dps[st, j, 0, ln] = 0.0
-                dps[st, j, 1, ln] = rate
-                sig = abs(slew) / pp[j, _B]
-            else:
-                out = 0.0
-                for i in range(n_f):
-                    if pidx[i] == j:
-                        out += fp[i, _G] * (pl - fs[i, 0, ln])
-                uj = u[j, ln]
-                # motor speed under the air's load (model.pneumatics.motor_speed)
-                direction = 1.0 if uj > 0 else (-1.0 if uj < 0 else 0.0)
-                load = 1e3 * pl * pp[j, _AL] * direction
-                limit = pp[j, _W0] * max(1.0 - load / pp[j, _STALL], 0.0)
-                w = direction * min(abs(uj), limit)
-                if uj > 0:
-                    w = min(w, max(cap[j, ln], 0.0))
-                elif uj < 0:
-                    w = max(w, min(cap[j, ln], 0.0))
-                vol = pp[j, _VL] - pp[j, _AL] * ps[j, 0, ln]
-                p_abs = pl + p_amb
-                q = out * _inv_root(p_abs, p_amb, n, rc, anc[ln], j)
-                dps[st, j, 0, ln] = w
-                dps[st, j, 1, ln] = n * max(p_abs, _pn.ABS_FLOOR) * (-q + pp[j, _AL] * w) / vol
-                sig = abs(w)
-            dps[st, j, 2, ln] = sig * (sig - ps[j, 2, ln]) / t_mem
-            # the spreads at the pump's rate memory, shared by its fingers
-            sk[j, ln], sc[j, ln] = _sigma2(ps[j, 2, ln], ts, tk, tc)
-    for i in range(n_f):
-        j = pidx[i]
-        # the two factors with a series first (exp and log only where a lane is far from its
-        # anchor), so that the arithmetic after them runs over the lanes without branches
-        for ln in range(nl):
-            rr[ln] = _inv_root(fs[i, 0, ln] + p_amb, p_amb, n, rc, anc[ln], n_p + i)
-            ee[ln] = _decay(fs[i, 5, ln], fp[i, _TS], fd[i, 7], dc, anc[ln], n_p + n_f + i)
-        sci, g_i, gl_i, vc, dv = fp[i, _SC], fp[i, _G], fp[i, _GL], fp[i, _VC], fp[i, _DV]
-        c_i, d1, dci, tpk = fp[i, _C], fp[i, _D1], fp[i, _DC], fp[i, _TP]
-        ke, kh, kv = fp[i, _KE], fp[i, _KH], fp[i, _KV]
-        inv_j, beta, gamma = fd[i, 0], fd[i, 1], fd[i, 2]
-        inv_tv, inv_tm, inv_tf, inv_tr = fd[i, 3], fd[i, 4], fd[i, 5], fd[i, 6]
-        for ln in range(nl):
-            pc, th, om, z = fs[i, 0, ln], fs[i, 1, ln], fs[i, 2, ln], fs[i, 3, ln]
-            thv, m, f = fs[i, 4, ln], fs[i, 5, ln], fs[i, 6, ln]
-            # no velocity into a stop the finger rests on (model.mechanics.stop_constraint)
-            tp_i = top[i, ln]
-            up = th >= tp_i
-            down = th <= 0.0
-            om = min(om, 0.0) if up else om
-            om = max(om, 0.0) if down else om
-            kappa = 1.0 + sk[j, ln] * sci * xi[ln, i, 0]
-            c_s = c_i * (1.0 + sc[j, ln] * sci * xi[ln, i, 1])
-            q = g_i * (ps[j, 1, ln] - pc) - gl_i * pc
-            p_abs = pc + p_amb
-            q_c = q * rr[ln]
-            vol = vc + dv * th
-            dfs[st, i, 0, ln] = n * max(p_abs, _pn.ABS_FLOOR) * (q_c - dv * om) / vol
-            # the Mullins factor and the cyclic part's aim share one exponential (the
-            # expressions of model.material.mullins_factor and cyclic_rate, in their order)
-            frac = 1.0 - ee[ln]
-            s = (1.0 - d1 * frac - f) * kappa
-            tq = s * (ke * th + kh * z + kv * (th - thv))
-            dfs[st, i, 1, ln] = om
-            acc = (tpk * gain[ln, i] * pc - tq - c_s * om) * inv_j
-            # held on a stop while pushed into it (model.mechanics.held_acceleration)
-            rest = om == 0.0
-            acc = min(acc, 0.0) if (rest and up) else acc
-            acc = max(acc, 0.0) if (rest and down) else acc
-            dfs[st, i, 2, ln] = acc
-            dfs[st, i, 3, ln] = om - (beta * abs(om) * z + gamma * om * abs(z))
-            dfs[st, i, 4, ln] = (th - thv) * inv_tv
-            gap = th - m
-            dfs[st, i, 5, ln] = max(gap, 0.0) * inv_tm + min(gap, 0.0) * inv_tr
-            dfs[st, i, 6, ln] = abs(om) * (dci * frac - f) * inv_tf - f * inv_tr
-
-
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def physical_run(
     pp, fp, glob, tab, xi, ps, fs, u, goal, hold, gain, dt, n_sub, record, th_rec, pc_rec,
-    pl_rec, x_rec, spread, lo, hi,
+    pl_rec, x_rec, spread, lo, hi, lanes=LANES,
 ):  # fmt: skip
     """Advance samples lo..hi-1 over every step of the command (in place).
 
-    :data:`LANES` samples at a time are integrated side by side, each on its own numbers (the
-    lanes only interleave independent work), so a sample's result does not depend on its
-    neighbours, the range or the split.
+    ``lanes`` samples at a time are integrated side by side, each on its own numbers: the
+    lanes only share instructions, every operation is elementwise and none is contracted
+    (no FMA), so a vector instruction gives each lane the bits a scalar one would, and a
+    sample's result does not depend on its neighbours, the group's width, the range or the
+    split. The loops over the lanes have a run-time trip count (``lanes`` is an argument,
+    not the constant :data:`LANES`): with a constant one LLVM unrolls the short loops into
+    scalar code instead of vectorising them.
 
     Parameters
     ----------
@@ -309,140 +199,332 @@ def physical_run(
         Largest finger spread, rad, updated.
     lo, hi : int
         Sample range.
+    lanes : int, optional
+        Samples integrated together (a partial last group: as many as are left).
     """
     n_p, n_f = pp.shape[0], fp.shape[0]
     n_t = u.shape[2]
     h = dt / n_sub
     shared = u.shape[0] == 1
-    L = LANES
-    kp = np.empty((4, n_p, 3, L))
-    kf = np.empty((4, n_f, 7, L))
-    yp = np.empty((n_p, 3, L))
-    yf = np.empty((n_f, 7, L))
-    tp = np.empty((n_p, 3, L))
-    tf = np.empty((n_f, 7, L))
-    uk = np.empty((n_p, L))
-    gk = np.empty((n_p, L))
-    cap = np.empty((n_p, L))
-    top = np.empty((n_f, L))
-    xl = np.empty((L, n_f, 2))
-    gl = np.empty((L, n_f))
-    wide = np.empty(L)
+    width = lanes
+    n, p_amb, t_mem = glob[0], glob[1], glob[2]
+    floor = _pn.ABS_FLOOR
+    # state rows: pump j at 3 j (travel, line, rate memory), finger i at 3 P + 7 i
+    # (FINGER_STATE); every working array is (rows, lanes)
+    n_y = 3 * n_p + 7 * n_f
+    yy = np.empty((n_y, width))
+    tt = np.empty((n_y, width))
+    kk = np.empty((4, n_y, width))
+    # per-lane constants of finger i at 4 i: xi_k, xi_c, gain, upper stop
+    lc = np.empty((4 * n_f, width))
+    uk = np.empty((n_p, width))
+    gk = np.empty((n_p, width))
+    cap = np.empty((n_p, width))
+    sk = np.empty((n_p, width))
+    sc = np.empty((n_p, width))
+    # the density factors' anchors (pumps, then fingers) and the Mullins terms' anchors
+    a_p = np.empty((n_p + n_f, width))
+    a_r = np.empty((n_p + n_f, width))
+    a_m = np.empty((n_f, width))
+    a_e = np.empty((n_f, width))
+    # scratch: series arguments and values, table operands
+    dd = np.empty(width)
+    rr = np.empty(width)
+    de = np.empty(width)
+    ee = np.empty(width)
+    flow = np.empty(width)
+    vv = np.empty(width)
+    seg = np.empty(width, dtype=np.int64)
+    wide = np.empty(width)
+    lo_th = np.empty(width)
+    hi_th = np.empty(width)
+    rows = np.empty(width, dtype=np.int64)
     pidx = np.empty(n_f, dtype=np.int64)
     for i in range(n_f):
         pidx[i] = int(fp[i, _PUMP])
     fd = _reciprocals(fp)
+    n_k = tab.shape[1]
     ts, tk, tc = tab[0].copy(), tab[1].copy(), tab[2].copy()
-    sk = np.empty((n_p, L))
-    sc = np.empty((n_p, L))
-    rc = _root_series(glob[0])
+    rc = _root_series(n)
     dc = _decay_series()
-    anc = np.empty((L, n_p + 2 * n_f, 2))
-    rows = np.empty(L, dtype=np.int64)
-    rr = np.empty(L)
-    ee = np.empty(L)
-    for s0 in range(lo, hi, L):
-        nl = min(L, hi - s0)
+    r0, r1, r2, r3, r4, r5, r6 = rc[0], rc[1], rc[2], rc[3], rc[4], rc[5], rc[6]
+    e0, e1, e2, e3, e4, e5, e6 = dc[0], dc[1], dc[2], dc[3], dc[4], dc[5], dc[6]
+    for s0 in range(lo, hi, width):
+        # a last, partial group runs on as many lanes as it has samples
+        L = min(width, hi - s0)
         # every sample starts without anchors, so its numbers do not depend on the others
-        anc[:, :, 0] = -1.0
-        anc[:, :, 1] = 0.0
-        anc[:, n_p + n_f :, 0] = -np.inf
-        for ln in range(nl):
+        for ln in range(L):
+            for k in range(n_p + n_f):
+                a_p[k, ln] = -1.0
+                a_r[k, ln] = 0.0
+            for i in range(n_f):
+                a_m[i, ln] = -np.inf
+                a_e[i, ln] = 0.0
             s = s0 + ln
             rows[ln] = 0 if shared else s
             for i in range(n_f):
-                xl[ln, i, 0] = xi[s, i, 0]
-                xl[ln, i, 1] = xi[s, i, 1]
-                gl[ln, i] = gain[s, i]
-                top[i, ln] = min(fp[i, _TMAX], hold[s, i])
+                lc[4 * i, ln] = xi[s, i, 0]
+                lc[4 * i + 1, ln] = xi[s, i, 1]
+                lc[4 * i + 2, ln] = gain[s, i]
+                lc[4 * i + 3, ln] = min(fp[i, _TMAX], hold[s, i])
                 for c in range(7):
-                    yf[i, c, ln] = fs[s, i, c]
+                    yy[3 * n_p + 7 * i + c, ln] = fs[s, i, c]
             for j in range(n_p):
                 for c in range(3):
-                    yp[j, c, ln] = ps[s, j, c]
+                    yy[3 * j + c, ln] = ps[s, j, c]
             wide[ln] = spread[s]
         for k in range(n_t):
             if record:
-                for ln in range(nl):
+                for ln in range(L):
                     s = s0 + ln
                     for i in range(n_f):
-                        th_rec[s, i, k] = yf[i, 1, ln]
-                        pc_rec[s, i, k] = yf[i, 0, ln]
+                        th_rec[s, i, k] = yy[3 * n_p + 7 * i + 1, ln]
+                        pc_rec[s, i, k] = yy[3 * n_p + 7 * i, ln]
                     for j in range(n_p):
-                        pl_rec[s, j, k] = yp[j, 1, ln]
-                        x_rec[s, j, k] = yp[j, 0, ln]
+                        pl_rec[s, j, k] = yy[3 * j + 1, ln]
+                        x_rec[s, j, k] = yy[3 * j, ln]
             for j in range(n_p):
-                for ln in range(nl):
+                for ln in range(L):
                     uk[j, ln] = u[rows[ln], j, k]
                     gk[j, ln] = min(max(goal[rows[ln], j, k], 0.0), pp[j, _STROKE])
             for _ in range(n_sub):
                 for j in range(n_p):
                     no_lag = pp[j, _REG] != 0.0 and pp[j, _TAU] <= 0
-                    for ln in range(nl):
-                        cap[j, ln] = (gk[j, ln] - yp[j, 0, ln]) / h
-                        if no_lag:
-                            # a regulator without lag: the substep's slew at its start, exact
-                            # at the substep's end; cap carries the slew rate to the rate memory
-                            aim = min(max(uk[j, ln], 0.0), pp[j, _PMAX]) - yp[j, 1, ln]
-                            if pp[j, _RATE] > 0:
-                                aim = min(max(aim, -pp[j, _RATE] * h), pp[j, _RATE] * h)
-                            yp[j, 1, ln] += aim
+                    for ln in range(L):
+                        cap[j, ln] = (gk[j, ln] - yy[3 * j, ln]) / h
+                    if no_lag:
+                        # a regulator without lag: the substep's slew at its start, exact at
+                        # the substep's end; cap carries the slew rate to the rate memory
+                        pmax, lim = pp[j, _PMAX], pp[j, _RATE]
+                        for ln in range(L):
+                            aim = min(max(uk[j, ln], 0.0), pmax) - yy[3 * j + 1, ln]
+                            if lim > 0:
+                                aim = min(max(aim, -lim * h), lim * h)
+                            yy[3 * j + 1, ln] += aim
                             cap[j, ln] = aim / h
                 for st in range(4):
                     if st == 0:
-                        _rhs(
-                            pp, fp, fd, pidx, glob, ts, tk, tc, xl, yp, yf, uk, cap, kp, kf, st,
-                            sk, sc, top, gl, rc, dc, anc, nl, rr, ee,
-                        )  # fmt: skip
-                        continue
-                    a = h if st == 3 else h / 2
+                        for r in range(n_y):
+                            for ln in range(L):
+                                tt[r, ln] = yy[r, ln]
+                    else:
+                        a = h if st == 3 else h / 2
+                        for r in range(n_y):
+                            for ln in range(L):
+                                tt[r, ln] = yy[r, ln] + a * kk[st - 1, r, ln]
+                    # ---- pumps
                     for j in range(n_p):
-                        for c in range(3):
-                            for ln in range(nl):
-                                tp[j, c, ln] = yp[j, c, ln] + a * kp[st - 1, j, c, ln]
+                        bx, bl, bm = 3 * j, 3 * j + 1, 3 * j + 2
+                        if pp[j, _REG] != 0.0:
+                            tau, pmax, lim, b = pp[j, _TAU], pp[j, _PMAX], pp[j, _RATE], pp[j, _B]
+                            for ln in range(L):
+                                rate = 0.0
+                                slew = cap[j, ln]
+                                if tau > 0:
+                                    u_j = min(max(uk[j, ln], 0.0), pmax)
+                                    rate = (u_j - tt[bl, ln]) / tau
+                                    if lim > 0:
+                                        rate = min(max(rate, -lim), lim)
+                                    slew = rate
+                                kk[st, bx, ln] = 0.0
+                                kk[st, bl, ln] = rate
+                                sig = abs(slew) / b
+                                kk[st, bm, ln] = sig * (sig - tt[bm, ln]) / t_mem
+                        else:
+                            al, vl, stall, w0 = pp[j, _AL], pp[j, _VL], pp[j, _STALL], pp[j, _W0]
+                            for ln in range(L):
+                                flow[ln] = 0.0
+                            for i in range(n_f):
+                                if pidx[i] == j:
+                                    g_i = fp[i, _G]
+                                    bc = 3 * n_p + 7 * i
+                                    for ln in range(L):
+                                        flow[ln] += g_i * (tt[bl, ln] - tt[bc, ln])
+                            far = 0
+                            for ln in range(L):
+                                p = max(tt[bl, ln] + p_amb, floor)
+                                d = p / a_p[j, ln] - 1.0
+                                dd[ln] = d
+                                rr[ln] = a_r[j, ln] * _horner(d, r0, r1, r2, r3, r4, r5, r6)
+                                far += 0 if abs(d) <= ROOT_REACH else 1
+                            for ln in range(L if far else 0):
+                                if not abs(dd[ln]) <= ROOT_REACH:
+                                    p = max(tt[bl, ln] + p_amb, floor)
+                                    rr[ln] = _root_exact(p, p_amb, n)
+                                    a_p[j, ln] = p
+                                    a_r[j, ln] = rr[ln]
+                            for ln in range(L):
+                                pl = tt[bl, ln]
+                                uj = uk[j, ln]
+                                # motor speed under the air's load (model.pneumatics.motor_speed)
+                                direction = 1.0 if uj > 0 else (-1.0 if uj < 0 else 0.0)
+                                load = 1e3 * pl * al * direction
+                                limit = w0 * max(1.0 - load / stall, 0.0)
+                                w = direction * min(abs(uj), limit)
+                                cj = cap[j, ln]
+                                w_up = min(w, max(cj, 0.0))
+                                w_dn = max(w, min(cj, 0.0))
+                                w = w_up if uj > 0 else (w_dn if uj < 0 else w)
+                                vol = vl - al * tt[bx, ln]
+                                p_abs = pl + p_amb
+                                q = flow[ln] * rr[ln]
+                                kk[st, bx, ln] = w
+                                kk[st, bl, ln] = n * max(p_abs, floor) * (-q + al * w) / vol
+                                sig = abs(w)
+                                kk[st, bm, ln] = sig * (sig - tt[bm, ln]) / t_mem
+                        # the spreads at the pump's rate memory, shared by its fingers (as
+                        # model.uncertainty.sigma_at: the segment's ends chosen by selects)
+                        if n_k == 1:
+                            for ln in range(L):
+                                sk[j, ln] = tk[0]
+                                sc[j, ln] = tc[0]
+                            continue
+                        for ln in range(L):
+                            vv[ln] = abs(tt[bm, ln])
+                            seg[ln] = 1
+                        for m in range(2, n_k):
+                            t_lo = ts[m - 1]
+                            for ln in range(L):
+                                seg[ln] += 1 if vv[ln] > t_lo else 0
+                        ts0, tsl = ts[0], ts[n_k - 1]
+                        tk0, tkl, tc0, tcl = tk[0], tk[n_k - 1], tc[0], tc[n_k - 1]
+                        for ln in range(L):
+                            v = vv[ln]
+                            m = seg[ln]
+                            t = (v - ts[m - 1]) / (ts[m] - ts[m - 1])
+                            vk = tk[m - 1] + (tk[m] - tk[m - 1]) * t
+                            vc = tc[m - 1] + (tc[m] - tc[m - 1]) * t
+                            below = v < ts0
+                            vk = max(vk, 0.0) if below else vk
+                            vc = max(vc, 0.0) if below else vc
+                            at0 = (not below) and v <= ts0
+                            vk = tk0 if at0 else vk
+                            vc = tc0 if at0 else vc
+                            top_end = (not below) and (not at0) and v >= tsl
+                            sk[j, ln] = tkl if top_end else vk
+                            sc[j, ln] = tcl if top_end else vc
+                    # ---- fingers
                     for i in range(n_f):
-                        for c in range(7):
-                            for ln in range(nl):
-                                tf[i, c, ln] = yf[i, c, ln] + a * kf[st - 1, i, c, ln]
-                    _rhs(
-                        pp, fp, fd, pidx, glob, ts, tk, tc, xl, tp, tf, uk, cap, kp, kf, st, sk,
-                        sc, top, gl, rc, dc, anc, nl, rr, ee,
-                    )  # fmt: skip
+                        j = pidx[i]
+                        b0 = 3 * n_p + 7 * i
+                        bl = 3 * j + 1
+                        ts_i, inv_ts = fp[i, _TS], fd[i, 7]
+                        # the density and Mullins factors by their series, then exp and log
+                        # only where a lane is far from its anchor
+                        far = 0
+                        for ln in range(L):
+                            p = max(tt[b0, ln] + p_amb, floor)
+                            d = p / a_p[n_p + i, ln] - 1.0
+                            dd[ln] = d
+                            rr[ln] = a_r[n_p + i, ln] * _horner(d, r0, r1, r2, r3, r4, r5, r6)
+                            m = max(tt[b0 + 5, ln], 0.0)
+                            e = (m - a_m[i, ln]) * inv_ts
+                            de[ln] = e
+                            ee[ln] = a_e[i, ln] * _horner(e, e0, e1, e2, e3, e4, e5, e6)
+                            far += 0 if (abs(d) <= ROOT_REACH) & (abs(e) <= DECAY_REACH) else 1
+                        for ln in range(L if far else 0):
+                            if not abs(dd[ln]) <= ROOT_REACH:
+                                p = max(tt[b0, ln] + p_amb, floor)
+                                rr[ln] = _root_exact(p, p_amb, n)
+                                a_p[n_p + i, ln] = p
+                                a_r[n_p + i, ln] = rr[ln]
+                            if not abs(de[ln]) <= DECAY_REACH:
+                                m = max(tt[b0 + 5, ln], 0.0)
+                                ee[ln] = np.exp(-m / ts_i)
+                                a_m[i, ln] = m
+                                a_e[i, ln] = ee[ln]
+                        sci, g_i, gl_i = fp[i, _SC], fp[i, _G], fp[i, _GL]
+                        vc, dv = fp[i, _VC], fp[i, _DV]
+                        c_i, d1, dci, tpk = fp[i, _C], fp[i, _D1], fp[i, _DC], fp[i, _TP]
+                        ke, kh, kv = fp[i, _KE], fp[i, _KH], fp[i, _KV]
+                        inv_j, beta, gamma = fd[i, 0], fd[i, 1], fd[i, 2]
+                        inv_tv, inv_tm, inv_tf, inv_tr = fd[i, 3], fd[i, 4], fd[i, 5], fd[i, 6]
+                        # three loops over the lanes rather than one, each small enough for
+                        # the vectoriser (the stop's velocity rule is repeated in each)
+                        for ln in range(L):
+                            pc, th, om = tt[b0, ln], tt[b0 + 1, ln], tt[b0 + 2, ln]
+                            # no velocity into a stop the finger rests on
+                            # (model.mechanics.stop_constraint)
+                            tp_i = lc[4 * i + 3, ln]
+                            om = min(om, 0.0) if th >= tp_i else om
+                            om = max(om, 0.0) if th <= 0.0 else om
+                            q = g_i * (tt[bl, ln] - pc) - gl_i * pc
+                            p_abs = pc + p_amb
+                            q_c = q * rr[ln]
+                            vol = vc + dv * th
+                            kk[st, b0, ln] = n * max(p_abs, floor) * (q_c - dv * om) / vol
+                            kk[st, b0 + 1, ln] = om
+                        for ln in range(L):
+                            pc, th, om = tt[b0, ln], tt[b0 + 1, ln], tt[b0 + 2, ln]
+                            z = tt[b0 + 3, ln]
+                            thv, f = tt[b0 + 4, ln], tt[b0 + 6, ln]
+                            tp_i = lc[4 * i + 3, ln]
+                            up = th >= tp_i
+                            down = th <= 0.0
+                            om = min(om, 0.0) if up else om
+                            om = max(om, 0.0) if down else om
+                            kappa = 1.0 + sk[j, ln] * sci * lc[4 * i, ln]
+                            c_s = c_i * (1.0 + sc[j, ln] * sci * lc[4 * i + 1, ln])
+                            # the Mullins factor and the cyclic part's aim share one exponential
+                            # (the expressions of model.material.mullins_factor and
+                            # cyclic_rate, in their order)
+                            frac = 1.0 - ee[ln]
+                            s = (1.0 - d1 * frac - f) * kappa
+                            tq = s * (ke * th + kh * z + kv * (th - thv))
+                            acc = (tpk * lc[4 * i + 2, ln] * pc - tq - c_s * om) * inv_j
+                            # held on a stop while pushed into it
+                            # (model.mechanics.held_acceleration)
+                            rest = om == 0.0
+                            acc = min(acc, 0.0) if (rest & up) else acc
+                            acc = max(acc, 0.0) if (rest & down) else acc
+                            kk[st, b0 + 2, ln] = acc
+                        for ln in range(L):
+                            th, om, z = tt[b0 + 1, ln], tt[b0 + 2, ln], tt[b0 + 3, ln]
+                            thv, m, f = tt[b0 + 4, ln], tt[b0 + 5, ln], tt[b0 + 6, ln]
+                            tp_i = lc[4 * i + 3, ln]
+                            om = min(om, 0.0) if th >= tp_i else om
+                            om = max(om, 0.0) if th <= 0.0 else om
+                            frac = 1.0 - ee[ln]
+                            kk[st, b0 + 3, ln] = om - (beta * abs(om) * z + gamma * om * abs(z))
+                            kk[st, b0 + 4, ln] = (th - thv) * inv_tv
+                            gap = th - m
+                            kk[st, b0 + 5, ln] = max(gap, 0.0) * inv_tm + min(gap, 0.0) * inv_tr
+                            kk[st, b0 + 6, ln] = abs(om) * (dci * frac - f) * inv_tf - f * inv_tr
+                h6 = h / 6
+                for r in range(n_y):
+                    for ln in range(L):
+                        yy[r, ln] += h6 * (
+                            kk[0, r, ln] + 2 * kk[1, r, ln] + 2 * kk[2, r, ln] + kk[3, r, ln]
+                        )
                 for j in range(n_p):
-                    for c in range(3):
-                        for ln in range(nl):
-                            yp[j, c, ln] += h / 6 * (
-                                kp[0, j, c, ln] + 2 * kp[1, j, c, ln] + 2 * kp[2, j, c, ln]
-                                + kp[3, j, c, ln]
-                            )  # fmt: skip
-                    for ln in range(nl):
-                        yp[j, 0, ln] = min(max(yp[j, 0, ln], 0.0), pp[j, _STROKE])
-                for ln in range(nl):
-                    lo_th, hi_th = np.inf, -np.inf
-                    for i in range(n_f):
-                        for c in range(7):
-                            yf[i, c, ln] += h / 6 * (
-                                kf[0, i, c, ln] + 2 * kf[1, i, c, ln] + 2 * kf[2, i, c, ln]
-                                + kf[3, i, c, ln]
-                            )  # fmt: skip
-                        th, om = yf[i, 1, ln], yf[i, 2, ln]
-                        if th >= top[i, ln] and om > 0:
-                            yf[i, 2, ln] = 0.0
-                        elif th <= 0.0 and om < 0:
-                            yf[i, 2, ln] = 0.0
-                        yf[i, 1, ln] = min(max(th, 0.0), top[i, ln])
-                        lo_th = min(lo_th, yf[i, 1, ln])
-                        hi_th = max(hi_th, yf[i, 1, ln])
-                    wide[ln] = max(wide[ln], hi_th - lo_th)
-        for ln in range(nl):
+                    stroke = pp[j, _STROKE]
+                    for ln in range(L):
+                        yy[3 * j, ln] = min(max(yy[3 * j, ln], 0.0), stroke)
+                for ln in range(L):
+                    lo_th[ln] = np.inf
+                    hi_th[ln] = -np.inf
+                for i in range(n_f):
+                    b0 = 3 * n_p + 7 * i
+                    for ln in range(L):
+                        th, om = yy[b0 + 1, ln], yy[b0 + 2, ln]
+                        tp_i = lc[4 * i + 3, ln]
+                        stop = ((th >= tp_i) & (om > 0)) | ((th <= 0.0) & (om < 0))
+                        yy[b0 + 2, ln] = 0.0 if stop else om
+                        th = min(max(th, 0.0), tp_i)
+                        yy[b0 + 1, ln] = th
+                        lo_th[ln] = min(lo_th[ln], th)
+                        hi_th[ln] = max(hi_th[ln], th)
+                for ln in range(L):
+                    wide[ln] = max(wide[ln], hi_th[ln] - lo_th[ln])
+        for ln in range(L):
             s = s0 + ln
             spread[s] = wide[ln]
             for j in range(n_p):
                 for c in range(3):
-                    ps[s, j, c] = yp[j, c, ln]
+                    ps[s, j, c] = yy[3 * j + c, ln]
             for i in range(n_f):
                 for c in range(7):
-                    fs[s, i, c] = yf[i, c, ln]
+                    fs[s, i, c] = yy[3 * n_p + 7 * i + c, ln]
 
 
 @dataclass
@@ -580,7 +662,7 @@ def physical_advance(
             physical_run(
                 pp, fp, glob, tab, xi, state.pump, state.finger, u, goal, hold, gain,
                 float(dt), int(n_sub), bool(record), *rec, state.spread, blk_lo * BLOCK,
-                min(blk_hi * BLOCK, n_s),
+                min(blk_hi * BLOCK, n_s), LANES,
             )  # fmt: skip
 
         run_blocks(n_s, n_t, job)

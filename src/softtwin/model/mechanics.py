@@ -11,6 +11,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from softtwin.config import ConfigError, GripperConfig
 from softtwin.model.command import GraspPlan
@@ -307,6 +308,66 @@ def _cyclic_after_loading(theta: float, col, memory: float = 0.0, cyclic: float 
     return f
 
 
+#: Columns of a finger's static-law parameters for the compiled planning functions.
+_STATIC_COLUMNS = (
+    "mullins_cyclic",
+    "mullins_strain",
+    "mullins_travel",
+    "mullins_first",
+    "stiffness",
+    "hysteresis_stiffness",
+    "yield_angle",
+    "torque_per_kpa",
+    "theta_max",
+)
+
+_mullins_nb = njit(cache=True)(mullins_factor)
+_virgin_nb = njit(cache=True)(bouc_wen_virgin)
+
+
+@njit(cache=True)
+def _static_pressure_nb(theta, memory, cyclic, prm):
+    """:func:`static_pressure` compiled: :func:`_cyclic_after_loading`'s RK4 (the same
+    operations in the same order), the Mullins factor and the virgin Bouc-Wen curve.
+    ``prm`` holds the finger's :data:`_STATIC_COLUMNS`."""
+    d_c, t_s, trav = prm[0], prm[1], prm[2]
+    f = cyclic
+    if d_c != 0 and theta > 0:
+        steps = 64
+        h = theta / steps
+        for k in range(steps):
+            x = k * h
+            k1 = (d_c * (1.0 - math.exp(-max(x, memory) / t_s)) - f) / trav
+            xm = x + h / 2
+            k2 = (d_c * (1.0 - math.exp(-max(xm, memory) / t_s)) - (f + h / 2 * k1)) / trav
+            k3 = (d_c * (1.0 - math.exp(-max(xm, memory) / t_s)) - (f + h / 2 * k2)) / trav
+            xe = x + h
+            k4 = (d_c * (1.0 - math.exp(-max(xe, memory) / t_s)) - (f + h * k3)) / trav
+            f += h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    s = _mullins_nb(max(theta, memory), f, prm[3], t_s)
+    torque = s * (prm[4] * theta + prm[5] * _virgin_nb(theta, prm[6]))
+    return torque / prm[7]
+
+
+@njit(cache=True)
+def _static_angle_nb(p, memory, cyclic, prm):
+    """:func:`static_angle` compiled (the same bisection)."""
+    lo, hi = 0.0, prm[8]
+    if _static_pressure_nb(hi, memory, cyclic, prm) <= p:
+        return hi
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        if _static_pressure_nb(mid, memory, cyclic, prm) <= p:
+            lo = mid
+        else:
+            hi = mid
+    return 0.5 * (lo + hi)
+
+
+def _static_params(arrays: PhysicalArrays, finger: int) -> np.ndarray:
+    return np.array([float(arrays.col(name)[finger]) for name in _STATIC_COLUMNS])
+
+
 def static_pressure(
     arrays: PhysicalArrays, finger: int, theta: float, memory: float = 0.0, cyclic: float = 0.0
 ) -> float:
@@ -315,7 +376,8 @@ def static_pressure(
 
     At rest the Maxwell branch has relaxed, z sits on its virgin curve and the memory is the
     larger of theta and the memory the finger had: T_p p = s (k_e theta + k_h z_virgin(theta))
-    with s the Mullins factor at that memory and the cyclic softening after the loading.
+    with s the Mullins factor at that memory and the cyclic softening after the loading
+    (:func:`_cyclic_after_loading`, compiled in :func:`_static_pressure_nb`).
 
     Parameters
     ----------
@@ -335,17 +397,8 @@ def static_pressure(
     float
         Gauge pressure, kPa.
     """
-
-    def col(name):
-        return float(arrays.col(name)[finger])
-
-    f = _cyclic_after_loading(theta, col, memory, cyclic)
-    s = mullins_factor(max(theta, memory), f, col("mullins_first"), col("mullins_strain"))
-    torque = s * (
-        col("stiffness") * theta
-        + col("hysteresis_stiffness") * bouc_wen_virgin(theta, col("yield_angle"))
-    )
-    return float(torque / col("torque_per_kpa"))
+    prm = _static_params(arrays, finger)
+    return float(_static_pressure_nb(float(theta), float(memory), float(cyclic), prm))
 
 
 def static_angle(
@@ -368,16 +421,23 @@ def static_angle(
     -------
     float
     """
-    lo, hi = 0.0, float(arrays.col("theta_max")[finger])
-    if static_pressure(arrays, finger, hi, memory, cyclic) <= p:
-        return hi
-    for _ in range(60):
-        mid = 0.5 * (lo + hi)
-        if static_pressure(arrays, finger, mid, memory, cyclic) <= p:
-            lo = mid
-        else:
-            hi = mid
-    return 0.5 * (lo + hi)
+    prm = _static_params(arrays, finger)
+    return float(_static_angle_nb(float(p), float(memory), float(cyclic), prm))
+
+
+def _static_pressure_reference(arrays, finger, theta, memory=0.0, cyclic=0.0):
+    """:func:`static_pressure` in plain Python (the compiled path's oracle in the tests)."""
+
+    def col(name):
+        return float(arrays.col(name)[finger])
+
+    f = _cyclic_after_loading(theta, col, memory, cyclic)
+    s = mullins_factor(max(theta, memory), f, col("mullins_first"), col("mullins_strain"))
+    torque = s * (
+        col("stiffness") * theta
+        + col("hysteresis_stiffness") * bouc_wen_virgin(theta, col("yield_angle"))
+    )
+    return float(torque / col("torque_per_kpa"))
 
 
 def physical_substeps(arrays: PhysicalArrays, dt: float, least: int = 1) -> int:
