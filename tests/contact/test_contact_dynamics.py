@@ -72,6 +72,15 @@ def solve(
     return om_new, work, v
 
 
+#: A finger's contact at the start of the step, in contact_solve's order after ``inv_j``.
+CONTACT = ("om0", "oms", "fn", "ux", "uy", "jn", "jt", "d")
+
+
+def contact_of(case):
+    """The arrays of :data:`CONTACT` from a case of :func:`random_case` (or a stack of them)."""
+    return [case[k] for k in CONTACT]
+
+
 def random_case(rng, n_f=2):
     ang = rng.uniform(0, 2 * np.pi, n_f)
     return dict(
@@ -104,14 +113,7 @@ def test_solution_satisfies_the_implicit_momentum_balance():
             u,
             vbz,
             c["inv_j"],
-            c["om0"],
-            c["oms"],
-            c["fn"],
-            c["ux"],
-            c["uy"],
-            c["jn"],
-            c["jt"],
-            c["d"],
+            *contact_of(c),
             c["vx"],
             c["vy"],
             0.01,
@@ -183,14 +185,7 @@ def test_friction_only_takes_energy_from_the_fingers():
             0.004,
             0.0,
             c["inv_j"],
-            c["om0"],
-            c["oms"],
-            c["fn"],
-            c["ux"],
-            c["uy"],
-            c["jn"],
-            c["jt"],
-            c["d"],
+            *contact_of(c),
             0.0,
             0.0,
             0.0,
@@ -208,14 +203,7 @@ def test_fixed_object_does_not_move():
         0.004,
         0.02,
         c["inv_j"],
-        c["om0"],
-        c["oms"],
-        c["fn"],
-        c["ux"],
-        c["uy"],
-        c["jn"],
-        c["jt"],
-        c["d"],
+        *contact_of(c),
         0.1,
         0.2,
         0.0,
@@ -241,14 +229,7 @@ def test_numba_and_numpy_solves_agree():
             0.004,
             0.03,
             stack["inv_j"][0],
-            stack["om0"],
-            stack["oms"],
-            stack["fn"],
-            stack["ux"],
-            stack["uy"],
-            stack["jn"],
-            stack["jt"],
-            stack["d"],
+            *contact_of(stack),
             stack["vx"],
             stack["vy"],
             z,
@@ -274,14 +255,7 @@ def test_numba_and_numpy_solves_agree():
                 0.004,
                 0.03,
                 stack["inv_j"][0],
-                c["om0"],
-                c["oms"],
-                c["fn"],
-                c["ux"],
-                c["uy"],
-                c["jn"],
-                c["jt"],
-                c["d"],
+                *contact_of(c),
                 c["vx"],
                 c["vy"],
                 z[s_],
