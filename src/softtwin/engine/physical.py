@@ -149,11 +149,12 @@ def _reciprocals(fp):
 
 
 #: Samples integrated together, each in its own lane of every working array (lane-last and
-#: contiguous), so that the loops over the lanes compile to vector instructions.
-LANES = 64
+#: contiguous), so that the loops over the lanes compile to vector instructions; one block
+#: of :data:`softtwin.engine.threads.BLOCK` samples is one group.
+LANES = 128
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy", fastmath={"contract"})
 def physical_run(
     pp, fp, glob, tab, xi, ps, fs, u, goal, hold, gain, dt, n_sub, record, th_rec, pc_rec,
     pl_rec, x_rec, spread, lo, hi, lanes=LANES,
@@ -161,12 +162,15 @@ def physical_run(
     """Advance samples lo..hi-1 over every step of the command (in place).
 
     ``lanes`` samples at a time are integrated side by side, each on its own numbers: the
-    lanes only share instructions, every operation is elementwise and none is contracted
-    (no FMA), so a vector instruction gives each lane the bits a scalar one would, and a
-    sample's result does not depend on its neighbours, the group's width, the range or the
-    split. The loops over the lanes have a run-time trip count (``lanes`` is an argument,
-    not the constant :data:`LANES`): with a constant one LLVM unrolls the short loops into
-    scalar code instead of vectorising them.
+    lanes only share instructions and every operation is elementwise, so a vector
+    instruction gives each lane the bits a scalar one would, and a sample's result does not
+    depend on its neighbours, the group's width, the range or the split. The one fast-math
+    flag is ``contract`` (a multiply and an add fused into an FMA), which LLVM applies to
+    the same operations in the vector body and in the scalar remainder of a lane loop
+    (tests/engine/test_physical_speed_paths.py runs widths 1, 5, 8 and :data:`LANES` and
+    compares bit for bit). The loops over the lanes have a run-time trip count (``lanes``
+    is an argument, not the constant :data:`LANES`): with a constant one LLVM unrolls the
+    short loops into scalar code instead of vectorising them.
 
     Parameters
     ----------
@@ -222,6 +226,7 @@ def physical_run(
     cap = np.empty((n_p, width))
     sk = np.empty((n_p, width))
     sc = np.empty((n_p, width))
+    seen = np.empty((n_p, width))
     # the density factors' anchors (pumps, then fingers) and the Mullins terms' anchors
     a_p = np.empty((n_p + n_f, width))
     a_r = np.empty((n_p + n_f, width))
@@ -260,6 +265,8 @@ def physical_run(
             for i in range(n_f):
                 a_m[i, ln] = -np.inf
                 a_e[i, ln] = 0.0
+            for j in range(n_p):
+                seen[j, ln] = np.nan
             s = s0 + ln
             rows[ln] = 0 if shared else s
             for i in range(n_f):
@@ -379,9 +386,18 @@ def physical_run(
                                 sk[j, ln] = tk[0]
                                 sc[j, ln] = tc[0]
                             continue
+                        # a pure function of the rate memory, which stands still while the
+                        # motor does: looked up again only when a lane's memory has moved
+                        moved = 0
                         for ln in range(L):
-                            vv[ln] = abs(tt[bm, ln])
+                            v = abs(tt[bm, ln])
+                            vv[ln] = v
                             seg[ln] = 1
+                            moved += 0 if v == seen[j, ln] else 1
+                        if moved == 0:
+                            continue
+                        for ln in range(L):
+                            seen[j, ln] = vv[ln]
                         for m in range(2, n_k):
                             t_lo = ts[m - 1]
                             for ln in range(L):
