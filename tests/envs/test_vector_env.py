@@ -339,3 +339,86 @@ def test_a_refused_vector_env_is_collected_without_an_error(monkeypatch):
         assert "control_period" in str(err)
     gc.collect()
     assert errors == []
+
+
+def _plain_steps(env):
+    """Make ``env`` take the plain path at every step: the kernel through
+    ``engine.rollout.advance``, then the rewards and the observations as separate loops
+    (``GripperBatch.step_resetting`` with no row reset), instead of the one compiled call."""
+    u = env.unwrapped
+    b = u._batch
+
+    def plain(action, rngs_of_rows, out, done, max_steps=batch.NO_TIME_LIMIT):
+        none = np.zeros(b.n, dtype=bool)
+        return b.step_resetting(action, none, u._rngs, rngs_of_rows, out, done, max_steps)
+
+    b.step = plain
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {},
+        {
+            "sensor_noise": {"angle": 0.01, "velocity": 0.05, "pressure": 0.5},
+            "action_deadband": 0.1,
+        },
+        {"config": "four-finger-two-pump", "target_per": "finger"},
+        {"config": "nonlinear"},
+    ],
+)
+def test_one_call_step_equals_the_plain_path_bit_for_bit(kwargs):
+    """The step in one compiled call (its rewards and observations in one pass) against the
+    plain path, over random and bang-bang actions through terminations, truncations and
+    autoresets; with the memory of released outputs reused by the fast env (the outputs are
+    compared after the next step has run)."""
+    n, steps = 300, 90
+    envs = [make_vec(n, max_episode_steps=23, **kwargs) for _ in range(2)]
+    _plain_steps(envs[1])
+    p = envs[0].unwrapped.settings.n_pumps
+    rng = np.random.default_rng(8)
+    trace = [[], []]
+    for e in envs:
+        e.reset(seed=4)
+    for t in range(steps):
+        if t % 3 == 0:
+            act = rng.uniform(-1, 1, (n, p)).astype(np.float32)
+        else:
+            act = np.repeat(bang_bang(rng, n, t), p, axis=1)
+        for k, e in enumerate(envs):
+            obs, rew, term, trunc, info = e.step(act)
+            trace[k].append((obs, rew, term, trunc, info))
+    ended = 0
+    for (o1, r1, te1, tr1, i1), (o2, r2, te2, tr2, i2) in zip(*trace):
+        for x, y in [(o1, o2), (r1, r2), (te1, te2), (tr1, tr2)] + [
+            (i1[key], i2[key]) for key in i2
+        ]:
+            assert x.dtype == y.dtype and x.shape == y.shape
+            assert np.ascontiguousarray(x).tobytes() == np.ascontiguousarray(y).tobytes()
+        assert sorted(i1) == sorted(i2)
+        ended += int(te1.sum() + tr1.sum())
+    s1, s2 = (e.unwrapped.gripper_state for e in envs)
+    for name in ("theta", "omega", "phi", "pressure", "cycles", "n_eff", "armed"):
+        np.testing.assert_array_equal(getattr(s1, name), getattr(s2, name))
+    assert ended >= n  # autoresets happened
+
+
+def test_a_step_never_writes_arrays_the_caller_still_holds():
+    """Outputs are reused only once released: arrays kept from every step keep their numbers
+    while later steps run, and the released ones' memory is used again."""
+    env = make_vec(64, max_episode_steps=9)
+    env.reset(seed=1)
+    rng = np.random.default_rng(2)
+    kept = []
+    for _ in range(12):
+        obs, rew, term, trunc, info = env.step(rng.uniform(-1, 1, (64, 1)).astype(np.float32))
+        kept.append(((obs, rew, info["cycles"]), (obs.copy(), rew.copy(), info["cycles"].copy())))
+    for arrays, copies in kept:
+        for a, c in zip(arrays, copies):
+            np.testing.assert_array_equal(a, c)
+    addresses = set()
+    for _ in range(6):
+        obs = env.step(rng.uniform(-1, 1, (64, 1)).astype(np.float32))[0]
+        addresses.add(obs.__array_interface__["data"][0])
+        del obs
+    assert len(addresses) == 1  # nothing held: one buffer serves every step

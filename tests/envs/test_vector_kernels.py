@@ -161,3 +161,92 @@ def test_compiled_reset_draws_equal_per_row_numpy_draws(kwargs):
             np.testing.assert_array_equal(one._noise, two._noise)
             np.testing.assert_array_equal(one._noise_pos, two._noise_pos)
     assert [g.random() for g in gens_a.rngs] == [g.random() for g in gens_b]
+
+
+@pytest.mark.parametrize(
+    "config, noise", [("paper", None), ("four-finger-two-pump", {"angle": 0.02, "pressure": 1.0})]
+)
+def test_one_pass_step_equals_the_two_phase_loops_bit_for_bit(config, noise):
+    """_vector_step (one pass, the sizes of the paper preset compiled in) against the two
+    loops of the step that resets rows (_vector_rewards, then _vector_observe), every output
+    compared bit for bit, over states with NaN, infinite, over-pressure and too-fast rows."""
+    s = make_settings(config, sensor_noise=noise)
+    f, p, n = s.n_fingers, s.n_pumps, 641
+    rng = np.random.default_rng(11)
+    theta, omega, pressure = _state(rng, n, f, p, s)
+    target = rng.uniform(0.2, 1.0, (n, f))
+    action = rng.uniform(-1, 1, (n, p))
+    w_cmd = rng.uniform(-5, 5, (n, p, 1))
+    cycles = rng.integers(0, 9, (n, f))
+    elapsed = rng.integers(0, 60, n)
+    resetting = rng.random(n) < 0.2
+    if s.has_noise:
+        noise_arr = rng.standard_normal((n, settings.NOISE_BLOCK, 2 * f + p))
+        pos = rng.integers(0, settings.NOISE_BLOCK, n)
+    else:
+        noise_arr, pos = kernels._NO_NOISE, kernels._NO_POS
+    weights = np.array([s.reward_weights[t] for t in settings.REWARD_TERMS])
+    phys = (theta, omega, pressure, target)
+    rew = (action, s.arrays.max_pressure, s.omega_limit, weights, s.control_period)
+    obs_args = (s.noise_std, s.obs_low, s.obs_high)
+    results = []
+    for one_pass in (True, False):
+        el, ps = elapsed.copy(), pos.copy()
+        out = kernels.StepArrays.empty(n, s.obs_size, p, f)
+        for a in out:
+            a.fill(7)  # a row left unwritten would show
+        done = np.zeros(n, bool)
+        if one_pass:
+            n_done = _vector_step(
+                *phys, *rew, noise_arr, ps, *obs_args, w_cmd, cycles, el, 50, resetting,
+                *out, done,
+            )  # fmt: skip
+        else:
+            kernels._vector_rewards(*phys, *rew, el, resetting, out.values, out.flags)
+            n_done = kernels._vector_observe(
+                *phys, noise_arr, ps, *obs_args, w_cmd, cycles, el, 50, s.control_period,
+                resetting, *out, done,
+            )  # fmt: skip
+        results.append((n_done, el, ps, *out, done))
+    for a, b in zip(*results):
+        a, b = np.asarray(a), np.asarray(b)
+        assert a.dtype == b.dtype and a.shape == b.shape
+        assert np.ascontiguousarray(a).tobytes() == np.ascontiguousarray(b).tobytes()
+    flags = results[0][5]
+    assert flags[kernels.F_TERMINATED].any() and flags[kernels.F_TRUNCATED].any()
+    assert flags[kernels.F_UNSTABLE].any() and flags[kernels.F_OVER_PRESSURE].any()
+
+
+def test_speed_table_lookup_is_numpy_interp_inside_and_the_documented_rule_outside():
+    """The kernel's spread table (segment by segment) against numpy.interp at and between the
+    table's speeds, the floored extrapolation below, the flat top above, and NaN."""
+    from softtwin.engine.kernel import _sigma_rows, _table_slopes
+
+    a = make_settings("paper").arrays
+    tab_v, tab_z, tab_w = a.table_speed, a.table_sigma_zeta, a.table_sigma_wn
+    rng = np.random.default_rng(5)
+    v = np.concatenate(
+        [
+            tab_v,
+            rng.uniform(tab_v[0], tab_v[-1], 300),
+            np.nextafter(tab_v, np.inf),
+            np.nextafter(tab_v, -np.inf),
+            rng.uniform(0.0, tab_v[0], 40),
+            [0.0, -1.0],
+            rng.uniform(tab_v[-1], 3 * tab_v[-1], 40),
+            [np.nan],
+        ]
+    )
+    sz, sw = np.zeros(tab_v.size - 1), np.zeros(tab_v.size - 1)
+    _table_slopes(tab_v, tab_z, sz)
+    _table_slopes(tab_v, tab_w, sw)
+    out_z, out_w = np.full(v.size, 9.0), np.full(v.size, 9.0)
+    _sigma_rows(v, out_z, out_w, v.size, tab_v, tab_z, tab_w, sz, sw, np.zeros(v.size, np.uint64))
+    for table, slope, out in ((tab_z, sz, out_z), (tab_w, sw, out_w)):
+        inside = (v >= tab_v[0]) & (v < tab_v[-1])
+        np.testing.assert_array_equal(out[inside], np.interp(v[inside], tab_v, table))
+        below = v < tab_v[0]
+        want = np.maximum(table[0] + slope[0] * (v[below] - tab_v[0]), 0.0)
+        np.testing.assert_array_equal(out[below], want)
+        np.testing.assert_array_equal(out[v >= tab_v[-1]], table[-1])
+        assert np.isnan(out[-1])

@@ -353,34 +353,38 @@ def _sigma_rows(v, out_z, out_w, n, tab_v, tab_sz, tab_sw, slope_z, slope_w, idx
     """out_z[b], out_w[b] = spreads of zeta and wn at speed v[b] from the table (linear inside,
     extrapolated below and floored at 0, flat above), for b < n: inside the table the numbers
     of :func:`numpy.interp` (the reference's), bit for bit, from the segments' slopes
-    ``slope_z``, ``slope_w`` (:func:`_table_slopes`)."""
+    ``slope_z``, ``slope_w`` (:func:`_table_slopes`).
+
+    Segment by segment rather than by a per-sample segment index: a pass per segment m takes
+    that segment's value where ``v[b] >= tab_v[m]`` (m >= 1; segment 0 first for all), which
+    leaves each sample with the value of the last segment starting at or below it, the segment
+    numpy.interp uses. The passes read the table as constants (no gathers), so they vectorise;
+    ``idx`` is unused."""
     k = tab_v.shape[0]
     if k < 2:
         for b in range(n):
             out_z[b] = tab_sz[0]
             out_w[b] = tab_sw[0]
         return
-    # idx is unsigned: numba then indexes the table without its negative-index handling
-    for b in range(n):
-        idx[b] = 0
-    for q in range(1, k - 1):
-        tq = tab_v[q]
-        uq = np.uint64(q)
+    for m in range(k - 1):
+        vm, zm, wm, sz, sw = tab_v[m], tab_sz[m], tab_sw[m], slope_z[m], slope_w[m]
         for b in range(n):
-            idx[b] = uq if v[b] >= tq else idx[b]
+            x = v[b]
+            at = x == vm  # numpy.interp takes the table's value there
+            z = zm if at else sz * (x - vm) + zm
+            w = wm if at else sw * (x - vm) + wm
+            take = m == 0 or x >= vm
+            out_z[b] = z if take else out_z[b]
+            out_w[b] = w if take else out_w[b]
     v_lo, v_hi = tab_v[0], tab_v[k - 1]
-    below_z, below_w = slope_z[0], slope_w[0]
+    z0, w0, below_z, below_w = tab_sz[0], tab_sw[0], slope_z[0], slope_w[0]
+    z_top, w_top = tab_sz[k - 1], tab_sw[k - 1]
     for b in range(n):
         x = v[b]
-        m = idx[b]
-        vm = tab_v[m]
-        at = x == vm  # numpy.interp takes the table's value there
-        z = tab_sz[m] if at else slope_z[m] * (x - vm) + tab_sz[m]
-        w = tab_sw[m] if at else slope_w[m] * (x - vm) + tab_sw[m]
-        z_below = max(tab_sz[0] + below_z * (x - v_lo), 0.0)
-        w_below = max(tab_sw[0] + below_w * (x - v_lo), 0.0)
-        out_z[b] = z_below if x < v_lo else (tab_sz[k - 1] if x >= v_hi else z)
-        out_w[b] = w_below if x < v_lo else (tab_sw[k - 1] if x >= v_hi else w)
+        z_below = max(z0 + below_z * (x - v_lo), 0.0)
+        w_below = max(w0 + below_w * (x - v_lo), 0.0)
+        out_z[b] = z_below if x < v_lo else (z_top if x >= v_hi else out_z[b])
+        out_w[b] = w_below if x < v_lo else (w_top if x >= v_hi else out_w[b])
 
 
 @njit(cache=True)

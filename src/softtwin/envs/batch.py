@@ -9,8 +9,9 @@ itself.
 
 The path of a step. ``GripperControlEnv.step`` and ``GripperControlVectorEnv.step`` check the
 shape of the actions (:func:`~softtwin.envs.settings.check_actions`) and call
-:meth:`GripperBatch.step`, which refuses a NaN action before anything moves, refills the sensor
-noise of rows that used up their block, packs the kernel's arrays
+:meth:`GripperBatch.step` (the single environment :meth:`GripperBatch.step_small`, the same
+call with its arguments kept from step to step), which refuses a NaN action before anything
+moves, refills the sensor noise of rows that used up their block, packs the kernel's arrays
 (:func:`softtwin.engine.rollout.kernel_arguments`) and hands the batch to the engine once:
 :func:`softtwin.engine.threads.run_blocks` runs :func:`~softtwin.envs.kernels._vector_step_blocks`
 on one thread, on several (a numba parallel region or the engine's pool), each call doing the
@@ -32,7 +33,7 @@ import numpy as np
 from numba import njit
 
 from softtwin.engine.rollout import GripperState, advance, kernel_arguments
-from softtwin.engine.threads import run_blocks
+from softtwin.engine.threads import BLOCK, run_blocks
 from softtwin.envs.kernels import (
     _NO_NOISE,
     _NO_POS,
@@ -107,6 +108,8 @@ class GripperBatch:
         self._obs = np.zeros((n, s.obs_size), dtype=np.float32)
         self._no_reset = np.zeros(n, dtype=bool)
         self._step_args = None  # see _step_arguments
+        self._small_call = None  # see step_small
+        self._action_in = np.zeros((n, p))  # step_small's copy of the actions
         self._target_map = np.asarray(
             a.pump_of if s.target_per == "pump" else np.arange(f), dtype=np.int64
         )
@@ -252,6 +255,54 @@ class GripperBatch:
         if self.sensors is not None:
             self.sensors.apply(out.obs, stepped=True)
         return int(sum(done_rows))
+
+    def step_small(
+        self,
+        action: np.ndarray,
+        rngs_of_rows: RowsRngs,
+        out: StepArrays,
+        done: np.ndarray,
+        max_steps: int = NO_TIME_LIMIT,
+    ) -> int:
+        """:meth:`step` on the calling thread, for a batch never split over threads (the
+        single environment's batch of one); the same numbers.
+
+        The actions are copied into the batch's own float64 array (exactly: the step computes in
+        float64) and the compiled call's whole argument tuple, ``out`` and ``done`` included, is
+        made once and kept, so that a step pays the call and little else. ``out`` and ``done``
+        should be the same arrays from step to step (another pair makes the tuple again). A
+        subclass that overrides :meth:`step` is stepped by its own :meth:`step`.
+
+        Parameters
+        ----------
+        action : array_like
+            (N, P) actions in [-1, 1], or anything that broadcasts to (N, P) (a (P,) array).
+        rngs_of_rows, out, done, max_steps
+            As in :meth:`step`.
+
+        Returns
+        -------
+        int
+            How many grippers are done.
+        """
+        if type(self).step is not GripperBatch.step:  # a tier with its own step takes it
+            return self.step(
+                np.reshape(action, self.action.shape), rngs_of_rows, out, done, max_steps
+            )
+        buf = self._action_in
+        buf[...] = action
+        self._raise_nan(_first_nan(buf))
+        self._noise_for(rngs_of_rows)  # refills used-up blocks in place
+        head, rest = self._step_arguments(max_steps)
+        c = self._small_call
+        if c is None or c[0] is not head or c[1] is not out or c[2] is not done:
+            noise, pos = self._noise_for(rngs_of_rows)
+            args = (0, -(-self.n // BLOCK), buf, *head, noise, pos, *rest, *out, done)
+            c = self._small_call = (head, out, done, args)
+        n_done = _vector_step_blocks(*c[3])
+        if self.sensors is not None:
+            self.sensors.apply(out.obs, stepped=True)
+        return int(n_done)
 
     def _step_arguments(self, max_steps: int) -> tuple:
         """The compiled step's arguments before and after the noise block, made once.

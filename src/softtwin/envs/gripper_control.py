@@ -17,7 +17,7 @@ from gymnasium import spaces
 
 from softtwin.checks import whole_number
 from softtwin.config import GripperConfig
-from softtwin.envs.inputs import checked_actions, checked_target_option
+from softtwin.envs.inputs import checked_action, checked_target_option
 from softtwin.envs.kernels import F_TERMINATED, V_REWARD, StepArrays, step_info
 from softtwin.envs.physical import make_batch
 from softtwin.envs.settings import make_settings, reset_options
@@ -241,8 +241,8 @@ class GripperControlEnv(gym.Env):
                 "GripperControlEnv: the episode has terminated; call reset() before step()"
             )
         out = self._out
-        self._batch.step(
-            checked_actions(action, self._action_shape, "GripperControlEnv"),
+        self._batch.step_small(
+            checked_action(action, self._action_shape, "GripperControlEnv"),
             self._rngs,
             out,
             self._done,

@@ -32,7 +32,7 @@ from softtwin.envs.kernels import (
     F_TRUNCATED,
     STEP_INFO_KEYS,
     V_REWARD,
-    StepArrays,
+    StepArrayPool,
     step_info,
 )
 from softtwin.envs.physical import make_batch
@@ -78,9 +78,11 @@ class GripperControlVectorEnv(VectorEnv):
       ``time``, ``cycles`` (N, F) after a step (each with its ``_<key>`` mask, all True; the
       reward terms of a sub-environment being reset are 0), and ``target``, ``cycles``,
       ``softening`` after a reset. ``reset(options=...)`` takes the single environment's options;
-      ``"target"`` may also be an (N, F) array, one row per sub-environment. Every array a
-      step returns is new (none is reused by a later step); the per-env scalars of a step
-      (rewards, their terms, errors, time; the bool flags) are rows of one fresh 2-D block each.
+      ``"target"`` may also be an (N, F) array, one row per sub-environment. No array a step
+      returns is written by a later step while anything still refers to it; the memory of
+      arrays the caller has let go of is used again
+      (:class:`~softtwin.envs.kernels.StepArrayPool`). The per-env scalars of a step (rewards,
+      their terms, errors, time; the bool flags) are rows of one 2-D block each.
     - **render** (``render_mode="rgb_array"``) returns a tuple of frames of the first
       ``RENDER_MAX_ENVS`` (4) sub-environments, each ``render_height`` x ``render_width``.
     - ``dt`` is the control period, s per step; ``metadata["render_fps"]`` is 1 / dt.
@@ -162,7 +164,7 @@ class GripperControlVectorEnv(VectorEnv):
         self._done = np.zeros(n, dtype=bool)  # written by a step, then swapped with _autoreset
         self._n_autoreset = 0
         self._action_shape = (n, s.n_pumps)
-        self._out_shape = (n, s.obs_size, s.n_pumps, s.n_fingers)
+        self._out = StepArrayPool(n, s.obs_size, s.n_pumps, s.n_fingers)
         self._started = False
         self._drawings: list = []
 
@@ -233,8 +235,8 @@ class GripperControlVectorEnv(VectorEnv):
         if not self._started:
             raise RuntimeError("GripperControlVectorEnv: call reset() before step()")
         acts = checked_actions(actions, self._action_shape, "GripperControlVectorEnv", vector=True)
-        # fresh arrays every step (a caller may keep them)
-        out = StepArrays.empty(*self._out_shape)
+        # arrays no caller holds (a caller may keep those of earlier steps)
+        out = self._out.take()
         if self._n_autoreset == 0:
             n_done = self._batch.step(
                 acts, self._rows_rngs, out, self._done, self.max_episode_steps

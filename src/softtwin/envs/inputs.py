@@ -20,7 +20,13 @@ import numpy as np
 
 from softtwin.envs.settings import check_actions
 
-__all__ = ["ACTION_TOLERANCE", "checked_actions", "checked_target_option", "no_options"]
+__all__ = [
+    "ACTION_TOLERANCE",
+    "checked_action",
+    "checked_actions",
+    "checked_target_option",
+    "no_options",
+]
 
 #: How far past +-1 an action entry may lie and still be taken (as +-1): the rounding of a
 #: float32 cast or of float64 arithmetic near the bounds (1 + 1e-6 is about 8 float32 units in
@@ -100,6 +106,41 @@ wrap the environment in gymnasium.wrappers.ClipAction to clip unbounded actions 
     if not ok:
         _refuse_range(a, env, vector)
     return a
+
+
+def checked_action(action, shape: tuple[int, ...], env: str = "GripperControlEnv"):
+    """:func:`checked_actions` for a single environment's action, taking a float array of the
+    action space's shape (P,) as it is (after the range test) without the general path's
+    conversions; anything else goes through :func:`checked_actions`.
+
+    Parameters
+    ----------
+    action : array_like
+        The action given to ``step``.
+    shape : tuple of int
+        (1, P).
+    env : str, optional
+        The environment's name, put in the messages.
+
+    Returns
+    -------
+    numpy.ndarray
+        Float actions of shape (P,) or ``shape``, each entry in [-1, 1] up to
+        :data:`ACTION_TOLERANCE`.
+
+    Raises
+    ------
+    ValueError
+        As :func:`checked_actions`.
+    """
+    if (
+        type(action) is np.ndarray
+        and action.dtype.kind == "f"
+        and action.shape == shape[1:]
+        and all(-_ACTION_LIMIT <= x <= _ACTION_LIMIT for x in action.tolist())
+    ):
+        return action
+    return checked_actions(action, shape, env)
 
 
 def _refuse_range(a: np.ndarray, env: str, vector: bool) -> None:

@@ -17,6 +17,7 @@ freezes into the compiled loops.
 
 from __future__ import annotations
 
+import sys
 from typing import NamedTuple
 
 import numpy as np
@@ -30,6 +31,7 @@ __all__ = [
     "FLAG_ROWS",
     "STEP_INFO_KEYS",
     "StepArrays",
+    "StepArrayPool",
     "step_info",
 ]
 
@@ -125,6 +127,72 @@ class StepArrays(NamedTuple):
             np.empty((N_FLAGS, m), dtype=bool)[:, :n],
             np.empty((n, p)),
             np.empty((n, f), dtype=np.int64),
+        )
+
+
+class StepArrayPool:
+    """Fresh-looking :class:`StepArrays` for every step of N grippers without fresh memory for
+    every step.
+
+    All five arrays of a step are views of one buffer. A buffer is used again only when no
+    array of the step it served is alive any more (its reference count shows nothing but the
+    pool holds it): a caller who keeps any array of a step (``obs``, a row of ``info``, ...)
+    keeps its numbers, and the next step gets another buffer. A caller who drops them, as a
+    training loop does after copying them into its own buffers, gets the same memory back
+    instead of pages the system must map and zero (for 4096 grippers about half a megabyte a
+    step, some 15 us). At most :attr:`SIZE` buffers are kept; when all are in use a new one
+    replaces the oldest.
+
+    Parameters
+    ----------
+    n, d, p, f : int
+        Grippers, observation entries, pumps and fingers (as :meth:`StepArrays.empty`).
+    """
+
+    #: Buffers kept for reuse.
+    SIZE = 2
+    #: References to a free buffer seen by ``sys.getrefcount`` in :meth:`take`: the pool's
+    #: list, the loop variable and the call's argument.
+    _FREE_REFS = 3
+
+    def __init__(self, n: int, d: int, p: int, f: int):
+        m = n + 8  # the padding of StepArrays.empty
+        sizes = (n * d * 4, N_VALUES * m * 8, N_FLAGS * m, n * p * 8, n * f * 8)
+        self._offsets = []
+        total = 0
+        for size in sizes:
+            self._offsets.append(total)
+            total += -(-size // 64) * 64  # each array starts 64 bytes after the previous one
+        self._shape = (n, d, p, f)
+        self._nbytes = total
+        self._buffers: list[np.ndarray] = []
+
+    def take(self) -> StepArrays:
+        """The arrays of the next step, in a buffer no live array uses (uninitialised)."""
+        for buf in self._buffers:
+            if sys.getrefcount(buf) <= self._FREE_REFS:
+                return self._views(buf)
+        # the buffer itself, not a view of it: numpy points every view at the array owning the
+        # memory, so this array's count is the one that sees them
+        buf = np.empty(self._nbytes, dtype=np.uint8)
+        if len(self._buffers) >= self.SIZE:
+            self._buffers.pop(0)
+        self._buffers.append(buf)
+        return self._views(buf)
+
+    def __getstate__(self):
+        return {**self.__dict__, "_buffers": []}  # scratch: not worth pickling
+
+    def _views(self, buf: np.ndarray) -> StepArrays:
+        n, d, p, f = self._shape
+        m = n + 8
+        o = self._offsets
+        return StepArrays(
+            buf[o[0] : o[0] + n * d * 4].view(np.float32).reshape(n, d),
+            buf[o[1] : o[1] + N_VALUES * m * 8].view(np.float64).reshape(N_VALUES, m)[:, :n],
+            buf[o[2] : o[2] + N_FLAGS * m].view(np.bool_).reshape(N_FLAGS, m)[:, :n],
+            buf[o[3] : o[3] + n * p * 8].view(np.float64).reshape(n, p),
+            buf[o[4] : o[4] + n * f * 8].view(np.int64).reshape(n, f),
         )
 
 
@@ -517,6 +585,132 @@ def _vector_observe(
     )
 
 
+@njit(cache=True, inline="always")
+def _step_rows(
+    theta,
+    omega,
+    pressure,
+    target,
+    action,
+    max_pressure,
+    omega_limit,
+    weights,
+    dt,
+    noise,
+    noise_pos,
+    noise_std,
+    low,
+    high,
+    w_cmd,
+    cycles,
+    elapsed,
+    max_steps,
+    resetting,
+    obs,
+    values,
+    flags,
+    motor,
+    cycles_out,
+    done,
+    f,
+    p,
+):  # pragma: no cover - numba
+    """:func:`_vector_step` for ``f`` fingers and ``p`` pumps: one pass over the grippers, each
+    gripper's rewards (the operations of :func:`_vector_reward_rows`, in its order), observation
+    (:func:`_observe_rows`'s) and step rows (:func:`_vector_observe_rows`'s) before the next."""
+    w_track = -weights[R_TRACKING] * dt
+    w_spread = -weights[R_SPREAD] * dt
+    w_effort = -weights[R_EFFORT] * dt
+    w_over = -weights[R_OVER_PRESSURE]
+    w_unstable = -weights[R_UNSTABLE]
+    with_noise = noise.shape[0] > 0
+    n_noisy = 2 * f + p
+    n_done = 0
+    for r in range(theta.shape[0]):
+        # ---- rewards and terminations
+        err = 0.0
+        th_lo = np.inf
+        th_hi = -np.inf
+        finite = True
+        fast = False
+        for i in range(f):
+            th = theta[r, i]
+            om = omega[r, i]
+            finite = finite and np.isfinite(th) and np.isfinite(om)
+            err += abs(th - target[r, i])
+            th_lo = min(th_lo, th)
+            th_hi = max(th_hi, th)
+            fast = fast or abs(om) > omega_limit
+        effort = 0.0
+        over = False
+        for j in range(p):
+            pj = pressure[r, j]
+            ok = np.isfinite(pj)
+            finite = finite and ok
+            over = over or (ok and pj >= max_pressure[j])
+            effort += action[r, j] * action[r, j]
+        e = err / f
+        u = effort / p
+        e = e if finite else 0.0
+        spread = (th_hi - th_lo) if finite else 0.0
+        bad = fast or not finite
+        t0 = w_track * e
+        t1 = w_spread * spread
+        t2 = w_effort * u
+        t3 = w_over if over else 0.0
+        t4 = w_unstable if bad else 0.0
+        elapsed[r] += 1
+        skip = resetting[r]
+        if skip:
+            for k in range(N_VALUES):
+                if k != V_TIME:
+                    values[k, r] = 0.0
+            flags[F_TERMINATED, r] = False
+            flags[F_OVER_PRESSURE, r] = False
+            flags[F_UNSTABLE, r] = False
+        else:
+            values[R_TRACKING, r] = t0
+            values[R_SPREAD, r] = t1
+            values[R_EFFORT, r] = t2
+            values[R_OVER_PRESSURE, r] = t3
+            values[R_UNSTABLE, r] = t4
+            values[V_REWARD, r] = t0 + t1 + t2 + t3 + t4
+            values[V_TRACKING_ERROR, r] = e
+            values[V_SPREAD, r] = spread
+            flags[F_TERMINATED, r] = over or bad
+            flags[F_OVER_PRESSURE, r] = over
+            flags[F_UNSTABLE, r] = bad
+        # ---- observation
+        q = noise_pos[r] if with_noise else 0
+        for c in range(3 * f + p):
+            if c < f:
+                v = theta[r, c]
+            elif c < 2 * f:
+                v = omega[r, c - f]
+            elif c < 2 * f + p:
+                v = pressure[r, c - 2 * f]
+            else:
+                v = target[r, c - 2 * f - p]
+            if with_noise and c < n_noisy:
+                v = v + noise[r, q, c] * noise_std[c]
+            v = 0.0 if v != v else v
+            obs[r, c] = min(max(np.float32(v), low[c]), high[c])
+        if with_noise:
+            noise_pos[r] += 1
+        t = elapsed[r]
+        values[V_TIME, r] = t * dt
+        trunc = t >= max_steps
+        flags[F_TRUNCATED, r] = trunc
+        d = flags[F_TERMINATED, r] or trunc
+        done[r] = d
+        n_done += 1 if d else 0
+        for j in range(p):
+            motor[r, j] = 0.0 if skip else w_cmd[r, j, 0]
+        for i in range(f):
+            cycles_out[r, i] = cycles[r, i]
+    return n_done
+
+
 @njit(cache=True)
 def _vector_step(
     theta,
@@ -545,9 +739,45 @@ def _vector_step(
     cycles_out,
     done,
 ):  # pragma: no cover - numba
-    """Both phases of a step in one call (a step without resets): returns the number of rows
-    done."""
-    _vector_reward_rows(
+    """Both phases of a step in one call (a step without resets, or with ``resetting`` rows
+    reported as :func:`_vector_rewards` reports them): the numbers of :func:`_vector_rewards`
+    followed by :func:`_vector_observe`, bit for bit, in one pass over the grippers. Returns the
+    number of rows done."""
+    f = theta.shape[1]
+    p = pressure.shape[1]
+    # the paper preset's sizes as constants: the compiler unrolls the loops over a gripper's
+    # fingers and pumps, and the step takes about 3/4 of the time
+    if f == 2 and p == 1:
+        return _step_rows(
+            theta,
+            omega,
+            pressure,
+            target,
+            action,
+            max_pressure,
+            omega_limit,
+            weights,
+            dt,
+            noise,
+            noise_pos,
+            noise_std,
+            low,
+            high,
+            w_cmd,
+            cycles,
+            elapsed,
+            max_steps,
+            resetting,
+            obs,
+            values,
+            flags,
+            motor,
+            cycles_out,
+            done,
+            2,
+            1,
+        )
+    return _step_rows(
         theta,
         omega,
         pressure,
@@ -557,16 +787,6 @@ def _vector_step(
         omega_limit,
         weights,
         dt,
-        elapsed,
-        resetting,
-        values,
-        flags,
-    )
-    return _vector_observe_rows(
-        theta,
-        omega,
-        pressure,
-        target,
         noise,
         noise_pos,
         noise_std,
@@ -576,7 +796,6 @@ def _vector_step(
         cycles,
         elapsed,
         max_steps,
-        dt,
         resetting,
         obs,
         values,
@@ -584,6 +803,8 @@ def _vector_step(
         motor,
         cycles_out,
         done,
+        f,
+        p,
     )
 
 
