@@ -210,7 +210,8 @@ def physical_run(
     n_t = u.shape[2]
     h = dt / n_sub
     shared = u.shape[0] == 1
-    width = lanes
+    # a call with fewer samples allocates only as many lanes
+    width = min(lanes, max(hi - lo, 1))
     n, p_amb, t_mem = glob[0], glob[1], glob[2]
     floor = _pn.ABS_FLOOR
     # state rows: pump j at 3 j (travel, line, rate memory), finger i at 3 P + 7 i
