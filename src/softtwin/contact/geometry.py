@@ -197,32 +197,15 @@ def circle_contact_point(bx, by, dx, dy, nx, ny, length, theta, cx, cy, radius):
 
 
 @njit(cache=True)
-def _box_candidate(
-    bx,
-    by,
-    dx,
-    dy,
-    nx,
-    ny,
-    length,
-    theta,
-    s,
-    cx,
-    cy,
-    cos_a,
-    sin_a,
-    hx,
-    hy,
-    best,
-    best_s,
-    best_gx,
-    best_gy,
-):
-    px, py = arc_point(bx, by, dx, dy, nx, ny, length, theta, s)
-    sd, gx, gy = box_sdf(px, py, cx, cy, cos_a, sin_a, hx, hy)
-    if sd < best:
+def _box_candidate(arc, box, s, best):
+    """``best`` (sd, s, gx, gy) or, if it comes closer to the box, the arc's point at ``s``
+    (``arc``: the leading arguments of :func:`arc_point`; ``box``: those of :func:`box_sdf`
+    after the point)."""
+    px, py = arc_point(arc[0], arc[1], arc[2], arc[3], arc[4], arc[5], arc[6], arc[7], s)
+    sd, gx, gy = box_sdf(px, py, box[0], box[1], box[2], box[3], box[4], box[5])
+    if sd < best[0]:
         return sd, s, gx, gy
-    return best, best_s, best_gx, best_gy
+    return best
 
 
 @njit(cache=True)
@@ -237,52 +220,11 @@ def box_contact_point(bx, by, dx, dy, nx, ny, length, theta, cx, cy, cos_a, sin_
     while the centre line is outside (penetration below the half-thickness w) and a close
     approximation deeper in.
     """
-    best = 1e300
-    best_s = 0.0
-    best_gx = 0.0
-    best_gy = 0.0
-    best, best_s, best_gx, best_gy = _box_candidate(
-        bx,
-        by,
-        dx,
-        dy,
-        nx,
-        ny,
-        length,
-        theta,
-        0.0,
-        cx,
-        cy,
-        cos_a,
-        sin_a,
-        hx,
-        hy,
-        best,
-        best_s,
-        best_gx,
-        best_gy,
-    )
-    best, best_s, best_gx, best_gy = _box_candidate(
-        bx,
-        by,
-        dx,
-        dy,
-        nx,
-        ny,
-        length,
-        theta,
-        length,
-        cx,
-        cy,
-        cos_a,
-        sin_a,
-        hx,
-        hy,
-        best,
-        best_s,
-        best_gx,
-        best_gy,
-    )
+    arc = (bx, by, dx, dy, nx, ny, length, theta)
+    box = (cx, cy, cos_a, sin_a, hx, hy)
+    best = (1e300, 0.0, 0.0, 0.0)
+    best = _box_candidate(arc, box, 0.0, best)
+    best = _box_candidate(arc, box, length, best)
     for k in range(4):
         ex = hx if k == 0 or k == 3 else -hx
         ey = hy if k < 2 else -hy
@@ -290,27 +232,7 @@ def box_contact_point(bx, by, dx, dy, nx, ny, length, theta, cx, cy, cos_a, sin_
         kx = cx + cos_a * ex - sin_a * ey
         ky = cy + sin_a * ex + cos_a * ey
         s = closest_on_arc(bx, by, dx, dy, nx, ny, length, theta, kx, ky)
-        best, best_s, best_gx, best_gy = _box_candidate(
-            bx,
-            by,
-            dx,
-            dy,
-            nx,
-            ny,
-            length,
-            theta,
-            s,
-            cx,
-            cy,
-            cos_a,
-            sin_a,
-            hx,
-            hy,
-            best,
-            best_s,
-            best_gx,
-            best_gy,
-        )
+        best = _box_candidate(arc, box, s, best)
         # side k: outward normal (+x, +y, -x, -y of the box frame)
         lx = 1.0 if k == 0 else (-1.0 if k == 2 else 0.0)
         ly = 1.0 if k == 1 else (-1.0 if k == 3 else 0.0)
@@ -322,28 +244,8 @@ def box_contact_point(bx, by, dx, dy, nx, ny, length, theta, cx, cy, cos_a, sin_
             if phi < 0.0:
                 phi += 2.0 * math.pi
             if phi <= theta:
-                best, best_s, best_gx, best_gy = _box_candidate(
-                    bx,
-                    by,
-                    dx,
-                    dy,
-                    nx,
-                    ny,
-                    length,
-                    theta,
-                    phi * length / theta,
-                    cx,
-                    cy,
-                    cos_a,
-                    sin_a,
-                    hx,
-                    hy,
-                    best,
-                    best_s,
-                    best_gx,
-                    best_gy,
-                )
-    return best, best_s, -best_gx, -best_gy
+                best = _box_candidate(arc, box, phi * length / theta, best)
+    return best[0], best[1], -best[2], -best[3]
 
 
 # ------------------------------------------------------------------------ numpy (over samples)
