@@ -357,41 +357,39 @@ def _friction(fn, mu, eps, u, a1, a2, c1, c2, x, g, h, want, n):
 
 
 @njit(cache=True, inline="always")
-def _objective(
-    x,
-    x_pred,
-    mdiag,
-    n_f,
-    u,
-    vbz,
-    fn,
-    ux,
-    uy,
-    jt,
-    qa,
-    qb,
-    vx0,
-    vy0,
-    palm_fn,
-    qpa,
-    qpb,
-    sup_n,
-    mu,
-    support_mu,
-    eps,
-    fixed,
-    a1,
-    a2,
-    g,
-    h,
-    want,
-):
+def _objective(x, prob, a1, a2, g, h, want):
     """Objective of the implicit step at ``x``; its gradient ``g`` and Hessian ``h`` if ``want``.
 
     Unknowns x = (omega_0 .. omega_{F-1}, vx, vy, vz). Its minimum is the implicit momentum
     balance: inertia about the prediction, the normal forces' linearised stiffness and damping
     (quadratic, k_n u^2 and c_n u per contact) and the friction potentials (convex).
+    ``prob`` holds what does not change during the solve: (x_pred, mdiag, n_f, u, vbz, fn, ux,
+    uy, jt, qa, qb, vx0, vy0, palm_fn, qpa, qpb, sup_n, mu, support_mu, eps, fixed), named as in
+    :func:`contact_solve`; ``a1``, ``a2`` are scratch rows (F + 3,).
     """
+    (
+        x_pred,
+        mdiag,
+        n_f,
+        u,
+        vbz,
+        fn,
+        ux,
+        uy,
+        jt,
+        qa,
+        qb,
+        vx0,
+        vy0,
+        palm_fn,
+        qpa,
+        qpb,
+        sup_n,
+        mu,
+        support_mu,
+        eps,
+        fixed,
+    ) = prob
     n = n_f + 3
     ix, iy, iz = n_f, n_f + 1, n_f + 2
     if want:
@@ -564,6 +562,29 @@ def contact_solve(
         x[iy] = vy0
         x[iz] = vz0
     tol = 1e-6 * eps
+    prob = (
+        x_pred,
+        mdiag,
+        n_f,
+        u,
+        vbz,
+        fn,
+        ux,
+        uy,
+        jt,
+        qa,
+        qb,
+        vx0,
+        vy0,
+        palm_fn,
+        qpa,
+        qpb,
+        sup_n,
+        mu,
+        support_mu,
+        eps,
+        fixed,
+    )
     # an object resting on its support most likely stays there: try that first
     constrained = (not fixed) and z <= 0.0 and n_sup > 0.0
     new_sup = 0.0
@@ -571,35 +592,7 @@ def contact_solve(
         if constrained:
             x[iz] = 0.0
         for _it in range(MAX_NEWTON):
-            phi = _objective(
-                x,
-                x_pred,
-                mdiag,
-                n_f,
-                u,
-                vbz,
-                fn,
-                ux,
-                uy,
-                jt,
-                qa,
-                qb,
-                vx0,
-                vy0,
-                palm_fn,
-                qpa,
-                qpb,
-                sup_n,
-                mu,
-                support_mu,
-                eps,
-                fixed,
-                a1,
-                a2,
-                g,
-                h,
-                True,
-            )
+            phi = _objective(x, prob, a1, a2, g, h, True)
             if constrained:
                 g[iz] = 0.0
                 for q in range(n):
@@ -630,35 +623,7 @@ def contact_solve(
             for _ls in range(40 if big >= 0.1 * eps else 0):
                 for r in range(n):
                     sq[_TRIAL, 0, r] = x[r] + a * step[r]
-                trial = _objective(
-                    sq[_TRIAL, 0],
-                    x_pred,
-                    mdiag,
-                    n_f,
-                    u,
-                    vbz,
-                    fn,
-                    ux,
-                    uy,
-                    jt,
-                    qa,
-                    qb,
-                    vx0,
-                    vy0,
-                    palm_fn,
-                    qpa,
-                    qpb,
-                    sup_n,
-                    mu,
-                    support_mu,
-                    eps,
-                    fixed,
-                    a1,
-                    a2,
-                    g,
-                    h,
-                    False,
-                )
+                trial = _objective(sq[_TRIAL, 0], prob, a1, a2, g, h, False)
                 if trial <= phi + 1e-4 * a * slope:
                     break
                 a *= 0.5
@@ -669,35 +634,7 @@ def contact_solve(
         new_sup = 0.0
         if constrained:
             # the support's force balances the free z-residual at the constrained solution
-            _objective(
-                x,
-                x_pred,
-                mdiag,
-                n_f,
-                u,
-                vbz,
-                fn,
-                ux,
-                uy,
-                jt,
-                qa,
-                qb,
-                vx0,
-                vy0,
-                palm_fn,
-                qpa,
-                qpb,
-                sup_n,
-                mu,
-                support_mu,
-                eps,
-                fixed,
-                a1,
-                a2,
-                g,
-                h,
-                True,
-            )
+            _objective(x, prob, a1, a2, g, h, True)
             new_sup = g[iz] / u
             if new_sup >= 0.0:
                 break
