@@ -87,6 +87,7 @@ from softtwin.contact.state import (
     ContactState,
 )
 from softtwin.engine.physical import PhysicalState
+from softtwin.engine.physical import _args as _kernel_args
 from softtwin.engine.threads import BLOCK, run_blocks
 from softtwin.model import material as _mat
 from softtwin.model import mechanics as _mech
@@ -515,14 +516,6 @@ def physical_contact_run(
                     o_s[OBJ_ZB] += us * vbz
 
 
-def _kernel_args(arrays: PhysicalArrays):
-    glob = np.array([arrays.n, arrays.p_amb, arrays.travel_memory])
-    tab = np.ascontiguousarray(
-        np.stack([arrays.table_speed, arrays.table_sigma_k, arrays.table_sigma_c])
-    )
-    return np.ascontiguousarray(arrays.pump), np.ascontiguousarray(arrays.finger), glob, tab
-
-
 def physical_contact_advance(
     arrays: PhysicalArrays,
     xi: np.ndarray,
@@ -600,7 +593,7 @@ def physical_contact_advance(
         np.zeros((n_s, len(OBJ_RECORDED), t_rec)),
         np.zeros((n_s, n_f, t_rec)),
     )
-    pp, fp, glob, tab = _kernel_args(arrays)
+    pp, fp, glob, tab = _kernel_args(arrays)  # packed as for the tier's own kernel
     c = contact.arrays
     lay, op = np.array(c.layout), np.array(c.obj)
     args = (pp, fp, glob, tab, xi, state.pump, state.finger, state.spread, u, goal, lift)
