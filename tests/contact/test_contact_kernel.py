@@ -11,6 +11,7 @@ from hypothesis import example, given, settings
 from hypothesis import strategies as hs
 
 import softtwin as st
+from softtwin.contact.forces import SHAPE_CIRCLE, finger_contact
 from softtwin.contact.objects import make_object
 from softtwin.contact.params import contact_arrays
 from softtwin.contact.state import ContactState
@@ -18,6 +19,13 @@ from softtwin.engine.rollout import GripperState, advance
 from softtwin.model.command import plan_grasp
 from softtwin.model.params import GripperArrays
 from softtwin.model.uncertainty import standard_draws
+
+
+def _still_contact(layout_row, theta, ox, oy, k):
+    """finger_contact of a finger at rest on a still 30 mm cylinder at (ox, oy), undamped."""
+    return finger_contact(
+        *layout_row, theta, 0.0, SHAPE_CIRCLE, ox, oy, 0.0, 0.0, 0.03, 1.0, 0.0, 0.0, 0.0, k, 0.0
+    )
 
 
 def rollout(
@@ -110,29 +118,11 @@ def test_symmetric_grasp_of_a_centred_cylinder_pushes_it_nowhere(paper):
     # at rest, but for the creep that regularised friction allows (below eps)
     assert np.hypot(c.obj[0, 2], c.obj[0, 3]) < cfg.contact.slip_velocity
     # the normals are mirror images: x components opposite, y components equal
-    from softtwin.contact.forces import finger_contact
-
     g = _g
     normals = []
     ca = contact_arrays(cfg, obj)
     for i in range(2):
-        fn, ux, uy, *_ = finger_contact(
-            *ca.layout[i],
-            g.theta[0, i],
-            0.0,
-            0,
-            c.obj[0, 0],
-            c.obj[0, 1],
-            0.0,
-            0.0,
-            0.03,
-            1.0,
-            0.0,
-            0.0,
-            0.0,
-            ca.field("k"),
-            0.0,
-        )
+        fn, ux, uy, *_ = _still_contact(ca.layout[i], g.theta[0, i], *c.obj[0, :2], ca.field("k"))
         normals.append((ux, uy))
     assert normals[0][0] == pytest.approx(-normals[1][0], abs=1e-12)
     assert normals[0][1] == pytest.approx(normals[1][1], abs=1e-12)
@@ -183,25 +173,8 @@ def test_contact_never_adds_energy(paper):
     part = np.zeros((1, 1, 450))
     part[0, 0, :300] = 2 * math.pi
     g, c, _ = rollout(cfg, obj, part, np.where(part > 0, a.stroke[0], 0.0), np.zeros((1, 2, 2)))
-    from softtwin.contact.forces import finger_contact
-
     for i in range(2):  # the penetration at the end, from the geometry
-        d = finger_contact(
-            *ca.layout[i],
-            g.theta[0, i],
-            0.0,
-            0,
-            *ca.start,
-            0.0,
-            0.0,
-            0.03,
-            1.0,
-            0.0,
-            0.0,
-            0.0,
-            k,
-            0.0,
-        )[5]
+        d = _still_contact(ca.layout[i], g.theta[0, i], *ca.start, k)[5]
         assert d > 1e-4
         net = c.work[0, i, 0] - c.work[0, i, 1]
         assert net == pytest.approx(0.4 * k * d**2.5, rel=1e-4)
