@@ -151,10 +151,17 @@ def _count_cycles(th, i, armed, cycles, n_eff, threshold):
     n_eff[:, i] += done
 
 
-def _coefficients(z_nom, xi_z, xi_w, sz, sw, c, wn_nom, gain, soft):
-    zeta = np.maximum(z_nom + sz * c * xi_z, ZETA_FLOOR_FRACTION * z_nom)
-    wn = np.maximum(wn_nom + sw * c * xi_w, WN_FLOOR_FRACTION * wn_nom)
-    return wn_nom**2 * gain, 2 * zeta * wn, soft * wn * wn
+def _coefficients(fpar, i, j, direction, xi, sz, sw, soft):
+    """(a0, c, k) of finger ``i`` on pump ``j`` per sample: the input gain wn_nom^2 G, the
+    damping 2 zeta wn and the stiffness soft wn^2, with the spreads ``sz``, ``sw`` (S, P) of
+    zeta and wn at the pumps' speeds and the softening factors ``soft`` (S, F)."""
+    load = direction[:, j] > 0
+    z_nom = np.where(load, fpar[FINGER_ZETA_LOAD, i], fpar[FINGER_ZETA_UNLOAD, i])
+    c = fpar[FINGER_SPREAD_SCALE, i]
+    wn_nom = fpar[FINGER_WN_NOM, i]
+    zeta = np.maximum(z_nom + sz[:, j] * c * xi[:, i, XI_ZETA], ZETA_FLOOR_FRACTION * z_nom)
+    wn = np.maximum(wn_nom + sw[:, j] * c * xi[:, i, XI_WN], WN_FLOOR_FRACTION * wn_nom)
+    return wn_nom**2 * fpar[FINGER_GAIN, i], 2 * zeta * wn, soft[:, i] * wn * wn
 
 
 def _rk4_contact(
@@ -320,40 +327,11 @@ def _contact_substep(
             run_p = _pressure(p0, w, *args, np.minimum(t0, tj))
             p_st = np.where(t0 <= tj, run_p, _pressure(run_p, 0.0, *args, np.maximum(t0 - tj, 0.0)))
             t_run = np.clip(tj - t0, 0.0, u)
-            th, om, ix, iy, w1 = _rk4_contact(
-                th0[:, i],
-                om0[:, i],
-                t_run,
-                p_st,
-                w,
-                *args,
-                a0[:, i],
-                fcd[:, i],
-                fks[:, i],
-                k2[i],
-                k3[i],
-                lay[i],
-                inv_j[i],
-                body,
-            )
+            finger = (a0[:, i], fcd[:, i], fks[:, i], k2[i], k3[i], lay[i], inv_j[i], body)
+            th, om, ix, iy, w1 = _rk4_contact(th0[:, i], om0[:, i], t_run, p_st, w, *args, *finger)
             px, py = px + ix, py + iy
             p_mid = _pressure(p_st, w, *args, t_run)
-            th, om, ix, iy, w2 = _rk4_contact(
-                th,
-                om,
-                u - t_run,
-                p_mid,
-                0.0,
-                *args,
-                a0[:, i],
-                fcd[:, i],
-                fks[:, i],
-                k2[i],
-                k3[i],
-                lay[i],
-                inv_j[i],
-                body,
-            )
+            th, om, ix, iy, w2 = _rk4_contact(th, om, u - t_run, p_mid, 0.0, *args, *finger)
             px, py = px + ix, py + iy
             for wseg in (w1, w2):
                 cwork[rows, i, WORK_TAKEN] -= np.minimum(wseg, 0.0)
@@ -476,13 +454,7 @@ def rollout_reference(
         The contact's arguments, described one by one in
         :class:`softtwin.engine.rollout.ContactArgs`.
     """
-    wn_nom, zeta_load, zeta_unload = (
-        fpar[FINGER_WN_NOM],
-        fpar[FINGER_ZETA_LOAD],
-        fpar[FINGER_ZETA_UNLOAD],
-    )
-    gain, theta_max = fpar[FINGER_GAIN], fpar[FINGER_THETA_MAX]
-    k2, k3, spread_scale = fpar[FINGER_K2], fpar[FINGER_K3], fpar[FINGER_SPREAD_SCALE]
+    theta_max, k2, k3 = fpar[FINGER_THETA_MAX], fpar[FINGER_K2], fpar[FINGER_K3]
     B, max_pressure = ppar[PUMP_B], ppar[PUMP_MAX_PRESSURE]
     stroke, inv_tau_leak = ppar[PUMP_STROKE], ppar[PUMP_INV_TAU_LEAK]
     tab_v, tab_sz, tab_sw = table[TABLE_SPEED], table[TABLE_SIGMA_ZETA], table[TABLE_SIGMA_WN]
@@ -510,23 +482,9 @@ def rollout_reference(
             tau, w_eff = _motor_step(phi, w_all, g_all, stroke, h, v_last, direction)
             sz = sigma_at(v_last, tab_v, tab_sz)
             sw = sigma_at(v_last, tab_v, tab_sw)
-            coef = []
-            for i in range(n_f):
-                j = pump_of[i]
-                z_nom = np.where(direction[:, j] > 0, zeta_load[i], zeta_unload[i])
-                coef.append(
-                    _coefficients(
-                        z_nom,
-                        xi[:, i, XI_ZETA],
-                        xi[:, i, XI_WN],
-                        sz[:, j],
-                        sw[:, j],
-                        spread_scale[i],
-                        wn_nom[i],
-                        gain[i],
-                        soft[:, i],
-                    )
-                )
+            coef = [
+                _coefficients(fpar, i, pump_of[i], direction, xi, sz, sw, soft) for i in range(n_f)
+            ]
             near = np.zeros(theta.shape[0], bool)
             if contact:  # samples near the object: fingers and object advance together first
                 near = _contact_near(theta, omega, obj, lay, obj_par, h)
@@ -712,16 +670,7 @@ def rollout_exact_reference(
         Outputs and the softening cache (see ``KernelArgs``); the cache describes the final
         state on return.
     """
-    wn_nom, zeta_load, zeta_unload = (
-        fpar[FINGER_WN_NOM],
-        fpar[FINGER_ZETA_LOAD],
-        fpar[FINGER_ZETA_UNLOAD],
-    )
-    gain, theta_max, spread_scale = (
-        fpar[FINGER_GAIN],
-        fpar[FINGER_THETA_MAX],
-        fpar[FINGER_SPREAD_SCALE],
-    )
+    theta_max = fpar[FINGER_THETA_MAX]
     B, max_pressure, stroke = ppar[PUMP_B], ppar[PUMP_MAX_PRESSURE], ppar[PUMP_STROKE]
     tab_v, tab_sz, tab_sw = table[TABLE_SPEED], table[TABLE_SIGMA_ZETA], table[TABLE_SIGMA_WN]
     d_inf, n_c = spar[SCALAR_D_INF], spar[SCALAR_N_C]
@@ -756,18 +705,7 @@ def rollout_exact_reference(
         sw = sigma_at(v_last, tab_v, tab_sw)
         for i in range(n_f):
             j = pump_of[i]
-            z_nom = np.where(direction[:, j] > 0, zeta_load[i], zeta_unload[i])
-            a0, c, kk = _coefficients(
-                z_nom,
-                xi[:, i, XI_ZETA],
-                xi[:, i, XI_WN],
-                sz[:, j],
-                sw[:, j],
-                spread_scale[i],
-                wn_nom[i],
-                gain[i],
-                soft_now[:, i],
-            )
+            a0, c, kk = _coefficients(fpar, i, j, direction, xi, sz, sw, soft_now)
             th, om = _piece_np(theta[:, i], omega[:, i], d1[:, j], p0[:, j], q[:, j], a0, c, kk)
             th, om = _piece_np(th, om, dt - d1[:, j], pressure[:, j], 0.0, a0, c, kk)
             th, om = _stops(th, om, theta_max[i])
