@@ -12,7 +12,7 @@ residual bend at the end of each release, the written config (``physical_fit.tom
 figure of the trial with the largest measured residual bend and of one without
 (``sysid_physical_fit.png``).
 
-Run (about ten minutes on a shared core)::
+Run (about 25 minutes of CPU; the global search of each physical fit is most of it)::
 
     python examples/physical_fit_real.py --out docs/figures
 """

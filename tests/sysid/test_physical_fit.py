@@ -21,6 +21,7 @@ from softtwin.sysid.physical_fit import (
     material_updates,
     physical_updates,
     release_windows,
+    sobol_starts,
 )
 
 DATA = Path(__file__).parents[2].parent / "shared" / "data" / "asu-softarm"
@@ -95,6 +96,37 @@ def test_a_synthetic_trial_is_recovered():
     assert fit.params["a"] == pytest.approx(PARAMS[0], rel=0.05)
     assert fit.params["delay"] == pytest.approx(0.1, abs=0.03)
     assert fit.residual_predicted[0] == pytest.approx(fit.residual_measured[0], abs=0.005)
+
+
+def test_sobol_starts_cover_the_bounds_and_reproduce():
+    a = sobol_starts(PHYSICAL_PARAMETERS, 64, seed=3)
+    lo = np.array([b[2] for b in PHYSICAL_PARAMETERS])
+    hi = np.array([b[3] for b in PHYSICAL_PARAMETERS])
+    assert a.shape == (64, 9) and np.all(a >= lo) and np.all(a <= hi)
+    np.testing.assert_array_equal(a, sobol_starts(PHYSICAL_PARAMETERS, 64, seed=3))
+    assert not np.array_equal(a, sobol_starts(PHYSICAL_PARAMETERS, 64, seed=4))
+    names = [b[0] for b in PHYSICAL_PARAMETERS]
+    tau = a[:, names.index("tau_v")]  # 0.05 to 50 s: log-spaced, a quarter per decade or so
+    assert 0.15 < np.mean(tau < 0.5) < 0.35 and 0.15 < np.mean(tau > 5.0) < 0.35
+    v = a[:, names.index("v")]  # from 0: uniform
+    assert 0.35 < np.mean(v < 10.0) < 0.65
+
+
+def test_the_global_starts_find_a_stiff_standard_linear_solid():
+    """A finger whose Maxwell branch is ten times its elastic spring (the angle holds while
+    the pressure falls, then creeps back): the seeded global search recovers it, and twice
+    the same."""
+    rng = np.random.default_rng(4)
+    t = np.arange(0.0, 20.0, 0.027)
+    p = pressure_profile(t)
+    truth = (0.006, 12.0, 0.8, 0.0, 0.05, 0.5, 12.0, 0.4, 0.05)
+    y = drive_physical(t, p, truth) + rng.normal(0, 0.002, t.size)
+    fit = fit_physical_trial(t, p, y, n_global=16, seed=1)
+    assert fit.fit_percent > 97.0
+    assert fit.params["v"] * fit.params["tau_v"] == pytest.approx(12.0 * 0.4, rel=0.15)
+    assert fit.params["v"] > 5.0
+    again = fit_physical_trial(t, p, y, n_global=16, seed=1)
+    assert again.params == fit.params
 
 
 def test_release_windows_of_a_square_wave():

@@ -18,7 +18,8 @@ the tier's linear restriction into a chamber growing with the bend, polytropic a
 (r = conductance / V_c, g = chamber_growth / V_c). The sensed angle lags by a delay d. The
 paper tier's fit of the same trials (gain G, wn, zeta_load, zeta_unload, delay) runs through
 :func:`softtwin.engine.driven.drive_fingers`. All are fitted per trial by bounded least
-squares (``scipy.optimize.least_squares``), and scored by fit % overall, fit % over the release
+squares (``scipy.optimize.least_squares``), the physical tier also from seeded Sobol starts over
+its bounds (:func:`sobol_starts`), and scored by fit % overall, fit % over the release
 windows (pressure off), and the residual bend left at the end of each release;
 :func:`identify_physical` writes one trial's air-path fit into a config
 (``softtwin identify --tier physical``).
@@ -48,6 +49,7 @@ __all__ = [
     "material_updates",
     "physical_updates",
     "release_windows",
+    "sobol_starts",
 ]
 
 #: Parameters of the physical fit: name, unit, lower and upper bound.
@@ -58,7 +60,7 @@ PHYSICAL_PARAMETERS = (
     ("h", "-", 0.0, 5.0),
     ("z_y", "rad", 0.02, 1.0),
     ("share", "-", 0.0, 1.0),
-    ("v", "-", 0.0, 10.0),
+    ("v", "-", 0.0, 20.0),
     ("tau_v", "s", 0.05, 50.0),
     ("delay", "s", 0.0, 0.5),
 )
@@ -394,19 +396,53 @@ def _score(tier, names, x, t, p, y, yhat) -> TierFit:
     )
 
 
-def _least_squares(fun, starts, bounds):
+def sobol_starts(bounds, n: int, seed: int = 0) -> np.ndarray:
+    """n scrambled Sobol points over the bounds (seeded, so a fit reproduces), log-spaced for
+    a positive parameter whose bounds span a factor of 100 or more (rates, times).
+
+    Parameters
+    ----------
+    bounds : sequence of (name, unit, lower, upper)
+        Parameter bounds, as :data:`PHYSICAL_PARAMETERS`.
+    n : int
+        Number of points (a power of two keeps the Sobol balance).
+    seed : int, optional
+        Scrambling seed.
+
+    Returns
+    -------
+    ndarray, (n, len(bounds))
+    """
+    from scipy.stats import qmc
+
+    lo = np.array([b[2] for b in bounds], dtype=float)
+    hi = np.array([b[3] for b in bounds], dtype=float)
+    u = qmc.Sobol(len(bounds), seed=seed).random(n)
+    wide = (lo > 0) & (hi >= 100.0 * lo)
+    log_lo, log_hi = np.log(np.where(wide, lo, 1.0)), np.log(np.where(wide, hi, 1.0))
+    return np.where(wide, np.exp(log_lo + u * (log_hi - log_lo)), lo + u * (hi - lo))
+
+
+def _least_squares(fun, starts, bounds, *, n_global=0, seed=0, short_nfev=15, n_polish=3):
+    """Bounded least squares from each start (150 evaluations each); with ``n_global``, also
+    from that many Sobol points over the bounds, each run for ``short_nfev`` evaluations, the
+    best ``n_polish`` of them then run on for 150; the lowest cost wins."""
     from scipy.optimize import least_squares
 
     lo = np.array([b[2] for b in bounds])
     hi = np.array([b[3] for b in bounds])
-    best = None
-    for x0 in starts:
+    scale = np.maximum(hi - lo, 1e-9) * 0.1
+
+    def solve(x0, nfev):
         x0 = np.clip(np.asarray(x0, dtype=float), lo, hi)
-        res = least_squares(fun, x0, bounds=(lo, hi), x_scale=np.maximum(hi - lo, 1e-9) * 0.1,
-                            max_nfev=150)  # fmt: skip
-        if best is None or res.cost < best.cost:
-            best = res
-    return best.x
+        return least_squares(fun, x0, bounds=(lo, hi), x_scale=scale, max_nfev=nfev)
+
+    found = [solve(x0, 150) for x0 in starts]
+    if n_global:
+        short = sorted((solve(x0, short_nfev) for x0 in sobol_starts(bounds, n_global, seed)),
+                       key=lambda r: r.cost)  # fmt: skip
+        found += [solve(r.x, 150) for r in short[:n_polish]]
+    return min(found, key=lambda r: r.cost).x
 
 
 def _gain_guess(p, y) -> float:
@@ -418,7 +454,7 @@ def _gain_guess(p, y) -> float:
 def fit_physical_trial(
     t, pressure, theta, paper: TierFit | None = None, *, air: bool = False,
     start: TierFit | None = None, polytropic_index: float = 1.2,
-    ambient_pressure: float = 101.325,
+    ambient_pressure: float = 101.325, n_global: int = 32, seed: int = 0,
 ) -> TierFit:  # fmt: skip
     """Fit the physical finger and material (:data:`PHYSICAL_PARAMETERS`) to one trial,
     with ``air`` also the restriction and the chamber's growth (:data:`AIR_PARAMETERS`).
@@ -444,6 +480,11 @@ def fit_physical_trial(
         Polytropic index n of the chamber's air.
     ambient_pressure : float, optional
         Ambient pressure, kPa absolute.
+    n_global : int, optional
+        Sobol starts over the bounds (:func:`sobol_starts`), each a short least squares, the
+        best three polished, besides the fixed starts; 0: the fixed starts only.
+    seed : int, optional
+        Seed of the Sobol starts.
 
     Returns
     -------
@@ -460,7 +501,10 @@ def fit_physical_trial(
     def run(x):
         return drive_physical(t, p, x, n_sub=n_sub, polytropic_index=n_idx, ambient_pressure=p_amb)
 
-    starts = [(g * 1.5, 4.0, 1.0, 0.5, 0.05, 0.7, 0.5, 1.0, 0.1)]
+    # a hysteretic finger, and a stiff standard linear solid (k_v = 10 k_e relaxing in 0.5 s)
+    # that would hold the angle while the pressure falls and then creep back
+    starts = [(g * 1.5, 4.0, 1.0, 0.5, 0.05, 0.7, 0.5, 1.0, 0.1),
+              (g, 10.0, 1.0, 0.0, 0.05, 0.5, 10.0, 0.5, 0.1)]  # fmt: skip
     if paper is not None:
         q = paper.params
         zeta = 0.5 * (q["zeta_load"] + q["zeta_unload"])
@@ -470,7 +514,7 @@ def fit_physical_trial(
         starts = [(*s, 1.0 / (n_idx * p_amb * 0.3), 1.0) for s in starts]
         if start is not None:
             starts.append((*(start.params[b[0]] for b in PHYSICAL_PARAMETERS), fast, 0.0))
-    x = _least_squares(lambda x: run(x) - y, starts, bounds)
+    x = _least_squares(lambda x: run(x) - y, starts, bounds, n_global=n_global, seed=seed)
     names = [b[0] for b in bounds]
     return _score("physical", names, x, t, p, y, run(x))
 
