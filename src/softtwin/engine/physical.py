@@ -218,7 +218,8 @@ def physical_run(
     # (FINGER_STATE); every working array is (rows, lanes)
     n_y = 3 * n_p + 7 * n_f
     yy = np.empty((n_y, width))
-    tt = np.empty((n_y, width))
+    # the state at the RK4 stages after the first
+    y_stage = np.empty((n_y, width))
     kk = np.empty((4, n_y, width))
     # per-lane constants of finger i at 4 i: xi_k, xi_c, gain, upper stop
     lc = np.empty((4 * n_f, width))
@@ -311,11 +312,9 @@ def physical_run(
                             yy[3 * j + 1, ln] += aim
                             cap[j, ln] = aim / h
                 for st in range(4):
-                    if st == 0:
-                        for r in range(n_y):
-                            for ln in range(L):
-                                tt[r, ln] = yy[r, ln]
-                    else:
+                    # the first stage reads the state itself: no copy of it
+                    tt = yy if st == 0 else y_stage
+                    if st > 0:
                         a = h if st == 3 else h / 2
                         for r in range(n_y):
                             for ln in range(L):
