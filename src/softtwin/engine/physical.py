@@ -234,10 +234,9 @@ def physical_run(
     a_r = np.empty((n_p + n_f, width))
     a_m = np.empty((n_f, width))
     a_e = np.empty((n_f, width))
-    # scratch: series arguments and values, table operands
-    dd = np.empty(width)
+    # scratch: series values, table operands (a series' argument is computed again for the
+    # rare lane that leaves its reach rather than stored for every lane)
     rr = np.empty(width)
-    de = np.empty(width)
     ee = np.empty(width)
     flow = np.empty(width)
     vv = np.empty(width)
@@ -351,12 +350,11 @@ def physical_run(
                             for ln in range(L):
                                 p = max(tt[bl, ln] + p_amb, floor)
                                 d = p / a_p[j, ln] - 1.0
-                                dd[ln] = d
                                 rr[ln] = a_r[j, ln] * _horner(d, r0, r1, r2, r3, r4, r5, r6)
                                 far += 0 if abs(d) <= ROOT_REACH else 1
                             for ln in range(L if far else 0):
-                                if not abs(dd[ln]) <= ROOT_REACH:
-                                    p = max(tt[bl, ln] + p_amb, floor)
+                                p = max(tt[bl, ln] + p_amb, floor)
+                                if not abs(p / a_p[j, ln] - 1.0) <= ROOT_REACH:
                                     rr[ln] = _root_exact(p, p_amb, n)
                                     a_p[j, ln] = p
                                     a_r[j, ln] = rr[ln]
@@ -431,21 +429,19 @@ def physical_run(
                         for ln in range(L):
                             p = max(tt[b0, ln] + p_amb, floor)
                             d = p / a_p[n_p + i, ln] - 1.0
-                            dd[ln] = d
                             rr[ln] = a_r[n_p + i, ln] * _horner(d, r0, r1, r2, r3, r4, r5, r6)
                             m = max(tt[b0 + 5, ln], 0.0)
                             e = (m - a_m[i, ln]) * inv_ts
-                            de[ln] = e
                             ee[ln] = a_e[i, ln] * _horner(e, e0, e1, e2, e3, e4, e5, e6)
                             far += 0 if (abs(d) <= ROOT_REACH) & (abs(e) <= DECAY_REACH) else 1
                         for ln in range(L if far else 0):
-                            if not abs(dd[ln]) <= ROOT_REACH:
-                                p = max(tt[b0, ln] + p_amb, floor)
+                            p = max(tt[b0, ln] + p_amb, floor)
+                            if not abs(p / a_p[n_p + i, ln] - 1.0) <= ROOT_REACH:
                                 rr[ln] = _root_exact(p, p_amb, n)
                                 a_p[n_p + i, ln] = p
                                 a_r[n_p + i, ln] = rr[ln]
-                            if not abs(de[ln]) <= DECAY_REACH:
-                                m = max(tt[b0 + 5, ln], 0.0)
+                            m = max(tt[b0 + 5, ln], 0.0)
+                            if not abs((m - a_m[i, ln]) * inv_ts) <= DECAY_REACH:
                                 ee[ln] = np.exp(-m / ts_i)
                                 a_m[i, ln] = m
                                 a_e[i, ln] = ee[ln]
