@@ -452,7 +452,8 @@ def physical_run(
                         inv_j, beta, gamma = fd[i, 0], fd[i, 1], fd[i, 2]
                         inv_tv, inv_tm, inv_tf, inv_tr = fd[i, 3], fd[i, 4], fd[i, 5], fd[i, 6]
                         # three loops over the lanes rather than one, each small enough for
-                        # the vectoriser (the stop's velocity rule is repeated in each)
+                        # the vectoriser; the first applies the stop's velocity rule and the
+                        # others read the velocity it leaves as theta's rate
                         for ln in range(L):
                             pc, th, om = tt[b0, ln], tt[b0 + 1, ln], tt[b0 + 2, ln]
                             # no velocity into a stop the finger rests on
@@ -467,14 +468,12 @@ def physical_run(
                             kk[st, b0, ln] = n * max(p_abs, floor) * (q_c - dv * om) / vol
                             kk[st, b0 + 1, ln] = om
                         for ln in range(L):
-                            pc, th, om = tt[b0, ln], tt[b0 + 1, ln], tt[b0 + 2, ln]
+                            pc, th, om = tt[b0, ln], tt[b0 + 1, ln], kk[st, b0 + 1, ln]
                             z = tt[b0 + 3, ln]
                             thv, f = tt[b0 + 4, ln], tt[b0 + 6, ln]
                             tp_i = lc[4 * i + 3, ln]
                             up = th >= tp_i
                             down = th <= 0.0
-                            om = min(om, 0.0) if up else om
-                            om = max(om, 0.0) if down else om
                             kappa = 1.0 + sk[j, ln] * sci * lc[4 * i, ln]
                             c_s = c_i * (1.0 + sc[j, ln] * sci * lc[4 * i + 1, ln])
                             # the Mullins factor and the cyclic part's aim share one exponential
@@ -491,11 +490,8 @@ def physical_run(
                             acc = max(acc, 0.0) if (rest & down) else acc
                             kk[st, b0 + 2, ln] = acc
                         for ln in range(L):
-                            th, om, z = tt[b0 + 1, ln], tt[b0 + 2, ln], tt[b0 + 3, ln]
+                            th, om, z = tt[b0 + 1, ln], kk[st, b0 + 1, ln], tt[b0 + 3, ln]
                             thv, m, f = tt[b0 + 4, ln], tt[b0 + 5, ln], tt[b0 + 6, ln]
-                            tp_i = lc[4 * i + 3, ln]
-                            om = min(om, 0.0) if th >= tp_i else om
-                            om = max(om, 0.0) if th <= 0.0 else om
                             frac = 1.0 - ee[ln]
                             kk[st, b0 + 3, ln] = om - (beta * abs(om) * z + gamma * om * abs(z))
                             kk[st, b0 + 4, ln] = (th - thv) * inv_tv
