@@ -657,7 +657,8 @@ class PneumaticsConfig(_Model):
 class MechanicsConfig(_Model):
     """Finger mechanics of the physical tier: real inertia, separate from the torque scale.
 
-    J theta'' = torque_per_kpa * p_chamber - (material torque) - damping * theta'.
+    J theta'' = torque_per_kpa * p_chamber - (material torque) - c(theta') theta', with
+    c = damping while theta' >= 0 (bending or at rest) and unbending_damping while theta' < 0.
     """
 
     inertia: float = _si(1.17e-4, "finger inertia about its base, kg m^2", gt=0, le=1.0)
@@ -666,6 +667,14 @@ class MechanicsConfig(_Model):
     )
     stiffness: float = _si(0.022, "long-term elastic bending stiffness, N m/rad", gt=0, le=100.0)
     damping: float = _si(1.2e-3, "structural viscous damping, N m s/rad", ge=0, le=100.0)
+    unbending_damping: float | None = Field(
+        default=None,
+        ge=0,
+        le=100.0,
+        allow_inf_nan=False,
+        description="structural viscous damping while the finger unbends (theta' < 0), "
+        "N m s/rad; absent: equal to damping",
+    )
 
 
 class MaterialConfig(_Model):

@@ -25,7 +25,8 @@ from softtwin.sysid.physical_fit import (
 )
 
 DATA = Path(__file__).parents[2].parent / "shared" / "data" / "asu-softarm"
-PARAMS = (0.006, 5.0, 0.6, 0.8, 0.06, 0.7, 0.5, 1.5, 0.0)
+# zeta_u (1.4) above zeta (0.6): the finger unbends more slowly than it bends
+PARAMS = (0.006, 5.0, 0.6, 1.4, 0.8, 0.06, 0.7, 0.5, 1.5, 0.0)
 
 
 def pressure_profile(t):
@@ -53,10 +54,11 @@ def test_kernel_and_reference_agree():
 
 def test_against_solve_ivp_of_the_same_equations():
     """The RK4 solution against scipy's adaptive solver of the module's equations, with the
-    pressure linear between the samples; a delay shifts the whole trace."""
+    pressure linear between the samples and a damping ratio that differs while the finger
+    unbends; a delay shifts the whole trace."""
     t = np.linspace(0.0, 20.0, 801)
     p = pressure_profile(t)
-    a, wn, zeta, h, zy, s, v, tv, _ = PARAMS
+    a, wn, zeta, zeta_u, h, zy, s, v, tv, _ = PARAMS
     beta, gamma = s / zy, (1 - s) / zy
 
     def rhs(tt, y):
@@ -64,7 +66,8 @@ def test_against_solve_ivp_of_the_same_equations():
         pp = np.interp(tt, t, p)
         return [
             om,
-            wn**2 * (a * pp - th - h * z - v * (th - thv)) - 2 * zeta * wn * om,
+            wn**2 * (a * pp - th - h * z - v * (th - thv))
+            - 2 * (zeta_u if om < 0 else zeta) * wn * om,
             om - (beta * abs(om) * z + gamma * om * abs(z)),
             (th - thv) / tv,
         ]
@@ -80,8 +83,34 @@ def test_the_hysteresis_leaves_a_residual_bend_and_the_linear_finger_none():
     t = np.linspace(0.0, 20.0, 801)
     p = pressure_profile(t)
     with_h = drive_physical(t, p, PARAMS)
-    linear = drive_physical(t, p, (0.006, 5.0, 0.6, 0.0, 0.06, 0.7, 0.0, 1.5, 0.0))
+    linear = drive_physical(t, p, (0.006, 5.0, 0.6, 0.6, 0.0, 0.06, 0.7, 0.0, 1.5, 0.0))
     assert with_h[-1] > 0.01 and abs(linear[-1]) < 1e-4
+
+
+def test_a_larger_unbending_damping_slows_the_release_and_not_the_bend():
+    """Raising zeta_u alone leaves the trace unchanged up to the first sample where the finger
+    unbends, and makes the release lag: the angle stays higher while the pressure falls."""
+    t = np.linspace(0.0, 20.0, 801)
+    p = pressure_profile(t)
+    equal = (*PARAMS[:3], PARAMS[2], *PARAMS[4:])
+    base = drive_physical(t, p, equal, n_sub=8)
+    slow = drive_physical(t, p, (*PARAMS[:3], 4.0, *PARAMS[4:]), n_sub=8)
+    # the first sample after which the angle falls (its step already unbends)
+    first = int(np.argmax(np.diff(base) < 0))
+    assert first > 0
+    np.testing.assert_array_equal(slow[:first], base[:first])
+    release = (t > 5.2) & (t < 6.5)
+    assert np.all(slow[release] >= base[release]) and (slow - base)[release].max() > 0.01
+
+
+def test_absent_unbending_damping_replays_as_equal_damping():
+    """A config without unbending_damping replays with zeta_u = zeta."""
+    from softtwin.config import load_config
+
+    cfg = load_config("pneumatic")
+    assert cfg.physical.mechanics.unbending_damping is None
+    prm = config_parameters(cfg)[0]
+    assert prm[3] == prm[2]
 
 
 def test_a_synthetic_trial_is_recovered():
@@ -102,7 +131,7 @@ def test_sobol_starts_cover_the_bounds_and_reproduce():
     a = sobol_starts(PHYSICAL_PARAMETERS, 64, seed=3)
     lo = np.array([b[2] for b in PHYSICAL_PARAMETERS])
     hi = np.array([b[3] for b in PHYSICAL_PARAMETERS])
-    assert a.shape == (64, 9) and np.all(a >= lo) and np.all(a <= hi)
+    assert a.shape == (64, 10) and np.all(a >= lo) and np.all(a <= hi)
     np.testing.assert_array_equal(a, sobol_starts(PHYSICAL_PARAMETERS, 64, seed=3))
     assert not np.array_equal(a, sobol_starts(PHYSICAL_PARAMETERS, 64, seed=4))
     names = [b[0] for b in PHYSICAL_PARAMETERS]
@@ -119,7 +148,7 @@ def test_the_global_starts_find_a_stiff_standard_linear_solid():
     rng = np.random.default_rng(4)
     t = np.arange(0.0, 20.0, 0.027)
     p = pressure_profile(t)
-    truth = (0.006, 12.0, 0.8, 0.0, 0.05, 0.5, 12.0, 0.4, 0.05)
+    truth = (0.006, 12.0, 0.8, 0.8, 0.0, 0.05, 0.5, 12.0, 0.4, 0.05)
     y = drive_physical(t, p, truth) + rng.normal(0, 0.002, t.size)
     fit = fit_physical_trial(t, p, y, n_global=16, seed=1)
     assert fit.fit_percent > 97.0
@@ -153,7 +182,7 @@ def test_material_updates_map_the_ratios():
 def test_bad_input_is_refused():
     with pytest.raises(ConfigError, match="strictly increasing"):
         drive_physical([0.0, 0.0, 1.0], [0.0, 1.0, 2.0], PARAMS)
-    with pytest.raises(ConfigError, match="give 9 values"):
+    with pytest.raises(ConfigError, match="give 10 values"):
         drive_physical([0.0, 1.0], [0.0, 1.0], PARAMS[:3])
 
 
@@ -197,7 +226,7 @@ def test_air_path_against_solve_ivp():
     scipy's adaptive solver; the chamber lags the line on the rise and on the release."""
     t = np.linspace(0.0, 20.0, 801)
     p = pressure_profile(t)
-    a, wn, zeta, h, zy, s, v, tv, _, r, g = AIR
+    a, wn, zeta, zeta_u, h, zy, s, v, tv, _, r, g = AIR
     beta, gamma, n, pa = s / zy, (1 - s) / zy, 1.2, 101.325
 
     def rhs(tt, y):
@@ -207,7 +236,8 @@ def test_air_path_against_solve_ivp():
         q = r * (pl - pc) * (pa / big_p) ** (1 / n)
         return [
             om,
-            wn**2 * (a * pc - th - h * z - v * (th - thv)) - 2 * zeta * wn * om,
+            wn**2 * (a * pc - th - h * z - v * (th - thv))
+            - 2 * (zeta_u if om < 0 else zeta) * wn * om,
             om - (beta * abs(om) * z + gamma * om * abs(z)),
             (th - thv) / tv,
             n * big_p * (q - g * om) / (1 + g * th),

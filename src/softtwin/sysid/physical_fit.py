@@ -3,11 +3,12 @@
 The finger is driven by a pressure p(t) through the physical tier's mechanics and elastomer
 (docs/model.md, "Physical tier"), divided by its elastic stiffness k_e:
 
-    theta'' = wn^2 (a p - theta - h z - v (theta - theta_v)) - 2 zeta wn theta'
+    theta'' = wn^2 (a p - theta - h z - v (theta - theta_v)) - 2 zeta(theta') wn theta'
     z'       = theta' - (beta |theta'| z + gamma theta' |z|),  beta = s / z_y, gamma = (1 - s) / z_y
     theta_v' = (theta - theta_v) / tau_v
 
-with a = T_p / k_e (rad/kPa), wn = sqrt(k_e / J), h = k_h / k_e and v = k_v / k_e; Mullins
+with a = T_p / k_e (rad/kPa), wn = sqrt(k_e / J), h = k_h / k_e, v = k_v / k_e and zeta(w) =
+zeta while the finger bends or rests (w >= 0), zeta_u while it unbends (w < 0); Mullins
 softening is left out (one trial barely moves it). p is either the measured pressure itself
 (linear between samples; the shared real data's README calls it the chamber's), or, with the
 air path, the chamber pressure p_c filled from the measured pressure p_l as the line's through
@@ -57,6 +58,7 @@ PHYSICAL_PARAMETERS = (
     ("a", "rad/kPa", 1e-4, 0.05),
     ("wn", "rad/s", 0.5, 40.0),
     ("zeta", "-", 0.05, 5.0),
+    ("zeta_u", "-", 0.05, 20.0),
     ("h", "-", 0.0, 5.0),
     ("z_y", "rad", 0.02, 1.0),
     ("share", "-", 0.0, 1.0),
@@ -83,21 +85,25 @@ PAPER_PARAMETERS = (
 )
 
 
-def _substeps(t, wn, z_y, air_rate=0.0) -> int:
+def _substeps(t, wn, z_y, air_rate=0.0, zeta=0.0) -> int:
     """RK4 substeps per sample interval: h wn <= 0.3, h |w| / z_y <= 0.3 for the bending
-    speeds of the trials (|w| up to about 2 rad/s) and h times the chamber's filling rate
-    <= 0.3."""
+    speeds of the trials (|w| up to about 2 rad/s), h times the chamber's filling rate <= 0.3
+    and h 2 zeta wn <= 2.4 (the overdamped finger's fast rate, inside RK4's real stability
+    bound 2.78)."""
     dt = float(np.max(np.diff(t)))
-    rate = max(wn, 2.0 / max(z_y, 1e-3), air_rate)
+    rate = max(wn, 2.0 / max(z_y, 1e-3), air_rate, 0.25 * zeta * wn)
     return int(min(max(np.ceil(dt * rate / 0.3), 1), 400))
 
 
-def _rates(th, om, z, tv, pc, pl, air, a, wn, zeta, h, beta, gamma, v, tau_v, r, g, n, p_amb):
+def _rates(th, om, z, tv, pc, pl, air, a, wn, zeta, zeta_u, h, beta, gamma, v, tau_v, r, g, n,
+           p_amb):  # fmt: skip
     # air: the chamber pressure pc is a state filled from the line pressure pl through a linear
     # restriction (r = conductance / chamber volume) into a volume V0 (1 + g theta) of
     # polytropic air; otherwise the finger is driven by pl itself.
     p = pc if air else pl
-    acc = wn * wn * (a * p - th - h * z - v * (th - tv)) - 2.0 * zeta * wn * om
+    # the finger's damping while it unbends differs from the one while it bends or rests
+    zeta_w = zeta_u if om < 0.0 else zeta
+    acc = wn * wn * (a * p - th - h * z - v * (th - tv)) - 2.0 * zeta_w * wn * om
     dz = om - (beta * abs(om) * z + gamma * om * abs(z))
     dpc = 0.0
     if air:
@@ -115,11 +121,11 @@ _rates_nb = njit(cache=True)(_rates)
 def _drive_physical(t, p, prm, air, n_idx, p_amb, n_sub, out, out_pc):  # pragma: no cover
     """theta and the chamber pressure at every sample of t under line pressure p (linear
     between samples), into out and out_pc."""
-    a, wn, zeta, h, z_y, share, v, tau_v = (
-        prm[0], prm[1], prm[2], prm[3], prm[4], prm[5], prm[6], prm[7],
+    a, wn, zeta, zeta_u, h, z_y, share, v, tau_v = (
+        prm[0], prm[1], prm[2], prm[3], prm[4], prm[5], prm[6], prm[7], prm[8],
     )  # fmt: skip
-    r = prm[9] if air else 0.0
-    g = prm[10] if air else 0.0
+    r = prm[10] if air else 0.0
+    g = prm[11] if air else 0.0
     beta = share / z_y
     gamma = (1.0 - share) / z_y
     th = om = z = tv = 0.0
@@ -135,23 +141,23 @@ def _drive_physical(t, p, prm, air, n_idx, p_amb, n_sub, out, out_pc):  # pragma
             p1 = p[k] + (p[k + 1] - p[k]) * (f0 + 0.5 / n_sub)
             p2 = p[k] + (p[k + 1] - p[k]) * (f0 + 1.0 / n_sub)
             k1 = _rates_nb(
-                th, om, z, tv, pc, p0, air, a, wn, zeta, h, beta, gamma, v, tau_v, r, g,
+                th, om, z, tv, pc, p0, air, a, wn, zeta, zeta_u, h, beta, gamma, v, tau_v, r, g,
                 n_idx, p_amb,
             )  # fmt: skip
             k2 = _rates_nb(
                 th + 0.5 * hs * k1[0], om + 0.5 * hs * k1[1], z + 0.5 * hs * k1[2],
-                tv + 0.5 * hs * k1[3], pc + 0.5 * hs * k1[4], p1, air, a, wn, zeta, h, beta,
+                tv + 0.5 * hs * k1[3], pc + 0.5 * hs * k1[4], p1, air, a, wn, zeta, zeta_u, h, beta,
                 gamma, v, tau_v, r, g, n_idx, p_amb,
             )  # fmt: skip
             k3 = _rates_nb(
                 th + 0.5 * hs * k2[0], om + 0.5 * hs * k2[1], z + 0.5 * hs * k2[2],
-                tv + 0.5 * hs * k2[3], pc + 0.5 * hs * k2[4], p1, air, a, wn, zeta, h, beta,
+                tv + 0.5 * hs * k2[3], pc + 0.5 * hs * k2[4], p1, air, a, wn, zeta, zeta_u, h, beta,
                 gamma, v, tau_v, r, g, n_idx, p_amb,
             )  # fmt: skip
             k4 = _rates_nb(
                 th + hs * k3[0], om + hs * k3[1], z + hs * k3[2], tv + hs * k3[3],
-                pc + hs * k3[4], p2, air, a, wn, zeta, h, beta, gamma, v, tau_v, r, g, n_idx,
-                p_amb,
+                pc + hs * k3[4], p2, air, a, wn, zeta, zeta_u, h, beta, gamma, v, tau_v, r, g,
+                n_idx, p_amb,
             )  # fmt: skip
             th += hs / 6.0 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
             om += hs / 6.0 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
@@ -185,7 +191,7 @@ def _params(params):
 
 def _air_rate(p, prm, air, n_idx, p_amb) -> float:
     """Largest filling rate of the chamber, 1/s (n p_abs r at the highest pressure)."""
-    return float(n_idx * (max(float(np.max(p)), 0.0) + p_amb) * prm[9]) if air else 0.0
+    return float(n_idx * (max(float(np.max(p)), 0.0) + p_amb) * prm[10]) if air else 0.0
 
 
 def _delayed(t, theta, delay):
@@ -210,17 +216,18 @@ def drive_physical(
         Sample times, s, strictly increasing.
     pressure : array_like, (T,)
         Measured pressure, kPa (gauge), linear between samples: the chamber pressure itself
-        (9 params) or the line pressure the chamber fills from (11 params).
+        (10 params) or the line pressure the chamber fills from (12 params).
     params : sequence of float
-        The :data:`PHYSICAL_PARAMETERS` in order (a rad/kPa, wn rad/s, zeta, h, z_y rad, share,
-        v, tau_v s, delay s), optionally followed by the :data:`AIR_PARAMETERS` (r 1/(s kPa),
+        The :data:`PHYSICAL_PARAMETERS` in order (a rad/kPa, wn rad/s, zeta, zeta_u, h, z_y rad,
+        share, v, tau_v s, delay s), optionally followed by the :data:`AIR_PARAMETERS` (r 1/(s kPa),
         g 1/rad).
     n_sub : int, optional
-        RK4 substeps per sample interval (default: from wn, z_y and the chamber's rate).
+        RK4 substeps per sample interval (default: from wn, z_y, the larger damping ratio and
+        the chamber's rate).
     polytropic_index : float, optional
-        Polytropic index n of the chamber's air (11 params only).
+        Polytropic index n of the chamber's air (12 params only).
     ambient_pressure : float, optional
-        Ambient pressure, kPa absolute (11 params only).
+        Ambient pressure, kPa absolute (12 params only).
     chamber : bool, optional
         Also return the chamber pressure, kPa (undelayed).
 
@@ -234,11 +241,12 @@ def drive_physical(
     prm, air = _params(params)
     n_idx, p_amb = float(polytropic_index), float(ambient_pressure)
     if n_sub is None:
-        n_sub = _substeps(t, prm[1], prm[4], _air_rate(p, prm, air, n_idx, p_amb))
+        zeta = max(prm[2], prm[3])
+        n_sub = _substeps(t, prm[1], prm[5], _air_rate(p, prm, air, n_idx, p_amb), zeta)
     out = np.empty(t.size)
     out_pc = np.empty(t.size)
     _drive_physical(t, p, prm, air, n_idx, p_amb, int(n_sub), out, out_pc)
-    theta = _delayed(t, out, prm[8])
+    theta = _delayed(t, out, prm[9])
     return (theta, out_pc) if chamber else theta
 
 
@@ -253,7 +261,7 @@ def drive_physical_reference(
     t : array_like, (T,)
         Sample times, s.
     pressure : array_like, (T,)
-        Chamber (9 params) or line (11 params) pressure, kPa.
+        Chamber (10 params) or line (12 params) pressure, kPa.
     params : sequence of float
         The :data:`PHYSICAL_PARAMETERS` in order, optionally then the :data:`AIR_PARAMETERS`.
     n_sub : int
@@ -270,8 +278,8 @@ def drive_physical_reference(
     """
     t, p = _check(t, pressure)
     prm, air = _params(params)
-    a, wn, zeta, h, z_y, share, v, tau_v, delay = (float(x) for x in prm[:9])
-    r, g = (float(prm[9]), float(prm[10])) if air else (0.0, 0.0)
+    a, wn, zeta, zeta_u, h, z_y, share, v, tau_v, delay = (float(x) for x in prm[:10])
+    r, g = (float(prm[10]), float(prm[11])) if air else (0.0, 0.0)
     beta, gamma = share / z_y, (1.0 - share) / z_y
     n_idx, p_amb = float(polytropic_index), float(ambient_pressure)
     y = np.array([0.0, 0.0, 0.0, 0.0, p[0]])
@@ -285,7 +293,7 @@ def drive_physical_reference(
             def f(state, pv):
                 return np.array(
                     _rates(
-                        *state, pv, air, a, wn, zeta, h, beta, gamma, v, tau_v, r, g, n_idx,
+                        *state, pv, air, a, wn, zeta, zeta_u, h, beta, gamma, v, tau_v, r, g, n_idx,
                         p_amb,
                     )
                 )  # fmt: skip
@@ -469,8 +477,8 @@ def fit_physical_trial(
     theta : array_like, (T,)
         Measured angle, rad.
     paper : TierFit, optional
-        The paper tier's fit of the trial: one start is its linear finger (h = v = 0, zeta the
-        mean of its two), so the fit starts no worse than that finger does.
+        The paper tier's fit of the trial: one start is its linear finger (h = v = 0, zeta and
+        zeta_u the mean of its two), so the fit starts no worse than that finger does.
     air : bool, optional
         Fit the air path between the measured pressure and the chamber as well.
     start : TierFit, optional
@@ -496,19 +504,21 @@ def fit_physical_trial(
     bounds = PHYSICAL_PARAMETERS + (AIR_PARAMETERS if air else ())
     n_idx, p_amb = float(polytropic_index), float(ambient_pressure)
     top = np.array([b[3] for b in bounds])
-    n_sub = _substeps(t, top[1], PHYSICAL_PARAMETERS[4][2], _air_rate(p, top, air, n_idx, p_amb))
+    n_sub = _substeps(t, top[1], PHYSICAL_PARAMETERS[5][2], _air_rate(p, top, air, n_idx, p_amb),
+                      max(top[2], top[3]))  # fmt: skip
 
     def run(x):
         return drive_physical(t, p, x, n_sub=n_sub, polytropic_index=n_idx, ambient_pressure=p_amb)
 
     # a hysteretic finger, and a stiff standard linear solid (k_v = 10 k_e relaxing in 0.5 s)
     # that would hold the angle while the pressure falls and then creep back
-    starts = [(g * 1.5, 4.0, 1.0, 0.5, 0.05, 0.7, 0.5, 1.0, 0.1),
-              (g, 10.0, 1.0, 0.0, 0.05, 0.5, 10.0, 0.5, 0.1)]  # fmt: skip
+    # (each with equal damping while bending and unbending)
+    starts = [(g * 1.5, 4.0, 1.0, 1.0, 0.5, 0.05, 0.7, 0.5, 1.0, 0.1),
+              (g, 10.0, 1.0, 1.0, 0.0, 0.05, 0.5, 10.0, 0.5, 0.1)]  # fmt: skip
     if paper is not None:
         q = paper.params
         zeta = 0.5 * (q["zeta_load"] + q["zeta_unload"])
-        starts.append((q["G"], q["wn"], zeta, 0.01, 0.05, 0.5, 0.01, 1.0, q["delay"]))
+        starts.append((q["G"], q["wn"], zeta, zeta, 0.01, 0.05, 0.5, 0.01, 1.0, q["delay"]))
     if air:
         fast = 1.0 / (n_idx * p_amb * 0.01)
         starts = [(*s, 1.0 / (n_idx * p_amb * 0.3), 1.0) for s in starts]
@@ -561,8 +571,10 @@ def fit_paper_trial(t, pressure, theta, config="one-finger") -> TierFit:
 def material_updates(fit: TierFit, stiffness: float) -> dict[str, float]:
     """The physical fit as config updates (``cfg.with_updates``) for a given elastic stiffness.
 
-    The fit determines ratios to k_e (a = T_p / k_e, h = k_h / k_e, v = k_v / k_e) and wn =
-    sqrt(k_e / J); with the stiffness k_e (N m/rad) of the config they give T_p, k_h, k_v, J.
+    The fit determines ratios to k_e (a = T_p / k_e, h = k_h / k_e, v = k_v / k_e), wn =
+    sqrt(k_e / J) and the damping ratios zeta = c / (2 sqrt(k_e J)) and zeta_u (the same of the
+    unbending damping); with the stiffness k_e (N m/rad) of the config they give T_p, k_h,
+    k_v, J, c and c_u.
 
     Parameters
     ----------
@@ -579,12 +591,12 @@ def material_updates(fit: TierFit, stiffness: float) -> dict[str, float]:
     if fit.tier != "physical":
         raise ConfigError(f"fit.tier = {fit.tier!r}: allowed 'physical'")
     q = fit.params
+    root = np.sqrt(stiffness * stiffness / q["wn"] ** 2)
     return {
         "physical.mechanics.torque_per_kpa": q["a"] * stiffness,
         "physical.mechanics.inertia": stiffness / q["wn"] ** 2,
-        "physical.mechanics.damping": 2.0
-        * q["zeta"]
-        * np.sqrt(stiffness * stiffness / q["wn"] ** 2),
+        "physical.mechanics.damping": 2.0 * q["zeta"] * root,
+        "physical.mechanics.unbending_damping": 2.0 * q["zeta_u"] * root,
         "physical.material.hysteresis_stiffness": q["h"] * stiffness,
         "physical.material.yield_angle": q["z_y"],
         "physical.material.hysteresis_share": q["share"],
@@ -633,7 +645,8 @@ def physical_updates(fit: TierFit, cfg) -> dict[str, float]:
 
 def config_parameters(cfg) -> tuple[np.ndarray, float, float]:
     """A physical config's finger, material, delay and air path as :func:`drive_physical`'s
-    11 params, with its polytropic index and ambient pressure (the inverse of
+    12 params (zeta_u from the unbending damping, or from the damping where it is absent),
+    with its polytropic index and ambient pressure (the inverse of
     :func:`physical_updates`; Mullins softening and the leak are not part of them).
 
     Parameters
@@ -643,7 +656,7 @@ def config_parameters(cfg) -> tuple[np.ndarray, float, float]:
 
     Returns
     -------
-    params : ndarray, (11,)
+    params : ndarray, (12,)
     polytropic_index : float
     ambient_pressure : float
         kPa absolute.
@@ -652,11 +665,13 @@ def config_parameters(cfg) -> tuple[np.ndarray, float, float]:
         raise ConfigError(f"cfg: {cfg.name!r} has no physical block; allowed a physical config")
     pn, me, ma = cfg.physical.pneumatics, cfg.physical.mechanics, cfg.physical.material
     k_e, j = me.stiffness, me.inertia
+    c_u = me.damping if me.unbending_damping is None else me.unbending_damping
     prm = np.array(
         [
             me.torque_per_kpa / k_e,
             np.sqrt(k_e / j),
             me.damping / (2.0 * np.sqrt(k_e * j)),
+            c_u / (2.0 * np.sqrt(k_e * j)),
             ma.hysteresis_stiffness / k_e,
             ma.yield_angle,
             ma.hysteresis_share,
