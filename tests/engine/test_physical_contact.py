@@ -75,6 +75,33 @@ def test_far_from_the_object_it_is_the_physical_tier():
     np.testing.assert_allclose(p_state.finger, ref.finger, rtol=1e-10, atol=1e-8)
 
 
+def test_far_from_the_object_an_unbending_damping_is_the_physical_tiers():
+    """An out-of-reach object, a bend then a release, with a damping while unbending four
+    times the bending one: the grasp kernel gives the physical kernel's angles, which
+    differ from those of equal dampings once the fingers unbend."""
+    cfg = CFG.with_updates({"physical.mechanics.unbending_damping": 2.4e-3})
+    arr = PhysicalArrays.from_config(cfg)
+    steps = 400
+    t = CFG.dt * np.arange(steps)
+    w = np.where(t < 1.5, 6.0, -4.0)[None]
+    goal = np.where(w >= 0, 28.0, 0.0)
+    carr = contact_arrays(cfg, make_object({"kind": "cylinder", "radius": 0.01, "mass": 0.03,
+                                            "position": [0.0, 0.4]}))  # fmt: skip
+    p_state = PhysicalState.initial(XI.shape[0], arr)
+    c_state = ContactState.initial(XI.shape[0], carr)
+    th = physical_contact_advance(arr, XI, p_state, c_state, w[None], goal[None],
+                                  np.zeros((1, steps)), CFG.dt, N_SUB, record=True)[0]  # fmt: skip
+    runs = []
+    for a in (arr, ARR):
+        st = PhysicalState.initial(XI.shape[0], a)
+        runs.append(physical_advance(a, XI, st, w[None], goal[None], CFG.dt, N_SUB,
+                                     record=True)[0])  # fmt: skip
+    assert c_state.force_max.max() == 0.0
+    np.testing.assert_allclose(th, runs[0], rtol=0, atol=1e-10)
+    assert th[..., -1].max() < 0.8 * th.max()  # the fingers unbend
+    assert (runs[0] - runs[1]).max() > 0.004  # 0.009 rad higher while unbending
+
+
 def test_refuses_a_regulator():
     d = CFG.model_dump()
     d["pumps"][0]["source"] = "regulator"

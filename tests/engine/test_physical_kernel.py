@@ -27,9 +27,12 @@ def _profile(n_t: int, dt: float) -> np.ndarray:
     return np.where(t < 1.0, 6.0, np.where(t < 2.5, 2.0, np.where(t < 3.5, 0.0, -4.0)))[None]
 
 
-@pytest.mark.parametrize("regulator", [None, 0.05, 0.0])
-def test_kernel_matches_reference(regulator):
+@pytest.mark.parametrize(("regulator", "unbending"), [(None, None), (0.05, None), (0.0, None),
+                                                     (None, 2.5e-3)])  # fmt: skip
+def test_kernel_matches_reference(regulator, unbending):
     updates = {"physical.pneumatics.leak_conductance": 2e-9, "physical.material.recovery_time": 3.0}
+    if unbending is not None:  # a damping while unbending, N m s/rad (4x the bending one)
+        updates |= {"physical.mechanics.unbending_damping": unbending}
     if regulator is not None:  # a regulator with this lag, s
         updates |= {"pumps.0.source": "regulator", "pumps.0.tau": regulator,
                     "pumps.0.rate_limit": 400.0}  # fmt: skip
@@ -100,7 +103,9 @@ def _ivp_rhs(cfg, xi, w_cmd):
             vol = pn.chamber_volume + pn.chamber_growth * th
             dp = n * pabs / vol * (q * (pa / pabs) ** (1 / n) - pn.chamber_growth * om)
             kappa = 1 + sig(r, un.sigma_stiffness) * xi[i, 0]
-            c = me.damping * (1 + sig(r, un.sigma_damping) * xi[i, 1])
+            # the damping while unbending (omega < 0), the bending one where it is absent
+            c_u = me.damping if me.unbending_damping is None else me.unbending_damping
+            c = (c_u if om < 0 else me.damping) * (1 + sig(r, un.sigma_damping) * xi[i, 1])
             s = 1 - ma.mullins_first * (1 - math.exp(-m / ma.mullins_strain)) - f
             torque = s * kappa * (me.stiffness * th + ma.hysteresis_stiffness * z
                                   + ma.viscous_stiffness * (th - thv))  # fmt: skip
@@ -122,8 +127,9 @@ def _ivp_rhs(cfg, xi, w_cmd):
     return rhs
 
 
-def test_kernel_matches_solve_ivp():
-    cfg = _cfg()
+@pytest.mark.parametrize("unbending", [None, 2.5e-3])
+def test_kernel_matches_solve_ivp(unbending):
+    cfg = _cfg({"physical.mechanics.unbending_damping": unbending} if unbending else None)
     pa = PhysicalArrays.from_config(cfg)
     dt, n_t = 0.01, 600
     t = dt * np.arange(n_t)
@@ -149,6 +155,32 @@ def test_kernel_matches_solve_ivp():
     assert want[:, 0].max() > 0.7 and want[10:, :2].min() > 0.0
     np.testing.assert_allclose(got[:, :2], want[:, :2], atol=2e-6)
     np.testing.assert_allclose(got[:, 2:], want[:, 2:], atol=2e-4)  # kPa
+
+
+def test_a_larger_unbending_damping_slows_the_release_and_not_the_bend():
+    """Raising only the unbending damping leaves the bend bit for bit up to the first step the
+    finger unbends and then holds the finger higher while it unbends; an unbending damping
+    equal to the damping gives the bits of a config without one."""
+    dt, n_t = 0.01, 600
+    t = dt * np.arange(n_t)
+    u = np.where(t < 2.5, 6.0, np.where(t < 3.0, 1.5, np.where(t < 3.6, 0.0, -3.0)))[None]
+    goal = np.where(u >= 0, 28.0, 0.0)
+    xi = np.array([[[0.8, -0.5], [-1.2, 0.9]]])
+    runs = {}
+    for key, c_u in (("absent", None), ("equal", 6.0e-4), ("slow", 2.4e-3)):
+        cfg = _cfg({"physical.mechanics.unbending_damping": c_u} if c_u else None)
+        pa = PhysicalArrays.from_config(cfg)
+        st = PhysicalState.initial(1, pa)
+        runs[key] = physical_advance(pa, xi, st, u[None], goal[None], dt, 4, record=True)[0][0]
+    for a, b in zip(runs["absent"], runs["equal"]):
+        np.testing.assert_array_equal(a, b)
+    base, slow = runs["absent"], runs["slow"]
+    falls = np.diff(base, axis=1) < 0
+    first = int(np.argmax(falls.any(axis=0)))  # the first step a finger unbends
+    assert first > 100
+    np.testing.assert_array_equal(slow[:, :first], base[:, :first])
+    late = slice(first + 20, n_t)
+    assert np.all(slow[:, late] >= base[:, late]) and (slow - base)[:, late].max() > 0.01
 
 
 def test_air_is_conserved_without_leak():
@@ -180,6 +212,10 @@ def test_substeps_follow_the_fastest_rate():
     pa = PhysicalArrays.from_config(_cfg())
     fast = PhysicalArrays.from_config(_cfg({"physical.pneumatics.conductance": 2.2e-5}))
     assert physical_substeps(fast, 0.01) > 10 * physical_substeps(pa, 0.01)
+    # a large damping on either side raises the mechanical rate c / J
+    for name in ("damping", "unbending_damping"):
+        heavy = PhysicalArrays.from_config(_cfg({f"physical.mechanics.{name}": 0.5}))
+        assert physical_substeps(heavy, 0.01) >= math.ceil(0.01 * 0.5 / 1.17e-4)
     assert physical_substeps(pa, 0.01, least=7) == max(7, physical_substeps(pa, 0.01))
 
 

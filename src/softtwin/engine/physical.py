@@ -44,7 +44,7 @@ FINGER_STATE = ("p_chamber", "theta", "omega", "z", "theta_v", "memory", "cyclic
 (_REG, _AL, _VL, _TAU, _RATE, _PMAX, _STROKE, _STALL, _W0, _B) = range(len(PUMP_COLUMNS))
 (
     _PUMP, _J, _TP, _KE, _C, _KH, _ZY, _SH, _KV, _TV, _VC, _DV, _G, _GL,
-    _D1, _TS, _DC, _TF, _TM, _TR, _TMAX, _SC,
+    _D1, _TS, _DC, _TF, _TM, _TR, _TMAX, _SC, _CU,
 ) = range(len(FINGER_COLUMNS))  # fmt: skip
 
 
@@ -448,6 +448,7 @@ def physical_run(
                         sci, g_i, gl_i = fp[i, _SC], fp[i, _G], fp[i, _GL]
                         vc, dv = fp[i, _VC], fp[i, _DV]
                         c_i, d1, dci, tpk = fp[i, _C], fp[i, _D1], fp[i, _DC], fp[i, _TP]
+                        cu_i = fp[i, _CU]
                         ke, kh, kv = fp[i, _KE], fp[i, _KH], fp[i, _KV]
                         inv_j, beta, gamma = fd[i, 0], fd[i, 1], fd[i, 2]
                         inv_tv, inv_tm, inv_tf, inv_tr = fd[i, 3], fd[i, 4], fd[i, 5], fd[i, 6]
@@ -475,7 +476,10 @@ def physical_run(
                             up = th >= tp_i
                             down = th <= 0.0
                             kappa = 1.0 + sk[j, ln] * sci * lc[4 * i, ln]
-                            c_s = c_i * (1.0 + sc[j, ln] * sci * lc[4 * i + 1, ln])
+                            # the damping while the finger unbends, a select
+                            # (model.mechanics.finger_damping)
+                            c_w = cu_i if om < 0.0 else c_i
+                            c_s = c_w * (1.0 + sc[j, ln] * sci * lc[4 * i + 1, ln])
                             # the Mullins factor and the cyclic part's aim share one exponential
                             # (the expressions of model.material.mullins_factor and
                             # cyclic_rate, in their order)

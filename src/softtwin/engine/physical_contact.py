@@ -139,6 +139,7 @@ _G, _GL, _D1, _TS, _DC, _TF = (
     _F["mullins_travel"],
 )
 _TM, _TR, _TMAX, _SC = _F["memory_time"], _F["recovery_time"], _F["theta_max"], _F["spread_scale"]
+_CU = _F["unbending_damping"]
 
 
 @njit(cache=True)
@@ -196,7 +197,9 @@ def _rhs(pp, fp, glob, ts, tk, tc, xi, ps, fs, u, cap, dps, dfs, st, touch, lay,
         if th <= 0.0:
             om = max(om, 0.0)
         kappa = 1.0 + sk * fp[i, _SC] * xi[i, 0]
-        c_s = fp[i, _C] * (1.0 + sc * fp[i, _SC] * xi[i, 1])
+        # the damping while the finger unbends (model.mechanics.finger_damping)
+        c_i = fp[i, _CU] if om < 0.0 else fp[i, _C]
+        c_s = c_i * (1.0 + sc * fp[i, _SC] * xi[i, 1])
         q = fp[i, _G] * (ps[j, 1] - pc) - fp[i, _GL] * pc
         q_c = _local_flow(q, pc + p_amb, p_amb, n)
         vol = fp[i, _VC] + fp[i, _DV] * th

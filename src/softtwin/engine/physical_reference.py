@@ -23,6 +23,7 @@ from softtwin.model.mechanics import (
     FINGER_COLUMNS,
     PUMP_COLUMNS,
     angular_acceleration,
+    finger_damping,
     held_acceleration,
     stop_constraint,
 )
@@ -112,7 +113,8 @@ def physical_rhs(pump_p, finger_p, glob, tables, xi, ps, fs, u, cap, top, gain=1
     rf = r[:, pump_of]
     scale = fp["spread_scale"]
     kappa = 1.0 + sigma_at(rf, tables[0], tables[1]) * scale * xi[..., 0]
-    c_s = fp["damping"] * (1.0 + sigma_at(rf, tables[0], tables[2]) * scale * xi[..., 1])
+    c_om = finger_damping(om, fp["damping"], fp["unbending_damping"])
+    c_s = c_om * (1.0 + sigma_at(rf, tables[0], tables[2]) * scale * xi[..., 1])
     vol_c = fp["chamber_volume"] + fp["chamber_growth"] * th
     q_c = local_flow(q - q_leak, pc + p_amb, p_amb, n)
     dfs[..., 0] = pressure_rate(pc + p_amb, vol_c, q_c, fp["chamber_growth"] * om, n)

@@ -24,6 +24,7 @@ __all__ = [
     "FINGER_COLUMNS",
     "PhysicalArrays",
     "angular_acceleration",
+    "finger_damping",
     "stop_constraint",
     "held_acceleration",
     "static_pressure",
@@ -73,6 +74,7 @@ FINGER_COLUMNS = (
     "recovery_time",
     "theta_max",
     "spread_scale",
+    "unbending_damping",
 )
 
 
@@ -99,6 +101,27 @@ def angular_acceleration(p_chamber, torque, omega, inertia, torque_per_kpa, damp
     float or ndarray
     """
     return (torque_per_kpa * p_chamber - torque - damping * omega) / inertia
+
+
+def finger_damping(omega, damping, unbending_damping):
+    """Structural damping c(omega): ``damping`` while the finger bends or rests (omega >= 0),
+    ``unbending_damping`` while it unbends (omega < 0), N m s/rad.
+
+    The measured fingers of the shared real trials lag their chamber pressure about 0.3 s on
+    the rise and about 1 s on the release (docs/model.md, "Physical tier").
+
+    Parameters
+    ----------
+    omega : float or ndarray
+        Velocity after :func:`stop_constraint`, rad/s.
+    damping, unbending_damping : float or ndarray
+        The two dampings, N m s/rad.
+
+    Returns
+    -------
+    float or ndarray
+    """
+    return np.where(omega < 0.0, unbending_damping, damping)
 
 
 def stop_constraint(theta, omega, top):
@@ -270,6 +293,7 @@ class PhysicalArrays:
                 ma.recovery_time,
                 f.theta_max,
                 f.spread_scale,
+                me.damping if me.unbending_damping is None else me.unbending_damping,
             ]
             for f in cfg.fingers
         ]
@@ -470,7 +494,9 @@ def physical_substeps(arrays: PhysicalArrays, dt: float, least: int = 1) -> int:
     k_inst = c("stiffness") + c("viscous_stiffness") + c("hysteresis_stiffness")
     k_air = c("torque_per_kpa") * n * p_abs * c("chamber_growth") / c("chamber_volume")
     j = c("inertia")
-    lam_mech = np.sqrt((k_inst + k_air) / j) + c("damping") / j
+    # the larger of the two dampings: the overdamped finger's fast rate grows with it
+    c_max = np.maximum(c("damping"), c("unbending_damping"))
+    lam_mech = np.sqrt((k_inst + k_air) / j) + c_max / j
     lam_chamber = n * p_abs * (c("conductance") + c("leak_conductance")) / c("chamber_volume")
     lam = [lam_mech.max(), lam_chamber.max()]
     for jp in range(arrays.n_pumps):
