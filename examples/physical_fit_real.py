@@ -4,15 +4,16 @@ pressure (:func:`softtwin.sysid.physical_fit.identify_physical`, what ``softtwin
 
 For every trial: the paper tier's finger (gain, wn, zeta_load, zeta_unload, delay), the
 physical tier's finger and elastomer driven by the logged pressure as the chamber's (gain, wn,
-zeta, Bouc-Wen hysteresis, Maxwell branch, delay), and the same with the air path (the logged
-pressure as the line the chamber fills from through its restriction, the chamber growing with
-the bend), each fitted alone by bounded least squares; printed and written to ``--out``
-(``physical_fit.json``) with fit % over the whole trial, fit % over the release windows and the
-residual bend at the end of each release, the written config (``physical_fit.toml``) and a
+zeta while bending, zeta_u while unbending, Bouc-Wen hysteresis, Maxwell branch, delay), and
+the same with the air path (the logged pressure as the line the chamber fills from through its
+restriction, the chamber growing with the bend), each fitted alone by bounded least squares;
+printed and written to ``--out`` (``physical_fit.json``) with fit % over the whole trial, fit %
+over the release windows and the residual bend at the end of each release, the written config
+(``physical_fit.toml``) and a
 figure of the trial with the largest measured residual bend and of one without
 (``sysid_physical_fit.png``).
 
-Run (about 25 minutes of CPU; the global search of each physical fit is most of it)::
+Run (18 minutes on a shared core; the global search of each physical fit is most of it)::
 
     python examples/physical_fit_real.py --out docs/figures
 """
