@@ -186,21 +186,38 @@ def test_bad_input_is_refused():
         drive_physical([0.0, 1.0], [0.0, 1.0], PARAMS[:3])
 
 
+def _real_fits(name):
+    from softtwin.sysid.data import read_csv
+
+    tr = read_csv(DATA / name)[0]
+    t, p, y = tr.t, np.ravel(tr.pressure), np.ravel(tr.theta)
+    paper = fit_paper_trial(t, p, y)
+    return paper, fit_physical_trial(t, p, y, paper)
+
+
 @pytest.mark.skipif(not DATA.is_dir(), reason="the shared real data are absent")
 def test_on_the_trial_with_a_residual_bend_the_physical_tier_does_better():
     """R10_jan4_2 keeps 0.213 rad after its releases: the physical tier reproduces it (within
     0.03 rad) and fits the whole trial and its releases better than the paper tier, which
     returns to about half of it (docs/sysid.md)."""
-    from softtwin.sysid.data import read_csv
-
-    tr = read_csv(DATA / "R10_jan4_2.csv")[0]
-    t, p, y = tr.t, np.ravel(tr.pressure), np.ravel(tr.theta)
-    paper = fit_paper_trial(t, p, y)
-    phys = fit_physical_trial(t, p, y, paper)
+    paper, phys = _real_fits("R10_jan4_2.csv")
     assert max(paper.residual_measured) == pytest.approx(0.213, abs=0.002)
     assert phys.residual_error < 0.03 < paper.residual_error
     assert phys.fit_percent > paper.fit_percent + 5
     assert phys.release_fit_percent > paper.release_fit_percent + 20
+
+
+@pytest.mark.skipif(not DATA.is_dir(), reason="the shared real data are absent")
+def test_on_a_trial_without_a_residual_bend_the_physical_tier_does_better():
+    """R15_jan10-5_1 lags its pressure about 0.3 s on the rise and 1 s on the release and
+    keeps 0.008 to 0.010 rad: with its damping while unbending the physical tier fits the
+    trial and its releases better than the paper tier (94.3% against 91.1%, release 89.2%
+    against 82.9%) and its residual bend closer (docs/sysid.md)."""
+    paper, phys = _real_fits("R15_jan10-5_1.csv")
+    assert phys.params["zeta_u"] > 5 * phys.params["zeta"]
+    assert phys.fit_percent > paper.fit_percent + 2
+    assert phys.release_fit_percent > paper.release_fit_percent + 4
+    assert phys.residual_error < 0.5 * paper.residual_error
 
 
 AIR = (*PARAMS, 0.05, 1.0)  # restriction: time constant about 1 / (1.2 * 101 * 0.05) = 0.16 s
@@ -326,7 +343,7 @@ def test_identify_physical_tier_on_jan4_2_and_validate_replays_it(tmp_path, caps
     # -20.7 kPa at its search's bound; the physical tier through its hysteresis
     assert np.abs(r_phys[:, 1] - r_phys[:, 0]).max() < 0.03
     assert np.abs(r_paper[:, 1] - r_paper[:, 0]).max() > 0.035
-    assert phys.fit[0] > paper.fit[0]  # 86.0% against 85.5% (docs/sysid.md)
+    assert phys.fit[0] > paper.fit[0]  # 90.86% against 85.5% (docs/sysid.md)
 
 
 def read_pressure(path):
