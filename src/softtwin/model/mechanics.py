@@ -540,11 +540,36 @@ def _line_volume_at(arrays: PhysicalArrays, j: int, p: float) -> float:
     return max(v - v_c - grown, 0.02 * v_line)
 
 
+def mechanical_decay_time(inertia, damping, stiffness):
+    """Time constant of the slowest pole of J s^2 + c s + k, s.
+
+    Underdamped (c^2 < 4 J k) the envelope decays at c / (2 J); overdamped the slow real pole
+    is 2 k / (c + sqrt(c^2 - 4 J k)) (the stable form of (c - sqrt(c^2 - 4 J k)) / (2 J)),
+    which falls as the damping grows: a heavily damped finger creeps back over c / k.
+
+    Parameters
+    ----------
+    inertia, damping, stiffness : array_like
+        J (kg m^2), c (N m s/rad) and k (N m/rad).
+
+    Returns
+    -------
+    ndarray
+    """
+    j = np.asarray(inertia, dtype=float)
+    c = np.maximum(np.asarray(damping, dtype=float), 1e-12)
+    k = np.asarray(stiffness, dtype=float)
+    disc = c * c - 4.0 * j * k
+    rate = np.where(disc < 0.0, c / (2.0 * j), 2.0 * k / (c + np.sqrt(np.maximum(disc, 0.0))))
+    return 1.0 / np.maximum(rate, 1e-12)
+
+
 def physical_settle_time(arrays: PhysicalArrays) -> float:
     """Time after the command stops within which the nominal finger has settled, s.
 
-    Six creep time constants (the slowest material rate), or ten of the mechanical decay 2 J /
-    c_s or of a chamber's fill time V_c / (n p_amb C), whichever is longest.
+    Six creep time constants (the slowest material rate), or ten of the slowest mechanical
+    decay (:func:`mechanical_decay_time`, with the larger of the bending and unbending
+    dampings) or of a chamber's fill time V_c / (n p_amb C), whichever is longest.
 
     Parameters
     ----------
@@ -557,7 +582,8 @@ def physical_settle_time(arrays: PhysicalArrays) -> float:
     """
     c = arrays.col
     creep = creep_time(c("stiffness"), c("viscous_stiffness"), c("viscous_time")).max()
-    mech = (2.0 * c("inertia") / np.maximum(c("damping"), 1e-12)).max()
+    damping = np.maximum(c("damping"), c("unbending_damping"))
+    mech = mechanical_decay_time(c("inertia"), damping, c("stiffness")).max()
     fill = (c("chamber_volume") / (arrays.n * arrays.p_amb * c("conductance"))).max()
     return float(max(6.0 * creep, min(10.0 * mech, 60.0), 10.0 * fill))
 
