@@ -364,6 +364,42 @@ def _observe(
 
 
 @njit(cache=True, inline="always")
+def _write_reward_row(
+    values, flags, r, skip, e, spread, u, over, bad, w_track, w_spread, w_effort, w_over,
+    w_unstable,
+):  # fmt: skip  # pragma: no cover - numba
+    """Gripper ``r``'s reward terms (the weights already scaled by -dt, or by -1 for the two
+    events), their sum, tracking error and spread into ``values`` and terminated,
+    over_pressure and unstable into ``flags``; a gripper that is ``skip`` (resetting) reports
+    zeros and False, its time row untouched. Both step paths write a row through it, so their
+    numbers are the same bit for bit."""
+    t0 = w_track * e
+    t1 = w_spread * spread
+    t2 = w_effort * u
+    t3 = w_over if over else 0.0
+    t4 = w_unstable if bad else 0.0
+    if skip:
+        for k in range(N_VALUES):
+            if k != V_TIME:
+                values[k, r] = 0.0
+        flags[F_TERMINATED, r] = False
+        flags[F_OVER_PRESSURE, r] = False
+        flags[F_UNSTABLE, r] = False
+    else:
+        values[R_TRACKING, r] = t0
+        values[R_SPREAD, r] = t1
+        values[R_EFFORT, r] = t2
+        values[R_OVER_PRESSURE, r] = t3
+        values[R_UNSTABLE, r] = t4
+        values[V_REWARD, r] = t0 + t1 + t2 + t3 + t4
+        values[V_TRACKING_ERROR, r] = e
+        values[V_SPREAD, r] = spread
+        flags[F_TERMINATED, r] = over or bad
+        flags[F_OVER_PRESSURE, r] = over
+        flags[F_UNSTABLE, r] = bad
+
+
+@njit(cache=True, inline="always")
 def _vector_reward_rows(
     theta,
     omega,
@@ -426,31 +462,11 @@ def _vector_reward_rows(
         spread = (hi[r] - lo[r]) if fin else 0.0
         o = over[r]
         bad = fast[r] or not fin
-        t0 = w_track * e
-        t1 = w_spread * spread
-        t2 = w_effort * u
-        t3 = w_over if o else 0.0
-        t4 = w_unstable if bad else 0.0
         elapsed[r] += 1
-        if resetting[r]:
-            for k in range(N_VALUES):
-                if k != V_TIME:
-                    values[k, r] = 0.0
-            flags[F_TERMINATED, r] = False
-            flags[F_OVER_PRESSURE, r] = False
-            flags[F_UNSTABLE, r] = False
-        else:
-            values[R_TRACKING, r] = t0
-            values[R_SPREAD, r] = t1
-            values[R_EFFORT, r] = t2
-            values[R_OVER_PRESSURE, r] = t3
-            values[R_UNSTABLE, r] = t4
-            values[V_REWARD, r] = t0 + t1 + t2 + t3 + t4
-            values[V_TRACKING_ERROR, r] = e
-            values[V_SPREAD, r] = spread
-            flags[F_TERMINATED, r] = o or bad
-            flags[F_OVER_PRESSURE, r] = o
-            flags[F_UNSTABLE, r] = bad
+        _write_reward_row(
+            values, flags, r, resetting[r], e, spread, u, o, bad, w_track, w_spread, w_effort,
+            w_over, w_unstable,
+        )  # fmt: skip
 
 
 @njit(cache=True, inline="always")
@@ -654,32 +670,12 @@ def _step_rows(
         e = e if finite else 0.0
         spread = (th_hi - th_lo) if finite else 0.0
         bad = fast or not finite
-        t0 = w_track * e
-        t1 = w_spread * spread
-        t2 = w_effort * u
-        t3 = w_over if over else 0.0
-        t4 = w_unstable if bad else 0.0
         elapsed[r] += 1
         skip = resetting[r]
-        if skip:
-            for k in range(N_VALUES):
-                if k != V_TIME:
-                    values[k, r] = 0.0
-            flags[F_TERMINATED, r] = False
-            flags[F_OVER_PRESSURE, r] = False
-            flags[F_UNSTABLE, r] = False
-        else:
-            values[R_TRACKING, r] = t0
-            values[R_SPREAD, r] = t1
-            values[R_EFFORT, r] = t2
-            values[R_OVER_PRESSURE, r] = t3
-            values[R_UNSTABLE, r] = t4
-            values[V_REWARD, r] = t0 + t1 + t2 + t3 + t4
-            values[V_TRACKING_ERROR, r] = e
-            values[V_SPREAD, r] = spread
-            flags[F_TERMINATED, r] = over or bad
-            flags[F_OVER_PRESSURE, r] = over
-            flags[F_UNSTABLE, r] = bad
+        _write_reward_row(
+            values, flags, r, skip, e, spread, u, over, bad, w_track, w_spread, w_effort,
+            w_over, w_unstable,
+        )  # fmt: skip
         # ---- observation
         q = noise_pos[r] if with_noise else 0
         for c in range(3 * f + p):
