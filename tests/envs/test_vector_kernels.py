@@ -27,19 +27,18 @@ def _state(rng, n, f, p, settings):
     return theta, omega, pressure
 
 
-@pytest.mark.parametrize(
-    "config, noise", [("paper", None), ("four-finger-two-pump", {"angle": 0.02, "pressure": 1.0})]
-)
-def test_vector_step_matches_numpy_reference(config, noise):
-    s = make_settings(config, sensor_noise=noise)
-    f, p, n = s.n_fingers, s.n_pumps, 777
-    rng = np.random.default_rng(3)
+def _step_case(s, n, seed, max_elapsed):
+    """A random step's inputs for settings ``s``: states with NaN, infinite and too-fast rows,
+    targets, actions, motor commands, cycles, elapsed steps, resetting rows, sensor noise (or
+    none) and the reward weights."""
+    f, p = s.n_fingers, s.n_pumps
+    rng = np.random.default_rng(seed)
     theta, omega, pressure = _state(rng, n, f, p, s)
     target = rng.uniform(0.2, 1.0, (n, f))
     action = rng.uniform(-1, 1, (n, p))
     w_cmd = rng.uniform(-5, 5, (n, p, 1))
     cycles = rng.integers(0, 9, (n, f))
-    elapsed = rng.integers(0, 200, n)
+    elapsed = rng.integers(0, max_elapsed, n)
     resetting = rng.random(n) < 0.2
     if s.has_noise:
         noise_arr = rng.standard_normal((n, settings.NOISE_BLOCK, 2 * f + p))
@@ -47,6 +46,18 @@ def test_vector_step_matches_numpy_reference(config, noise):
     else:
         noise_arr, pos = kernels._NO_NOISE, kernels._NO_POS
     weights = np.array([s.reward_weights[t] for t in settings.REWARD_TERMS])
+    return (theta, omega, pressure, target, action, w_cmd, cycles, elapsed, resetting,
+            noise_arr, pos, weights)  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    "config, noise", [("paper", None), ("four-finger-two-pump", {"angle": 0.02, "pressure": 1.0})]
+)
+def test_vector_step_matches_numpy_reference(config, noise):
+    s = make_settings(config, sensor_noise=noise)
+    f, p, n = s.n_fingers, s.n_pumps, 777
+    (theta, omega, pressure, target, action, w_cmd, cycles, elapsed, resetting, noise_arr, pos,
+     weights) = _step_case(s, n, seed=3, max_elapsed=200)  # fmt: skip
     args = (
         theta,
         omega,
@@ -172,20 +183,8 @@ def test_one_pass_step_equals_the_two_phase_loops_bit_for_bit(config, noise):
     compared bit for bit, over states with NaN, infinite, over-pressure and too-fast rows."""
     s = make_settings(config, sensor_noise=noise)
     f, p, n = s.n_fingers, s.n_pumps, 641
-    rng = np.random.default_rng(11)
-    theta, omega, pressure = _state(rng, n, f, p, s)
-    target = rng.uniform(0.2, 1.0, (n, f))
-    action = rng.uniform(-1, 1, (n, p))
-    w_cmd = rng.uniform(-5, 5, (n, p, 1))
-    cycles = rng.integers(0, 9, (n, f))
-    elapsed = rng.integers(0, 60, n)
-    resetting = rng.random(n) < 0.2
-    if s.has_noise:
-        noise_arr = rng.standard_normal((n, settings.NOISE_BLOCK, 2 * f + p))
-        pos = rng.integers(0, settings.NOISE_BLOCK, n)
-    else:
-        noise_arr, pos = kernels._NO_NOISE, kernels._NO_POS
-    weights = np.array([s.reward_weights[t] for t in settings.REWARD_TERMS])
+    (theta, omega, pressure, target, action, w_cmd, cycles, elapsed, resetting, noise_arr, pos,
+     weights) = _step_case(s, n, seed=11, max_elapsed=60)  # fmt: skip
     phys = (theta, omega, pressure, target)
     rew = (action, s.arrays.max_pressure, s.omega_limit, weights, s.control_period)
     obs_args = (s.noise_std, s.obs_low, s.obs_high)

@@ -292,11 +292,10 @@ class GripperBatch:
         buf = self._action_in
         buf[...] = action
         self._raise_nan(_first_nan(buf))
-        self._noise_for(rngs_of_rows)  # refills used-up blocks in place
+        noise, pos = self._noise_for(rngs_of_rows)  # refills used-up blocks in place
         head, rest = self._step_arguments(max_steps)
         c = self._small_call
         if c is None or c[0] is not head or c[1] is not out or c[2] is not done:
-            noise, pos = self._noise_for(rngs_of_rows)
             args = (0, -(-self.n // BLOCK), buf, *head, noise, pos, *rest, *out, done)
             c = self._small_call = (head, out, done, args)
         n_done = _vector_step_blocks(*c[3])
