@@ -166,6 +166,23 @@ def test_one_compiled_call_per_step(monkeypatch):
     assert calls == [(0, 1, 1)] * 10
 
 
+def test_the_kept_call_is_the_overload_the_dispatcher_runs():
+    """The single env calls the compiled function of its arguments' types directly: the one the
+    dispatcher holds for them, and no other overload was compiled for it."""
+    from numba import typeof
+
+    env = make()
+    env.reset(seed=0)
+    run(env, [[0.5]] * 3)
+    kept = env.unwrapped._batch._small_call
+    args, call = kept[3], kept[4]
+    key = tuple(typeof(a) for a in args)
+    assert batch._vector_step_blocks.overloads[key].entry_point is call
+    before = set(batch._vector_step_blocks.overloads)
+    batch._vector_step_blocks(*args)  # the dispatcher's own choice for the same arguments
+    assert set(batch._vector_step_blocks.overloads) == before
+
+
 def test_domain_randomisation_draws_parameters_per_episode():
     """Same action sequence, different episode seeds: different finger responses with
     randomisation, identical ones without (the target is fixed through options)."""

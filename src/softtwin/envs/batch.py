@@ -30,7 +30,8 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
-from numba import njit
+from numba import njit, typeof
+from numba.core.dispatcher import Dispatcher
 
 from softtwin.engine.rollout import GripperState, advance, kernel_arguments
 from softtwin.engine.threads import BLOCK, run_blocks
@@ -58,6 +59,17 @@ NO_TIME_LIMIT = int(np.iinfo(np.int64).max)
 
 #: ``rngs_of_rows(rows)``: the generators of the grippers ``rows``, in that order.
 RowsRngs = Callable[[np.ndarray], Sequence[np.random.Generator]]
+
+
+def _compiled_for(dispatcher, args: tuple) -> Callable:
+    """The compiled function ``dispatcher(*args)`` would run, typed once for these arguments
+    (numba's ``Dispatcher.compile`` of their types: the overload in memory, else the disk
+    cache's, else a compilation). Calling it skips the dispatcher's typing of every argument,
+    so it may only be called with arguments of the same types: here always the same arrays.
+    Anything but a dispatcher (a plain function standing in for it) is returned as it is."""
+    if not isinstance(dispatcher, Dispatcher):
+        return dispatcher
+    return dispatcher.compile(tuple(typeof(a) for a in args))
 
 
 class GripperBatch:
@@ -269,7 +281,9 @@ class GripperBatch:
 
         The actions are copied into the batch's own float64 array (exactly: the step computes in
         float64) and the compiled call's whole argument tuple, ``out`` and ``done`` included, is
-        made once and kept, so that a step pays the call and little else. ``out`` and ``done``
+        made once and kept with the compiled function for exactly those arguments' types (the
+        dispatcher would type all 52 arguments again at every call, about a tenth of a single
+        environment's step), so that a step pays the call and little else. ``out`` and ``done``
         should be the same arrays from step to step (another pair makes the tuple again). A
         subclass that overrides :meth:`step` is stepped by its own :meth:`step`.
 
@@ -297,11 +311,15 @@ class GripperBatch:
         c = self._small_call
         if c is None or c[0] is not head or c[1] is not out or c[2] is not done:
             args = (0, -(-self.n // BLOCK), buf, *head, noise, pos, *rest, *out, done)
-            c = self._small_call = (head, out, done, args)
-        n_done = _vector_step_blocks(*c[3])
+            c = self._small_call = (head, out, done, args, _compiled_for(_vector_step_blocks, args))
+        n_done = c[4](*c[3])
         if self.sensors is not None:
             self.sensors.apply(out.obs, stepped=True)
         return int(n_done)
+
+    def __getstate__(self):
+        # the kept call holds a compiled function, which does not pickle; a step makes it again
+        return {**self.__dict__, "_small_call": None}
 
     def _step_arguments(self, max_steps: int) -> tuple:
         """The compiled step's arguments before and after the noise block, made once.
