@@ -232,30 +232,51 @@ _NO_POS = np.zeros(0, dtype=np.int64)
 _NO_ROWS = np.zeros(0, dtype=bool)
 
 
+@njit(cache=True, inline="always")
+def _command(a, max_speed, stroke, deadband):  # pragma: no cover - numba
+    """(clipped action, motor speed rad/s, travel goal rad) of one action entry."""
+    a = min(max(a, -1.0), 1.0)
+    a = 0.0 if abs(a) < deadband else a
+    w = a * max_speed
+    return a, w, (stroke if w > 0.0 else 0.0)
+
+
 @njit(cache=True)
 def _prepare_inputs(
     action, skip, max_speed, stroke, deadband, clipped, w_cmd, goal
 ):  # pragma: no cover - numba
     """Clip actions (N, P) to [-1, 1], zero them inside the deadband, into ``clipped``; scale
     them to motor speeds and travel goals (N, P, 1); return the flat index of the first NaN
-    action, or -1. Rows with ``skip[r]`` (``skip`` (N,) bool, or empty for none) get action 0
-    whatever was given (NaN included): the rows of a step that resets them."""
+    action, or -1 (with a NaN the outputs are to be discarded). Rows with ``skip[r]`` (``skip``
+    (N,) bool, or empty for none) get action 0 whatever was given (NaN included): the rows of a
+    step that resets them.
+
+    Pump by pump over the rows, without branches (NaNs are counted, and located only when there
+    is one), so that the loops vectorise: a third of the time of a row-by-row loop that stops at
+    the first NaN."""
     n, p = action.shape
     with_skip = skip.shape[0] > 0
+    n_nan = 0
+    for j in range(p):
+        m_j, s_j = max_speed[j], stroke[j]
+        # two copies of the loop rather than a test of with_skip in it (a branch)
+        if with_skip:
+            for r in range(n):
+                a = 0.0 if skip[r] else action[r, j]
+                n_nan += 1 if a != a else 0
+                clipped[r, j], w_cmd[r, j, 0], goal[r, j, 0] = _command(a, m_j, s_j, deadband)
+        else:
+            for r in range(n):
+                a = action[r, j]
+                n_nan += 1 if a != a else 0
+                clipped[r, j], w_cmd[r, j, 0], goal[r, j, 0] = _command(a, m_j, s_j, deadband)
+    if n_nan == 0:
+        return -1
     for r in range(n):
-        ignore = with_skip and skip[r]
         for j in range(p):
-            a = 0.0 if ignore else action[r, j]
+            a = 0.0 if (with_skip and skip[r]) else action[r, j]
             if a != a:
                 return r * p + j
-            a = min(max(a, -1.0), 1.0)
-            if abs(a) < deadband:
-                a = 0.0
-            clipped[r, j] = a
-            w = a * max_speed[j]
-            w_cmd[r, j, 0] = w
-            s_j = stroke[j]  # read before the select: a load under the condition is a branch
-            goal[r, j, 0] = s_j if w > 0.0 else 0.0
     return -1
 
 
