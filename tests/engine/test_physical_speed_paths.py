@@ -88,3 +88,16 @@ def test_compiled_static_law_matches_the_plain_python_one():
                 else:
                     hi = mid
             assert abs(static_angle(pa, 0, p, memory, cyclic) - 0.5 * (lo + hi)) <= 1e-12
+
+
+def test_far_lanes_gathers_the_flagged_lanes_in_order():
+    from softtwin.engine.physical import _far_lanes
+
+    rng = np.random.default_rng(2)
+    for lanes in (1, 5, LANES):
+        for share in (0.0, 0.1, 0.5, 1.0):
+            fl = (rng.random(lanes) < share) * rng.integers(1, 4, lanes)
+            idx = np.full(lanes, -1, dtype=np.int64)
+            n_far = _far_lanes(fl, idx, lanes)
+            assert n_far == np.count_nonzero(fl)
+            np.testing.assert_array_equal(idx[:n_far], np.flatnonzero(fl))

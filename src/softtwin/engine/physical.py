@@ -49,21 +49,24 @@ FINGER_STATE = ("p_chamber", "theta", "omega", "z", "theta_v", "memory", "cyclic
 
 
 #: Largest relative step from an anchor at which :func:`_inv_root` uses its series.
-ROOT_REACH = 0.005
+ROOT_REACH = 0.025
+#: Degree of the density factor's series: at its reach the first term left out is below
+#: 1e-16 of the value (|binomial coefficient| <= 1 for n >= 1: 0.025^10).
+ROOT_DEGREE = 9
 #: Largest step from an anchor (in units of the strain scale) at which :func:`_decay` uses
 #: its series.
-DECAY_REACH = 0.02
-#: Degree of both series: at their reach the first term left out is below 3e-16 of the value
-#: (|binomial coefficient| <= 1 for n >= 1: 0.005^7; 0.02^7 / 7!).
-SERIES_DEGREE = 6
+DECAY_REACH = 0.2
+#: Degree of the Mullins term's series: at its reach the first term left out is below 1e-17
+#: of the value (0.2^12 / 12!).
+DECAY_DEGREE = 11
 
 
 @njit(cache=True)
 def _root_series(n):
     """Coefficients of (1 + d)^(-1/n) in powers of d (binomial series), lowest first."""
-    c = np.empty(SERIES_DEGREE + 1)
+    c = np.empty(ROOT_DEGREE + 1)
     c[0] = 1.0
-    for k in range(1, SERIES_DEGREE + 1):
+    for k in range(1, ROOT_DEGREE + 1):
         c[k] = c[k - 1] * (-1.0 / n - (k - 1)) / k
     return c
 
@@ -71,18 +74,54 @@ def _root_series(n):
 @njit(cache=True)
 def _decay_series():
     """Coefficients of exp(-d) in powers of d, lowest first."""
-    c = np.empty(SERIES_DEGREE + 1)
+    c = np.empty(DECAY_DEGREE + 1)
     c[0] = 1.0
-    for k in range(1, SERIES_DEGREE + 1):
+    for k in range(1, DECAY_DEGREE + 1):
         c[k] = -c[k - 1] / k
     return c
 
 
 @njit(cache=True, inline="always")
-def _horner(d, c0, c1, c2, c3, c4, c5, c6):
-    """c0 + c1 d + ... + c6 d^6 by Horner's rule (the coefficients as scalars: no array
-    reaches the kernel's lane loops, which then compile to vector instructions)."""
-    return (((((c6 * d + c5) * d + c4) * d + c3) * d + c2) * d + c1) * d + c0
+def _root_coefs(c):
+    """The density factor's coefficients as a tuple of scalars: no array reaches the
+    kernel's lane loops, which then compile to vector instructions."""
+    return (c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7], c[8], c[9])
+
+
+@njit(cache=True, inline="always")
+def _decay_coefs(c):
+    """The Mullins term's coefficients as a tuple of scalars (as :func:`_root_coefs`)."""
+    return (c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7], c[8], c[9], c[10], c[11])
+
+
+@njit(cache=True, inline="always")
+def _root_poly(d, c):
+    """c[0] + c[1] d + ... + c[9] d^9 by Horner's rule."""
+    r = c[9] * d + c[8]
+    r = r * d + c[7]
+    r = r * d + c[6]
+    r = r * d + c[5]
+    r = r * d + c[4]
+    r = r * d + c[3]
+    r = r * d + c[2]
+    r = r * d + c[1]
+    return r * d + c[0]
+
+
+@njit(cache=True, inline="always")
+def _decay_poly(d, c):
+    """c[0] + c[1] d + ... + c[11] d^11 by Horner's rule."""
+    r = c[11] * d + c[10]
+    r = r * d + c[9]
+    r = r * d + c[8]
+    r = r * d + c[7]
+    r = r * d + c[6]
+    r = r * d + c[5]
+    r = r * d + c[4]
+    r = r * d + c[3]
+    r = r * d + c[2]
+    r = r * d + c[1]
+    return r * d + c[0]
 
 
 @njit(cache=True, inline="always")
@@ -100,12 +139,13 @@ def _inv_root(p_abs, p_amb, n, coef, anchor, k):
     :data:`ROOT_REACH` it is evaluated with exp and log and becomes the anchor. The series
     is exact to about 3e-16 of the value, so the kernel follows the reference's expression
     while calling exp and log only where the pressure has moved (a few times per transient).
+    The kernel keeps 1 / p_c instead of p_c and forms d = p (1 / p_c) - 1, a multiplication
+    instead of a division (d within an ulp of this one's).
     """
     p = max(p_abs, _pn.ABS_FLOOR)
     d = p / anchor[k, 0] - 1.0
     if abs(d) <= ROOT_REACH:
-        return anchor[k, 1] * _horner(d, coef[0], coef[1], coef[2], coef[3], coef[4], coef[5],
-                                      coef[6])  # fmt: skip
+        return anchor[k, 1] * _root_poly(d, _root_coefs(coef))
     r = _root_exact(p, p_amb, n)
     anchor[k, 0] = p
     anchor[k, 1] = r
@@ -120,8 +160,7 @@ def _decay(m, scale, inv_scale, coef, anchor, k):
     m = max(m, 0.0)
     d = (m - anchor[k, 0]) * inv_scale
     if abs(d) <= DECAY_REACH:
-        return anchor[k, 1] * _horner(d, coef[0], coef[1], coef[2], coef[3], coef[4], coef[5],
-                                      coef[6])  # fmt: skip
+        return anchor[k, 1] * _decay_poly(d, _decay_coefs(coef))
     e = np.exp(-m / scale)
     anchor[k, 0] = m
     anchor[k, 1] = e
@@ -146,6 +185,29 @@ def _reciprocals(fp):
         fd[i, 6] = 1.0 / tr if tr > 0 else 0.0
         fd[i, 7] = 1.0 / fp[i, _TS]
     return fd
+
+
+@njit(cache=True, inline="always")
+def _far_lanes(fl, idx, lanes):
+    """Gather the lanes whose flag in ``fl`` is set into ``idx`` (branch-free: each lane is
+    written and the count advances past the flagged ones); returns their number."""
+    n_far = 0
+    for ln in range(lanes):
+        idx[n_far] = ln
+        n_far += 1 if fl[ln] != 0 else 0
+    return n_far
+
+
+@njit(cache=True, inline="always")
+def _spread_factors(fp, pidx, j, lc, sk, sc, kap, csc, lanes):
+    """The sampled stiffness and damping factors 1 + sigma s xi of pump j's fingers at its
+    spreads ``sk``, ``sc`` (model.uncertainty: kappa and the damping's factor)."""
+    for i in range(fp.shape[0]):
+        if pidx[i] == j:
+            sci = fp[i, _SC]
+            for ln in range(lanes):
+                kap[i, ln] = 1.0 + sk[j, ln] * sci * lc[4 * i, ln]
+                csc[i, ln] = 1.0 + sc[j, ln] * sci * lc[4 * i + 1, ln]
 
 
 #: Samples integrated together, each in its own lane of every working array (lane-last and
@@ -213,6 +275,7 @@ def physical_run(
     # a call with fewer samples allocates only as many lanes
     width = min(lanes, max(hi - lo, 1))
     n, p_amb, t_mem = glob[0], glob[1], glob[2]
+    inv_mem = 1.0 / t_mem
     floor = _pn.ABS_FLOOR
     # state rows: pump j at 3 j (travel, line, rate memory), finger i at 3 P + 7 i
     # (FINGER_STATE); every working array is (rows, lanes)
@@ -221,15 +284,21 @@ def physical_run(
     # the state at the RK4 stages after the first
     y_stage = np.empty((n_y, width))
     kk = np.empty((4, n_y, width))
-    # per-lane constants of finger i at 4 i: xi_k, xi_c, gain, upper stop
+    # per-lane constants of finger i at 4 i: xi_k, xi_c, torque scale T_p times the gain,
+    # upper stop
     lc = np.empty((4 * n_f, width))
+    # the sampled stiffness and damping factors of finger i (1 + sigma xi), which change only
+    # with the spreads
+    kap = np.empty((n_f, width))
+    csc = np.empty((n_f, width))
     uk = np.empty((n_p, width))
     gk = np.empty((n_p, width))
     cap = np.empty((n_p, width))
     sk = np.empty((n_p, width))
     sc = np.empty((n_p, width))
     seen = np.empty((n_p, width))
-    # the density factors' anchors (pumps, then fingers) and the Mullins terms' anchors
+    # the density factors' anchors (pumps, then fingers; the reciprocal of the pressure, so
+    # that the series' argument is a multiplication) and the Mullins terms' anchors
     a_p = np.empty((n_p + n_f, width))
     a_r = np.empty((n_p + n_f, width))
     a_m = np.empty((n_f, width))
@@ -245,16 +314,18 @@ def physical_run(
     lo_th = np.empty(width)
     hi_th = np.empty(width)
     rows = np.empty(width, dtype=np.int64)
+    # which series a lane has left (1: density factor, 2: Mullins term, 3: both) and the
+    # indices of those lanes, so that the exact pass runs over them alone
+    fl = np.empty(width, dtype=np.int64)
+    idx = np.empty(width, dtype=np.int64)
     pidx = np.empty(n_f, dtype=np.int64)
     for i in range(n_f):
         pidx[i] = int(fp[i, _PUMP])
     fd = _reciprocals(fp)
     n_k = tab.shape[1]
     ts, tk, tc = tab[0].copy(), tab[1].copy(), tab[2].copy()
-    rc = _root_series(n)
-    dc = _decay_series()
-    r0, r1, r2, r3, r4, r5, r6 = rc[0], rc[1], rc[2], rc[3], rc[4], rc[5], rc[6]
-    e0, e1, e2, e3, e4, e5, e6 = dc[0], dc[1], dc[2], dc[3], dc[4], dc[5], dc[6]
+    rc = _root_coefs(_root_series(n))
+    dc = _decay_coefs(_decay_series())
     for s0 in range(lo, hi, width):
         # a last, partial group runs on as many lanes as it has samples
         L = min(width, hi - s0)
@@ -273,7 +344,7 @@ def physical_run(
             for i in range(n_f):
                 lc[4 * i, ln] = xi[s, i, 0]
                 lc[4 * i + 1, ln] = xi[s, i, 1]
-                lc[4 * i + 2, ln] = gain[s, i]
+                lc[4 * i + 2, ln] = fp[i, _TP] * gain[s, i]
                 lc[4 * i + 3, ln] = min(fp[i, _TMAX], hold[s, i])
                 for c in range(7):
                     yy[3 * n_p + 7 * i + c, ln] = fs[s, i, c]
@@ -335,9 +406,10 @@ def physical_run(
                                 kk[st, bx, ln] = 0.0
                                 kk[st, bl, ln] = rate
                                 sig = abs(slew) / b
-                                kk[st, bm, ln] = sig * (sig - tt[bm, ln]) / t_mem
+                                kk[st, bm, ln] = sig * (sig - tt[bm, ln]) * inv_mem
                         else:
-                            al, vl, stall, w0 = pp[j, _AL], pp[j, _VL], pp[j, _STALL], pp[j, _W0]
+                            al, vl, w0 = pp[j, _AL], pp[j, _VL], pp[j, _W0]
+                            inv_stall = 1.0 / pp[j, _STALL]
                             for ln in range(L):
                                 flow[ln] = 0.0
                             for i in range(n_f):
@@ -349,22 +421,25 @@ def physical_run(
                             far = 0
                             for ln in range(L):
                                 p = max(tt[bl, ln] + p_amb, floor)
-                                d = p / a_p[j, ln] - 1.0
-                                rr[ln] = a_r[j, ln] * _horner(d, r0, r1, r2, r3, r4, r5, r6)
-                                far += 0 if abs(d) <= ROOT_REACH else 1
-                            for ln in range(L if far else 0):
+                                d = p * a_p[j, ln] - 1.0
+                                rr[ln] = a_r[j, ln] * _root_poly(d, rc)
+                                code = 0 if abs(d) <= ROOT_REACH else 1
+                                fl[ln] = code
+                                far += code
+                            n_far = _far_lanes(fl, idx, L) if far else 0
+                            for q in range(n_far):
+                                ln = idx[q]
                                 p = max(tt[bl, ln] + p_amb, floor)
-                                if not abs(p / a_p[j, ln] - 1.0) <= ROOT_REACH:
-                                    rr[ln] = _root_exact(p, p_amb, n)
-                                    a_p[j, ln] = p
-                                    a_r[j, ln] = rr[ln]
+                                rr[ln] = _root_exact(p, p_amb, n)
+                                a_p[j, ln] = 1.0 / p
+                                a_r[j, ln] = rr[ln]
                             for ln in range(L):
                                 pl = tt[bl, ln]
                                 uj = uk[j, ln]
                                 # motor speed under the air's load (model.pneumatics.motor_speed)
                                 direction = 1.0 if uj > 0 else (-1.0 if uj < 0 else 0.0)
                                 load = 1e3 * pl * al * direction
-                                limit = w0 * max(1.0 - load / stall, 0.0)
+                                limit = w0 * max(1.0 - load * inv_stall, 0.0)
                                 w = direction * min(abs(uj), limit)
                                 cj = cap[j, ln]
                                 w_up = min(w, max(cj, 0.0))
@@ -376,13 +451,14 @@ def physical_run(
                                 kk[st, bx, ln] = w
                                 kk[st, bl, ln] = n * max(p_abs, floor) * (-q + al * w) / vol
                                 sig = abs(w)
-                                kk[st, bm, ln] = sig * (sig - tt[bm, ln]) / t_mem
+                                kk[st, bm, ln] = sig * (sig - tt[bm, ln]) * inv_mem
                         # the spreads at the pump's rate memory, shared by its fingers (as
                         # model.uncertainty.sigma_at: the segment's ends chosen by selects)
                         if n_k == 1:
                             for ln in range(L):
                                 sk[j, ln] = tk[0]
                                 sc[j, ln] = tc[0]
+                            _spread_factors(fp, pidx, j, lc, sk, sc, kap, csc, L)
                             continue
                         # a pure function of the rate memory, which stands still while the
                         # motor does: looked up again only when a lane's memory has moved
@@ -417,6 +493,7 @@ def physical_run(
                             top_end = (not below) and (not at0) and v >= tsl
                             sk[j, ln] = tkl if top_end else vk
                             sc[j, ln] = tcl if top_end else vc
+                        _spread_factors(fp, pidx, j, lc, sk, sc, kap, csc, L)
                     # ---- fingers
                     for i in range(n_f):
                         j = pidx[i]
@@ -428,26 +505,33 @@ def physical_run(
                         far = 0
                         for ln in range(L):
                             p = max(tt[b0, ln] + p_amb, floor)
-                            d = p / a_p[n_p + i, ln] - 1.0
-                            rr[ln] = a_r[n_p + i, ln] * _horner(d, r0, r1, r2, r3, r4, r5, r6)
+                            d = p * a_p[n_p + i, ln] - 1.0
+                            rr[ln] = a_r[n_p + i, ln] * _root_poly(d, rc)
                             m = max(tt[b0 + 5, ln], 0.0)
                             e = (m - a_m[i, ln]) * inv_ts
-                            ee[ln] = a_e[i, ln] * _horner(e, e0, e1, e2, e3, e4, e5, e6)
-                            far += 0 if (abs(d) <= ROOT_REACH) & (abs(e) <= DECAY_REACH) else 1
-                        for ln in range(L if far else 0):
-                            p = max(tt[b0, ln] + p_amb, floor)
-                            if not abs(p / a_p[n_p + i, ln] - 1.0) <= ROOT_REACH:
+                            ee[ln] = a_e[i, ln] * _decay_poly(e, dc)
+                            code = (0 if abs(d) <= ROOT_REACH else 1) + (
+                                0 if abs(e) <= DECAY_REACH else 2
+                            )
+                            fl[ln] = code
+                            far += code
+                        n_far = _far_lanes(fl, idx, L) if far else 0
+                        for q in range(n_far):
+                            ln = idx[q]
+                            code = fl[ln]
+                            if code & 1:
+                                p = max(tt[b0, ln] + p_amb, floor)
                                 rr[ln] = _root_exact(p, p_amb, n)
-                                a_p[n_p + i, ln] = p
+                                a_p[n_p + i, ln] = 1.0 / p
                                 a_r[n_p + i, ln] = rr[ln]
-                            m = max(tt[b0 + 5, ln], 0.0)
-                            if not abs((m - a_m[i, ln]) * inv_ts) <= DECAY_REACH:
+                            if code & 2:
+                                m = max(tt[b0 + 5, ln], 0.0)
                                 ee[ln] = np.exp(-m / ts_i)
                                 a_m[i, ln] = m
                                 a_e[i, ln] = ee[ln]
-                        sci, g_i, gl_i = fp[i, _SC], fp[i, _G], fp[i, _GL]
+                        g_i, gl_i = fp[i, _G], fp[i, _GL]
                         vc, dv = fp[i, _VC], fp[i, _DV]
-                        c_i, d1, dci, tpk = fp[i, _C], fp[i, _D1], fp[i, _DC], fp[i, _TP]
+                        c_i, d1, dci = fp[i, _C], fp[i, _D1], fp[i, _DC]
                         cu_i = fp[i, _CU]
                         ke, kh, kv = fp[i, _KE], fp[i, _KH], fp[i, _KV]
                         inv_j, beta, gamma = fd[i, 0], fd[i, 1], fd[i, 2]
@@ -475,18 +559,18 @@ def physical_run(
                             tp_i = lc[4 * i + 3, ln]
                             up = th >= tp_i
                             down = th <= 0.0
-                            kappa = 1.0 + sk[j, ln] * sci * lc[4 * i, ln]
+                            kappa = kap[i, ln]
                             # the damping while the finger unbends, a select
                             # (model.mechanics.finger_damping)
                             c_w = cu_i if om < 0.0 else c_i
-                            c_s = c_w * (1.0 + sc[j, ln] * sci * lc[4 * i + 1, ln])
+                            c_s = c_w * csc[i, ln]
                             # the Mullins factor and the cyclic part's aim share one exponential
                             # (the expressions of model.material.mullins_factor and
                             # cyclic_rate, in their order)
                             frac = 1.0 - ee[ln]
                             s = (1.0 - d1 * frac - f) * kappa
                             tq = s * (ke * th + kh * z + kv * (th - thv))
-                            acc = (tpk * lc[4 * i + 2, ln] * pc - tq - c_s * om) * inv_j
+                            acc = (lc[4 * i + 2, ln] * pc - tq - c_s * om) * inv_j
                             # held on a stop while pushed into it
                             # (model.mechanics.held_acceleration)
                             rest = om == 0.0
@@ -515,19 +599,23 @@ def physical_run(
                 for ln in range(L):
                     lo_th[ln] = np.inf
                     hi_th[ln] = -np.inf
+                # the stores below that may leave a value unchanged add 0.0 (which turns only
+                # -0.0 into 0.0): a value the compiler cannot prove unchanged gets a plain
+                # vector store, where a select with the old value becomes a masked store,
+                # slow on some processors (AMD's vmaskmovpd)
                 for i in range(n_f):
                     b0 = 3 * n_p + 7 * i
                     for ln in range(L):
                         th, om = yy[b0 + 1, ln], yy[b0 + 2, ln]
                         tp_i = lc[4 * i + 3, ln]
                         stop = ((th >= tp_i) & (om > 0)) | ((th <= 0.0) & (om < 0))
-                        yy[b0 + 2, ln] = 0.0 if stop else om
+                        yy[b0 + 2, ln] = (0.0 if stop else om) + 0.0
                         th = min(max(th, 0.0), tp_i)
                         yy[b0 + 1, ln] = th
-                        lo_th[ln] = min(lo_th[ln], th)
-                        hi_th[ln] = max(hi_th[ln], th)
+                        lo_th[ln] = min(lo_th[ln], th) + 0.0
+                        hi_th[ln] = max(hi_th[ln], th) + 0.0
                 for ln in range(L):
-                    wide[ln] = max(wide[ln], hi_th[ln] - lo_th[ln])
+                    wide[ln] = max(wide[ln], hi_th[ln] - lo_th[ln]) + 0.0
         for ln in range(L):
             s = s0 + ln
             spread[s] = wide[ln]
