@@ -410,14 +410,21 @@ def physical_run(
                         else:
                             al, vl, w0 = pp[j, _AL], pp[j, _VL], pp[j, _W0]
                             inv_stall = 1.0 / pp[j, _STALL]
-                            for ln in range(L):
-                                flow[ln] = 0.0
+                            # the first of the pump's fingers writes the sum, the others add
+                            first = True
                             for i in range(n_f):
                                 if pidx[i] == j:
                                     g_i = fp[i, _G]
                                     bc = 3 * n_p + 7 * i
-                                    for ln in range(L):
-                                        flow[ln] += g_i * (tt[bl, ln] - tt[bc, ln])
+                                    if first:
+                                        for ln in range(L):
+                                            flow[ln] = g_i * (tt[bl, ln] - tt[bc, ln])
+                                    else:
+                                        for ln in range(L):
+                                            flow[ln] += g_i * (tt[bl, ln] - tt[bc, ln])
+                                    first = False
+                            for ln in range(L if first else 0):
+                                flow[ln] = 0.0
                             far = 0
                             for ln in range(L):
                                 p = max(tt[bl, ln] + p_amb, floor)
@@ -466,12 +473,12 @@ def physical_run(
                         for ln in range(L):
                             v = abs(tt[bm, ln])
                             vv[ln] = v
-                            seg[ln] = 1
                             moved += 0 if v == seen[j, ln] else 1
                         if moved == 0:
                             continue
                         for ln in range(L):
                             seen[j, ln] = vv[ln]
+                            seg[ln] = 1
                         for m in range(2, n_k):
                             t_lo = ts[m - 1]
                             for ln in range(L):
@@ -536,9 +543,9 @@ def physical_run(
                         ke, kh, kv = fp[i, _KE], fp[i, _KH], fp[i, _KV]
                         inv_j, beta, gamma = fd[i, 0], fd[i, 1], fd[i, 2]
                         inv_tv, inv_tm, inv_tf, inv_tr = fd[i, 3], fd[i, 4], fd[i, 5], fd[i, 6]
-                        # three loops over the lanes rather than one, each small enough for
-                        # the vectoriser; the first applies the stop's velocity rule and the
-                        # others read the velocity it leaves as theta's rate
+                        # two loops over the lanes (one loop with all the rates measured
+                        # slower); the first applies the stop's velocity rule and the second
+                        # reads the velocity it leaves as theta's rate
                         for ln in range(L):
                             pc, th, om = tt[b0, ln], tt[b0 + 1, ln], tt[b0 + 2, ln]
                             # no velocity into a stop the finger rests on
@@ -577,10 +584,7 @@ def physical_run(
                             acc = min(acc, 0.0) if (rest & up) else acc
                             acc = max(acc, 0.0) if (rest & down) else acc
                             kk[st, b0 + 2, ln] = acc
-                        for ln in range(L):
-                            th, om, z = tt[b0 + 1, ln], kk[st, b0 + 1, ln], tt[b0 + 3, ln]
-                            thv, m, f = tt[b0 + 4, ln], tt[b0 + 5, ln], tt[b0 + 6, ln]
-                            frac = 1.0 - ee[ln]
+                            m = tt[b0 + 5, ln]
                             kk[st, b0 + 3, ln] = om - (beta * abs(om) * z + gamma * om * abs(z))
                             kk[st, b0 + 4, ln] = (th - thv) * inv_tv
                             gap = th - m
