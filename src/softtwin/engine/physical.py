@@ -211,9 +211,10 @@ def _spread_factors(fp, pidx, j, lc, sk, sc, kap, csc, lanes):
 
 
 #: Samples integrated together, each in its own lane of every working array (lane-last and
-#: contiguous), so that the loops over the lanes compile to vector instructions; one block
-#: of :data:`softtwin.engine.threads.BLOCK` samples is one group.
-LANES = 128
+#: contiguous), so that the loops over the lanes compile to vector instructions; two blocks
+#: of :data:`softtwin.engine.threads.BLOCK` samples are one group (fewer, longer lane loops:
+#: measured faster than 128, 192, 384 or 512 lanes on one thread).
+LANES = 256
 
 
 @njit(cache=True, nogil=True, error_model="numpy", fastmath={"contract"})
