@@ -58,6 +58,12 @@ How it is made fast (none of this changes the algorithm above):
 * The softening factor is kept between calls in ``soft`` together with the cycle count it was
   computed at (``soft_key``), so stepping an environment does not evaluate an exponential per
   finger and step; a key that differs from the state's count is simply recomputed.
+* A store that may leave an element as it was (``x[b] = max(x[b], y)``, ``x[b] = a if c else
+  x[b]``) reads the old value first and adds 0.0 to what it stores. Otherwise the code generator
+  turns the select and store into a masked store (``vmaskmovpd``), which is slow on AMD's Zen
+  cores; an added 0.0 differs from the old value only for -0.0, so it gets a blend and a plain
+  store. Only -0.0 becomes +0.0, in flags, spreads and damping terms where the sign of a zero
+  changes no result.
 
 A sample's result depends only on its own inputs and state, never on the other samples of the
 batch, the block it falls in or the thread count (no fastmath, no sums across samples).
@@ -374,8 +380,9 @@ def _sigma_rows(v, out_z, out_w, n, tab_v, tab_sz, tab_sw, slope_z, slope_w, idx
             z = zm if at else sz * (x - vm) + zm
             w = wm if at else sw * (x - vm) + wm
             take = m == 0 or x >= vm
-            out_z[b] = z if take else out_z[b]
-            out_w[b] = w if take else out_w[b]
+            oz, ow = out_z[b], out_w[b]
+            out_z[b] = (z if take else oz) + 0.0
+            out_w[b] = (w if take else ow) + 0.0
     v_lo, v_hi = tab_v[0], tab_v[k - 1]
     z0, w0, below_z, below_w = tab_sz[0], tab_sw[0], slope_z[0], slope_w[0]
     z_top, w_top = tab_sz[k - 1], tab_sw[k - 1]
@@ -383,8 +390,12 @@ def _sigma_rows(v, out_z, out_w, n, tab_v, tab_sz, tab_sw, slope_z, slope_w, idx
         x = v[b]
         z_below = max(z0 + below_z * (x - v_lo), 0.0)
         w_below = max(w0 + below_w * (x - v_lo), 0.0)
-        out_z[b] = z_below if x < v_lo else (z_top if x >= v_hi else out_z[b])
-        out_w[b] = w_below if x < v_lo else (w_top if x >= v_hi else out_w[b])
+        oz = z_top if x >= v_hi else out_z[b]
+        ow = w_top if x >= v_hi else out_w[b]
+        oz = z_below if x < v_lo else oz
+        ow = w_below if x < v_lo else ow
+        out_z[b] = oz + 0.0
+        out_w[b] = ow + 0.0
 
 
 @njit(cache=True)
@@ -1091,12 +1102,12 @@ def _run_blocks(
                     OMN[0, b] = TH[0, b]
                 for i in range(1, n_f):
                     for b in range(nb):
-                        THN[0, b] = min(THN[0, b], TH[i, b])
-                        OMN[0, b] = max(OMN[0, b], TH[i, b])
+                        THN[0, b] = min(THN[0, b], TH[i, b]) + 0.0
+                        OMN[0, b] = max(OMN[0, b], TH[i, b]) + 0.0
                 for b in range(nb):
                     spread = OMN[0, b] - THN[0, b]
                     ms = max_spread[s0 + b]
-                    max_spread[s0 + b] = spread if spread > ms else ms
+                    max_spread[s0 + b] = (spread if spread > ms else ms) + 0.0
             if record:
                 for b in range(nb):
                     for i in range(n_f):
@@ -1154,7 +1165,7 @@ def _run_blocks(
                             )
                             P0[j, b] = PR[j, b]
                             PR[j, b] = pr
-                            pdirty[b] = ch if ch > pdirty[b] else pdirty[b]
+                            pdirty[b] = max(ch, pdirty[b]) + 0.0
                     else:
                         for b in range(n_pump):
                             (
@@ -1184,7 +1195,7 @@ def _run_blocks(
                             )
                             P0[j, b] = PR[j, b]
                             PR[j, b] = pr
-                            pdirty[b] = ch if ch > pdirty[b] else pdirty[b]
+                            pdirty[b] = max(ch, pdirty[b]) + 0.0
                     n_uni = 0
                     for b in range(n_pump):
                         n_uni += 1 if UNI[j, b] == 1.0 else 0
@@ -1192,7 +1203,7 @@ def _run_blocks(
                 all_uniform = n_uni_all == n_p * n_pump
                 for b in range(nb):
                     pd = pdirty[b * ps]
-                    dirty[b] = pd if pd > dirty[b] else dirty[b]
+                    dirty[b] = max(pd, dirty[b]) + 0.0
                 # ---- parameters of samples whose speed, direction or cycle count changed
                 need = need or _any_set(dirty, nb)
                 if need:
@@ -1237,13 +1248,15 @@ def _run_blocks(
                                 soft[s0 + b, i],
                             )
                             d = dirty[b] == 1.0
-                            CD[i, b] = cd if d else CD[i, b]
-                            KS[i, b] = ks if d else KS[i, b]
+                            old_cd, old_ks = CD[i, b], KS[i, b]
+                            CD[i, b] = (cd if d else old_cd) + 0.0
+                            KS[i, b] = (ks if d else old_ks) + 0.0
                         if use_maps:
                             for b in range(nb):
                                 d = dirty[b] == 1.0
-                                STB[i, b] = 0.0 if d else STB[i, b]
-                                MOK[i, b] = 0.0 if d else MOK[i, b]
+                                old_stb, old_mok = STB[i, b], MOK[i, b]
+                                STB[i, b] = (0.0 if d else old_stb) + 0.0
+                                MOK[i, b] = (0.0 if d else old_mok) + 0.0
                     for b in range(nb):
                         dirty[b] = 0.0
                     need = False
