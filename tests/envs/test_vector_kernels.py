@@ -249,3 +249,43 @@ def test_speed_table_lookup_is_numpy_interp_inside_and_the_documented_rule_outsi
         np.testing.assert_array_equal(out[below], want)
         np.testing.assert_array_equal(out[v >= tab_v[-1]], table[-1])
         assert np.isnan(out[-1])
+
+
+def test_the_step_pool_hands_out_a_buffer_again_only_when_nothing_of_it_is_held():
+    from softtwin.envs.kernels import StepArrayPool
+
+    pool = StepArrayPool(16, 7, 1, 2)
+
+    def address(arrays):
+        return arrays.obs.__array_interface__["data"][0]
+
+    first = pool.take()
+    a0 = address(first)
+    for hold in (
+        lambda s: s,  # the tuple itself
+        lambda s: s.obs,  # one of its arrays
+        lambda s: s.obs[3],  # a view of one
+        lambda s: s.values[0],  # a row of the values
+        lambda s: s.cycles.reshape(-1),  # a reshaped one
+    ):
+        kept = hold(first)
+        del first
+        other = pool.take()
+        assert address(other) != a0  # something of the first buffer is alive: another one
+        del other, kept
+        first = pool.take()
+        assert address(first) == a0  # all released: the first buffer again
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_the_compiled_range_check_finds_the_first_entry_numpy_finds(dtype):
+    from softtwin.envs.kernels import _first_outside
+
+    rng = np.random.default_rng(5)
+    limit = 1.0 + 1e-6
+    for trial in range(60):
+        a = rng.uniform(-1, 1, rng.integers(1, 300)).astype(dtype)
+        for _ in range(rng.integers(0, 4)):
+            a[rng.integers(a.size)] = rng.choice([np.nan, np.inf, -np.inf, 1.5, -1.0000011, 1.0])
+        bad = np.flatnonzero(~(np.abs(a) <= dtype(limit)))
+        assert _first_outside(a, limit) == (int(bad[0]) if bad.size else -1), trial

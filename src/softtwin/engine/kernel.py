@@ -179,13 +179,15 @@ MAP_MIN_SUBSTEPS = 16
 # rows of the per-finger scratch (row, finger, sample); the completed cycles and the softening
 # cache are updated in the state arrays themselves (they change rarely: no copy in and out)
 _TH, _OM, _NE, _AR, _CD, _KS, _XZ, _XW, _STB, _MOK, _DN, _THN, _OMN = range(13)
+# the softening factors of the block's samples, copied when their parameters are recomputed
+_SF = 21
 # the RK4 map of a linear finger: theta' = M0 th + M1 om + M2 p + M3 w in the four rows from
 # _M_TH, omega' = M4 th + M5 om + M6 p + M7 w in the four from _M_OM; the columns follow the
 # unit inputs _U_TH, _U_OM, _U_P, _U_W
 _M_TH = 13
 _M_OM = 17
 _U_TH, _U_OM, _U_P, _U_W = range(4)
-_N_FROWS = 21
+_N_FROWS = 22
 # rows of the per-pump scratch (row, pump, sample)
 _PH, _PR, _P0, _DI, _VL, _TA, _WE, _PM, _P1, _OKP, _UNI, _PS, _SZ, _SW, _WC, _GC = range(16)
 _N_PROWS = 16
@@ -919,6 +921,66 @@ def _contact_substep(
         obj_s[OBJ_ZB] += u * vbz
 
 
+@njit(cache=True, inline="always")
+def _rows_in(dst, src, s0, nb):
+    """dst[c, b] = src[s0 + b, c] for b < nb and every column c of the (S, C) state array
+    ``src``: a block's rows, converted to ``dst``'s type (int8 flags to float).
+
+    For one or two columns the loop is written per column count: with the count known the
+    source's row stride is a constant, its loads are contiguous or in pairs and the loop
+    vectorises; a loop over a run-time column count reads one element at a time."""
+    n_c = src.shape[1]
+    if n_c == 1:
+        for b in range(nb):
+            dst[0, b] = src[s0 + b, 0]
+    elif n_c == 2:
+        for b in range(nb):
+            dst[0, b] = src[s0 + b, 0]
+            dst[1, b] = src[s0 + b, 1]
+    else:
+        for c in range(n_c):
+            for b in range(nb):
+                dst[c, b] = src[s0 + b, c]
+
+
+@njit(cache=True, inline="always")
+def _rows_out(dst, src, s0, nb, step):
+    """dst[s0 + b, c] = src[c, b * step] for b < nb and every column c of ``dst``: a block's
+    rows written back (``step`` 0: column 0 for every sample, a pump computed once for the
+    block), converted to ``dst``'s type (a float flag to int8). Written per column count as
+    :func:`_rows_in`."""
+    n_c = dst.shape[1]
+    if step == 1 and n_c == 1:
+        for b in range(nb):
+            dst[s0 + b, 0] = src[0, b]
+    elif step == 1 and n_c == 2:
+        for b in range(nb):
+            dst[s0 + b, 0] = src[0, b]
+            dst[s0 + b, 1] = src[1, b]
+    else:
+        for c in range(n_c):
+            for b in range(nb):
+                dst[s0 + b, c] = src[c, b * step]
+
+
+@njit(cache=True, inline="always")
+def _draws_in(xz, xw, xi, s0, nb):
+    """xz[i, b], xw[i, b] = the standard draws of zeta and wn of finger i of sample s0 + b
+    (``xi`` (S, F, 2)); for two fingers with the sizes known, as :func:`_rows_in`."""
+    n_f = xi.shape[1]
+    if n_f == 2:
+        for b in range(nb):
+            xz[0, b] = xi[s0 + b, 0, XI_ZETA]
+            xw[0, b] = xi[s0 + b, 0, XI_WN]
+            xz[1, b] = xi[s0 + b, 1, XI_ZETA]
+            xw[1, b] = xi[s0 + b, 1, XI_WN]
+    else:
+        for i in range(n_f):
+            for b in range(nb):
+                xz[i, b] = xi[s0 + b, i, XI_ZETA]
+                xw[i, b] = xi[s0 + b, i, XI_WN]
+
+
 @njit(cache=True)
 def _run_blocks(
     blk_lo,
@@ -1006,6 +1068,7 @@ def _run_blocks(
     c_stride = 1 if base_vz.shape[0] > 1 else 0
 
     TH, OM, NE, AR, CD, KS = fs[_TH], fs[_OM], fs[_NE], fs[_AR], fs[_CD], fs[_KS]
+    SF = fs[_SF]
     XZ, XW, STB, MOK, DN, THN, OMN = (
         fs[_XZ],
         fs[_XW],
@@ -1052,22 +1115,15 @@ def _run_blocks(
     for blk in range(blk_lo, blk_hi):
         s0 = blk * BLOCK
         nb = min(BLOCK, n_s - s0)
-        for j in range(n_p):
-            for b in range(nb):
-                s = s0 + b
-                PH[j, b] = phi[s, j]
-                PR[j, b] = pressure[s, j]
-                DI[j, b] = direction[s, j]
-                VL[j, b] = v_last[s, j]
-        for i in range(n_f):
-            for b in range(nb):
-                s = s0 + b
-                TH[i, b] = theta[s, i]
-                OM[i, b] = omega[s, i]
-                NE[i, b] = n_eff[s, i]
-                AR[i, b] = armed[s, i]
-                XZ[i, b] = xi[s, i, XI_ZETA]
-                XW[i, b] = xi[s, i, XI_WN]
+        _rows_in(PH, phi, s0, nb)
+        _rows_in(PR, pressure, s0, nb)
+        _rows_in(DI, direction, s0, nb)
+        _rows_in(VL, v_last, s0, nb)
+        _rows_in(TH, theta, s0, nb)
+        _rows_in(OM, omega, s0, nb)
+        _rows_in(NE, n_eff, s0, nb)
+        _rows_in(AR, armed, s0, nb)
+        _draws_in(XZ, XW, xi, s0, nb)
         if use_maps:  # the maps' bookkeeping (see below); unused by shorter calls
             for i in range(n_f):
                 for b in range(nb):
@@ -1234,6 +1290,10 @@ def _run_blocks(
                             if dirty[b] == 1.0 and soft_key[s, i] != NE[i, b]:
                                 soft[s, i] = 1.0 - d_inf * (1.0 - math.exp(-NE[i, b] / n_c))
                                 soft_key[s, i] = NE[i, b]
+                    # the block's factors as rows: the parameter loops then read contiguous
+                    # rows only and vectorise
+                    _rows_in(SF, soft, s0, nb)
+                    for i in range(n_f):
                         j = pump_of[i]
                         zl, zu, c, wn0 = zeta_load[i], zeta_unload[i], spread_scale[i], wn_nom[i]
                         for b in range(nb):
@@ -1245,7 +1305,7 @@ def _run_blocks(
                                 XZ[i, b],
                                 XW[i, b],
                                 wn0,
-                                soft[s0 + b, i],
+                                SF[i, b],
                             )
                             d = dirty[b] == 1.0
                             old_cd, old_ks = CD[i, b], KS[i, b]
@@ -1530,20 +1590,14 @@ def _run_blocks(
                     for j in range(n_p):
                         w_out[s0 + b, j, k] = (PH[j, b * ps] - PS[j, b * ps]) / dt
 
-        for i in range(n_f):
-            for b in range(nb):
-                s = s0 + b
-                theta[s, i] = TH[i, b]
-                omega[s, i] = OM[i, b]
-                n_eff[s, i] = NE[i, b]
-                armed[s, i] = np.int8(AR[i, b])
-        for j in range(n_p):
-            for b in range(nb):
-                s = s0 + b
-                phi[s, j] = PH[j, b * ps]
-                pressure[s, j] = PR[j, b * ps]
-                direction[s, j] = np.int8(DI[j, b * ps])
-                v_last[s, j] = VL[j, b * ps]
+        _rows_out(theta, TH, s0, nb, 1)
+        _rows_out(omega, OM, s0, nb, 1)
+        _rows_out(n_eff, NE, s0, nb, 1)
+        _rows_out(armed, AR, s0, nb, 1)
+        _rows_out(phi, PH, s0, nb, ps)
+        _rows_out(pressure, PR, s0, nb, ps)
+        _rows_out(direction, DI, s0, nb, ps)
+        _rows_out(v_last, VL, s0, nb, ps)
 
 
 @njit(cache=True)

@@ -18,6 +18,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
+from softtwin.envs.kernels import _first_outside
 from softtwin.envs.settings import check_actions
 
 __all__ = [
@@ -34,8 +35,8 @@ __all__ = [
 ACTION_TOLERANCE = 1e-6
 #: The largest accepted magnitude of an action entry.
 _ACTION_LIMIT = 1.0 + ACTION_TOLERANCE
-#: Actions of at most this many entries are range-checked entry by entry, larger ones by one
-#: numpy min and max.
+#: Actions of at most this many entries are range-checked entry by entry, larger float ones in
+#: one compiled pass (integer ones by numpy's min and max).
 _FEW = 16
 
 #: numpy kinds of the arrays an action may be: float, signed and unsigned integer.
@@ -101,6 +102,8 @@ wrap the environment in gymnasium.wrappers.ClipAction to clip unbounded actions 
     # Python, where one numpy reduction alone costs more than the whole test
     if a.size <= _FEW:
         ok = all(-_ACTION_LIMIT <= x <= _ACTION_LIMIT for x in a.ravel().tolist())
+    elif a.dtype == np.float32 or a.dtype == np.float64:
+        ok = _first_outside(a.reshape(-1), _ACTION_LIMIT) < 0
     else:
         ok = a.min() >= -_ACTION_LIMIT and a.max() <= _ACTION_LIMIT
     if not ok:

@@ -152,8 +152,11 @@ class StepArrayPool:
     #: Buffers kept for reuse.
     SIZE = 2
     #: References to a free buffer seen by ``sys.getrefcount`` in :meth:`take`: the pool's
-    #: list, the loop variable and the call's argument.
+    #: list, the loop variable and the call's argument, besides its views' references.
     _FREE_REFS = 3
+    #: References to a free view: the pool's tuple of them (itself free: the pool's list, the
+    #: local name and the argument, as a buffer), the loop variable and the argument.
+    _FREE_VIEW_REFS = 3
 
     def __init__(self, n: int, d: int, p: int, f: int):
         m = n + 8  # the padding of StepArrays.empty
@@ -166,22 +169,33 @@ class StepArrayPool:
         self._shape = (n, d, p, f)
         self._nbytes = total
         self._buffers: list[np.ndarray] = []
+        # each buffer's arrays, made once (building five views costs about 5 us a step)
+        self._views_of: list[StepArrays] = []
 
     def take(self) -> StepArrays:
         """The arrays of the next step, in a buffer no live array uses (uninitialised)."""
-        for buf in self._buffers:
-            if sys.getrefcount(buf) <= self._FREE_REFS:
-                return self._views(buf)
+        for k in range(len(self._buffers)):  # (not zip: its kept result tuple would count)
+            buf, views = self._buffers[k], self._views_of[k]
+            if (
+                sys.getrefcount(buf) <= self._FREE_REFS + len(views)
+                and sys.getrefcount(views) <= self._FREE_REFS
+                and all(sys.getrefcount(v) <= self._FREE_VIEW_REFS for v in views)
+            ):
+                return views
         # the buffer itself, not a view of it: numpy points every view at the array owning the
-        # memory, so this array's count is the one that sees them
+        # memory, so this array's count is the one that sees them (a row of ``values`` a
+        # caller keeps counts there; ``obs`` itself counts on its own view, kept here)
         buf = np.empty(self._nbytes, dtype=np.uint8)
         if len(self._buffers) >= self.SIZE:
             self._buffers.pop(0)
+            self._views_of.pop(0)
+        views = self._views(buf)
         self._buffers.append(buf)
-        return self._views(buf)
+        self._views_of.append(views)
+        return views
 
     def __getstate__(self):
-        return {**self.__dict__, "_buffers": []}  # scratch: not worth pickling
+        return {**self.__dict__, "_buffers": [], "_views_of": []}  # scratch: not worth pickling
 
     def _views(self, buf: np.ndarray) -> StepArrays:
         n, d, p, f = self._shape
@@ -838,6 +852,22 @@ def _first_nan(action):  # pragma: no cover - numba
         return -1
     for k in range(flat.shape[0]):
         if flat[k] != flat[k]:
+            return k
+    return -1
+
+
+@njit(cache=True)
+def _first_outside(flat, limit):  # pragma: no cover - numba
+    """Index of the first entry of the 1-D ``flat`` that is not within [-limit, limit] (NaN
+    included), or -1: one compiled pass where numpy's min and max take two (counted first in a
+    loop that vectorises, located only when there is one)."""
+    count = 0
+    for k in range(flat.shape[0]):
+        count += 0 if abs(flat[k]) <= limit else 1
+    if count == 0:
+        return -1
+    for k in range(flat.shape[0]):
+        if not abs(flat[k]) <= limit:
             return k
     return -1
 
