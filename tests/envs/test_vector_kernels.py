@@ -175,12 +175,20 @@ def test_compiled_reset_draws_equal_per_row_numpy_draws(kwargs):
 
 
 @pytest.mark.parametrize(
-    "config, noise", [("paper", None), ("four-finger-two-pump", {"angle": 0.02, "pressure": 1.0})]
+    "config, noise",
+    [
+        ("paper", None),
+        ("paper", {"angle": 0.02, "pressure": 1.0}),
+        ("four-finger-two-pump", None),
+        ("four-finger-two-pump", {"angle": 0.02, "pressure": 1.0}),
+    ],
 )
 def test_one_pass_step_equals_the_two_phase_loops_bit_for_bit(config, noise):
-    """_vector_step (one pass, the sizes of the paper preset compiled in) against the two
-    loops of the step that resets rows (_vector_rewards, then _vector_observe), every output
-    compared bit for bit, over states with NaN, infinite, over-pressure and too-fast rows."""
+    """_vector_step (the vectorised loops, the sizes of the paper preset compiled in, or any
+    sizes) against the two loops of the step that resets rows (_vector_rewards, then
+    _vector_observe), every output compared bit for bit, over states with NaN, infinite,
+    over-pressure and too-fast rows, with and without sensor noise. 641 grippers: two whole
+    chunks of the lane loops and a partial one."""
     s = make_settings(config, sensor_noise=noise)
     f, p, n = s.n_fingers, s.n_pumps, 641
     (theta, omega, pressure, target, action, w_cmd, cycles, elapsed, resetting, noise_arr, pos,

@@ -111,20 +111,18 @@ class StepArrays(NamedTuple):
         """Fresh (uninitialised) arrays for N grippers, D observation entries, P pumps and F
         fingers.
 
-        The rows of ``values`` and ``flags`` are padded by 8 entries: rows exactly 32 KiB apart
-        (N = 4096) put the stores of one gripper into the same L1 cache set and made the
-        compiled loop 1.5 times slower.
+        Every array is C-contiguous: the compiled step writes each row of ``values`` and
+        ``flags`` in one vectorised loop, which needs the rows' stride known when it compiles.
 
         Parameters
         ----------
         n, d, p, f : int
             Grippers, observation entries, pumps and fingers.
         """
-        m = n + 8
         return cls(
             np.empty((n, d), dtype=np.float32),
-            np.empty((N_VALUES, m))[:, :n],
-            np.empty((N_FLAGS, m), dtype=bool)[:, :n],
+            np.empty((N_VALUES, n)),
+            np.empty((N_FLAGS, n), dtype=bool),
             np.empty((n, p)),
             np.empty((n, f), dtype=np.int64),
         )
@@ -159,8 +157,7 @@ class StepArrayPool:
     _FREE_VIEW_REFS = 3
 
     def __init__(self, n: int, d: int, p: int, f: int):
-        m = n + 8  # the padding of StepArrays.empty
-        sizes = (n * d * 4, N_VALUES * m * 8, N_FLAGS * m, n * p * 8, n * f * 8)
+        sizes = (n * d * 4, N_VALUES * n * 8, N_FLAGS * n, n * p * 8, n * f * 8)
         self._offsets = []
         total = 0
         for size in sizes:
@@ -199,12 +196,11 @@ class StepArrayPool:
 
     def _views(self, buf: np.ndarray) -> StepArrays:
         n, d, p, f = self._shape
-        m = n + 8
         o = self._offsets
         return StepArrays(
             buf[o[0] : o[0] + n * d * 4].view(np.float32).reshape(n, d),
-            buf[o[1] : o[1] + N_VALUES * m * 8].view(np.float64).reshape(N_VALUES, m)[:, :n],
-            buf[o[2] : o[2] + N_FLAGS * m].view(np.bool_).reshape(N_FLAGS, m)[:, :n],
+            buf[o[1] : o[1] + N_VALUES * n * 8].view(np.float64).reshape(N_VALUES, n),
+            buf[o[2] : o[2] + N_FLAGS * n].view(np.bool_).reshape(N_FLAGS, n),
             buf[o[3] : o[3] + n * p * 8].view(np.float64).reshape(n, p),
             buf[o[4] : o[4] + n * f * 8].view(np.int64).reshape(n, f),
         )
@@ -406,8 +402,9 @@ def _write_reward_row(
     """Gripper ``r``'s reward terms (the weights already scaled by -dt, or by -1 for the two
     events), their sum, tracking error and spread into ``values`` and terminated,
     over_pressure and unstable into ``flags``; a gripper that is ``skip`` (resetting) reports
-    zeros and False, its time row untouched. Both step paths write a row through it, so their
-    numbers are the same bit for bit."""
+    zeros and False, its time row untouched. The step that resets rows writes its rows through
+    it; :func:`_step_lanes` computes the same operations in the same order, so the numbers of
+    the two steps are the same bit for bit."""
     t0 = w_track * e
     t1 = w_spread * spread
     t2 = w_effort * u
@@ -636,8 +633,14 @@ def _vector_observe(
     )
 
 
+#: Rows of the scratch block of :func:`_step_lanes`, and the grippers it holds at a time (six
+#: rows of 256 float64 stay in the 32 KB first-level cache between the loops that read them).
+_L_E, _L_SPREAD, _L_U, _L_OVER, _L_BAD, _L_KEEP = range(6)
+_LANES_CHUNK = 256
+
+
 @njit(cache=True, inline="always")
-def _step_rows(
+def _step_lanes(
     theta,
     omega,
     pressure,
@@ -660,86 +663,224 @@ def _step_rows(
     obs,
     values,
     flags,
+    col0,
     motor,
     cycles_out,
     done,
     f,
     p,
 ):  # pragma: no cover - numba
-    """:func:`_vector_step` for ``f`` fingers and ``p`` pumps: one pass over the grippers, each
-    gripper's rewards (the operations of :func:`_vector_reward_rows`, in its order), observation
-    (:func:`_observe_rows`'s) and step rows (:func:`_vector_observe_rows`'s) before the next."""
+    """:func:`_vector_step` for ``f`` fingers and ``p`` pumps, in loops over the grippers that
+    vectorise: for each gripper the operations of :func:`_vector_rewards` and
+    :func:`_vector_observe` in their order, so the same numbers bit for bit.
+
+    LLVM vectorises a loop only after runtime checks that its stores overlap none of its loads,
+    and gives up when a loop would need more than a handful of them; a single pass over the
+    grippers writes some twenty arrays and runs scalar. Here each loop writes one row: the
+    per-gripper terms go first into a scratch block, which the output loops read, a chunk of
+    :data:`_LANES_CHUNK` grippers at a time. The state is read through flat views
+    (``theta.reshape(n * f)``), whose row stride is the constant ``f``, so that the loads are
+    interleaved vector loads rather than gathers. ``values`` and ``flags`` are whole (K, M)
+    blocks whose columns ``col0`` to ``col0 + n - 1`` are these grippers': a row of a column
+    slice ``values[:, lo:hi]`` has a stride known only at run time and its loops stay scalar,
+    ``values[k, lo:hi]`` is contiguous."""
+    n = theta.shape[0]
+    d = 3 * f + p
+    theta_f = theta.reshape(n * f)
+    omega_f = omega.reshape(n * f)
+    target_f = target.reshape(n * f)
+    pressure_f = pressure.reshape(n * p)
+    action_f = action.reshape(n * p)
+    obs_f = obs.reshape(n * d)
+    sc = np.empty((6, _LANES_CHUNK))
+    s_e, s_spread, s_u = sc[_L_E], sc[_L_SPREAD], sc[_L_U]
+    s_over, s_bad, s_keep = sc[_L_OVER], sc[_L_BAD], sc[_L_KEEP]
     w_track = -weights[R_TRACKING] * dt
     w_spread = -weights[R_SPREAD] * dt
     w_effort = -weights[R_EFFORT] * dt
     w_over = -weights[R_OVER_PRESSURE]
     w_unstable = -weights[R_UNSTABLE]
-    with_noise = noise.shape[0] > 0
-    n_noisy = 2 * f + p
     n_done = 0
-    for r in range(theta.shape[0]):
-        # ---- rewards and terminations
-        err = 0.0
-        th_lo = np.inf
-        th_hi = -np.inf
-        finite = True
-        fast = False
-        for i in range(f):
-            th = theta[r, i]
-            om = omega[r, i]
-            finite = finite and np.isfinite(th) and np.isfinite(om)
-            err += abs(th - target[r, i])
-            th_lo = min(th_lo, th)
-            th_hi = max(th_hi, th)
-            fast = fast or abs(om) > omega_limit
-        effort = 0.0
-        over = False
-        for j in range(p):
-            pj = pressure[r, j]
-            ok = np.isfinite(pj)
-            finite = finite and ok
-            over = over or (ok and pj >= max_pressure[j])
-            effort += action[r, j] * action[r, j]
-        e = err / f
-        u = effort / p
-        e = e if finite else 0.0
-        spread = (th_hi - th_lo) if finite else 0.0
-        bad = fast or not finite
-        elapsed[r] += 1
-        skip = resetting[r]
-        _write_reward_row(
-            values, flags, r, skip, e, spread, u, over, bad, w_track, w_spread, w_effort,
-            w_over, w_unstable,
-        )  # fmt: skip
-        # ---- observation
-        q = noise_pos[r] if with_noise else 0
-        for c in range(3 * f + p):
-            if c < f:
-                v = theta[r, c]
-            elif c < 2 * f:
-                v = omega[r, c - f]
-            elif c < 2 * f + p:
-                v = pressure[r, c - 2 * f]
-            else:
-                v = target[r, c - 2 * f - p]
-            if with_noise and c < n_noisy:
-                v = v + noise[r, q, c] * noise_std[c]
-            v = 0.0 if v != v else v
-            obs[r, c] = min(max(np.float32(v), low[c]), high[c])
-        if with_noise:
+    for a in range(0, n, _LANES_CHUNK):
+        b = min(a + _LANES_CHUNK, n)
+        m = b - a
+        th, om, tg = theta_f[a * f : b * f], omega_f[a * f : b * f], target_f[a * f : b * f]
+        pr, ac = pressure_f[a * p : b * p], action_f[a * p : b * p]
+        res, el = resetting[a:b], elapsed[a:b]
+        u0, u1 = col0 + a, col0 + b
+        # the scratch rows, one loop each; s_bad holds "finite" until its own loop
+        for r in range(m):
+            finite = True
+            for i in range(f):
+                finite = finite & np.isfinite(th[r * f + i]) & np.isfinite(om[r * f + i])
+            for j in range(p):
+                finite = finite & np.isfinite(pr[r * p + j])
+            s_bad[r] = 1.0 if finite else 0.0
+        for r in range(m):
+            err = 0.0
+            for i in range(f):
+                err += abs(th[r * f + i] - tg[r * f + i])
+            s_e[r] = (err / f) if s_bad[r] == 1.0 else 0.0
+        for r in range(m):
+            th_lo = np.inf
+            th_hi = -np.inf
+            for i in range(f):
+                th_lo = min(th_lo, th[r * f + i])
+                th_hi = max(th_hi, th[r * f + i])
+            s_spread[r] = (th_hi - th_lo) if s_bad[r] == 1.0 else 0.0
+        for r in range(m):
+            effort = 0.0
+            for j in range(p):
+                effort += ac[r * p + j] * ac[r * p + j]
+            s_u[r] = effort / p
+        for r in range(m):
+            over = False
+            for j in range(p):
+                pj = pr[r * p + j]
+                over = over | (np.isfinite(pj) & (pj >= max_pressure[j]))
+            s_over[r] = 1.0 if over else 0.0
+        for r in range(m):
+            fast = False
+            for i in range(f):
+                fast = fast | (abs(om[r * f + i]) > omega_limit)
+            s_bad[r] = 1.0 if (fast | (s_bad[r] == 0.0)) else 0.0
+        for r in range(m):
+            s_keep[r] = 0.0 if res[r] else 1.0
+        # the reward rows (zeros for a gripper being reset), as _write_reward_row computes them
+        row = values[R_TRACKING, u0:u1]
+        for r in range(m):
+            row[r] = (w_track * s_e[r]) if s_keep[r] == 1.0 else 0.0
+        row = values[R_SPREAD, u0:u1]
+        for r in range(m):
+            row[r] = (w_spread * s_spread[r]) if s_keep[r] == 1.0 else 0.0
+        row = values[R_EFFORT, u0:u1]
+        for r in range(m):
+            row[r] = (w_effort * s_u[r]) if s_keep[r] == 1.0 else 0.0
+        row = values[R_OVER_PRESSURE, u0:u1]
+        for r in range(m):
+            row[r] = (w_over if s_over[r] == 1.0 else 0.0) if s_keep[r] == 1.0 else 0.0
+        row = values[R_UNSTABLE, u0:u1]
+        for r in range(m):
+            row[r] = (w_unstable if s_bad[r] == 1.0 else 0.0) if s_keep[r] == 1.0 else 0.0
+        row = values[V_REWARD, u0:u1]
+        for r in range(m):
+            t0 = w_track * s_e[r]
+            t1 = w_spread * s_spread[r]
+            t2 = w_effort * s_u[r]
+            t3 = w_over if s_over[r] == 1.0 else 0.0
+            t4 = w_unstable if s_bad[r] == 1.0 else 0.0
+            row[r] = (t0 + t1 + t2 + t3 + t4) if s_keep[r] == 1.0 else 0.0
+        row = values[V_TRACKING_ERROR, u0:u1]
+        for r in range(m):
+            row[r] = s_e[r] if s_keep[r] == 1.0 else 0.0
+        row = values[V_SPREAD, u0:u1]
+        for r in range(m):
+            row[r] = s_spread[r] if s_keep[r] == 1.0 else 0.0
+        for r in range(m):
+            el[r] += 1
+        row = values[V_TIME, u0:u1]
+        for r in range(m):
+            row[r] = el[r] * dt
+        flag = flags[F_TERMINATED, u0:u1]
+        for r in range(m):
+            flag[r] = (s_keep[r] == 1.0) & ((s_over[r] == 1.0) | (s_bad[r] == 1.0))
+        flag = flags[F_OVER_PRESSURE, u0:u1]
+        for r in range(m):
+            flag[r] = (s_keep[r] == 1.0) & (s_over[r] == 1.0)
+        flag = flags[F_UNSTABLE, u0:u1]
+        for r in range(m):
+            flag[r] = (s_keep[r] == 1.0) & (s_bad[r] == 1.0)
+        flag = flags[F_TRUNCATED, u0:u1]
+        for r in range(m):
+            flag[r] = el[r] >= max_steps
+        dn = done[a:b]
+        for r in range(m):
+            term = (s_keep[r] == 1.0) & ((s_over[r] == 1.0) | (s_bad[r] == 1.0))
+            dn[r] = term | (el[r] >= max_steps)
+        for r in range(m):
+            n_done += 1 if dn[r] else 0
+    # observations column by column ([theta, omega, pressure, target], sensor noise on the
+    # first three read at each gripper's cursor, NaN as 0, clipped)
+    with_noise = noise.shape[0] > 0
+    for c in range(d):
+        if c < f:
+            src, k, q = theta_f, c, f
+        elif c < 2 * f:
+            src, k, q = omega_f, c - f, f
+        elif c < 2 * f + p:
+            src, k, q = pressure_f, c - 2 * f, p
+        else:
+            src, k, q = target_f, c - 2 * f - p, f
+        lo_c, hi_c = low[c], high[c]
+        if with_noise and c < 2 * f + p:
+            std_c = noise_std[c]
+            for r in range(n):
+                v = src[r * q + k] + noise[r, noise_pos[r], c] * std_c
+                v = 0.0 if v != v else v
+                obs_f[r * d + c] = min(max(np.float32(v), lo_c), hi_c)
+        else:
+            for r in range(n):
+                v = src[r * q + k]
+                v = 0.0 if v != v else v
+                obs_f[r * d + c] = min(max(np.float32(v), lo_c), hi_c)
+    if with_noise:
+        for r in range(n):
             noise_pos[r] += 1
-        t = elapsed[r]
-        values[V_TIME, r] = t * dt
-        trunc = t >= max_steps
-        flags[F_TRUNCATED, r] = trunc
-        d = flags[F_TERMINATED, r] or trunc
-        done[r] = d
-        n_done += 1 if d else 0
-        for j in range(p):
-            motor[r, j] = 0.0 if skip else w_cmd[r, j, 0]
-        for i in range(f):
-            cycles_out[r, i] = cycles[r, i]
+    motor_f = motor.reshape(n * p)
+    for j in range(p):
+        for r in range(n):
+            motor_f[r * p + j] = 0.0 if resetting[r] else w_cmd[r, j, 0]
+    c_in = cycles.reshape(n * f)
+    c_out = cycles_out.reshape(n * f)
+    for q in range(n * f):
+        c_out[q] = c_in[q]
     return n_done
+
+
+@njit(cache=True)
+def _vector_step_lanes(
+    theta,
+    omega,
+    pressure,
+    target,
+    action,
+    max_pressure,
+    omega_limit,
+    weights,
+    dt,
+    noise,
+    noise_pos,
+    noise_std,
+    low,
+    high,
+    w_cmd,
+    cycles,
+    elapsed,
+    max_steps,
+    resetting,
+    obs,
+    values,
+    flags,
+    col0,
+    motor,
+    cycles_out,
+    done,
+):  # pragma: no cover - numba
+    """:func:`_step_lanes` with the paper preset's sizes compiled in as constants when they are
+    the batch's (the loops over a gripper's fingers and pumps are then unrolled)."""
+    f = theta.shape[1]
+    p = pressure.shape[1]
+    if f == 2 and p == 1:
+        return _step_lanes(
+            theta, omega, pressure, target, action, max_pressure, omega_limit, weights, dt,
+            noise, noise_pos, noise_std, low, high, w_cmd, cycles, elapsed, max_steps,
+            resetting, obs, values, flags, col0, motor, cycles_out, done, 2, 1,
+        )  # fmt: skip
+    return _step_lanes(
+        theta, omega, pressure, target, action, max_pressure, omega_limit, weights, dt, noise,
+        noise_pos, noise_std, low, high, w_cmd, cycles, elapsed, max_steps, resetting, obs,
+        values, flags, col0, motor, cycles_out, done, f, p,
+    )  # fmt: skip
 
 
 @njit(cache=True)
@@ -772,71 +913,13 @@ def _vector_step(
 ):  # pragma: no cover - numba
     """Both phases of a step in one call (a step without resets, or with ``resetting`` rows
     reported as :func:`_vector_rewards` reports them): the numbers of :func:`_vector_rewards`
-    followed by :func:`_vector_observe`, bit for bit, in one pass over the grippers. Returns the
-    number of rows done."""
-    f = theta.shape[1]
-    p = pressure.shape[1]
-    # the paper preset's sizes as constants: the compiler unrolls the loops over a gripper's
-    # fingers and pumps, and the step takes about 3/4 of the time
-    if f == 2 and p == 1:
-        return _step_rows(
-            theta,
-            omega,
-            pressure,
-            target,
-            action,
-            max_pressure,
-            omega_limit,
-            weights,
-            dt,
-            noise,
-            noise_pos,
-            noise_std,
-            low,
-            high,
-            w_cmd,
-            cycles,
-            elapsed,
-            max_steps,
-            resetting,
-            obs,
-            values,
-            flags,
-            motor,
-            cycles_out,
-            done,
-            2,
-            1,
-        )
-    return _step_rows(
-        theta,
-        omega,
-        pressure,
-        target,
-        action,
-        max_pressure,
-        omega_limit,
-        weights,
-        dt,
-        noise,
-        noise_pos,
-        noise_std,
-        low,
-        high,
-        w_cmd,
-        cycles,
-        elapsed,
-        max_steps,
-        resetting,
-        obs,
-        values,
-        flags,
-        motor,
-        cycles_out,
-        done,
-        f,
-        p,
-    )
+    followed by :func:`_vector_observe`, bit for bit, in the vectorised loops of
+    :func:`_step_lanes`. Returns the number of rows done."""
+    return _vector_step_lanes(
+        theta, omega, pressure, target, action, max_pressure, omega_limit, weights, dt, noise,
+        noise_pos, noise_std, low, high, w_cmd, cycles, elapsed, max_steps, resetting, obs,
+        values, flags, 0, motor, cycles_out, done,
+    )  # fmt: skip
 
 
 @njit(cache=True)
@@ -976,33 +1059,15 @@ def _vector_step_blocks(
         soft,
     )
     with_noise = noise.shape[0] > 0
-    return _vector_step(
-        theta[lo:hi],
-        omega[lo:hi],
-        pressure[lo:hi],
-        target[lo:hi],
-        a,
-        max_pressure,
-        omega_limit,
-        weights,
-        dt,
-        noise[lo:hi] if with_noise else noise,
-        noise_pos[lo:hi] if with_noise else noise_pos,
-        noise_std,
-        low,
-        high,
-        w,
-        cycles[lo:hi],
-        elapsed[lo:hi],
-        max_steps,
-        resetting[lo:hi],
-        obs[lo:hi],
-        values[:, lo:hi],
-        flags[:, lo:hi],
-        motor[lo:hi],
-        cycles_out[lo:hi],
-        done[lo:hi],
-    )
+    # the whole value and flag blocks, with these rows' first column: a row's slice of them is
+    # contiguous, a row of a column slice values[:, lo:hi] is not known to be
+    return _vector_step_lanes(
+        theta[lo:hi], omega[lo:hi], pressure[lo:hi], target[lo:hi], a, max_pressure,
+        omega_limit, weights, dt, noise[lo:hi] if with_noise else noise,
+        noise_pos[lo:hi] if with_noise else noise_pos, noise_std, low, high, w,
+        cycles[lo:hi], elapsed[lo:hi], max_steps, resetting[lo:hi], obs[lo:hi], values, flags,
+        lo, motor[lo:hi], cycles_out[lo:hi], done[lo:hi],
+    )  # fmt: skip
 
 
 @njit(cache=True, nogil=True, parallel=True)
