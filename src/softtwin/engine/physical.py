@@ -136,8 +136,9 @@ def _inv_root(p_abs, p_amb, n, coef, anchor, k):
 
     Near the anchor pair (p_c, r_c) in ``anchor[k]`` (an exact value of the same expression)
     it is r_c (1 + d)^(-1/n), d = p / p_c - 1, by its binomial series; farther than
-    :data:`ROOT_REACH` it is evaluated with exp and log and becomes the anchor. The series
-    is exact to about 3e-16 of the value, so the kernel follows the reference's expression
+    :data:`ROOT_REACH` it is evaluated with exp and log and becomes the anchor. The first
+    term the series leaves out is below 1e-16 of the value (its sum is within a few ulps of
+    the exact power), so the kernel follows the reference's expression
     while calling exp and log only where the pressure has moved (a few times per transient).
     The kernel keeps 1 / p_c instead of p_c and forms d = p (1 / p_c) - 1, a multiplication
     instead of a division (d within an ulp of this one's).
