@@ -838,52 +838,6 @@ def _step_lanes(
 
 
 @njit(cache=True)
-def _vector_step_lanes(
-    theta,
-    omega,
-    pressure,
-    target,
-    action,
-    max_pressure,
-    omega_limit,
-    weights,
-    dt,
-    noise,
-    noise_pos,
-    noise_std,
-    low,
-    high,
-    w_cmd,
-    cycles,
-    elapsed,
-    max_steps,
-    resetting,
-    obs,
-    values,
-    flags,
-    col0,
-    motor,
-    cycles_out,
-    done,
-):  # pragma: no cover - numba
-    """:func:`_step_lanes` with the paper preset's sizes compiled in as constants when they are
-    the batch's (the loops over a gripper's fingers and pumps are then unrolled)."""
-    f = theta.shape[1]
-    p = pressure.shape[1]
-    if f == 2 and p == 1:
-        return _step_lanes(
-            theta, omega, pressure, target, action, max_pressure, omega_limit, weights, dt,
-            noise, noise_pos, noise_std, low, high, w_cmd, cycles, elapsed, max_steps,
-            resetting, obs, values, flags, col0, motor, cycles_out, done, 2, 1,
-        )  # fmt: skip
-    return _step_lanes(
-        theta, omega, pressure, target, action, max_pressure, omega_limit, weights, dt, noise,
-        noise_pos, noise_std, low, high, w_cmd, cycles, elapsed, max_steps, resetting, obs,
-        values, flags, col0, motor, cycles_out, done, f, p,
-    )  # fmt: skip
-
-
-@njit(cache=True)
 def _vector_step(
     theta,
     omega,
@@ -910,15 +864,26 @@ def _vector_step(
     motor,
     cycles_out,
     done,
+    col0=0,
 ):  # pragma: no cover - numba
     """Both phases of a step in one call (a step without resets, or with ``resetting`` rows
     reported as :func:`_vector_rewards` reports them): the numbers of :func:`_vector_rewards`
     followed by :func:`_vector_observe`, bit for bit, in the vectorised loops of
-    :func:`_step_lanes`. Returns the number of rows done."""
-    return _vector_step_lanes(
+    :func:`_step_lanes`, whose columns of ``values`` and ``flags`` start at ``col0``. The
+    paper preset's sizes are compiled in as constants when they are the batch's (the loops
+    over a gripper's fingers and pumps are then unrolled). Returns the number of rows done."""
+    f = theta.shape[1]
+    p = pressure.shape[1]
+    if f == 2 and p == 1:
+        return _step_lanes(
+            theta, omega, pressure, target, action, max_pressure, omega_limit, weights, dt,
+            noise, noise_pos, noise_std, low, high, w_cmd, cycles, elapsed, max_steps,
+            resetting, obs, values, flags, col0, motor, cycles_out, done, 2, 1,
+        )  # fmt: skip
+    return _step_lanes(
         theta, omega, pressure, target, action, max_pressure, omega_limit, weights, dt, noise,
         noise_pos, noise_std, low, high, w_cmd, cycles, elapsed, max_steps, resetting, obs,
-        values, flags, 0, motor, cycles_out, done,
+        values, flags, col0, motor, cycles_out, done, f, p,
     )  # fmt: skip
 
 
@@ -1061,12 +1026,12 @@ def _vector_step_blocks(
     with_noise = noise.shape[0] > 0
     # the whole value and flag blocks, with these rows' first column: a row's slice of them is
     # contiguous, a row of a column slice values[:, lo:hi] is not known to be
-    return _vector_step_lanes(
+    return _vector_step(
         theta[lo:hi], omega[lo:hi], pressure[lo:hi], target[lo:hi], a, max_pressure,
         omega_limit, weights, dt, noise[lo:hi] if with_noise else noise,
         noise_pos[lo:hi] if with_noise else noise_pos, noise_std, low, high, w,
         cycles[lo:hi], elapsed[lo:hi], max_steps, resetting[lo:hi], obs[lo:hi], values, flags,
-        lo, motor[lo:hi], cycles_out[lo:hi], done[lo:hi],
+        motor[lo:hi], cycles_out[lo:hi], done[lo:hi], lo,
     )  # fmt: skip
 
 
